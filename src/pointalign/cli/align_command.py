@@ -7,6 +7,7 @@ from typing import Any
 
 import click
 
+from .. import defaults
 from .main import GateFailed, Session, cli
 from .options import (
     DISTANCE,
@@ -46,14 +47,14 @@ Examples:
 @click.option(
     "--model",
     type=click.Choice(["rigid", "similarity", "translation"]),
-    default="rigid",
+    default=defaults.MODEL,
     show_default=True,
     help="rigid: R, t. similarity: s, R, t (Umeyama 1991). translation: t only.",
 )
 @click.option(
     "--method",
     type=click.Choice(["svd", "quaternion"]),
-    default="svd",
+    default=defaults.METHOD,
     show_default=True,
     help="Closed form: SVD (Arun 1987, Umeyama 1991) or unit quaternion (Horn 1987, 3-D).",
 )
@@ -67,7 +68,7 @@ Examples:
 @click.option(
     "--pairing",
     type=click.Choice(["auto", "index", "id", "features", "nearest"]),
-    default="auto",
+    default=defaults.PAIRING,
     show_default=True,
     help="How the rows of SOURCE and TARGET are matched (two files only).",
 )
@@ -78,18 +79,20 @@ Examples:
 @click.option(
     "--confidence",
     type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True),
-    default=0.999,
+    default=defaults.CONFIDENCE,
     show_default=True,
     help="RANSAC: wanted probability of drawing one all-inlier sample.",
 )
 @click.option(
     "--max-iterations",
     type=click.IntRange(min=1),
-    default=10_000_000,
+    default=defaults.MAX_ITERATIONS,
     show_default=True,
     help="RANSAC: most samples to draw.",
 )
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="RANSAC random seed.")
+@click.option(
+    "--seed", type=click.IntRange(min=0), default=defaults.SEED, show_default=True, help="RANSAC random seed."
+)
 @cloud_options
 @gate_options
 @expect_options

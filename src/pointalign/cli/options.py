@@ -7,6 +7,8 @@ from typing import Any
 
 import click
 
+from .. import defaults
+
 F = Callable[..., Any]
 
 
@@ -46,7 +48,7 @@ verbosity_options = stack(
 nan_option = click.option(
     "--nan",
     type=click.Choice(["error", "drop"]),
-    default="error",
+    default=defaults.NAN,
     show_default=True,
     help="Rows with NaN/Inf/empty coordinates: refuse the file, or drop the rows (and count them).",
 )
@@ -70,7 +72,7 @@ cloud_options = stack(
     click.option(
         "--matching",
         type=click.Choice(["auto", "mutual", "ratio", "nearest"]),
-        default="auto",
+        default=defaults.MATCHING,
         show_default=True,
         help="Clouds: FPFH matches for RANSAC: mutual nearest, Lowe's ratio test, every nearest, or auto "
         "(mutual, then every nearest; the best verified pose wins).",
@@ -78,14 +80,14 @@ cloud_options = stack(
     click.option(
         "--match-ratio",
         type=click.FloatRange(min=0.0, max=1.0, min_open=True),
-        default=0.9,
+        default=defaults.MATCH_RATIO,
         show_default=True,
         help="Clouds, --matching ratio: keep a match when its descriptor distance is below this times the second's.",
     ),
     click.option(
         "--fpfh",
         type=click.Choice(["numpy", "open3d"]),
-        default="numpy",
+        default=defaults.FPFH,
         show_default=True,
         help="Clouds: FPFH descriptors from pointalign's numpy code or Open3D's compute_fpfh_feature "
         "(the same algorithm; open3d costs 1.2 s to import).",
@@ -94,7 +96,7 @@ cloud_options = stack(
     click.option(
         "--icp-method",
         type=click.Choice(["plane", "point"]),
-        default="plane",
+        default=defaults.ICP_METHOD,
         show_default=True,
         help="Clouds: ICP point-to-plane or point-to-point (a similarity and 2-D clouds use point-to-point).",
     ),
@@ -106,14 +108,14 @@ cloud_options = stack(
     click.option(
         "--icp-iterations",
         type=click.IntRange(min=1),
-        default=200,
+        default=defaults.ICP_ITERATIONS,
         show_default=True,
         help="Clouds: most ICP iterations per level (coarse, then fine).",
     ),
     click.option(
         "--icp-weighting",
         type=click.Choice(["tukey", "huber", "trimmed", "none"]),
-        default="tukey",
+        default=defaults.ICP_WEIGHTING,
         show_default=True,
         help="Clouds: robust weights of the ICP correspondences.",
     ),

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import defaults
 from ..errors import DegenerateError, InputError, NoConsensusError
 from .closed_form import estimate, transform_from_moments
 from .conditioning import Conditioning, minimal_pairs
@@ -22,7 +23,7 @@ from .minimal import fit_samples, plausible_samples, squared_residuals, well_sha
 from .moments import as_point_pairs, weighted_moments
 from .transform import FloatArray, Transform
 
-DEFAULT_MAX_ITERATIONS = 10_000_000
+DEFAULT_MAX_ITERATIONS = defaults.MAX_ITERATIONS
 _FIRST_BATCH = 256
 _LARGEST_BATCH = 32_768
 _SCORE_SUBSET = 4096  # pairs that every hypothesis is first scored on
@@ -211,9 +212,9 @@ def ransac(
     target: object,
     threshold: float,
     model: str = "rigid",
-    confidence: float = 0.999,
+    confidence: float = defaults.CONFIDENCE,
     max_iterations: int = DEFAULT_MAX_ITERATIONS,
-    seed: int = 0,
+    seed: int = defaults.SEED,
     weights: object | None = None,
     method: str = "svd",
 ) -> RansacResult:

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import defaults
 from ..errors import InputError
 
 PAIRINGS = ("auto", "index", "id", "features", "nearest")
@@ -47,30 +48,30 @@ MATCHINGS = ("auto", "mutual", "ratio", "nearest")
 
 @dataclass(frozen=True)
 class AlignOptions:
-    model: str = "rigid"
-    method: str = "svd"
+    model: str = defaults.MODEL
+    method: str = defaults.METHOD
     weights_column: str | None = None
     columns: tuple[str, ...] | None = None
-    nan: str = "error"
-    pairing: str = "auto"
+    nan: str = defaults.NAN
+    pairing: str = defaults.PAIRING
     ransac: bool = False
     threshold: Distance | None = None
-    confidence: float = 0.999
-    max_iterations: int = 100_000
-    seed: int = 0
+    confidence: float = defaults.CONFIDENCE
+    max_iterations: int = defaults.MAX_ITERATIONS
+    seed: int = defaults.SEED
     min_inlier_ratio: float | None = None
     max_rmse: Distance | None = None
     max_p95: Distance | None = None
     # two clouds without correspondences (pairing features / nearest)
     voxel: Distance | None = None
-    matching: str = "auto"  # descriptor matches RANSAC searches: auto, mutual, ratio, nearest
-    match_ratio: float = 0.9  # Lowe's ratio for matching "ratio"
-    fpfh: str = "numpy"  # descriptors: core.features (numpy) or Open3D's compute_fpfh_feature
+    matching: str = defaults.MATCHING  # descriptor matches RANSAC searches: auto, mutual, ratio, nearest
+    match_ratio: float = defaults.MATCH_RATIO  # Lowe's ratio for matching "ratio"
+    fpfh: str = defaults.FPFH  # descriptors: core.features (numpy) or Open3D's compute_fpfh_feature
     icp: bool = True
-    icp_method: str = "plane"
+    icp_method: str = defaults.ICP_METHOD
     icp_max_distance: Distance | None = None
-    icp_iterations: int = 200
-    icp_weighting: str = "tukey"
+    icp_iterations: int = defaults.ICP_ITERATIONS
+    icp_weighting: str = defaults.ICP_WEIGHTING
     require_converged: bool = False
     init: str | None = None  # path of a transform file to start ICP from
     # CI gates against a known transform
