@@ -302,10 +302,10 @@ def test_two_point_files_by_id_and_index(cli, tmp_path, rng):
     assert doc["pairing"] == "id" and np.allclose(doc["transform"]["rotation"], r, atol=1e-12)
     assert doc["pairing_detail"]["matched"] == 13 and doc["pairing_detail"]["unmatched_source"] == 2
     assert doc["pairing_detail"]["unmatched_target_ids"] == ["Q9"]
-    plain_src = tmp_path / "a.xyz"
-    plain_dst = tmp_path / "b.xyz"
-    plain_src.write_text("\n".join(" ".join(repr(float(v)) for v in p) for p in x))
-    plain_dst.write_text("\n".join(" ".join(repr(float(v)) for v in p) for p in y))
+    plain_src = tmp_path / "a.csv"  # tables of points (named columns): auto pairs equal counts by row
+    plain_dst = tmp_path / "b.csv"
+    plain_src.write_text("x,y,z\n" + "\n".join(",".join(repr(float(v)) for v in p) for p in x))
+    plain_dst.write_text("x,y,z\n" + "\n".join(",".join(repr(float(v)) for v in p) for p in y))
     doc = json.loads(cli("align", plain_src, plain_dst, "--json", "-q").out)
     assert doc["pairing"] == "index" and np.allclose(doc["transform"]["rotation"], r, atol=1e-12)
     run = cli("align", plain_src, dst, "--pairing", "index")
@@ -336,16 +336,6 @@ def test_whole_process_exit_codes(pairs3d, tmp_path):
     assert run.code == 2 and run.err.startswith("pointalign: error:") and "Traceback" not in run.err
     run = run_process("align")
     assert run.code == 2 and len(run.err.strip().splitlines()) == 1
-
-
-def test_auto_index_pairing_of_unrelated_clouds_warns(cli, tmp_path, rng):
-    a, b = tmp_path / "a.xyz", tmp_path / "b.xyz"
-    a.write_text("\n".join(" ".join(repr(float(v)) for v in p) for p in rng.uniform(0, 1, (300, 3))))
-    b.write_text("\n".join(" ".join(repr(float(v)) for v in p) for p in rng.uniform(0, 1, (300, 3))))
-    run = cli("align", a, b, "--json")
-    doc = json.loads(run.out)
-    assert run.code == 0 and doc["pairing"] == "index"
-    assert "--pairing features" in doc["warnings"][0] and "--pairing features" in run.err
 
 
 def test_unwritable_output_is_bad_input_not_a_bug(cli, pairs3d):

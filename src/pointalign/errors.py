@@ -31,6 +31,12 @@ class DegenerateError(PointAlignError):
     kind = "degenerate"
 
 
+class RowsDoNotCorrespondError(DegenerateError):
+    """Two tables paired by row (``--pairing auto``) whose fit shows the rows are not matched (exit 1)."""
+
+    kind = "rows_do_not_correspond"
+
+
 class NoConsensusError(PointAlignError):
     """Robust estimation found no set of inliers to trust (exit 1)."""
 

@@ -70,7 +70,8 @@ Examples:
     type=click.Choice(["auto", "index", "id", "features", "nearest"]),
     default=defaults.PAIRING,
     show_default=True,
-    help="How the rows of SOURCE and TARGET are matched (two files only).",
+    help="How the rows of SOURCE and TARGET are matched (two files only). auto: id when both carry one; "
+    "two tables of points (CSV/TXT with named columns) of equal length by row; otherwise features.",
 )
 @click.option("--ransac", is_flag=True, help="Robust estimation: find the inliers first (needs --threshold).")
 @click.option(

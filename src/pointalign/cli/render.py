@@ -45,6 +45,10 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
             pairing += f"; {detail['matches']} {detail['matching']} FPFH matches, {detail['match_inliers']} consistent"
         pairing += ")"
     table.add_row("pairing", pairing)
+    if result.pairing_rule is not None:
+        from ..pipeline.pairing import PAIRING_RULES
+
+        table.add_row("pairing rule", f"{result.pairing_rule}: {PAIRING_RULES[result.pairing_rule]}")
     if result.dropped_rows:
         table.add_row("dropped rows", f"{result.dropped_rows} (NaN/Inf or empty, --nan drop)")
     table.add_row("model", f"{result.model}, {result.dimension}-D, method {result.method}")

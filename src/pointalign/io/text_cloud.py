@@ -47,6 +47,8 @@ def read_text_cloud(path: str, data: bytes, digest: str, fmt: str) -> Cloud:
             attributes[name] = table.numeric[:, column]
     line_of = table.data_lines
     cloud = Cloud(points, attributes, None, InputInfo(path, fmt, int(points.shape[0]), digest))
+    if table.names is not None:
+        cloud.extras["named_columns"] = True  # a table of points, which --pairing auto may pair by row
     if line_of is not None:
         cloud.extras["lines"] = line_of
         cloud.extras["columns"] = [c + 1 for c in coords]

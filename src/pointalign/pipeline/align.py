@@ -23,7 +23,7 @@ from ..io.files import InputInfo
 from ..io.transforms import read_transform
 from .gates import GateLimits, evaluate_gates
 from .options import AlignOptions, Distance
-from .pairing import choose_pairing, pair_points
+from .pairing import index_misfit, pair_points, pairing_rule, require_rows_correspond
 from .result import AlignResult, IcpInfo, RansacInfo
 
 
@@ -153,15 +153,17 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
     with threadpool_limits(limits=1, user_api="blas"):
         if target is None:
             data = _pairs_from_file_or_array(source, opts)
-            data.update(pairing="pairs", detail={}, cloud=None)
+            data.update(pairing="pairs", detail={}, cloud=None, rule="pairs_file")
         else:
             src, dst = _as_cloud(source, "source", opts.nan), _as_cloud(target, "target", opts.nan)
-            pairing = choose_pairing(opts.pairing, src, dst)
+            choice = pairing_rule(opts.pairing, src, dst)
+            pairing = choice.pairing
             data = {
                 "inputs": (src.info, dst.info),
                 "dropped": src.dropped + dst.dropped,
                 "cloud": src,
                 "pairing": pairing,
+                "rule": choice.rule,
                 "weights": None,
             }
             if pairing in ("index", "id"):
@@ -182,8 +184,11 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             transform, inliers, conditioning, threshold, ransac_info = _estimate_pairs(x, y, w, opts, diagonal)
             residuals = pair_residuals(transform, x, y)
         stats = residual_stats(residuals[inliers])
-        if data["pairing"] == "index" and opts.pairing == "auto" and not opts.ransac:
-            warnings = _index_pairing_warning(stats.rmse, y)
+        if data["pairing"] == "index" and not opts.ransac:
+            if data["rule"] == "tables_equal_counts":
+                require_rows_correspond(stats.rmse, src, dst)
+            else:
+                warnings = _index_pairing_warning(stats.rmse, y)
     estimated = time.perf_counter()
     limits = GateLimits(
         opts.max_rmse,
@@ -221,21 +226,19 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         source_points=x,
         target_points=y,
         warnings=warnings,
+        pairing_rule=data["rule"],
     )
 
 
 def _index_pairing_warning(rmse: float, target: np.ndarray) -> tuple[str, ...]:
-    """``auto`` pairs equal-sized files by row; for two unordered scans that is meaningless: say so."""
-    size = bounding_diagonal(target)
-    if size > 0 and rmse > _INDEX_PAIRING_SUSPECT * size:
+    """``--pairing index`` was asked for and stays allowed; when the fit says the rows do not match, say so."""
+    ratio = index_misfit(rmse, target)
+    if ratio is not None:
         return (
-            f"rows were paired by index (equal point counts) and the rmse is {rmse / size:.0%} of the target's "
-            "size: if the rows do not correspond, use --pairing features",
+            f"rows were paired by index (--pairing index) and the rmse is {ratio:.0%} of the target's spread: "
+            "if the rows do not correspond, use --pairing features or an id column",
         )
     return ()
-
-
-_INDEX_PAIRING_SUSPECT = 0.05  # rmse above this fraction of the target's diagonal: probably not matched rows
 
 
 def _uses_percent(options: AlignOptions) -> bool:

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, RowsDoNotCorrespondError
 from ..io.cloud import Cloud
 
 _LISTED_IDS = 20
@@ -22,15 +22,76 @@ class Paired:
     ids: list[str] | None
 
 
-def choose_pairing(requested: str, source: Cloud, target: Cloud) -> str:
-    """The contract's ``auto``: id when both files carry ids, index when the counts agree, else features."""
+# The contract's ``auto``, rule by rule: the machine name the document carries, and what the summary says.
+PAIRING_RULES = {
+    "requested": "asked for with --pairing",
+    "pairs_file": "one file of matched pairs",
+    "id_columns": "both files carry an id column",
+    "tables_equal_counts": "two tables of points (named columns) with equal counts: row i matches row i",
+    "cloud_format": "clouds without ids are registered, never paired by row",
+    "counts_differ": "the point counts differ",
+}
+# Tables of points: delimited text whose header names the columns (two lists of control points, say), and
+# arrays handed to the library. XYZ, PTS and ASC are scanners' formats: clouds, as PLY and LAS are.
+TABLE_FORMATS = ("csv", "txt", "tsv", "array")
+# Rows paired by index whose fit leaves an rmse above this fraction of the target's RMS spread about its
+# centroid do not correspond: matched control points leave noise, far below it; unrelated rows of six or
+# more points leave half the spread or more, whatever the model (a similarity shrinks towards the centroid).
+ROWS_DO_NOT_CORRESPOND = 0.2
+
+
+@dataclass(frozen=True)
+class PairingChoice:
+    pairing: str
+    rule: str  # a key of PAIRING_RULES
+
+    @property
+    def reason(self) -> str:
+        return PAIRING_RULES[self.rule]
+
+
+def is_table_of_points(cloud: Cloud) -> bool:
+    """Delimited text with named columns (or an array), as opposed to a scan in a cloud format."""
+    fmt = cloud.info.format
+    return fmt == "array" or (fmt in TABLE_FORMATS and bool(cloud.extras.get("named_columns")))
+
+
+def pairing_rule(requested: str, source: Cloud, target: Cloud) -> PairingChoice:
+    """The contract's ``auto``: id when both files carry ids; index for two tables of points with equal
+    counts; else features (cloud formats whatever their counts, and tables of different lengths)."""
     if requested != "auto":
-        return requested
+        return PairingChoice(requested, "requested")
     if "id" in source.attributes and "id" in target.attributes:
-        return "id"
+        return PairingChoice("id", "id_columns")
+    if not (is_table_of_points(source) and is_table_of_points(target)):
+        return PairingChoice("features", "cloud_format")
     if source.count == target.count:
-        return "index"
-    return "features"
+        return PairingChoice("index", "tables_equal_counts")
+    return PairingChoice("features", "counts_differ")
+
+
+def choose_pairing(requested: str, source: Cloud, target: Cloud) -> str:
+    return pairing_rule(requested, source, target).pairing
+
+
+def index_misfit(rmse: float, target: np.ndarray) -> float | None:
+    """The index fit's rmse over the target's RMS spread, when that says the rows do not correspond."""
+    spread = float(np.sqrt(np.mean(np.sum((target - target.mean(axis=0)) ** 2, axis=1)))) if target.size else 0.0
+    if spread > 0 and np.isfinite(rmse) and rmse > ROWS_DO_NOT_CORRESPOND * spread:
+        return rmse / spread
+    return None
+
+
+def require_rows_correspond(rmse: float, source: Cloud, target: Cloud) -> None:
+    """``auto`` paired two tables by row: refuse the fit when its residuals say the rows are not matched."""
+    ratio = index_misfit(rmse, target.points)
+    if ratio is not None:
+        raise RowsDoNotCorrespondError(
+            f"{source.info.path} and {target.info.path} have {source.count} rows each and were paired by row "
+            f"(--pairing auto), but the fit's rmse {rmse:.6g} is {ratio:.0%} of the target's spread: the rows do "
+            "not correspond. Use --pairing features for scans, an id column in both files, or --pairing index "
+            "to keep this fit"
+        )
 
 
 def _id_positions(points: Cloud) -> dict[str, int]:

@@ -106,6 +106,7 @@ class AlignResult:
     source_points: Any = None  # what was aligned (pairs or clouds), for the report's views
     target_points: Any = None
     warnings: tuple[str, ...] = ()
+    pairing_rule: str | None = None  # which rule of --pairing chose the pairing (pipeline.pairing.PAIRING_RULES)
 
     @property
     def dimension(self) -> int:
@@ -129,6 +130,7 @@ class AlignResult:
             "model": self.model,
             "dimension": self.dimension,
             "pairing": self.pairing,
+            "pairing_rule": self.pairing_rule,
             "transform": transform_block(t),
             "residuals": self.stats.to_dict(),
             "inliers": {
