@@ -71,6 +71,23 @@ def _layout(table: Table, columns: Sequence[str] | None) -> tuple[list[int], int
     )
 
 
+def _refuse_transform_matrix(table: Table) -> None:
+    """A headerless square table whose last row is (0, ..., 0, 1) is a homogeneous transform (a 4x4 read as
+    four 2-D pairs would give a confident nonsense fit): say so instead."""
+    m = table.numeric
+    if table.names is not None or m.ndim != 2 or m.shape[0] != m.shape[1] or m.shape[0] < 3:
+        return
+    last = np.zeros(m.shape[1])
+    last[-1] = 1.0
+    if np.array_equal(m[-1], last):
+        n = m.shape[0]
+        raise InputError(
+            f"{table.path}: a {n}x{n} matrix whose last row is ({', '.join(['0'] * (n - 1))}, 1): it looks like a "
+            "transform, not a file of pairs (use it with apply, check --transform, --expect or --init; if these "
+            "really are pairs, add a header such as sx,sy,tx,ty)"
+        )
+
+
 def _table_from_npy(path: str, data: bytes) -> Table:
     array = load_npy(path, data)
     return Table(path, ",", None, array, {}, None)  # an array has rows, not lines
@@ -99,6 +116,7 @@ def read_pairs(
     else:
         table = read_table(path, data, {"id"})
         fmt = {",": "csv", ";": "csv", "\t": "tsv", " ": "txt"}[table.delimiter]
+    _refuse_transform_matrix(table)
     coords, weight_index = _layout(table, columns)
     if weights_column is not None:
         weight_index = resolve_column(table, weights_column, "weight")
