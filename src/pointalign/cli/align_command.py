@@ -17,6 +17,7 @@ from .options import (
     json_option,
     nan_option,
     overwrite_option,
+    precision_option,
     report_option,
     verbosity_options,
 )
@@ -104,6 +105,7 @@ Examples:
     type=click.Path(dir_okay=False),
     help="Write the transformed source cloud (format from the extension; attributes kept, normals rotated).",
 )
+@precision_option
 @click.option(
     "-t", "--transform-out", type=click.Path(dir_okay=False), help="Write the transform: .txt, .npy or .json."
 )
@@ -141,7 +143,7 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     from ..io.transforms import matrix_bytes
     from ..pipeline.align import align
     from ..pipeline.options import AlignOptions
-    from .outputs import moved_source_bytes, residuals_csv, unwritten_source_attributes, warn_unwritten
+    from .outputs import moved_source, note, residuals_csv, unwritten_source_attributes, warn_unwritten
 
     outputs = [opts["transform_out"], opts["residuals_out"], opts["output"], opts["report"]]
     check_outputs(outputs, opts["overwrite"])
@@ -178,12 +180,13 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     result = align(files[0], files[1] if len(files) == 2 else None, options)
     document = result.to_dict()
     payloads: dict[str, bytes] = {}
+    precision_note = None
     if opts["transform_out"]:
         payloads[opts["transform_out"]] = matrix_bytes(opts["transform_out"], result.transform.matrix, document)
     if opts["residuals_out"]:
         payloads[opts["residuals_out"]] = residuals_csv(result)
     if opts["output"]:
-        payloads[opts["output"]] = moved_source_bytes(opts["output"], result)
+        payloads[opts["output"]], precision_note = moved_source(opts["output"], result, opts["precision"])
     if opts["report"]:
         from ..report import result_report
 
@@ -203,6 +206,8 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
 
         if opts["output"]:
             warn_unwritten(opts["output"], unwritten_source_attributes(opts["output"], result))
+            if precision_note:
+                note(precision_note)
         print_summary(result, document, session.verbose)
     if result.status != "ok":
         from ..pipeline.gates import gate_summary

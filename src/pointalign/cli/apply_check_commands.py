@@ -7,7 +7,16 @@ import json
 import click
 
 from .main import GateFailed, Session, cli
-from .options import DISTANCE, gate_options, json_option, nan_option, overwrite_option, report_option, verbosity_options
+from .options import (
+    DISTANCE,
+    gate_options,
+    json_option,
+    nan_option,
+    overwrite_option,
+    precision_option,
+    report_option,
+    verbosity_options,
+)
 
 
 @cli.command(
@@ -28,6 +37,7 @@ from .options import DISTANCE, gate_options, json_option, nan_option, overwrite_
 )
 @click.option("--inverse", is_flag=True, help="Apply the inverse transform (target frame back to source).")
 @nan_option
+@precision_option
 @overwrite_option
 @verbosity_options
 @click.pass_obj
@@ -38,6 +48,7 @@ def apply_command(
     output: str,
     inverse: bool,
     nan: str,
+    precision: str,
     overwrite: bool,
     verbose: int,
     quiet: bool,
@@ -46,13 +57,15 @@ def apply_command(
     session.verbose, session.quiet = verbose, quiet
     from ..io.output import check_outputs, write_outputs
     from ..pipeline.apply import apply_transform
-    from .outputs import warn_unwritten
+    from .outputs import note, warn_unwritten
 
     check_outputs([output], overwrite)
-    payload, unwritten = apply_transform(transform, input_path, output, inverse, nan)
+    payload, unwritten, notes = apply_transform(transform, input_path, output, inverse, nan, precision)
     write_outputs({output: payload}, overwrite)
     if not quiet:
         warn_unwritten(output, unwritten)
+        for line in notes:
+            note(line)
         click.echo(f"pointalign: wrote {output}", err=True)
 
 

@@ -129,3 +129,11 @@ cloud_options = stack(
         help="Clouds: starting transform (.txt, .npy, .json) for --pairing nearest.",
     ),
 )
+precision_option = click.option(
+    "--precision",
+    type=click.Choice(["auto", "double"]),
+    default="auto",
+    show_default=True,
+    help="Coordinates of the moved cloud (PLY, PCD): auto keeps the input's float32 while it holds the moved "
+    "coordinates as finely as the input's, else writes float64; double always writes float64.",
+)

@@ -32,12 +32,25 @@ def unwritten_source_attributes(path: str, result: AlignResult) -> list[str]:
     return unwritten_attributes(path, result.source_cloud) if result.source_cloud is not None else []
 
 
-def moved_source_bytes(path: str, result: AlignResult) -> bytes:
+def moved_source_bytes(path: str, result: AlignResult, precision: str = "auto") -> bytes:
     """The source cloud moved into the target frame, in the format of ``path``."""
+    return moved_source(path, result, precision)[0]
+
+
+def moved_source(path: str, result: AlignResult, precision: str = "auto") -> tuple[bytes, str | None]:
+    """The bytes of the moved source cloud and, when its coordinates were widened to float64, a note."""
     from ..io.clouds import cloud_bytes
+    from ..pipeline.moving import move_cloud
 
     cloud = result.source_cloud
     if cloud is None:
         raise InputError("-o/--output needs SOURCE TARGET clouds")
-    moved = cloud.moved(result.transform.apply(cloud.points), result.transform.rotation)
-    return cloud_bytes(path, moved)
+    moved = move_cloud(cloud, result.transform, path, precision)
+    return cloud_bytes(path, moved.cloud), moved.note
+
+
+def note(message: str) -> None:
+    """One line on stderr for something the user should know that is not a failure."""
+    import click
+
+    click.echo(f"pointalign: note: {message}", err=True)

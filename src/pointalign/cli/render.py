@@ -131,6 +131,8 @@ def print_check_summary(document: dict[str, Any]) -> None:
         "fitness",
         f"{inl['count']} of {inl['total']} source points ({inl['ratio']:.1%}) within {_number(inl['threshold'])}",
     )
+    for warning in document.get("warnings", []):
+        table.add_row("[yellow]warning[/]", warning)
     for gate in document["gates"]:
         verdict = "[green]passed[/]" if gate["passed"] else "[bold red]FAILED[/]"
         reason = f" ({gate['reason']})" if gate.get("reason") else ""

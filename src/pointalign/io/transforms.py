@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 
+from ..core.orthonormal import nearest_similarity
 from ..core.transform import Transform
 from ..errors import InputError
 from .files import extension, read_bytes
@@ -39,6 +40,12 @@ def matrix_bytes(path: str, matrix: np.ndarray, document: dict[str, object] | No
 
 def read_transform(path: str) -> Transform:
     """A transform from ``.txt``, ``.npy`` or a result document ``.json``."""
+    return read_transform_noted(path)[0]
+
+
+def read_transform_noted(path: str) -> tuple[Transform, str | None]:
+    """The transform of ``path`` and, when its rotation was orthonormal only to a few digits (published
+    ground truth) and was replaced by the nearest rotation, one line that says so."""
     ext = extension(path)
     if ext not in TRANSFORM_EXTENSIONS:
         raise InputError(f"{path}: unsupported transform file type '.{ext}' (use .txt, .npy or .json)")
@@ -61,6 +68,12 @@ def read_transform(path: str) -> Transform:
     if matrix.ndim == 2 and matrix.shape[1] == matrix.shape[0] + 1:  # d x (d+1): the last row is implied
         matrix = np.vstack([matrix, np.eye(1, matrix.shape[1], matrix.shape[0])])
     try:
-        return Transform.from_matrix(matrix)
+        found = nearest_similarity(matrix)
     except ValueError as exc:
         raise InputError(f"{path}: {exc}") from None
+    if not found.projected:
+        return found.transform, None
+    return found.transform, (
+        f"{path}: the rotation is orthonormal only to {found.deviation:.2g}; "
+        "projected onto the nearest rotation (SVD)"
+    )

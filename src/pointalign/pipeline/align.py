@@ -20,7 +20,7 @@ from ..io.cloud import Cloud
 from ..io.clouds import read_cloud
 from ..io.correspondences import read_pairs
 from ..io.files import InputInfo
-from ..io.transforms import read_transform
+from ..io.transforms import read_transform_noted
 from .gates import GateLimits, evaluate_gates
 from .options import AlignOptions, Distance
 from .pairing import index_misfit, pair_points, pairing_rule, require_rows_correspond
@@ -148,8 +148,9 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
     opts = options if options is not None else AlignOptions(**_coerce(kwargs))
     started = time.perf_counter()
     # Transforms named by options are read first: a wrong path fails before any work is done.
-    init = read_transform(opts.init) if opts.init else None
-    expected = read_transform(opts.expect) if opts.expect else None
+    init, init_note = read_transform_noted(opts.init) if opts.init else (None, None)
+    expected, expect_note = read_transform_noted(opts.expect) if opts.expect else (None, None)
+    notes = tuple(note for note in (init_note, expect_note) if note)
     with threadpool_limits(limits=1, user_api="blas"):
         if target is None:
             data = _pairs_from_file_or_array(source, opts)
@@ -225,7 +226,7 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         source_cloud=data["cloud"],
         source_points=x,
         target_points=y,
-        warnings=warnings,
+        warnings=(*notes, *warnings),
         pairing_rule=data["rule"],
     )
 

@@ -2,17 +2,31 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 from ..errors import InputError
 from ..io.clouds import cloud_bytes, read_cloud, unwritten_attributes
-from ..io.transforms import read_transform
+from ..io.transforms import read_transform_noted
+from .moving import move_cloud
+
+
+class Applied(NamedTuple):
+    payload: bytes  # the bytes of the output file
+    unwritten: list[str]  # attributes its format cannot hold
+    notes: list[str]  # what the user should know: a projected rotation, coordinates widened to float64
 
 
 def apply_transform(
-    transform_path: str, input_path: str, output_path: str, inverse: bool = False, nan: str = "error"
-) -> tuple[bytes, list[str]]:
+    transform_path: str,
+    input_path: str,
+    output_path: str,
+    inverse: bool = False,
+    nan: str = "error",
+    precision: str = "auto",
+) -> Applied:
     """The bytes of ``output_path`` (the cloud of ``input_path`` moved by the transform, or its inverse),
-    and the names of the attributes that its format cannot hold."""
-    transform = read_transform(transform_path)
+    the names of the attributes that its format cannot hold, and notes for the user."""
+    transform, note = read_transform_noted(transform_path)
     if inverse:
         transform = transform.inverse()
     cloud = read_cloud(input_path, nan)
@@ -20,5 +34,6 @@ def apply_transform(
         raise InputError(
             f"{transform_path} is a {transform.dimension}-D transform but {input_path} holds {cloud.dimension}-D points"
         )
-    moved = cloud.moved(transform.apply(cloud.points), transform.rotation)
-    return cloud_bytes(output_path, moved), unwritten_attributes(output_path, moved)
+    moved = move_cloud(cloud, transform, output_path, precision)
+    notes = [n for n in (note, moved.note) if n]
+    return Applied(cloud_bytes(output_path, moved.cloud), unwritten_attributes(output_path, moved.cloud), notes)

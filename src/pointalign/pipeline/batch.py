@@ -186,7 +186,9 @@ def run_row(
             cloud = result.source_cloud
             if cloud is None:
                 raise InputError(f"row {row.index} ({row.name}): output needs source and target clouds")
-            moved = cloud.moved(result.transform.apply(cloud.points), result.transform.rotation)
+            from .moving import move_cloud
+
+            moved = move_cloud(cloud, result.transform, paths["output"]).cloud  # float64 when float32 cannot hold it
             payloads[paths["output"]] = cloud_bytes(paths["output"], moved)
         write_outputs(payloads, overwrite)
         status = result.status

@@ -17,7 +17,7 @@ from ..errors import InputError
 from ..io.cloud import Cloud
 from ..io.clouds import read_cloud
 from ..io.files import InputInfo
-from ..io.transforms import read_transform
+from ..io.transforms import read_transform_noted
 from .gates import GateLimits, evaluate_gates
 from .options import Distance
 from .result import SCHEMA, Gate, transform_block
@@ -35,6 +35,7 @@ class CheckResult:
     timing: dict[str, float]
     source_cloud: Cloud | None = None
     target_cloud: Cloud | None = None
+    warnings: tuple[str, ...] = ()  # a --transform projected onto the nearest rotation, say
 
     @property
     def status(self) -> str:
@@ -44,7 +45,7 @@ class CheckResult:
         t = self.transform
         total = int(self.inlier_mask.shape[0])
         count = int(np.count_nonzero(self.inlier_mask))
-        return {
+        document = {
             "schema": SCHEMA,
             "version": __version__,
             "status": self.status,
@@ -67,6 +68,9 @@ class CheckResult:
             "inputs": [i.to_dict() for i in self.inputs],
             "timing_s": dict(self.timing),
         }
+        if self.warnings:
+            document["warnings"] = list(self.warnings)
+        return document
 
 
 def check(
@@ -85,7 +89,7 @@ def check(
     started = time.perf_counter()
     with threadpool_limits(limits=1, user_api="blas"):
         src, dst = read_cloud(source, nan), read_cloud(target, nan)
-        t = read_transform(transform) if transform else Transform.identity(src.dimension)
+        t, note = read_transform_noted(transform) if transform else (Transform.identity(src.dimension), None)
         if src.dimension != dst.dimension or t.dimension != src.dimension:
             named = f", {transform} is {t.dimension}-D" if transform else ""
             raise InputError(f"dimensions differ: {source} is {src.dimension}-D, {target} is {dst.dimension}-D{named}")
@@ -106,4 +110,5 @@ def check(
         "estimate": time.perf_counter() - read_done,
         "total": time.perf_counter() - started,
     }
-    return CheckResult(t, residuals, inliers, distance, stats, gates, (src.info, dst.info), timing, src, dst)
+    notes = (note,) if note else ()
+    return CheckResult(t, residuals, inliers, distance, stats, gates, (src.info, dst.info), timing, src, dst, notes)

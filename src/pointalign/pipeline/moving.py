@@ -1,0 +1,58 @@
+"""Moving a cloud by a transform for output, without losing the precision its file held.
+
+A float32 cloud in local coordinates (a scan around the origin, spacing ~1e-6 at 100 m) moved into UTM or ECEF
+(4e6 m) would, written back as float32, be rounded to a quarter of a metre. The moved cloud keeps float32 only
+while float32 holds the moved coordinates as finely as it held the input's; otherwise (or when asked with
+``--precision double``) it is written in float64, and a note says so.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..core.transform import Transform
+from ..errors import InputError
+from ..io.cloud import Cloud
+from ..io.files import extension
+
+PRECISIONS = ("auto", "double")
+# Formats whose writers store the coordinates in the cloud's coordinate_dtype (the others write float64,
+# full-precision text, or LAS integers at a scale chosen for the extent).
+_TYPED_COORDINATES = ("ply", "pcd")
+
+
+@dataclass(frozen=True)
+class Moved:
+    cloud: Cloud
+    note: str | None  # the line that says the coordinates were widened to float64
+
+
+def _resolution(points: np.ndarray, dtype: np.dtype) -> float:
+    """The spacing of ``dtype`` numbers at the cloud's largest coordinate: the finest step it can store there."""
+    largest = float(np.max(np.abs(points))) if points.size else 0.0
+    return float(np.spacing(dtype.type(largest)))
+
+
+def move_cloud(cloud: Cloud, transform: Transform, output_path: str, precision: str = "auto") -> Moved:
+    """``cloud`` moved by ``transform`` (normals turned), with the coordinate type its output should have."""
+    if precision not in PRECISIONS:
+        raise InputError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    points = transform.apply(cloud.points)
+    moved = cloud.moved(points, transform.rotation)
+    dtype = cloud.coordinate_dtype
+    if dtype.kind != "f" or dtype.itemsize >= 8 or extension(output_path) not in _TYPED_COORDINATES:
+        return Moved(moved, None)
+    wide = replace(moved, coordinate_dtype=np.dtype(np.float64))
+    if precision == "double":
+        return Moved(wide, f"{output_path}: coordinates written as float64 (--precision double)")
+    held, needed = _resolution(cloud.points, dtype), _resolution(points, dtype)
+    if needed <= held:
+        return Moved(moved, None)
+    return Moved(
+        wide,
+        f"{output_path}: coordinates written as float64, not the input's {dtype.name}: {dtype.name} would round "
+        f"the moved coordinates by up to {needed / 2:.3g} (the input held them to {held / 2:.3g}); "
+        "--precision double always writes float64",
+    )
