@@ -180,13 +180,13 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     result = align(files[0], files[1] if len(files) == 2 else None, options)
     document = result.to_dict()
     payloads: dict[str, bytes] = {}
-    precision_note = None
+    output_notes: tuple[str, ...] = ()
     if opts["transform_out"]:
         payloads[opts["transform_out"]] = matrix_bytes(opts["transform_out"], result.transform.matrix, document)
     if opts["residuals_out"]:
         payloads[opts["residuals_out"]] = residuals_csv(result)
     if opts["output"]:
-        payloads[opts["output"]], precision_note = moved_source(opts["output"], result, opts["precision"])
+        payloads[opts["output"]], output_notes = moved_source(opts["output"], result, opts["precision"])
     if opts["report"]:
         from ..report import result_report
 
@@ -206,8 +206,8 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
 
         if opts["output"]:
             warn_unwritten(opts["output"], unwritten_source_attributes(opts["output"], result))
-            if precision_note:
-                note(precision_note)
+            for line in output_notes:
+                note(line)
         print_summary(result, document, session.verbose)
     if result.status != "ok":
         from ..pipeline.gates import gate_summary

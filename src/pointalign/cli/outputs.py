@@ -37,8 +37,8 @@ def moved_source_bytes(path: str, result: AlignResult, precision: str = "auto") 
     return moved_source(path, result, precision)[0]
 
 
-def moved_source(path: str, result: AlignResult, precision: str = "auto") -> tuple[bytes, str | None]:
-    """The bytes of the moved source cloud and, when its coordinates were widened to float64, a note."""
+def moved_source(path: str, result: AlignResult, precision: str = "auto") -> tuple[bytes, tuple[str, ...]]:
+    """The bytes of the moved source cloud and notes (coordinates widened to float64, a CRS made untrue)."""
     from ..io.clouds import cloud_bytes
     from ..pipeline.moving import move_cloud
 
@@ -46,7 +46,7 @@ def moved_source(path: str, result: AlignResult, precision: str = "auto") -> tup
     if cloud is None:
         raise InputError("-o/--output needs SOURCE TARGET clouds")
     moved = move_cloud(cloud, result.transform, path, precision)
-    return cloud_bytes(path, moved.cloud), moved.note
+    return cloud_bytes(path, moved.cloud), moved.notes
 
 
 def note(message: str) -> None:

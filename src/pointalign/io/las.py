@@ -41,12 +41,47 @@ def _header(laspy, cloud: Cloud):  # type: ignore[no-untyped-def]
     if template is not None:
         header = laspy.LasHeader(point_format=template.point_format, version=template.version)
         header.scales = template.scales
+        _forward(header, template)
     else:
         header = laspy.LasHeader(
             point_format=7 if {"red", "green", "blue"} <= set(cloud.attributes) else 6, version="1.4"
         )
         header.scales = np.full(3, _scale(cloud.points))
     return header
+
+
+# Records laspy writes itself from the point format and the compression: forwarding them would duplicate them.
+_MANAGED_VLRS = ("ExtraBytesVlr", "LaszipVlr")
+# The coordinate system's records (LAS 1.4 R15, section 2.5): OGC WKT, GeoTIFF keys, doubles and ascii params.
+_CRS_RECORDS = (2111, 2112, 34735, 34736, 34737)
+
+
+def _forward(header, template) -> None:  # type: ignore[no-untyped-def]
+    """What PDAL's writers.las ``forward=all`` carries from the input: the CRS and every other VLR and EVLR,
+    the global encoding (its WKT bit says which CRS records hold), the file source, project id, system and
+    software identifiers and the creation date."""
+    header.vlrs = [v for v in template.vlrs if type(v).__name__ not in _MANAGED_VLRS]
+    if template.evlrs:
+        header.evlrs = type(template.evlrs)(v for v in template.evlrs if type(v).__name__ not in _MANAGED_VLRS)
+    header.global_encoding.value = template.global_encoding.value
+    for name in ("file_source_id", "uuid", "system_identifier", "generating_software", "creation_date"):
+        setattr(header, name, getattr(template, name))
+
+
+def las_crs(cloud: Cloud) -> str | None:
+    """A short name of the CRS a LAS input declares (its WKT's first name, or "GeoTIFF keys"), else None."""
+    template = cloud.extras.get("las_header")
+    if template is None:
+        return None
+    records = [*template.vlrs, *(template.evlrs or [])]
+    crs = [v for v in records if v.user_id == "LASF_Projection" and v.record_id in _CRS_RECORDS]
+    if not crs:
+        return None
+    wkt = next((getattr(v, "string", None) for v in crs if v.record_id in (2111, 2112)), None)
+    if wkt:
+        name = wkt.split('"')[1] if wkt.count('"') >= 2 else wkt[:60]
+        return name
+    return "GeoTIFF keys"
 
 
 def _scale(points: np.ndarray) -> float:

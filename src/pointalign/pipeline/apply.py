@@ -35,5 +35,5 @@ def apply_transform(
             f"{transform_path} is a {transform.dimension}-D transform but {input_path} holds {cloud.dimension}-D points"
         )
     moved = move_cloud(cloud, transform, output_path, precision)
-    notes = [n for n in (note, moved.note) if n]
+    notes = [n for n in (note, *moved.notes) if n]
     return Applied(cloud_bytes(output_path, moved.cloud), unwritten_attributes(output_path, moved.cloud), notes)

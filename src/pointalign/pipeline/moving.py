@@ -26,7 +26,7 @@ _TYPED_COORDINATES = ("ply", "pcd")
 @dataclass(frozen=True)
 class Moved:
     cloud: Cloud
-    note: str | None  # the line that says the coordinates were widened to float64
+    notes: tuple[str, ...]  # coordinates widened to float64; a CRS that the move makes untrue, or drops
 
 
 def _resolution(points: np.ndarray, dtype: np.dtype) -> float:
@@ -41,18 +41,44 @@ def move_cloud(cloud: Cloud, transform: Transform, output_path: str, precision: 
         raise InputError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     points = transform.apply(cloud.points)
     moved = cloud.moved(points, transform.rotation)
+    crs = _crs_notes(cloud, transform, output_path)
     dtype = cloud.coordinate_dtype
     if dtype.kind != "f" or dtype.itemsize >= 8 or extension(output_path) not in _TYPED_COORDINATES:
-        return Moved(moved, None)
+        return Moved(moved, crs)
     wide = replace(moved, coordinate_dtype=np.dtype(np.float64))
     if precision == "double":
-        return Moved(wide, f"{output_path}: coordinates written as float64 (--precision double)")
+        return Moved(wide, (f"{output_path}: coordinates written as float64 (--precision double)", *crs))
     held, needed = _resolution(cloud.points, dtype), _resolution(points, dtype)
     if needed <= held:
-        return Moved(moved, None)
-    return Moved(
-        wide,
+        return Moved(moved, crs)
+    note = (
         f"{output_path}: coordinates written as float64, not the input's {dtype.name}: {dtype.name} would round "
         f"the moved coordinates by up to {needed / 2:.3g} (the input held them to {held / 2:.3g}); "
-        "--precision double always writes float64",
+        "--precision double always writes float64"
+    )
+    return Moved(wide, (note, *crs))
+
+
+def is_translation(transform: Transform) -> bool:
+    d = transform.dimension
+    return transform.scale == 1.0 and bool(np.allclose(transform.rotation, np.eye(d), rtol=0.0, atol=1e-12))
+
+
+def _crs_notes(cloud: Cloud, transform: Transform, output_path: str) -> tuple[str, ...]:
+    """A LAS input's CRS is forwarded to a LAS output (as PDAL's forward=all does); a move that rotates or
+    scales takes the points out of it, and other formats have no place for it: say so."""
+    from ..io.las import las_crs
+
+    crs = las_crs(cloud)
+    if crs is None:
+        return ()
+    if extension(output_path) not in ("las", "laz"):
+        fmt = extension(output_path).upper()
+        return (f"{output_path}: {fmt} has no place for the input's CRS ({crs}): not written",)
+    if is_translation(transform):
+        return ()
+    return (
+        f"{output_path}: the input's CRS ({crs}) is kept in the header, but the transform rotates"
+        f"{' and scales' if transform.scale != 1.0 else ''} the points ({transform.rotation_angle_deg:.4g}°): "
+        "unless it is a correction within that CRS, the header no longer describes them",
     )
