@@ -10,11 +10,11 @@ from typing import TYPE_CHECKING, Any
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "fit": ("pointalign.core.closed_form", "fit"),
+    "fit": ("pointalign.library", "fit"),
     "estimate": ("pointalign.core.closed_form", "estimate"),
-    "ransac": ("pointalign.core.ransac", "ransac"),
+    "ransac": ("pointalign.library", "ransac"),
     "Transform": ("pointalign.core.transform", "Transform"),
-    "align": ("pointalign.pipeline.align", "align"),
+    "align": ("pointalign.library", "align"),
     "AlignOptions": ("pointalign.pipeline.options", "AlignOptions"),
     "AlignResult": ("pointalign.pipeline.result", "AlignResult"),
     "read_transform": ("pointalign.io.transforms", "read_transform"),
@@ -23,6 +23,8 @@ _EXPORTS = {
     "DegenerateError": ("pointalign.errors", "DegenerateError"),
     "NoConsensusError": ("pointalign.errors", "NoConsensusError"),
     "NotConvergedError": ("pointalign.errors", "NotConvergedError"),
+    "RowsDoNotCorrespondError": ("pointalign.errors", "RowsDoNotCorrespondError"),
+    "InternalError": ("pointalign.errors", "InternalError"),
 }
 
 __all__ = [
@@ -30,9 +32,11 @@ __all__ = [
     "AlignResult",
     "DegenerateError",
     "InputError",
+    "InternalError",
     "NoConsensusError",
     "NotConvergedError",
     "PointAlignError",
+    "RowsDoNotCorrespondError",
     "Transform",
     "__version__",
     "align",
@@ -43,12 +47,19 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from .core.closed_form import estimate, fit
-    from .core.ransac import ransac
+    from .core.closed_form import estimate
     from .core.transform import Transform
-    from .errors import DegenerateError, InputError, NoConsensusError, NotConvergedError, PointAlignError
+    from .errors import (
+        DegenerateError,
+        InputError,
+        InternalError,
+        NoConsensusError,
+        NotConvergedError,
+        PointAlignError,
+        RowsDoNotCorrespondError,
+    )
     from .io.transforms import read_transform
-    from .pipeline.align import align
+    from .library import align, fit, ransac
     from .pipeline.options import AlignOptions
     from .pipeline.result import AlignResult
 

@@ -53,3 +53,10 @@ class MissingDependencyError(PointAlignError):
     """An optional library needed for this path is not importable (exit 2)."""
 
     kind = "missing_dependency"
+
+
+class InternalError(PointAlignError):
+    """A failure pointalign did not expect (a bug, or a library below it), raised by the Python API with the
+    original exception chained, so that library users catch one family."""
+
+    kind = "internal"

@@ -231,7 +231,7 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
     )
 
 
-def _index_pairing_warning(rmse: float, target: np.ndarray) -> tuple[str, ...]:
+def _index_pairing_warning(rmse: float | None, target: np.ndarray) -> tuple[str, ...]:
     """``--pairing index`` was asked for and stays allowed; when the fit says the rows do not match, say so."""
     ratio = index_misfit(rmse, target)
     if ratio is not None:

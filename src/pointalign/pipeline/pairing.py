@@ -74,15 +74,17 @@ def choose_pairing(requested: str, source: Cloud, target: Cloud) -> str:
     return pairing_rule(requested, source, target).pairing
 
 
-def index_misfit(rmse: float, target: np.ndarray) -> float | None:
+def index_misfit(rmse: float | None, target: np.ndarray) -> float | None:
     """The index fit's rmse over the target's RMS spread, when that says the rows do not correspond."""
+    if rmse is None:  # statistics over no points
+        return None
     spread = float(np.sqrt(np.mean(np.sum((target - target.mean(axis=0)) ** 2, axis=1)))) if target.size else 0.0
     if spread > 0 and np.isfinite(rmse) and rmse > ROWS_DO_NOT_CORRESPOND * spread:
         return rmse / spread
     return None
 
 
-def require_rows_correspond(rmse: float, source: Cloud, target: Cloud) -> None:
+def require_rows_correspond(rmse: float | None, source: Cloud, target: Cloud) -> None:
     """``auto`` paired two tables by row: refuse the fit when its residuals say the rows are not matched."""
     ratio = index_misfit(rmse, target.points)
     if ratio is not None:

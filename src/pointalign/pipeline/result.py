@@ -120,6 +120,16 @@ class AlignResult:
     def inlier_count(self) -> int:
         return int(np.count_nonzero(self.inlier_mask))
 
+    def __repr__(self) -> str:
+        """One line a Python user can read (the arrays are in the fields and in ``to_dict()``)."""
+        rmse = self.stats.rmse
+        shown = "None" if rmse is None else f"{rmse:.6g}"
+        return (
+            f"AlignResult(status={self.status!r}, model={self.model!r}, dimension={self.dimension}, "
+            f"pairing={self.pairing!r}, rotation_deg={self.transform.rotation_angle_deg:.6g}, rmse={shown}, "
+            f"inliers={self.inlier_count}/{int(self.inlier_mask.shape[0])})"
+        )
+
     def to_dict(self) -> dict[str, Any]:
         t = self.transform
         total = int(self.inlier_mask.shape[0])

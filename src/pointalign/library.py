@@ -1,0 +1,198 @@
+"""The Python API (``pointalign.align``, ``fit``, ``ransac``): the CLI's engine, with the CLI's manners.
+
+Each function takes points as a NumPy array, a path of any file the CLI reads, an Open3D ``PointCloud``, a
+trimesh ``PointCloud`` or ``Trimesh``, or anything else with ``.points`` or ``.vertices``; distances as a
+number or a percentage of the target's bounding-box diagonal (``"1%"``), as the CLI's options do. Every failure is
+a :class:`pointalign.PointAlignError`: a misspelt keyword is told the name it was probably meant to be, an array
+of the wrong shape or with NaN says which, and anything unexpected arrives as :class:`InternalError` with the
+original exception chained.
+"""
+
+from __future__ import annotations
+
+import difflib
+import functools
+import inspect
+import os
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import numpy as np
+
+from . import defaults
+from .errors import InputError, InternalError, PointAlignError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def suggestion(name: str, known: list[str]) -> str:
+    """`` (did you mean 'max_iterations'?)`` for a name close to a known one, else an empty string."""
+    close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def unknown_keyword(function: str, name: str, known: list[str]) -> InputError:
+    return InputError(f"{function}() got an unknown keyword {name!r}{suggestion(name, known)}")
+
+
+def _library_boundary(function: F) -> F:
+    """Check the keywords against the signature (suggesting the nearest name) and turn any failure that is
+    not already a PointAlignError into one."""
+    signature = inspect.signature(function)
+    names = [p for p, v in signature.parameters.items() if v.kind is not v.VAR_KEYWORD]
+    takes_more = any(v.kind is v.VAR_KEYWORD for v in signature.parameters.values())
+
+    @functools.wraps(function)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        if not takes_more:
+            for key in kwargs:
+                if key not in names:
+                    raise unknown_keyword(function.__name__, key, names)
+        try:
+            signature.bind(*args, **kwargs)
+        except TypeError as exc:
+            raise InputError(f"{function.__name__}(): {exc}") from None
+        try:
+            return function(*args, **kwargs)
+        except PointAlignError:
+            raise
+        except (ValueError, TypeError, ArithmeticError, np.linalg.LinAlgError, OSError) as exc:
+            raise InputError(f"{function.__name__}(): {exc}") from exc
+        except Exception as exc:
+            raise InternalError(f"{function.__name__}(): {type(exc).__name__}: {exc}") from exc
+
+    return wrapper  # type: ignore[return-value]
+
+
+def _kind_of(value: Any) -> str:
+    module = type(value).__module__.split(".")[0]
+    return module if module in ("open3d", "trimesh") else type(value).__name__
+
+
+def _object_points(value: Any) -> np.ndarray | None:
+    """The (N, d) coordinates of a cloud or mesh object (Open3D, trimesh, or anything with .points/.vertices)."""
+    for attribute in ("points", "vertices"):
+        held = getattr(value, attribute, None)
+        if held is not None and not callable(held):
+            return np.asarray(held, dtype=np.float64)
+    return None
+
+
+def _is_path(value: Any) -> bool:
+    return isinstance(value, (str, bytes, os.PathLike))
+
+
+def as_cloud(value: Any, name: str, nan: str = defaults.NAN, any_dimension: bool = False) -> Any:
+    """A :class:`pointalign.io.cloud.Cloud` from any accepted input (paths are read as the CLI reads them)."""
+    from .io.cloud import Cloud
+    from .io.clouds import read_cloud
+    from .io.files import InputInfo
+
+    if isinstance(value, Cloud):
+        return value
+    if _is_path(value):
+        return read_cloud(os.fsdecode(value), nan)
+    points = _object_points(value)
+    if points is not None:
+        described = f"<{name} {type(value).__name__}>"
+        fmt = _kind_of(value)
+    else:
+        try:
+            points = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError(
+                f"{name}: expected an (N, 2) or (N, 3) array, a path, or a cloud with .points or .vertices; "
+                f"got {type(value).__name__}"
+            ) from None
+        described, fmt = f"<{name} array>", "array"
+    if points.ndim != 2 or (points.shape[1] not in (2, 3) and not (any_dimension and points.shape[1] >= 1)):
+        wanted = "an (N, d)" if any_dimension else "an (N, 2) or (N, 3)"
+        raise InputError(f"{name} points must be {wanted} array, got shape {points.shape}")
+    if points.shape[0] == 0:
+        raise InputError(f"{name}: no points")
+    bad = ~np.isfinite(points).all(axis=1)
+    if bad.any():
+        row = int(np.flatnonzero(bad)[0])
+        values = ", ".join(repr(float(v)) for v in points[row])
+        raise InputError(f"{name}: point {row} is not finite (NaN or Inf): ({values})")
+    return Cloud(np.ascontiguousarray(points), info=InputInfo(described, fmt, int(points.shape[0]), ""))
+
+
+def as_points(value: Any, name: str) -> np.ndarray:
+    """(N, d) float64 coordinates of any accepted input (matched points may have any dimension)."""
+    return as_cloud(value, name, any_dimension=True).points  # type: ignore[no-any-return]
+
+
+def _distance(value: Any, what: str, target: np.ndarray) -> float:
+    """A number, or a percentage of the target's bounding-box diagonal (``"1%"``), in data units."""
+    from .core.sampling import bounding_diagonal
+    from .pipeline.options import Distance
+
+    parsed = Distance.parse(value, what)
+    return parsed.resolve(bounding_diagonal(target)) if parsed.percent else parsed.value
+
+
+@_library_boundary
+def fit(
+    source: Any,
+    target: Any,
+    model: str = defaults.MODEL,
+    weights: Any | None = None,
+    method: str = defaults.METHOD,
+) -> Any:
+    """The closed-form transform (Arun 1987, Umeyama 1991; Horn 1987 with ``method="quaternion"``) that maps
+    the matched points ``source`` onto ``target``: a :class:`pointalign.Transform`."""
+    from .core.closed_form import fit as closed_form_fit
+
+    return closed_form_fit(as_points(source, "source"), as_points(target, "target"), model, weights, method)
+
+
+@_library_boundary
+def ransac(
+    source: Any,
+    target: Any,
+    threshold: float | str,
+    model: str = defaults.MODEL,
+    confidence: float = defaults.CONFIDENCE,
+    max_iterations: int = defaults.MAX_ITERATIONS,
+    seed: int = defaults.SEED,
+    weights: Any | None = None,
+    method: str = defaults.METHOD,
+) -> Any:
+    """Robust fit of matched points with outliers (a RansacResult: ``.transform``, ``.inliers``, ``.iterations``).
+    ``threshold`` is the inlier distance: a number, or a percentage of the target's diagonal (``"1%"``)."""
+    from .core.ransac import ransac as core_ransac
+
+    x, y = as_points(source, "source"), as_points(target, "target")
+    distance = _distance(threshold, "threshold", y)
+    return core_ransac(x, y, distance, model, confidence, max_iterations, seed, weights, method)
+
+
+@_library_boundary
+def align(source: Any, target: Any = None, options: Any = None, **kwargs: Any) -> Any:
+    """Estimate the transform that maps ``source`` onto ``target`` exactly as ``pointalign align`` does.
+
+    ``source`` alone is a correspondence file or an (N, 2d) array of pairs; with ``target``, both are point sets
+    or clouds (see the module's list), paired by the rules of ``--pairing``. Options are an ``AlignOptions`` or
+    its fields as keywords (``threshold="1%"``, ``pairing="features"``, ``max_rmse=0.01`` ...).
+    Returns an :class:`pointalign.AlignResult`.
+    """
+    from dataclasses import fields
+
+    from .pipeline.align import align as pipeline_align
+    from .pipeline.options import AlignOptions
+
+    known = [f.name for f in fields(AlignOptions)]
+    for key in kwargs:
+        if key not in known:
+            raise unknown_keyword("align", key, known)
+    if options is not None and kwargs:
+        raise InputError("align(): give options= or keyword options, not both")
+    if target is None:
+        pairs = source if _is_path(source) else np.asarray(source, dtype=np.float64)
+        return pipeline_align(pairs, None, options, **kwargs)
+    # Paths go through as they are: the pipeline reads them with the options' --nan policy.
+    clouds = [
+        value if _is_path(value) else as_cloud(value, name) for value, name in ((source, "source"), (target, "target"))
+    ]
+    return pipeline_align(clouds[0], clouds[1], options, **kwargs)
