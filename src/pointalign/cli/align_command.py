@@ -25,6 +25,7 @@ ALIGN_EXAMPLES = """
 Examples:
   pointalign align pairs.csv                          # matrix on stdout, summary on stderr
   pointalign align pairs.csv --model similarity -t T.json
+  pointalign align pairs.csv --model yaw --up z         # gravity-aligned: rotation about z only
   pointalign align pairs.csv --ransac --threshold 0.05 --residuals-out res.csv
   pointalign align pairs.csv --ransac --threshold 1% --min-inlier-ratio 0.6
   pointalign align pairs.txt --columns 2,3,4,5,6,7 --weights-column 8
@@ -45,10 +46,18 @@ Examples:
 @click.argument("files", nargs=-1, required=True, metavar="PAIRS | SOURCE TARGET")
 @click.option(
     "--model",
-    type=click.Choice(["rigid", "similarity", "translation"]),
+    type=click.Choice(["rigid", "similarity", "translation", "yaw", "yaw-similarity", "planar"]),
     default="rigid",
     show_default=True,
-    help="rigid: R, t. similarity: s, R, t (Umeyama 1991). translation: t only.",
+    help="rigid: R, t. similarity: s, R, t (Umeyama 1991). translation: t only. yaw: rotation about --up and "
+    "a 3-D translation (4 DoF). yaw-similarity: plus scale (5 DoF). planar: horizontal x, y and yaw (3 DoF).",
+)
+@click.option(
+    "--up",
+    type=click.Choice(["x", "y", "z"]),
+    default="z",
+    show_default=True,
+    help="The vertical axis of --model yaw, yaw-similarity and planar (2-D data: z, the plane's normal).",
 )
 @click.option(
     "--method",
@@ -170,6 +179,7 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         expect=opts["expect"],
         max_rotation_error=opts["max_rotation_error"],
         max_translation_error=opts["max_translation_error"],
+        up=opts["up"],
     )
     result = align(files[0], files[1] if len(files) == 2 else None, options)
     document = result.to_dict()

@@ -11,10 +11,16 @@ import numpy as np
 
 from ..errors import InputError
 from .conditioning import Conditioning, measure, require_well_posed
+from .constrained import (
+    CONSTRAINED_MODELS,
+    planar_equivalent,
+    require_constrained_well_posed,
+    transform_from_constrained_moments,
+)
 from .moments import Moments, as_point_pairs, weighted_moments
 from .transform import FloatArray, Transform
 
-MODELS = ("rigid", "similarity", "translation")
+MODELS = ("rigid", "similarity", "translation", *CONSTRAINED_MODELS)
 METHODS = ("svd", "quaternion")
 
 
@@ -69,9 +75,12 @@ def rotation_quaternion(cross: FloatArray) -> tuple[FloatArray, float]:
     return rotation, float(np.sum(rotation * cross))  # trace(R^T cross)
 
 
-def transform_from_moments(moments: Moments, model: str, method: str = "svd") -> Transform:
+def transform_from_moments(moments: Moments, model: str, method: str = "svd", up: str = "z") -> Transform:
     """The least-squares transform given the moments; assumes the geometry was checked."""
     d = moments.mean_source.shape[0]
+    model = planar_equivalent(model, d, up)
+    if model in CONSTRAINED_MODELS:
+        return transform_from_constrained_moments(moments, model, up)
     if model == "translation":
         return Transform(np.eye(d), moments.mean_target - moments.mean_source, 1.0)
     solve = rotation_quaternion if method == "quaternion" else rotation_svd
@@ -90,8 +99,13 @@ def estimate(
     model: str = "rigid",
     weights: object | None = None,
     method: str = "svd",
+    up: str = "z",
 ) -> Estimate:
-    """Fit ``target ~ s R source + t`` in closed form; raise DegenerateError when it is not determined."""
+    """Fit ``target ~ s R source + t`` in closed form; raise DegenerateError when it is not determined.
+
+    ``model`` is one of MODELS; the constrained ones (yaw, yaw-similarity, planar) rotate about the
+    ``up`` axis only (see core.constrained).
+    """
     if model not in MODELS:
         raise InputError(f"unknown model {model!r}: expected one of {', '.join(MODELS)}")
     if method not in METHODS:
@@ -99,10 +113,16 @@ def estimate(
     x, y, w = as_point_pairs(source, target, weights)
     if x.shape[0] == 0:
         raise InputError("no point pairs")
+    solved = planar_equivalent(model, x.shape[1], up)
+    if solved in CONSTRAINED_MODELS and method != "svd":
+        raise InputError(f"--method {method} applies to rigid and similarity; --model {model} has its own closed form")
     moments = weighted_moments(x, y, w)
     conditioning = measure(moments)
-    require_well_posed(model, moments, conditioning)
-    return Estimate(transform_from_moments(moments, model, method), conditioning)
+    if solved in CONSTRAINED_MODELS:
+        require_constrained_well_posed(solved, moments, up)
+    else:
+        require_well_posed(solved, moments, conditioning)
+    return Estimate(transform_from_moments(moments, solved, method, up), conditioning)
 
 
 def fit(
@@ -111,6 +131,7 @@ def fit(
     model: str = "rigid",
     weights: object | None = None,
     method: str = "svd",
+    up: str = "z",
 ) -> Transform:
     """The closed-form transform that maps ``source`` (N, d) onto ``target`` (N, d)."""
-    return estimate(source, target, model=model, weights=weights, method=method).transform
+    return estimate(source, target, model=model, weights=weights, method=method, up=up).transform

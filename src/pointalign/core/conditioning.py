@@ -59,7 +59,10 @@ def measure(moments: Moments) -> Conditioning:
 
 
 def minimal_pairs(model: str, dimension: int) -> int:
-    """Pairs in a minimal sample: 1 for a translation, d for a rotation (3 in 3-D, 2 in 2-D)."""
+    """Pairs in a minimal sample: 1 for a translation, d for a rotation (3 in 3-D, 2 in 2-D), 2 for a
+    rotation about the up axis (yaw, yaw-similarity, planar)."""
+    if model in ("yaw", "yaw-similarity", "planar"):
+        return 2
     return 1 if model == "translation" else max(dimension, 2)
 
 

@@ -11,6 +11,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .closed_form import transform_from_moments
+from .constrained import axes
 from .moments import weighted_moments
 from .nearest import query_workers
 from .transform import FloatArray, Transform
@@ -56,17 +57,37 @@ def _weights(residuals: FloatArray, max_distance: float, weighting: str, trim: f
     return np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)
 
 
-def _point_to_plane_step(x: FloatArray, y: FloatArray, normals: FloatArray, w: FloatArray) -> Transform:
-    """One Gauss-Newton step of sum w ((R x + t - y) . n)^2 with R ~ I + [a]x: solve the 6x6 system."""
+def _point_to_plane_step(
+    x: FloatArray, y: FloatArray, normals: FloatArray, w: FloatArray, model: str = "rigid", up: str = "z"
+) -> Transform:
+    """One Gauss-Newton step of sum w ((R x + t - y) . n)^2 with R ~ I + [a]x: solve the 6x6 system.
+
+    For ``yaw`` the rotation vector a is restricted to the up axis (a 4x4 system: a_v, t); for
+    ``planar`` also t_v = 0 (3x3): the same linearisation with the fixed columns left out."""
     a = np.hstack([np.cross(x, normals), normals])
     b = np.einsum("ij,ij->i", y - x, normals)
+    if model in ("yaw", "planar"):
+        h1, h2, v = axes(up)
+        free = [v, 3, 4, 5] if model == "yaw" else [v, 3 + h1, 3 + h2]
+        reduced = _solve_weighted(a[:, free], b, w)
+        full = np.zeros(6)
+        full[free] = reduced
+        return _step_transform(full)
+    return _step_transform(_solve_weighted(a, b, w))
+
+
+def _solve_weighted(a: FloatArray, b: FloatArray, w: FloatArray) -> FloatArray:
     aw = a * w[:, None]
     lhs = aw.T @ a
     rhs = aw.T @ b
     try:
-        delta = np.linalg.solve(lhs, rhs)
+        return np.asarray(np.linalg.solve(lhs, rhs), dtype=np.float64)
     except np.linalg.LinAlgError:
-        delta = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
+        return np.asarray(np.linalg.lstsq(lhs, rhs, rcond=None)[0], dtype=np.float64)
+
+
+def _step_transform(delta: FloatArray) -> Transform:
+    """The rigid motion of a linearised step (rotation vector, translation), the rotation made exact."""
     angle = float(np.linalg.norm(delta[:3]))
     if angle > 0:
         k = delta[:3] / angle
@@ -87,6 +108,7 @@ def icp(
     target_normals: FloatArray | None = None,
     target_tree: cKDTree | None = None,
     model: str = "rigid",
+    up: str = "z",
     iterations: int = 50,
     weighting: str = "tukey",
     trim: float = 0.9,
@@ -115,7 +137,7 @@ def icp(
         moved = transform.apply(source)
         found, index = tree.query(moved, k=1, distance_upper_bound=distance, workers=workers)
         inlier = np.isfinite(found)
-        if model == "similarity":
+        if model in ("similarity", "yaw-similarity"):
             # Reciprocal pairs only: with one-way nearest neighbours, source points past the overlap
             # pull inwards and the scale shrinks step after step towards zero.
             back = cKDTree(moved).query(target[index[inlier]], k=1, workers=workers)[1]
@@ -131,11 +153,12 @@ def icp(
         w = _weights(residual, distance, weighting, trim)
         matched = target[index[inlier]]
         if method == "plane":
-            step = _point_to_plane_step(moved[inlier], matched, target_normals[index[inlier]], w)  # type: ignore[index]
+            normals = target_normals[index[inlier]]  # type: ignore[index]
+            step = _point_to_plane_step(moved[inlier], matched, normals, w, model, up)
             updated = step.compose(transform)
         else:
             moments = weighted_moments(source[inlier], matched, w if np.any(w > 0) else None)
-            updated = transform_from_moments(moments, model)
+            updated = transform_from_moments(moments, model, up=up)
         change_rotation = float(np.linalg.norm(updated.rotation - transform.rotation))
         change_translation = float(np.linalg.norm(updated.translation - transform.translation)) / max(distance, 1e-300)
         transform = updated

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .constrained import CONSTRAINED_MODELS, batched_fit, horizontal_extent, planar_equivalent
 from .transform import FloatArray
 
 # A sample triangle thinner than this (twice its area over its longest edge squared, i.e. about the
@@ -39,6 +40,8 @@ def consistent_edges(xs: FloatArray, ys: FloatArray, model: str, threshold: floa
     """
     if model == "translation" or xs.shape[1] < 2:
         return np.ones(xs.shape[0], dtype=bool)
+    if model in CONSTRAINED_MODELS:  # rotations about up keep lengths as a rigid motion (or a similarity) does
+        model = "similarity" if model == "yaw-similarity" else "rigid"
     dx = _edges(xs)
     dy = _edges(ys)
     slack = 2.0 * threshold
@@ -61,7 +64,7 @@ def plausible_samples(x: FloatArray, y: FloatArray, samples: np.ndarray, model: 
     before, so the bulk of random samples costs one edge, not all of them."""
     keep = np.flatnonzero(distinct_indices(samples))
     m = samples.shape[1]
-    if model != "rigid" or m < 2:
+    if model not in ("rigid", "yaw", "planar") or m < 2:
         chosen = samples[keep]
         ok = consistent_edges(x[chosen], y[chosen], model, threshold)
         return keep[ok]
@@ -76,9 +79,14 @@ def plausible_samples(x: FloatArray, y: FloatArray, samples: np.ndarray, model: 
     return keep
 
 
-def well_shaped(xs: FloatArray, ys: FloatArray) -> np.ndarray:
-    """Samples that are not (nearly) coincident or, in 3-D, collinear on either side."""
+def well_shaped(xs: FloatArray, ys: FloatArray, model: str = "rigid", up: str = "z") -> np.ndarray:
+    """Samples that are not (nearly) coincident or, in 3-D, collinear on either side; for a rotation
+    about ``up``, not on one vertical line."""
     ok = np.ones(xs.shape[0], dtype=bool)
+    if xs.shape[2] == 3 and model in CONSTRAINED_MODELS:
+        for p in (xs, ys):
+            ok &= horizontal_extent(p, up) > _THIN_TRIANGLE * _edges(p).max(axis=1)
+        return ok
     for p in (xs, ys):
         edges = _edges(p)
         longest = edges.max(axis=1)
@@ -89,9 +97,12 @@ def well_shaped(xs: FloatArray, ys: FloatArray) -> np.ndarray:
     return ok
 
 
-def fit_samples(xs: FloatArray, ys: FloatArray, model: str) -> tuple[FloatArray, FloatArray, FloatArray]:
+def fit_samples(xs: FloatArray, ys: FloatArray, model: str, up: str = "z") -> tuple[FloatArray, FloatArray, FloatArray]:
     """Closed-form (Umeyama 1991) fits of B samples at once: rotations (B, d, d), translations (B, d), scales (B,)."""
     b, _, d = xs.shape
+    model = planar_equivalent(model, d, up)
+    if model in CONSTRAINED_MODELS:
+        return batched_fit(xs, ys, model, up)
     mx = xs.mean(axis=1)
     my = ys.mean(axis=1)
     if model == "translation":

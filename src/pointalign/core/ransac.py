@@ -16,8 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DegenerateError, InputError, NoConsensusError
-from .closed_form import estimate, transform_from_moments
+from .closed_form import MODELS, estimate, transform_from_moments
 from .conditioning import Conditioning, minimal_pairs
+from .constrained import planar_equivalent
 from .minimal import fit_samples, plausible_samples, squared_residuals, well_shaped
 from .moments import as_point_pairs, weighted_moments
 from .transform import FloatArray, Transform
@@ -103,9 +104,11 @@ class _Search:
         confidence: float,
         max_iterations: int,
         rng: np.random.Generator,
+        up: str = "z",
     ) -> None:
         self.x, self.y, self.w = x, y, w
         self.model = model
+        self.up = up
         self.tau2 = threshold * threshold
         self.threshold = threshold
         self.confidence = confidence
@@ -148,7 +151,7 @@ class _Search:
             return None
         moments = weighted_moments(self.x[inliers], self.y[inliers], w)
         try:
-            return transform_from_moments(moments, self.model)
+            return transform_from_moments(moments, self.model, up=self.up)
         except ValueError:  # a refit with zero scale: keep the hypothesis we had
             return None
 
@@ -174,10 +177,10 @@ class _Search:
         if self.m > 1:
             samples = samples[plausible_samples(self.x, self.y, samples, self.model, self.threshold)]
         xs, ys = self.x[samples], self.y[samples]
-        keep = well_shaped(xs, ys) if self.m > 1 else np.ones(samples.shape[0], dtype=bool)
+        keep = well_shaped(xs, ys, self.model, self.up) if self.m > 1 else np.ones(samples.shape[0], dtype=bool)
         if not keep.any():
             return
-        rot, trans, scale = fit_samples(xs[keep], ys[keep], self.model)
+        rot, trans, scale = fit_samples(xs[keep], ys[keep], self.model, self.up)
         usable = np.isfinite(scale) & (scale > 0)
         rot, trans, scale = rot[usable], trans[usable], scale[usable]
         self.scored += int(rot.shape[0])
@@ -216,8 +219,11 @@ def ransac(
     seed: int = 0,
     weights: object | None = None,
     method: str = "svd",
+    up: str = "z",
 ) -> RansacResult:
-    """Robustly fit ``target ~ s R source + t``; raise NoConsensusError rather than guess."""
+    """Robustly fit ``target ~ s R source + t``; raise NoConsensusError rather than guess.
+
+    ``up`` is the vertical axis of the constrained models (yaw, yaw-similarity, planar)."""
     if not (threshold > 0 and math.isfinite(threshold)):
         raise InputError(f"threshold must be a positive number, got {threshold!r}")
     if not 0.0 < confidence < 1.0:
@@ -226,10 +232,13 @@ def ransac(
         raise InputError(f"max_iterations must be at least 1, got {max_iterations}")
     x, y, w = as_point_pairs(source, target, weights)
     n, d = x.shape
+    if model not in MODELS:
+        raise InputError(f"unknown model {model!r}: expected one of {', '.join(MODELS)}")
+    model = planar_equivalent(model, d, up)
     m = minimal_pairs(model, d)
     if n < m:
         raise DegenerateError(f"too few points: a {d}-D {model} RANSAC needs at least {m} pairs, got {n}")
-    search = _Search(x, y, w, model, threshold, confidence, max_iterations, np.random.default_rng(seed))
+    search = _Search(x, y, w, model, threshold, confidence, max_iterations, np.random.default_rng(seed), up)
     stopped = search.search()
     inliers = search.best_inliers
     p_chance = chance_inlier_probability(y, threshold)
@@ -241,7 +250,9 @@ def ransac(
             "which chance alone explains; check the threshold and the pairs"
         )
     # The result is the closed form on all inliers, iterated until the inlier set is stable.
-    final = estimate(x[inliers], y[inliers], model=model, weights=None if w is None else w[inliers], method=method)
+    final = estimate(
+        x[inliers], y[inliers], model=model, weights=None if w is None else w[inliers], method=method, up=up
+    )
     transform = final.transform
     for _ in range(_LO_ROUNDS):
         r2 = search._full_residuals(transform)
@@ -249,7 +260,9 @@ def ransac(
         if np.array_equal(updated, inliers) or np.count_nonzero(updated) < m:
             break
         inliers = updated
-        final = estimate(x[inliers], y[inliers], model=model, weights=None if w is None else w[inliers], method=method)
+        final = estimate(
+        x[inliers], y[inliers], model=model, weights=None if w is None else w[inliers], method=method, up=up
+    )
         transform = final.transform
     return RansacResult(
         transform=transform,

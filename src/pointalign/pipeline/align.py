@@ -71,7 +71,7 @@ def _pairs_from_file_or_array(source: Any, options: AlignOptions) -> dict[str, A
 def _estimate_pairs(x: np.ndarray, y: np.ndarray, w: np.ndarray | None, opts: AlignOptions, diagonal: float):  # type: ignore[no-untyped-def]
     """(transform, inlier mask, conditioning, threshold, ransac info) for matched pairs."""
     if not opts.ransac:
-        fitted = estimate(x, y, model=opts.model, weights=w, method=opts.method)
+        fitted = estimate(x, y, model=opts.model, weights=w, method=opts.method, up=opts.up)
         return fitted.transform, np.ones(x.shape[0], dtype=bool), fitted.conditioning, None, None
     if opts.threshold is None:
         raise InputError("--ransac needs --threshold (a distance such as 0.05, or 1% of the target's size)")
@@ -86,6 +86,7 @@ def _estimate_pairs(x: np.ndarray, y: np.ndarray, w: np.ndarray | None, opts: Al
         seed=opts.seed,
         weights=w,
         method=opts.method,
+        up=opts.up,
     )
     info = RansacInfo.from_result(robust, opts.max_iterations)
     return robust.transform, robust.inliers, robust.conditioning, threshold, info
@@ -221,6 +222,7 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         source_points=x,
         target_points=y,
         warnings=warnings,
+        up=opts.up if opts.model in ("yaw", "yaw-similarity", "planar") else None,
     )
 
 

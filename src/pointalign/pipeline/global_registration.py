@@ -91,6 +91,7 @@ def _hypotheses(
                     target_down[j],
                     tau,
                     model=options.model,
+                    up=options.up,
                     confidence=options.confidence,
                     max_iterations=budget,
                     seed=seed,
@@ -147,7 +148,8 @@ def global_registration(
             "neighbours; use a larger --voxel, or leave it out for the automatic one"
         )
     source_voxel = voxel
-    if options.model == "similarity":  # the same number of cells in both clouds: features at one relative scale
+    # the same number of cells in both clouds: features at one relative scale
+    if options.model in ("similarity", "yaw-similarity"):
         source_voxel = automatic_voxel(source)[0] * voxel / target_auto_voxel
     # The two clouds' features are independent and numpy releases the GIL in most of the work: two
     # threads take 0.15 s where one takes 0.27 s on a bunny pair, with the same bytes.

@@ -77,6 +77,8 @@ class AlignOptions:
     expect: str | None = None  # path of the expected transform
     max_rotation_error: float | None = None  # degrees
     max_translation_error: Distance | None = None
+    # constrained models (yaw, yaw-similarity, planar): the vertical axis
+    up: str = "z"
 
     def __post_init__(self) -> None:
         if self.pairing not in PAIRINGS:
@@ -105,8 +107,10 @@ class AlignOptions:
             raise InputError(f"--match-ratio must be in (0, 1], got {self.match_ratio}")
         if self.icp_iterations < 1:
             raise InputError(f"--icp-iterations must be at least 1, got {self.icp_iterations}")
+        if self.up not in ("x", "y", "z"):
+            raise InputError(f"--up must be x, y or z, got {self.up!r}")
 
     def icp_method_for(self, dimension: int) -> str:
-        """The ICP step used: point-to-plane needs 3-D normals and has no scale, so a similarity and 2-D
-        scans use point-to-point."""
-        return self.icp_method if self.model == "rigid" and dimension == 3 else "point"
+        """The ICP step used: point-to-plane needs 3-D normals and has no scale, so a similarity, a
+        yaw-similarity and 2-D scans use point-to-point (yaw and planar linearise like rigid)."""
+        return self.icp_method if self.model in ("rigid", "yaw", "planar") and dimension == 3 else "point"

@@ -106,6 +106,7 @@ class AlignResult:
     source_points: Any = None  # what was aligned (pairs or clouds), for the report's views
     target_points: Any = None
     warnings: tuple[str, ...] = ()
+    up: str | None = None  # the vertical axis of a constrained model (yaw, yaw-similarity, planar)
 
     @property
     def dimension(self) -> int:
@@ -150,6 +151,8 @@ class AlignResult:
             document["pairing_detail"] = self.pairing_detail
         if self.warnings:
             document["warnings"] = list(self.warnings)
+        if self.up is not None:
+            document["up"] = self.up
         return document
 
 
