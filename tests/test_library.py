@@ -30,7 +30,9 @@ def test_library_and_cli_share_every_default():
         for n in options
         if n in cli_defaults and isinstance(options[n], (int, float, str)) and not isinstance(options[n], bool)
     ]
-    assert {"max_iterations", "confidence", "seed", "icp_iterations", "model", "pairing", "match_ratio"} <= set(shared)
+    assert {"max_iterations", "confidence", "seed", "icp_iterations", "model", "pairing", "match_ratio", "up"} <= set(
+        shared
+    )
     for name in shared:
         assert cli_defaults[name] == options[name], name
     import inspect

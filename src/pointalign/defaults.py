@@ -5,6 +5,7 @@ answer whichever way it is run. Plain numbers only: ``pointalign --help`` import
 from __future__ import annotations
 
 MODEL = "rigid"
+UP = "z"  # the vertical axis of the constrained models (yaw, yaw-similarity, planar)
 METHOD = "svd"
 PAIRING = "auto"
 NAN = "error"

@@ -139,12 +139,14 @@ def fit(
     model: str = defaults.MODEL,
     weights: Any | None = None,
     method: str = defaults.METHOD,
+    up: str = defaults.UP,
 ) -> Any:
     """The closed-form transform (Arun 1987, Umeyama 1991; Horn 1987 with ``method="quaternion"``) that maps
     the matched points ``source`` onto ``target``: a :class:`pointalign.Transform`."""
     from .core.closed_form import fit as closed_form_fit
 
-    return closed_form_fit(as_points(source, "source"), as_points(target, "target"), model, weights, method)
+    x, y = as_points(source, "source"), as_points(target, "target")
+    return closed_form_fit(x, y, model=model, weights=weights, method=method, up=up)
 
 
 @_library_boundary
@@ -158,6 +160,7 @@ def ransac(
     seed: int = defaults.SEED,
     weights: Any | None = None,
     method: str = defaults.METHOD,
+    up: str = defaults.UP,
 ) -> Any:
     """Robust fit of matched points with outliers (a RansacResult: ``.transform``, ``.inliers``, ``.iterations``).
     ``threshold`` is the inlier distance: a number, or a percentage of the target's diagonal (``"1%"``)."""
@@ -165,7 +168,18 @@ def ransac(
 
     x, y = as_points(source, "source"), as_points(target, "target")
     distance = _distance(threshold, "threshold", y)
-    return core_ransac(x, y, distance, model, confidence, max_iterations, seed, weights, method)
+    return core_ransac(
+        x,
+        y,
+        distance,
+        model=model,
+        confidence=confidence,
+        max_iterations=max_iterations,
+        seed=seed,
+        weights=weights,
+        method=method,
+        up=up,
+    )
 
 
 @_library_boundary

@@ -57,7 +57,7 @@ Examples:
 @click.option(
     "--up",
     type=click.Choice(["x", "y", "z"]),
-    default="z",
+    default=defaults.UP,
     show_default=True,
     help="The vertical axis of --model yaw, yaw-similarity and planar (2-D data: z, the plane's normal).",
 )

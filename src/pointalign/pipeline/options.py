@@ -79,7 +79,7 @@ class AlignOptions:
     max_rotation_error: float | None = None  # degrees
     max_translation_error: Distance | None = None
     # constrained models (yaw, yaw-similarity, planar): the vertical axis
-    up: str = "z"
+    up: str = defaults.UP
 
     def __post_init__(self) -> None:
         if self.pairing not in PAIRINGS:
