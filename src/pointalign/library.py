@@ -110,9 +110,12 @@ def as_cloud(value: Any, name: str, nan: str = defaults.NAN, any_dimension: bool
         raise InputError(f"{name} points must be {wanted} array, got shape {points.shape}")
     if points.shape[0] == 0:
         raise InputError(f"{name}: no points")
-    bad = ~np.isfinite(points).all(axis=1)
-    if bad.any():
-        row = int(np.flatnonzero(bad)[0])
+    # One sum is finite exactly when every value is (unless huge values overflow it): the row-wise test, five
+    # times slower on a million points, runs only then.
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = points.sum()
+    if not np.isfinite(total) and not (finite := np.isfinite(points).all(axis=1)).all():
+        row = int(np.flatnonzero(~finite)[0])
         values = ", ".join(repr(float(v)) for v in points[row])
         raise InputError(f"{name}: point {row} is not finite (NaN or Inf): ({values})")
     return Cloud(np.ascontiguousarray(points), info=InputInfo(described, fmt, int(points.shape[0]), ""))
