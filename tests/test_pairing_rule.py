@@ -9,8 +9,9 @@ import pytest
 
 from pointalign.core.transform import Transform, rotation_difference_deg
 from pointalign.io.clouds import cloud_bytes, read_cloud
+from pointalign.io.transforms import read_transform
 
-from .conftest import SAMPLE_DATA, random_rotation, write_pairs
+from .conftest import REALDATA, SAMPLE_DATA, needs_realdata, random_rotation, write_pairs
 
 TRUTH = Transform.from_matrix(np.loadtxt(SAMPLE_DATA / "scan_b_from_a_truth.txt"))
 
@@ -102,3 +103,23 @@ def test_tables_of_different_lengths_and_headerless_text_go_to_features(tmp_path
     plain.write_text("\n".join(" ".join(repr(float(v)) for v in p) for p in x))
     choice = pairing_rule("auto", read_cloud(str(plain)), read_cloud(str(a)))
     assert (choice.pairing, choice.rule) == ("features", "cloud_format")
+
+
+@pytest.mark.realdata
+@needs_realdata()
+def test_real_scan_against_its_transformed_shuffled_copy(cli, tmp_path):
+    """PCL's bun4 and bun4 moved by T_ref (the same 10k-odd points), the target's rows shuffled: auto pairs
+    them by features, never by row, and recovers T_ref."""
+    derived = REALDATA / "pcl_test/derived"
+    expected = read_transform(str(derived / "T_ref_bun4_to_transformed.txt"))
+    target = read_cloud(str(derived / "bun4_transformed_by_T_ref.ply"))
+    shuffled = target.select(np.random.default_rng(7).permutation(target.count))
+    path = tmp_path / "bun4_T_ref_shuffled.ply"
+    path.write_bytes(cloud_bytes(str(path), shuffled))
+    run = cli("align", derived / "bun4.ply", path, "--json", "-q")
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    assert doc["pairing"] == "features" and doc["pairing_rule"] == "cloud_format"
+    found = Transform.from_matrix(doc["transform"]["matrix"])
+    assert rotation_difference_deg(found, expected) < 1e-3
+    assert np.linalg.norm(found.translation - expected.translation) < 1e-4
