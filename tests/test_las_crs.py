@@ -77,3 +77,16 @@ def test_a_rotation_warns_that_the_crs_no_longer_describes_the_points(cli, tmp_p
     assert any(v.record_id == 2112 for v in header.vlrs)  # kept (forward=all), with the warning
     run = cli("apply", turn, source, "-o", tmp_path / "turned.ply")
     assert run.code == 0 and "has no place for the input's CRS" in run.err
+
+
+def test_align_output_las_keeps_the_sources_records(cli, tmp_path, rng):
+    source = _las_with_crs(tmp_path / "scan.las", rng)
+    shift = _transform(tmp_path / "shift.txt", np.eye(3))
+    target = tmp_path / "reference.las"
+    assert cli("apply", shift, source, "-o", target, "-q").code == 0
+    out = tmp_path / "aligned.las"
+    run = cli("align", source, target, "--pairing", "nearest", "--init", shift, "-o", out)
+    assert run.code == 0, run.err
+    header = laspy.read(str(out)).header
+    assert header.global_encoding.wkt and any(v.record_id == 2112 for v in header.vlrs)
+    assert [v.record_id for v in header.evlrs] == [9]
