@@ -68,3 +68,11 @@ def test_align_output_into_utm_is_float64(cli, tmp_path, rng):
     found = Transform.from_matrix(json.loads(run.out)["transform"]["matrix"])
     moved = read_cloud(str(out)).points
     assert np.abs(moved - found.apply(read_cloud(str(SAMPLE_DATA / "scan_a.ply")).points)).max() < 1e-8
+
+
+def test_float32_only_mesh_formats_say_what_they_round(cli, tmp_path, rng):
+    t_path, _ = _to_utm(tmp_path, rng)
+    out = tmp_path / "utm.glb"
+    run = cli("apply", t_path, SAMPLE_DATA / "scan_a.ply", "-o", out)
+    assert run.code == 0, run.err
+    assert "GLB stores float32 coordinates" in run.err and "write .ply or .pcd" in run.err

@@ -21,6 +21,7 @@ PRECISIONS = ("auto", "double")
 # Formats whose writers store the coordinates in the cloud's coordinate_dtype (the others write float64,
 # full-precision text, or LAS integers at a scale chosen for the extent).
 _TYPED_COORDINATES = ("ply", "pcd")
+_SINGLE_PRECISION = ("stl", "glb", "gltf")  # mesh formats whose vertices are float32 by definition
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,7 @@ def move_cloud(cloud: Cloud, transform: Transform, output_path: str, precision: 
         raise InputError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     points = transform.apply(cloud.points)
     moved = cloud.moved(points, transform.rotation)
-    crs = _crs_notes(cloud, transform, output_path)
+    crs = _crs_notes(cloud, transform, output_path) + _single_precision_note(cloud.points, points, output_path)
     dtype = cloud.coordinate_dtype
     if dtype.kind != "f" or dtype.itemsize >= 8 or extension(output_path) not in _TYPED_COORDINATES:
         return Moved(moved, crs)
@@ -57,6 +58,22 @@ def move_cloud(cloud: Cloud, transform: Transform, output_path: str, precision: 
         "--precision double always writes float64"
     )
     return Moved(wide, (note, *crs))
+
+
+def _single_precision_note(before: np.ndarray, after: np.ndarray, output_path: str) -> tuple[str, ...]:
+    """STL, GLB and glTF store float32 vertices whatever the input held: say so when the move makes float32
+    round the coordinates more coarsely than it would have rounded the input's."""
+    ext = extension(output_path)
+    if ext not in _SINGLE_PRECISION:
+        return ()
+    single = np.dtype(np.float32)
+    held, needed = _resolution(before, single), _resolution(after, single)
+    if needed <= held:
+        return ()
+    return (
+        f"{output_path}: {ext.upper()} stores float32 coordinates, which round the moved ones by up to "
+        f"{needed / 2:.3g} (the input's by {held / 2:.3g}): write .ply or .pcd to keep them",
+    )
 
 
 def is_translation(transform: Transform) -> bool:
