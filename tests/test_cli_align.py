@@ -139,8 +139,8 @@ def test_residuals_out(cli, pairs3d, tmp_path):
     out = tmp_path / "res.csv"
     assert cli("align", pairs3d[0], "--residuals-out", out, "-q").code == 0
     rows = out.read_text().splitlines()
-    assert rows[0] == "index,residual,inlier" and len(rows) == 31
-    assert rows[1].startswith("0,") and rows[1].endswith(",1")
+    assert rows[0].startswith("index,residual,inlier") and len(rows) == 31
+    assert rows[1].startswith("0,") and rows[1].split(",")[rows[0].split(",").index("inlier")] == "1"
 
 
 def test_gates_write_outputs_then_exit_3(cli, tmp_path, rng):

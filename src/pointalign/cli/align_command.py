@@ -17,6 +17,7 @@ from .options import (
     nan_option,
     overwrite_option,
     report_option,
+    survey_options,
     verbosity_options,
 )
 
@@ -26,6 +27,7 @@ Examples:
   pointalign align pairs.csv                          # matrix on stdout, summary on stderr
   pointalign align pairs.csv --model similarity -t T.json
   pointalign align pairs.csv --model yaw --up z         # gravity-aligned: rotation about z only
+  pointalign align control.csv --sigma 0.005 --robust snooping -t T.proj --report r.html
   pointalign align pairs.csv --ransac --threshold 0.05 --residuals-out res.csv
   pointalign align pairs.csv --ransac --threshold 1% --min-inlier-ratio 0.6
   pointalign align pairs.txt --columns 2,3,4,5,6,7 --weights-column 8
@@ -100,6 +102,7 @@ Examples:
 )
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="RANSAC random seed.")
 @cloud_options
+@survey_options
 @gate_options
 @expect_options
 @report_option
@@ -110,7 +113,10 @@ Examples:
     help="Write the transformed source cloud (format from the extension; attributes kept, normals rotated).",
 )
 @click.option(
-    "-t", "--transform-out", type=click.Path(dir_okay=False), help="Write the transform: .txt, .npy or .json."
+    "-t",
+    "--transform-out",
+    type=click.Path(dir_okay=False),
+    help="Write the transform: .txt, .npy, .json, .proj (a PROJ Helmert step) or .pdal.json (PDAL).",
 )
 @click.option("--residuals-out", type=click.Path(dir_okay=False), help="Write index, residual, inlier per pair (CSV).")
 @json_option
@@ -180,6 +186,12 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         max_rotation_error=opts["max_rotation_error"],
         max_translation_error=opts["max_translation_error"],
         up=opts["up"],
+        sigma=opts["sigma"],
+        alpha=opts["alpha"],
+        robust=opts["robust"],
+        helmert_convention=opts["helmert_convention"],
+        require_global_test=opts["require_global_test"],
+        alpha0=opts["alpha0"],
     )
     result = align(files[0], files[1] if len(files) == 2 else None, options)
     document = result.to_dict()
@@ -210,6 +222,10 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         if opts["output"]:
             warn_unwritten(opts["output"], unwritten_source_attributes(opts["output"], result))
         print_summary(result, document, session.verbose)
+        if document.get("uncertainty") is not None:
+            from .survey_render import print_survey
+
+            print_survey(document, session.verbose)
     if result.status != "ok":
         from ..pipeline.gates import gate_summary
 

@@ -127,3 +127,44 @@ cloud_options = stack(
         help="Clouds: starting transform (.txt, .npy, .json) for --pairing nearest.",
     ),
 )
+
+survey_options = stack(
+    click.option(
+        "--sigma",
+        type=click.FloatRange(min=0.0, min_open=True),
+        help="Pairs: a-priori standard deviation of a target coordinate (data units); enables the chi-square "
+        "global test. A per-pair 'sigma' column weights the pairs by (S/sigma_i)^2.",
+    ),
+    click.option(
+        "--alpha",
+        type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True),
+        default=0.05,
+        show_default=True,
+        help="Pairs: significance level of the global test.",
+    ),
+    click.option(
+        "--require-global-test",
+        is_flag=True,
+        help="Gate: exit 3 when the global test rejects (sigma0 too large for --sigma).",
+    ),
+    click.option(
+        "--robust",
+        type=click.Choice(["snooping"]),
+        help="Pairs: Baarda's data snooping: remove the worst point while its w-test exceeds the critical value, "
+        "refit, repeat (with --ransac: on RANSAC's inliers).",
+    ),
+    click.option(
+        "--alpha0",
+        type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True),
+        default=0.001,
+        show_default=True,
+        help="Data snooping: significance level of each w-test (Baarda's B-method default).",
+    ),
+    click.option(
+        "--helmert-convention",
+        type=click.Choice(["position_vector", "coordinate_frame"]),
+        default="position_vector",
+        show_default=True,
+        help="Rotation sign convention of the PROJ Helmert step written by -t T.proj.",
+    ),
+)

@@ -8,7 +8,15 @@ from ..pipeline.result import AlignResult
 
 
 def residuals_csv(result: AlignResult) -> bytes:
-    """``index,residual,inlier`` per pair or source point (0-based; ``id`` too when the pairs carry ids)."""
+    """``index,residual,inlier`` per pair or source point (0-based; ``id`` too when the pairs carry ids);
+    for correspondence fits, the residual components, w and redundancy numbers after them."""
+    if result.survey is not None:
+        from ..io.residuals import survey_csv
+        from ..pipeline.survey import point_table
+
+        return survey_csv(
+            result.residuals, result.inlier_mask, result.ids, point_table(result.survey, result.inlier_mask)
+        )
     return per_point_csv(result.residuals, result.inlier_mask, result.ids)
 
 

@@ -11,8 +11,8 @@ from rich.table import Table
 from ..pipeline.result import AlignResult
 
 
-def _number(value: float) -> str:
-    return f"{value:.6g}"
+def _number(value: float | None) -> str:
+    return "null" if value is None else f"{value:.6g}"
 
 
 def _matrix_text(rows: list[list[float]]) -> str:

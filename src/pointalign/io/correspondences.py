@@ -28,6 +28,7 @@ class PairSet:
     ids: list[str] | None
     dropped: int
     info: InputInfo
+    sigmas: np.ndarray | None = None  # a-priori sigma of each pair's coordinates (a ``sigma`` column)
 
 
 def _named_layout(names: list[str]) -> list[int] | None:
@@ -103,7 +104,9 @@ def read_pairs(
     if weights_column is not None:
         weight_index = resolve_column(table, weights_column, "weight")
     d = len(coords) // 2
+    sigma_index = None if table.names is None else find_named(lower_names(table) or [], ["sigma"])
     used = coords + ([weight_index] if weight_index is not None else [])
+    used += [sigma_index] if sigma_index is not None else []
     keep, dropped = finite_rows(table, used, nan)
     numeric = table.numeric if keep is None else table.numeric[keep]
     if numeric.shape[0] == 0:
@@ -119,6 +122,17 @@ def read_pairs(
             raise InputError(
                 f"{path}: {where}, {table.column_label(weight_index)}: weights must be >= 0, found {weights[row]!r}"
             )
+    sigmas = None
+    if sigma_index is not None:
+        sigmas = np.ascontiguousarray(numeric[:, sigma_index])
+        bad = np.flatnonzero(~(sigmas > 0))
+        if bad.size:
+            row = int(bad[0])
+            line = table.line_of(row) if keep is None else None
+            where = f"line {line}" if line is not None else f"pair {row + 1}"
+            raise InputError(
+                f"{path}: {where}, {table.column_label(sigma_index)}: a sigma must be > 0, found {sigmas[row]!r}"
+            )
     ids = None
     id_index = None if table.names is None else find_named(lower_names(table) or [], ["id"])
     if id_index is not None and id_index in table.text:
@@ -128,4 +142,4 @@ def read_pairs(
     source = np.ascontiguousarray(numeric[:, coords[:d]])
     target = np.ascontiguousarray(numeric[:, coords[d:]])
     info = InputInfo(path=path, format=fmt, points=int(source.shape[0]), sha256=digest.hexdigest())
-    return PairSet(source, target, weights, ids, dropped, info)
+    return PairSet(source, target, weights, ids, dropped, info, sigmas)

@@ -12,7 +12,7 @@ from ..errors import InputError
 from .files import extension, read_bytes
 from .npy import load_npy
 
-TRANSFORM_EXTENSIONS = ("txt", "npy", "json")
+TRANSFORM_EXTENSIONS = ("txt", "npy", "json", "proj")  # and .pdal.json (io.geodetic)
 
 
 def format_matrix(matrix: np.ndarray) -> str:
@@ -24,6 +24,8 @@ def format_matrix(matrix: np.ndarray) -> str:
 def matrix_bytes(path: str, matrix: np.ndarray, document: dict[str, object] | None) -> bytes:
     """The bytes of a transform file whose format follows ``path``'s extension."""
     ext = extension(path)
+    if ext == "proj" or path.lower().endswith(".pdal.json"):
+        return _geodetic_bytes(path, matrix, document)
     if ext == "txt":
         return format_matrix(matrix).encode()
     if ext == "npy":
@@ -34,7 +36,22 @@ def matrix_bytes(path: str, matrix: np.ndarray, document: dict[str, object] | No
         if document is None:
             raise InputError(f"{path}: a .json transform needs a result document")
         return (json.dumps(document, indent=2) + "\n").encode()
-    raise InputError(f"{path}: unsupported transform file type '.{ext}' (use .txt, .npy or .json)")
+    raise InputError(f"{path}: unsupported transform file type '.{ext}' (use .txt, .npy, .json, .proj or .pdal.json)")
+
+
+def _geodetic_bytes(path: str, matrix: np.ndarray, document: dict[str, object] | None) -> bytes:
+    """``.proj`` (a PROJ Helmert step, in the document's chosen convention) or ``.pdal.json``."""
+    from .geodetic import is_pdal, pdal_bytes, proj_bytes
+
+    if is_pdal(path):
+        return pdal_bytes(matrix)
+    helmert = document.get("helmert") if document is not None else None
+    convention = helmert.get("convention", "position_vector") if isinstance(helmert, dict) else "position_vector"
+    try:
+        transform = Transform.from_matrix(matrix)
+    except ValueError as exc:
+        raise InputError(f"{path}: {exc}") from None
+    return proj_bytes(transform, str(convention))
 
 
 def read_transform(path: str) -> Transform:
@@ -43,7 +60,15 @@ def read_transform(path: str) -> Transform:
     if ext not in TRANSFORM_EXTENSIONS:
         raise InputError(f"{path}: unsupported transform file type '.{ext}' (use .txt, .npy or .json)")
     data, _ = read_bytes(path)
-    if ext == "npy":
+    if ext == "proj":
+        from .geodetic import read_proj
+
+        return read_proj(path, data.decode("utf-8", errors="replace"))
+    if path.lower().endswith(".pdal.json"):
+        from .geodetic import read_pdal
+
+        matrix = read_pdal(path, data)
+    elif ext == "npy":
         matrix = load_npy(path, data)
     elif ext == "json":
         try:

@@ -25,6 +25,7 @@ from .gates import GateLimits, evaluate_gates
 from .options import AlignOptions, Distance
 from .pairing import choose_pairing, pair_points
 from .result import AlignResult, IcpInfo, RansacInfo
+from .survey import global_test_gate, pair_weights, survey_fit
 
 
 def _is_path(value: Any) -> bool:
@@ -52,6 +53,7 @@ def _pairs_from_file_or_array(source: Any, options: AlignOptions) -> dict[str, A
             "ids": pairs.ids,
             "inputs": (pairs.info,),
             "dropped": pairs.dropped,
+            "sigmas": pairs.sigmas,
         }
     array = np.asarray(source, dtype=np.float64)
     if array.ndim != 2 or array.shape[1] % 2:
@@ -172,6 +174,11 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
                 data.update(source=src.points, target=dst.points, ids=None, detail={})
         read_done = time.perf_counter()
         x, y, w = data["source"], data["target"], data["weights"]
+        survey = None
+        if data["pairing"] not in ("features", "nearest"):
+            w, sigma_unit = pair_weights(w, data.get("sigmas"), opts.sigma, data["inputs"][0].path)
+            if opts.require_global_test and sigma_unit is None:
+                raise InputError("--require-global-test needs the a-priori sigma: --sigma S or a sigma column")
         diagonal = bounding_diagonal(y) if _uses_percent(opts) or data["pairing"] in ("features", "nearest") else np.nan
         icp_info = None
         warnings: tuple[str, ...] = ()
@@ -181,10 +188,12 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             data["detail"] = detail
         else:
             transform, inliers, conditioning, threshold, ransac_info = _estimate_pairs(x, y, w, opts, diagonal)
+            transform, inliers, survey = survey_fit(transform, x, y, w, inliers, opts, sigma_unit)
+            warnings = survey.warnings
             residuals = pair_residuals(transform, x, y)
         stats = residual_stats(residuals[inliers])
         if data["pairing"] == "index" and opts.pairing == "auto" and not opts.ransac:
-            warnings = _index_pairing_warning(stats.rmse, y)
+            warnings = warnings + _index_pairing_warning(stats.rmse, y)
     estimated = time.perf_counter()
     limits = GateLimits(
         opts.max_rmse,
@@ -199,6 +208,8 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             f"{opts.expect}: a {limits.expect.dimension}-D transform, the data are {transform.dimension}-D"
         )
     gates = evaluate_gates(limits, stats, inliers, diagonal, transform)
+    if opts.require_global_test and survey is not None:
+        gates = (*gates, global_test_gate(survey))
     timing = {"read": read_done - started, "estimate": estimated - read_done, "total": time.perf_counter() - started}
     return AlignResult(
         transform=transform,
@@ -223,6 +234,8 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         target_points=y,
         warnings=warnings,
         up=opts.up if opts.model in ("yaw", "yaw-similarity", "planar") else None,
+        survey=survey,
+        helmert_convention=opts.helmert_convention,
     )
 
 

@@ -79,6 +79,13 @@ class AlignOptions:
     max_translation_error: Distance | None = None
     # constrained models (yaw, yaw-similarity, planar): the vertical axis
     up: str = "z"
+    # survey: uncertainty, the global test, data snooping, Helmert output
+    sigma: float | None = None  # a-priori sigma of a coordinate (data units)
+    alpha: float = 0.05  # global test
+    robust: str | None = None  # "snooping"
+    helmert_convention: str = "position_vector"
+    require_global_test: bool = False
+    alpha0: float = 0.001  # data snooping, per test
 
     def __post_init__(self) -> None:
         if self.pairing not in PAIRINGS:
@@ -109,6 +116,19 @@ class AlignOptions:
             raise InputError(f"--icp-iterations must be at least 1, got {self.icp_iterations}")
         if self.up not in ("x", "y", "z"):
             raise InputError(f"--up must be x, y or z, got {self.up!r}")
+        if self.sigma is not None and not (self.sigma > 0 and np.isfinite(self.sigma)):
+            raise InputError(f"--sigma must be a positive number, got {self.sigma!r}")
+        for name, value in (("--alpha", self.alpha), ("--alpha0", self.alpha0)):
+            if not 0.0 < value < 1.0:
+                raise InputError(f"{name} must be between 0 and 1 (exclusive), got {value}")
+        if self.robust not in (None, "snooping"):
+            raise InputError(f"--robust must be snooping, got {self.robust!r}")
+        if self.helmert_convention not in ("position_vector", "coordinate_frame"):
+            raise InputError(
+                f"--helmert-convention must be position_vector or coordinate_frame, got {self.helmert_convention!r}"
+            )
+        if self.robust is not None and self.pairing in ("features", "nearest"):
+            raise InputError("--robust snooping tests matched pairs; clouds registered without pairs have none")
 
     def icp_method_for(self, dimension: int) -> str:
         """The ICP step used: point-to-plane needs 3-D normals and has no scale, so a similarity, a

@@ -107,6 +107,8 @@ class AlignResult:
     target_points: Any = None
     warnings: tuple[str, ...] = ()
     up: str | None = None  # the vertical axis of a constrained model (yaw, yaw-similarity, planar)
+    survey: Any = None  # pipeline.survey.Survey for correspondence fits: the uncertainty block
+    helmert_convention: str = "position_vector"
 
     @property
     def dimension(self) -> int:
@@ -153,6 +155,15 @@ class AlignResult:
             document["warnings"] = list(self.warnings)
         if self.up is not None:
             document["up"] = self.up
+        document["uncertainty"] = None
+        if self.survey is not None:
+            from .survey import uncertainty_block
+
+            document["uncertainty"] = uncertainty_block(self.survey, self.ids, self.inlier_mask)
+        if self.dimension == 3:
+            from .survey import helmert_block
+
+            document["helmert"] = helmert_block(t, self.survey, self.helmert_convention)
         return document
 
 

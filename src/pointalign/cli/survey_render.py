@@ -1,0 +1,77 @@
+"""The surveyor's summary on stderr: sigma0, the global test, parameter standard deviations, removed
+blunders and the worst points (from the document's ``uncertainty`` and ``helmert`` blocks)."""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+_WORST_SHOWN = 10  # points listed without -v
+
+
+def _n(value: float | None, digits: int = 4) -> str:
+    return "null" if value is None else f"{value:.{digits}g}"
+
+
+def print_survey(document: dict[str, Any], verbose: int = 0) -> None:
+    u = document["uncertainty"]
+    console = Console(stderr=True, highlight=False, width=None if sys.stderr.isatty() else 120)
+    table = Table(title="uncertainty (Gauss-Markov)", show_header=False, title_justify="left", box=None, padding=(0, 2))
+    table.add_column(style="bold cyan", no_wrap=True)
+    table.add_column()
+    line = f"{_n(u['sigma0'])} (redundancy {u['redundancy']} = {u['observations']} observations - {u['unknowns']})"
+    if u["sigma_apriori"] is not None:
+        line += f", a-priori {_n(u['sigma_apriori'])}"
+    table.add_row("sigma0", line)
+    test = u["global_test"]
+    if test is not None:
+        verdict = "[green]passed[/]" if test["passed"] else "[bold red]REJECTED[/]"
+        table.add_row(
+            "global test",
+            f"chi2 {test['statistic']:.4g} vs {test['critical']:.4g} (dof {test['dof']}, alpha {test['alpha']}), "
+            f"variance factor {test['variance_factor']:.4g}: {verdict}",
+        )
+    if u["std"] is not None:
+        table.add_row("std", "  ".join(f"{k} {_n(v)}" for k, v in u["std"].items()) + "  (rotation in radians)")
+    helmert = document.get("helmert")
+    if helmert is not None and helmert.get(helmert["convention"], {}).get("std") is not None:
+        entry = helmert[helmert["convention"]]
+        p, s = entry["parameters"], entry["std"]
+        table.add_row(
+            f"helmert ({helmert['convention']})",
+            "  ".join(f"{k} {p[k]:.6f}±{s[k]:.2g}" for k in ("rx", "ry", "rz")) + " arcsec  "
+            f"s {p['s']:.4f}±{s['s']:.2g} ppm",
+        )
+    snooping = u["snooping"]
+    if snooping is not None:
+        removed = snooping["removed"]
+        names = ", ".join(
+            f"{r['id'] if r['id'] is not None else r['index']} (w {r['w']:.3g}, r {_n(r['redundancy'], 2)})"
+            for r in removed
+        )
+        table.add_row(
+            "snooping",
+            f"{snooping['statistic']}-test, alpha0 {snooping['alpha0']}, critical {_n(snooping['critical'])}: "
+            + (f"removed {len(removed)}: {names}" if removed else "no point removed"),
+        )
+    for warning in u["warnings"]:
+        table.add_row("[yellow]warning[/]", warning)
+    console.print(table)
+    points = u["points"] if verbose else u["points"][:_WORST_SHOWN]
+    if not points:
+        return
+    rows = Table(title="points, worst first", title_justify="left", box=None, padding=(0, 1))
+    d = document["dimension"]
+    for name in ("point", *(f"d{a}" for a in "xyz"[:d]), "horizontal", "vertical", "w", "redundancy", "flags"):
+        rows.add_column(name, justify="left" if name in ("point", "flags") else "right")
+    for p in points:
+        label = p["id"] if p["id"] is not None else str(p["index"])
+        cells = [label, *(f"{p[f'd{a}']:.4g}" for a in "xyz"[:d]), f"{p['horizontal']:.4g}", _n(p["vertical"])]
+        cells += [_n(p["w"], 3), _n(p["redundancy"], 2), ", ".join(p["flags"])]
+        rows.add_row(*cells)
+    console.print(rows)
+    if not verbose and len(u["points"]) > _WORST_SHOWN:
+        console.print(f"  ... {len(u['points']) - _WORST_SHOWN} more (-v lists all; --residuals-out writes every pair)")

@@ -1,0 +1,150 @@
+"""Baarda's data snooping: test every coordinate's standardized residual, remove the worst point above the
+critical value, refit, repeat (Baarda 1968, "A testing procedure for use in geodetic networks").
+
+The w-test of coordinate j is ``w_j = v_j / (sigma sqrt(q_vv,jj))`` with ``Q_vv`` the cofactor matrix of the
+residuals (core.uncertainty). With an a-priori sigma, w ~ N(0, 1) under H0 and the critical value is
+``k = N^-1(1 - alpha0 / 2)`` (3.29 for alpha0 = 0.001). Without one, sigma0 of the same fit is used: the
+statistic is then Pope's (1976) tau, whose critical value follows from Student's t with r - 1 degrees
+of freedom, ``tau_c = sqrt(r) t_c / sqrt(r - 1 + t_c^2)``.
+
+alpha0 = 0.001 is Baarda's B-method default: with power beta0 = 0.80 it gives the non-centrality
+``lambda0 = (k_{1-alpha0/2} + k_{beta0})^2 = 17.07``, the size of blunder the test finds with 80 %
+probability, and the minimal detectable bias ``MDB_j = sigma sqrt(lambda0 / (p_j r_j))``. A point is one
+pair: its w is the largest |w| of its d coordinates, so one pass runs d N tests and the share of
+blunder-free networks that lose a point is about ``1 - (1 - alpha0)^(d N)`` (measured in the tests).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import DegenerateError
+from .closed_form import Estimate, estimate
+from .conditioning import minimal_pairs
+from .constrained import planar_equivalent
+from .uncertainty import Adjustment, adjust
+
+DEFAULT_ALPHA0 = 0.001
+DEFAULT_POWER = 0.80
+# A coordinate with a redundancy number below this is hardly controlled by the others: a blunder in it
+# barely shows in its residual (Foerstner 1987: r < 0.1 is "badly controlled").
+LOW_REDUNDANCY = 0.1
+
+
+@dataclass(frozen=True)
+class Removal:
+    index: int  # into the pairs
+    w: float  # the point's largest |w| when it was removed
+    redundancy: float  # the redundancy number of that coordinate
+    iteration: int
+
+
+@dataclass(frozen=True)
+class SnoopingResult:
+    fit: Estimate
+    kept: np.ndarray  # boolean mask over the pairs
+    removed: tuple[Removal, ...]
+    critical: float
+    alpha0: float
+    statistic: str  # "w" (a-priori sigma) or "tau" (sigma0)
+    adjustment: Adjustment  # of the final fit
+    stopped: str  # "no_blunder", "no_redundancy" or "degenerate"
+
+
+def critical_value(alpha0: float, redundancy: int, known_sigma: bool) -> float | None:
+    """k for a two-sided test at alpha0: normal with a known sigma, else Pope's tau (None when r < 2)."""
+    from scipy.special import ndtri, stdtrit  # normal and Student t quantiles, without scipy.stats' import cost
+
+    if known_sigma:
+        return float(ndtri(1.0 - alpha0 / 2.0))
+    if redundancy < 2:
+        return None
+    tc = float(stdtrit(redundancy - 1, 1.0 - alpha0 / 2.0))
+    return math.sqrt(redundancy) * tc / math.sqrt(redundancy - 1 + tc * tc)
+
+
+def noncentrality(alpha0: float = DEFAULT_ALPHA0, power: float = DEFAULT_POWER) -> float:
+    """Baarda's lambda0 = (k_{1-alpha0/2} + k_{power})^2."""
+    from scipy.special import ndtri
+
+    return float((ndtri(1.0 - alpha0 / 2.0) + ndtri(power)) ** 2)
+
+
+def point_statistics(adjustment: Adjustment, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per pair: the largest |w| over its coordinates (NaN when none is controlled) and the redundancy
+    number of that coordinate."""
+    w = np.abs(adjustment.standardized(sigma))
+    n = w.shape[0]
+    worst = np.full(n, np.nan)
+    number = np.full(n, np.nan)
+    rows = np.flatnonzero(~np.all(np.isnan(w), axis=1))
+    if rows.size:
+        columns = np.nanargmax(w[rows], axis=1)
+        worst[rows] = w[rows, columns]
+        number[rows] = adjustment.redundancy_numbers[rows, columns]
+    return worst, number
+
+
+def snoop(
+    source: np.ndarray,
+    target: np.ndarray,
+    model: str,
+    weights: np.ndarray | None = None,
+    up: str = "z",
+    sigma_apriori: float | None = None,
+    alpha0: float = DEFAULT_ALPHA0,
+    used: np.ndarray | None = None,
+    method: str = "svd",
+) -> SnoopingResult:
+    """Remove blunders one at a time (worst w first) from the ``used`` pairs until none exceeds the critical value."""
+    n, d = source.shape
+    kept = np.ones(n, dtype=bool) if used is None else np.asarray(used, dtype=bool).copy()
+    if weights is not None:
+        kept &= np.asarray(weights) > 0
+    solved = planar_equivalent(model, d, up)
+    smallest = minimal_pairs(solved, d)
+    removed: list[Removal] = []
+    fit = estimate(source[kept], target[kept], model, None if weights is None else weights[kept], method, up)
+    stopped = "no_blunder"
+    while True:
+        adjustment = adjust(fit.transform, source, target, model, weights, up, sigma_apriori, kept)
+        sigma = sigma_apriori if sigma_apriori is not None else adjustment.sigma0
+        critical = critical_value(alpha0, adjustment.redundancy, sigma_apriori is not None)
+        if sigma is None or critical is None or sigma == 0.0:
+            stopped = "no_redundancy"
+            break
+        worst, number = point_statistics(adjustment, sigma)
+        worst = np.where(kept, worst, np.nan)
+        if np.all(np.isnan(worst)):
+            break
+        i = int(np.nanargmax(worst))
+        if not worst[i] > critical:
+            break
+        if int(kept.sum()) - 1 <= smallest:  # removing it would leave no redundancy to test the rest
+            stopped = "no_redundancy"
+            break
+        trial = kept.copy()
+        trial[i] = False
+        try:
+            refit = estimate(
+                source[trial], target[trial], model, None if weights is None else weights[trial], method, up
+            )
+        except DegenerateError:
+            stopped = "degenerate"
+            break
+        removed.append(Removal(i, float(worst[i]), float(number[i]), len(removed) + 1))
+        kept, fit = trial, refit
+    final_critical = critical if critical is not None else math.nan
+    return SnoopingResult(
+        fit=fit,
+        kept=kept,
+        removed=tuple(removed),
+        critical=final_critical,
+        alpha0=alpha0,
+        statistic="w" if sigma_apriori is not None else "tau",
+        adjustment=adjustment,
+        stopped=stopped,
+    )

@@ -1,0 +1,252 @@
+"""Uncertainty of a correspondence fit: the Gauss-Markov model linearised at the least-squares solution.
+
+The target coordinates are the observations, the source coordinates fixed (the classic
+"transformation with observations in the target system"), each pair weighted by ``w_i``:
+
+    l = y_i (d per pair),   l + v = f(x_i; p),   P = diag(w_i ⊗ 1_d)
+
+The closed form is the exact least-squares estimate, so at the solution the normal equations
+``A^T P v = 0`` hold and the linearised model gives (Niemeier 2008, ch. 4; Koch 1999, ch. 3):
+
+- redundancy ``r = d N - u`` (N pairs with w > 0, u unknowns of the model);
+- ``sigma0^2 = v^T P v / r``, the a-posteriori variance of unit weight;
+- ``Q_xx = (A^T P A)^-1`` and ``C_xx = sigma^2 Q_xx`` with sigma the a-priori sigma of unit weight
+  when given, else sigma0;
+- ``Q_vv = P^-1 - A Q_xx A^T`` (its diagonal only), the redundancy numbers ``r_j = (Q_vv P)_jj``
+  (``sum r_j = r``), which data snooping uses (core.snooping).
+
+Parameters: the rotation as a small-angle vector ``omega`` about the target axes at the estimate
+(``R' = exp([omega]x) R``; one angle about up for the yaw models and in 2-D), the translation, and the
+scale (similarity models). A is formed about the source centroid c for numerical range (ECEF data),
+and the covariance mapped to the document's translation ``t`` by ``t = t_c - s R c``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .constrained import CONSTRAINED_MODELS, axes, planar_equivalent
+from .transform import FloatArray, Transform
+
+
+@dataclass(frozen=True)
+class Adjustment:
+    """The Gauss-Markov quantities of one fit (pairs with weight > 0 only; ``used`` marks them)."""
+
+    parameters: tuple[str, ...]
+    observations: int
+    unknowns: int
+    redundancy: int
+    vtpv: float  # v^T P v
+    sigma0: float | None  # null when r = 0
+    sigma_apriori: float | None
+    cofactor: FloatArray  # Q_xx (u, u), document parameters (omega, t, s)
+    residuals: FloatArray  # (N, d) target - T(source), every pair
+    used: np.ndarray  # (N,) pairs in the adjustment
+    weights: FloatArray  # (N,) p_i (0 for unused)
+    redundancy_numbers: FloatArray  # (N, d): (Q_vv P)_jj, NaN for unused pairs
+
+    @property
+    def sigma(self) -> float | None:
+        """The sigma of unit weight that scales the covariance: a-priori when given, else sigma0."""
+        return self.sigma_apriori if self.sigma_apriori is not None else self.sigma0
+
+    @property
+    def covariance(self) -> FloatArray | None:
+        s = self.sigma
+        return None if s is None else s * s * self.cofactor
+
+    @property
+    def std(self) -> FloatArray | None:
+        c = self.covariance
+        return None if c is None else np.sqrt(np.clip(np.diag(c), 0.0, None))
+
+    def standardized(self, sigma: float) -> FloatArray:
+        """Baarda's w (N, d): ``v_j / (sigma sqrt(q_vv,jj))``; NaN where the redundancy number is ~0 or unused."""
+        qvv = self.redundancy_numbers / np.where(self.weights > 0, self.weights, np.nan)[:, None]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            w = self.residuals / (sigma * np.sqrt(qvv))
+        return np.where(self.redundancy_numbers > _CONTROLLED, w, np.nan)
+
+
+# Redundancy numbers below this are treated as 0: the observation is not controlled by the others
+# and its residual says nothing (Foerstner 1987 calls r < 0.1 badly controlled; this is the numeric floor).
+_CONTROLLED = 1e-9
+
+
+def parameter_names(model: str, dimension: int, up: str = "z") -> tuple[str, ...]:
+    """Unknowns of ``model``, in the order of the covariance: rotation, translation, scale."""
+    solved = planar_equivalent(model, dimension, up)
+    axis_names = "xyz"[:dimension]
+    if solved == "translation":
+        return tuple(f"t{a}" for a in axis_names)
+    if dimension == 2:
+        rotation: tuple[str, ...] = ("r",)
+    elif solved in CONSTRAINED_MODELS:
+        rotation = (f"r{up}",)
+    else:
+        rotation = ("rx", "ry", "rz")
+    translation = tuple(f"t{a}" for a in axis_names)
+    if solved == "planar":
+        h1, h2, _ = axes(up)
+        translation = (f"t{'xyz'[h1]}", f"t{'xyz'[h2]}")
+    scale = ("s",) if solved in ("similarity", "yaw-similarity") else ()
+    return rotation + translation + scale
+
+
+def _skew_columns(points: FloatArray) -> FloatArray:
+    """(N, 3, 3): for each p, the matrix M with M @ omega = omega x p = -[p]x omega."""
+    out = np.zeros((points.shape[0], 3, 3))
+    px, py, pz = points[:, 0], points[:, 1], points[:, 2]
+    out[:, 0, 1], out[:, 0, 2] = pz, -py
+    out[:, 1, 0], out[:, 1, 2] = -pz, px
+    out[:, 2, 0], out[:, 2, 1] = py, -px
+    return out
+
+
+def design(transform: Transform, points: FloatArray, model: str, up: str = "z") -> FloatArray:
+    """(N, d, u) derivatives of ``T(points)`` with respect to the parameters (omega, t, s) of
+    :func:`parameter_names`, at ``transform``. With ``points`` already centred and ``t`` read as the
+    centred translation ``t_c``, the same formula is the centred design matrix."""
+    n, d = points.shape
+    solved = planar_equivalent(model, d, up)
+    rotated = points @ transform.rotation.T  # R p
+    s = transform.scale
+    blocks: list[FloatArray] = []
+    if solved != "translation":
+        if d == 2:
+            perp = np.column_stack([-rotated[:, 1], rotated[:, 0]])  # d(R(a) p)/da
+            blocks.append(s * perp[:, :, None])
+        elif solved in CONSTRAINED_MODELS:
+            v = axes(up)[2]
+            blocks.append(s * _skew_columns(rotated)[:, :, v : v + 1])
+        else:
+            blocks.append(s * _skew_columns(rotated))
+    eye = np.broadcast_to(np.eye(d), (n, d, d))
+    if solved == "planar":
+        h1, h2, _ = axes(up)
+        blocks.append(eye[:, :, [h1, h2]])
+    else:
+        blocks.append(eye)
+    if solved in ("similarity", "yaw-similarity"):
+        blocks.append(rotated[:, :, None])
+    return np.concatenate(blocks, axis=2)
+
+
+def _centred_to_document(transform: Transform, centre: FloatArray, names: tuple[str, ...]) -> FloatArray:
+    """Jacobian of the document parameters (omega, t, s) w.r.t. the centred ones (omega, t_c, s),
+    from ``t = t_c - s R c``: dt/domega_k = -s e_k x (R c), dt/dt_c = I, dt/ds = -R c."""
+    u = len(names)
+    jac = np.eye(u)
+    t_cols = [i for i, name in enumerate(names) if name.startswith("t")]
+    if not t_cols:
+        return jac
+    axis_of = {f"t{a}": k for k, a in enumerate("xyz")}
+    rc = transform.rotation @ centre
+    # derivatives of -s R c with respect to the rotation and scale columns
+    d = centre.shape[0]
+    for j, name in enumerate(names):
+        if name.startswith("t"):
+            continue
+        if name == "s":
+            deriv = rc
+        elif d == 2:
+            deriv = transform.scale * np.array([-rc[1], rc[0]])
+        else:
+            k = "xyz".index(name[1])
+            e = np.zeros(3)
+            e[k] = 1.0
+            deriv = transform.scale * np.cross(e, rc)
+        for i in t_cols:
+            jac[i, j] = -deriv[axis_of[names[i]]]
+    return jac
+
+
+def adjust(
+    transform: Transform,
+    source: FloatArray,
+    target: FloatArray,
+    model: str,
+    weights: FloatArray | None = None,
+    up: str = "z",
+    sigma_apriori: float | None = None,
+    used: np.ndarray | None = None,
+) -> Adjustment:
+    """The Gauss-Markov quantities of ``transform`` (the least-squares fit of ``used`` pairs)."""
+    n, d = source.shape
+    w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64).copy()
+    mask = w > 0 if used is None else (np.asarray(used, dtype=bool) & (w > 0))
+    w = np.where(mask, w, 0.0)
+    names = parameter_names(model, d, up)
+    u = len(names)
+    residuals = target - transform.apply(source)
+    x = source[mask]
+    centre = np.average(x, axis=0, weights=w[mask]) if x.shape[0] else np.zeros(d)
+    a = design(transform, x - centre, model, up)  # (M, d, u), centred parameters
+    pw = w[mask]
+    normal = np.einsum("m,mdi,mdj->ij", pw, a, a)
+    observations = int(mask.sum()) * d
+    redundancy = observations - u
+    try:
+        q_centred = np.linalg.inv(normal)
+    except np.linalg.LinAlgError:
+        q_centred = np.linalg.pinv(normal)
+    q_centred = 0.5 * (q_centred + q_centred.T)
+    jac = _centred_to_document(transform, centre, names)
+    cofactor = jac @ q_centred @ jac.T
+    # redundancy numbers r_j = 1 - p_j a_j Q a_j^T (diagonal of Q_vv P)
+    hat = np.einsum("mdi,ij,mdj->md", a, q_centred, a) * pw[:, None]
+    numbers = np.full((n, d), np.nan)
+    numbers[mask] = np.clip(1.0 - hat, 0.0, 1.0)
+    vtpv = float(np.sum(w[:, None] * residuals * residuals))
+    sigma0 = math.sqrt(vtpv / redundancy) if redundancy > 0 else None
+    return Adjustment(
+        parameters=names,
+        observations=observations,
+        unknowns=u,
+        redundancy=redundancy,
+        vtpv=vtpv,
+        sigma0=sigma0,
+        sigma_apriori=sigma_apriori,
+        cofactor=cofactor,
+        residuals=residuals,
+        used=mask,
+        weights=w,
+        redundancy_numbers=numbers,
+    )
+
+
+@dataclass(frozen=True)
+class GlobalTest:
+    """The chi-square test of the variance factor: ``T = v^T P v / sigma^2 ~ chi2(r)`` under H0,
+    rejected (one-sided, sigma too optimistic) when ``T > chi2_{1-alpha}(r)``."""
+
+    statistic: float
+    dof: int
+    alpha: float
+    critical: float
+    variance_factor: float  # sigma0^2 / sigma^2
+    passed: bool
+
+
+def global_test(adjustment: Adjustment, sigma: float, alpha: float) -> GlobalTest | None:
+    """None when there is no redundancy (nothing to test)."""
+    from scipy.special import chdtri  # inverse survival function of chi2 (scipy.stats costs seconds to import)
+
+    r = adjustment.redundancy
+    if r <= 0:
+        return None
+    statistic = adjustment.vtpv / (sigma * sigma)
+    critical = float(chdtri(r, alpha))
+    return GlobalTest(statistic, r, alpha, critical, statistic / r, statistic <= critical)
+
+
+def point_covariance(
+    covariance: FloatArray, transform: Transform, points: FloatArray, model: str, up: str = "z"
+) -> FloatArray:
+    """(N, d, d) covariance of ``T(points)`` from the parameters' covariance (document parameters)."""
+    a = design(transform, points, model, up)
+    return np.einsum("ndi,ij,nej->nde", a, covariance, a)

@@ -1,0 +1,267 @@
+"""The surveyor's view of a correspondence fit: uncertainty, the global test, data snooping, per-point
+residual components and the Helmert parameters (the ``uncertainty`` and ``helmert`` blocks)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..core.constrained import axes
+from ..core.helmert import CONVENTIONS, parameter_std, parameters
+from ..core.snooping import LOW_REDUNDANCY, Removal, noncentrality, point_statistics, snoop
+from ..core.transform import Transform
+from ..core.uncertainty import Adjustment, GlobalTest, adjust, global_test
+from ..errors import InputError
+from .result import Gate
+
+
+@dataclass(frozen=True)
+class Survey:
+    """Everything the ``uncertainty`` block reports, for one fit."""
+
+    model: str
+    up: str
+    adjustment: Adjustment
+    test: GlobalTest | None
+    alpha: float
+    removed: tuple[Removal, ...]
+    robust: str | None
+    alpha0: float
+    critical: float | None  # the w / tau critical value (snooping)
+    statistic: str  # "w" or "tau"
+    warnings: tuple[str, ...]
+
+    @property
+    def sigma(self) -> float | None:
+        return self.adjustment.sigma
+
+
+def pair_weights(
+    weights: np.ndarray | None, sigmas: np.ndarray | None, sigma: float | None, path: str
+) -> tuple[Any, ...]:
+    """(weights, sigma of unit weight) from a weight column, a per-pair sigma column and --sigma.
+
+    With a sigma column the weights are ``p_i = sigma_u^2 / sigma_i^2`` (sigma_u = --sigma, or the RMS
+    of the column), so that sigma0 stays in data units and the global test compares with sigma_i."""
+    if sigmas is None:
+        return weights, sigma
+    if weights is not None:
+        raise InputError(f"{path}: a weight column and a sigma column both weight the pairs: give one of them")
+    unit = sigma if sigma is not None else float(np.sqrt(np.mean(sigmas * sigmas)))
+    return (unit / sigmas) ** 2, unit
+
+
+def survey_fit(
+    transform: Transform,
+    source: np.ndarray,
+    target: np.ndarray,
+    weights: np.ndarray | None,
+    used: np.ndarray,
+    options: Any,
+    sigma: float | None,
+) -> tuple[Transform, np.ndarray, Survey]:
+    """Snooping (when asked) on the ``used`` pairs, then the adjustment of the final fit.
+    Returns the (possibly refitted) transform, the final inlier mask and the Survey."""
+    model, up = options.model, options.up
+    removed: tuple[Removal, ...] = ()
+    critical = None
+    statistic = "w" if sigma is not None else "tau"
+    warnings: list[str] = []
+    if options.robust == "snooping":
+        snooped = snoop(source, target, model, weights, up, sigma, options.alpha0, used, options.method)
+        transform, used, adjustment = snooped.fit.transform, snooped.kept, snooped.adjustment
+        removed, critical, statistic = snooped.removed, snooped.critical, snooped.statistic
+        if snooped.stopped == "no_redundancy" and snooped.removed:
+            warnings.append("data snooping stopped: removing another point would leave no redundancy")
+    else:
+        adjustment = adjust(transform, source, target, model, weights, up, sigma, used)
+    test = global_test(adjustment, sigma, options.alpha) if sigma is not None else None
+    numbers = adjustment.redundancy_numbers
+    low = [
+        int(i)
+        for i in np.flatnonzero(
+            adjustment.used & (np.nanmin(np.where(adjustment.used[:, None], numbers, 1.0), axis=1) < LOW_REDUNDANCY)
+        )
+    ]
+    if low:
+        warnings.append(
+            f"{len(low)} point(s) with a redundancy number below {LOW_REDUNDANCY:g} (not controlled by the others: "
+            f"a blunder there hardly shows in the residuals): rows {', '.join(str(i) for i in low[:10])}"
+            + (" ..." if len(low) > 10 else "")
+        )
+    if adjustment.redundancy <= 0:
+        warnings.append("no redundancy: as many unknowns as observations, so sigma0 and the tests are undefined")
+    survey = Survey(
+        model,
+        up,
+        adjustment,
+        test,
+        options.alpha,
+        removed,
+        options.robust,
+        options.alpha0,
+        critical,
+        statistic,
+        tuple(warnings),
+    )
+    return transform, used, survey
+
+
+def _null(value: float | None) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
+def point_table(survey: Survey, inliers: np.ndarray) -> dict[str, Any]:
+    """Per pair (arrays): residual components, horizontal and vertical parts, redundancy, w, MDB and flags."""
+    adj = survey.adjustment
+    v = adj.residuals
+    n, d = v.shape
+    if d == 3:
+        h1, h2, vert = axes(survey.up)
+        horizontal, vertical = np.hypot(v[:, h1], v[:, h2]), v[:, vert]
+    else:
+        horizontal, vertical = np.hypot(v[:, 0], v[:, 1]), None
+    sigma = survey.sigma
+    if sigma is not None and sigma > 0:
+        w, number = point_statistics(adj, sigma)
+    else:
+        w = number = np.full(n, np.nan)
+    for r in survey.removed:  # a removed point keeps the w it was removed with
+        w[r.index], number[r.index] = r.w, r.redundancy
+    weakest = np.where(adj.used, np.nanmin(np.where(adj.used[:, None], adj.redundancy_numbers, 1.0), axis=1), np.nan)
+    mdb = np.full(n, np.nan)
+    if sigma is not None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mdb = np.where(weakest > 0, sigma * np.sqrt(noncentrality(survey.alpha0) / (adj.weights * weakest)), np.nan)
+    removed = {r.index for r in survey.removed}
+    low = weakest < LOW_REDUNDANCY
+    above = np.isfinite(w) & (w > survey.critical) if survey.critical is not None else np.zeros(n, dtype=bool)
+    flags = []
+    for i in range(n):
+        f = []
+        if i in removed:
+            f.append("removed")
+        elif not inliers[i]:
+            f.append("outlier")
+        if low[i]:
+            f.append("low_redundancy")
+        if above[i] and i not in removed:
+            f.append("w_above_critical")
+        flags.append(f)
+    return {
+        "residuals": v,
+        "horizontal": horizontal,
+        "vertical": vertical,
+        "w": w,
+        "redundancy": number,
+        "redundancy_numbers": adj.redundancy_numbers,
+        "mdb": mdb,
+        "flags": flags,
+    }
+
+
+# The document lists at most this many points (worst first); --residuals-out always has every pair.
+DOCUMENT_POINTS = 10_000
+
+
+def worst_first(table: dict[str, Any]) -> np.ndarray:
+    """Pair indices ordered by |w| (then residual) descending; ties by index."""
+    w = np.where(np.isfinite(table["w"]), table["w"], -1.0)
+    residual = np.linalg.norm(table["residuals"], axis=1)
+    return np.lexsort((np.arange(w.shape[0]), -residual, -w))
+
+
+def point_rows(
+    survey: Survey, ids: list[str] | None, inliers: np.ndarray, limit: int = DOCUMENT_POINTS
+) -> list[dict[str, Any]]:
+    """The document's per-point rows, worst first."""
+    table = point_table(survey, inliers)
+    v = table["residuals"]
+    d = v.shape[1]
+    rows = []
+    for i in worst_first(table)[:limit].tolist():
+        row: dict[str, Any] = {"index": i, "id": None if ids is None else ids[i]}
+        for k, axis in enumerate("xyz"[:d]):
+            row[f"d{axis}"] = float(v[i, k])
+        row["residual"] = float(np.linalg.norm(v[i]))
+        row["horizontal"] = float(table["horizontal"][i])
+        row["vertical"] = None if table["vertical"] is None else float(table["vertical"][i])
+        row["redundancy"] = _null(table["redundancy"][i])
+        row["redundancy_numbers"] = [_null(x) for x in table["redundancy_numbers"][i]]
+        row["w"] = _null(table["w"][i])
+        row["mdb"] = _null(table["mdb"][i])
+        row["flags"] = table["flags"][i]
+        rows.append(row)
+    return rows
+
+
+def uncertainty_block(survey: Survey, ids: list[str] | None, inliers: np.ndarray) -> dict[str, Any]:
+    adj = survey.adjustment
+    cov = adj.covariance
+    std = adj.std
+    test = survey.test
+    return {
+        "model": survey.model,
+        "parameters": list(adj.parameters),
+        "rotation": "small-angle vector (radians) about the target axes at the estimate: R' = exp([omega]x) R",
+        "observations": adj.observations,
+        "unknowns": adj.unknowns,
+        "redundancy": adj.redundancy,
+        "sigma0": adj.sigma0,
+        "sigma_apriori": adj.sigma_apriori,
+        "covariance_scaled_by": None if cov is None else ("a_priori" if adj.sigma_apriori is not None else "sigma0"),
+        "covariance": None if cov is None else cov.tolist(),
+        "std": None if std is None else dict(zip(adj.parameters, (float(s) for s in std), strict=True)),
+        "global_test": None
+        if test is None
+        else {
+            "statistic": test.statistic,
+            "dof": test.dof,
+            "alpha": test.alpha,
+            "critical": test.critical,
+            "variance_factor": test.variance_factor,
+            "passed": test.passed,
+        },
+        "snooping": None
+        if survey.robust != "snooping"
+        else {
+            "statistic": survey.statistic,
+            "alpha0": survey.alpha0,
+            "critical": _null(survey.critical),
+            "noncentrality": noncentrality(survey.alpha0),
+            "removed": [
+                {"index": r.index, "id": None if ids is None else ids[r.index], "w": r.w, "redundancy": r.redundancy}
+                for r in survey.removed
+            ],
+        },
+        "points": point_rows(survey, ids, inliers),
+        "points_listed": min(DOCUMENT_POINTS, int(inliers.shape[0])),
+        "warnings": list(survey.warnings),
+    }
+
+
+def helmert_block(transform: Transform, survey: Survey | None, convention: str) -> dict[str, Any] | None:
+    """The seven parameters with their standard deviations in both conventions, and the PROJ strings."""
+    if transform.dimension != 3:
+        return None
+    from ..io.geodetic import proj_string
+
+    block: dict[str, Any] = {"convention": convention, "units": {"x": "data units", "rx": "arc-seconds", "s": "ppm"}}
+    cov = survey.adjustment.covariance if survey is not None else None
+    for name in CONVENTIONS:
+        entry: dict[str, Any] = {"parameters": parameters(transform, name)}
+        entry["std"] = None if cov is None else parameter_std(transform, name, cov, survey.adjustment.parameters)  # type: ignore[union-attr]
+        entry["proj"] = proj_string(transform, name)
+        block[name] = entry
+    return block
+
+
+def global_test_gate(survey: Survey) -> Gate:
+    """``--require-global-test``: the chi-square statistic against its critical value."""
+    test = survey.test
+    if test is None:
+        return Gate("global_test", None, None, False, "no redundancy: the global test is undefined")  # type: ignore[arg-type]
+    return Gate("global_test", test.critical, test.statistic, test.passed)
