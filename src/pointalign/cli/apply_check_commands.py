@@ -15,7 +15,8 @@ from .options import DISTANCE, gate_options, json_option, nan_option, overwrite_
     short_help="Move a cloud by a transform (attributes kept, normals rotated).",
     epilog="\b\nExamples:\n  pointalign apply T.txt scan.ply -o scan_in_target.ply\n"
     "  pointalign apply result.json scan.las -o scan_back.las --inverse\n"
-    "  pointalign apply T.npy points.csv -o moved.csv",
+    "  pointalign apply T.npy points.csv -o moved.csv\n"
+    "  pointalign apply result.json stakeout.csv -o moved.csv --covariance",
 )
 @click.argument("transform", type=click.Path(dir_okay=False))
 @click.argument("input_path", metavar="INPUT", type=click.Path(dir_okay=False))
@@ -30,6 +31,12 @@ from .options import DISTANCE, gate_options, json_option, nan_option, overwrite_
 @nan_option
 @overwrite_option
 @verbosity_options
+@click.option(
+    "--covariance",
+    is_flag=True,
+    help="With a fitted result document (.json): add each moved point's standard deviations "
+    "(sigma_x, sigma_y, sigma_z, sigma) propagated from the fit's covariance.",
+)
 @click.pass_obj
 def apply_command(
     session: Session,
@@ -41,6 +48,7 @@ def apply_command(
     overwrite: bool,
     verbose: int,
     quiet: bool,
+    covariance: bool = False,
 ) -> None:
     """Write INPUT moved by TRANSFORM (.txt, .npy or a result .json) to OUTPUT, any cloud format."""
     session.verbose, session.quiet = verbose, quiet
@@ -49,7 +57,7 @@ def apply_command(
     from .outputs import warn_unwritten
 
     check_outputs([output], overwrite)
-    payload, unwritten = apply_transform(transform, input_path, output, inverse, nan)
+    payload, unwritten = apply_transform(transform, input_path, output, inverse, nan, covariance)
     write_outputs({output: payload}, overwrite)
     if not quiet:
         warn_unwritten(output, unwritten)

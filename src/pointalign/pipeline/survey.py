@@ -265,3 +265,33 @@ def global_test_gate(survey: Survey) -> Gate:
     if test is None:
         return Gate("global_test", None, None, False, "no redundancy: the global test is undefined")  # type: ignore[arg-type]
     return Gate("global_test", test.critical, test.statistic, test.passed)
+
+
+def moved_point_sigmas(document_path: str, moved: np.ndarray, points: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-point standard deviations of ``T(points)`` from the covariance in a result document."""
+    import json
+
+    from ..core.uncertainty import point_covariance
+    from ..io.files import read_bytes
+
+    data, _ = read_bytes(document_path)
+    try:
+        document = json.loads(data)
+        block = document.get("uncertainty") if isinstance(document, dict) else None
+        covariance = None if not isinstance(block, dict) else block.get("covariance")
+        model = document["model"]
+    except (ValueError, KeyError, TypeError, AttributeError):
+        covariance = None
+    if covariance is None:
+        raise InputError(
+            f"{document_path}: --covariance needs a result document (.json) of a correspondence fit with an "
+            "uncertainty block (covariance); this transform has none"
+        )
+    transform = Transform.from_matrix(np.asarray(document["transform"]["matrix"], dtype=np.float64))
+    cov = np.asarray(covariance, dtype=np.float64)
+    per_point = point_covariance(cov, transform, points, model, document.get("up") or "z")
+    std = np.sqrt(np.clip(np.einsum("nii->ni", per_point), 0.0, None))
+    out = {f"sigma_{a}": std[:, k].copy() for k, a in enumerate("xyz"[: points.shape[1]])}
+    out["sigma"] = np.sqrt(np.sum(std * std, axis=1))
+    del moved
+    return out
