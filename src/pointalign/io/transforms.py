@@ -47,6 +47,9 @@ def _geodetic_bytes(path: str, matrix: np.ndarray, document: dict[str, object] |
         return pdal_bytes(matrix)
     helmert = document.get("helmert") if document is not None else None
     convention = helmert.get("convention", "position_vector") if isinstance(helmert, dict) else "position_vector"
+    written = helmert.get(convention, {}).get("proj") if isinstance(helmert, dict) else None
+    if isinstance(written, str):  # the document's string: from the fitted parts, not re-split from the matrix
+        return (written + "\n").encode()
     try:
         transform = Transform.from_matrix(matrix)
     except ValueError as exc:
