@@ -18,6 +18,8 @@ FILES = (
     "scan_a.ply",
     "scan_b.ply",
     "scan_b_from_a_truth.txt",
+    "control_points_survey.csv",
+    "control_points_survey_truth.txt",
 )
 
 
@@ -61,6 +63,60 @@ def control_points_2d(rng: np.random.Generator) -> tuple[str, Transform]:
     world[[4, 19]] += np.array([[25.0, -8.0], [-6.0, 30.0]])
     lines = ["# map digitising: pixel (sx, sy) -> metres (tx, ty); rows 5 and 20 are blunders", "sx,sy,tx,ty"]
     lines += [f"{p[0]:.2f},{p[1]:.2f},{w[0]:.3f},{w[1]:.3f}" for p, w in zip(pixels, world, strict=True)]
+    return "\n".join(lines) + "\n", truth
+
+
+def _ecef(lat_deg: np.ndarray, lon_deg: np.ndarray, height: np.ndarray) -> np.ndarray:
+    """Geocentric (ECEF) coordinates on the GRS80 ellipsoid, metres."""
+    a, f = 6378137.0, 1 / 298.257222101
+    e2 = f * (2 - f)
+    lat, lon = np.radians(lat_deg), np.radians(lon_deg)
+    n = a / np.sqrt(1 - e2 * np.sin(lat) ** 2)
+    return np.column_stack(
+        [
+            (n + height) * np.cos(lat) * np.cos(lon),
+            (n + height) * np.cos(lat) * np.sin(lon),
+            (n * (1 - e2) + height) * np.sin(lat),
+        ]
+    )
+
+
+def control_points_survey(rng: np.random.Generator) -> tuple[str, Transform]:
+    """18 GNSS control points of a datum transformation (old geocentric frame -> new, a rigid Helmert: three
+    shifts, three small rotations, no scale), ECEF metres, each with its own a-priori sigma (3-8 mm), and one
+    blunder (a mistyped height: +0.12 m in Z on CP011)."""
+    from .core.helmert import ARCSEC
+
+    n = 18
+    lat = 52.4 + rng.uniform(-0.15, 0.15, n)
+    lon = 13.1 + rng.uniform(-0.25, 0.25, n)
+    old = _ecef(lat, lon, rng.uniform(30, 120, n))
+    angles = np.array([0.81, -1.23, 2.37]) * ARCSEC  # position-vector rotations, arc-seconds
+    ca, sa, cb, sb, cc, sc = (
+        np.cos(angles[0]),
+        np.sin(angles[0]),
+        np.cos(angles[1]),
+        np.sin(angles[1]),
+        np.cos(angles[2]),
+        np.sin(angles[2]),
+    )
+    rotation = (
+        np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]])
+        @ np.array([[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])
+        @ np.array([[cc, -sc, 0], [sc, cc, 0], [0, 0, 1]])
+    )
+    truth = Transform(rotation, np.array([-87.312, 12.904, 104.215]))  # rigid: the frames share their scale
+    sigma = rng.choice([0.003, 0.005, 0.008], n)
+    new = truth.apply(old) + rng.normal(0, 1, (n, 3)) * sigma[:, None]
+    new[10, 2] += 0.12
+    lines = [
+        "# GNSS control points: old datum (sx, sy, sz) -> new datum (tx, ty, tz), geocentric metres;",
+        "# sigma: a-priori standard deviation of each coordinate (m); CP011 carries a blunder on purpose",
+        "id,sx,sy,sz,tx,ty,tz,sigma",
+    ]
+    for i in range(n):
+        o, t = old[i], new[i]
+        lines.append(f"CP{i + 1:03d},{o[0]:.4f},{o[1]:.4f},{o[2]:.4f},{t[0]:.4f},{t[1]:.4f},{t[2]:.4f},{sigma[i]:.3f}")
     return "\n".join(lines) + "\n", truth
 
 
@@ -135,6 +191,10 @@ def write_sample_data(folder: str) -> list[str]:
         # scan_b = T(scan_a's frame): aligning A onto B must recover this matrix.
         "scan_b_from_a_truth.txt": format_matrix(t_scan.matrix).encode(),
     }
+    # its own generator, so that adding it left the other files' bytes unchanged
+    survey, t_survey = control_points_survey(np.random.default_rng(SEED + 13))
+    contents["control_points_survey.csv"] = survey.encode()
+    contents["control_points_survey_truth.txt"] = format_matrix(t_survey.matrix).encode()
     written = []
     for name in FILES:
         path = os.path.join(folder, name)

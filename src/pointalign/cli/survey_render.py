@@ -40,10 +40,13 @@ def print_survey(document: dict[str, Any], verbose: int = 0) -> None:
     if helmert is not None and helmert.get(helmert["convention"], {}).get("std") is not None:
         entry = helmert[helmert["convention"]]
         p, s = entry["parameters"], entry["std"]
+
+        def pm(k: str, digits: str) -> str:
+            return f"{k} {p[k]:{digits}}" + (f"±{s[k]:.2g}" if s[k] is not None else " (fixed)")
+
         table.add_row(
             f"helmert ({helmert['convention']})",
-            "  ".join(f"{k} {p[k]:.6f}±{s[k]:.2g}" for k in ("rx", "ry", "rz")) + " arcsec  "
-            f"s {p['s']:.4f}±{s['s']:.2g} ppm",
+            "  ".join(pm(k, ".6f") for k in ("rx", "ry", "rz")) + " arcsec  " + pm("s", ".4f") + " ppm",
         )
     snooping = u["snooping"]
     if snooping is not None:

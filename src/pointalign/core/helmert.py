@@ -86,8 +86,10 @@ def jacobian(transform: Transform, convention: str, parameter_names: tuple[str, 
 
 def parameter_std(
     transform: Transform, convention: str, covariance: FloatArray, parameter_names: tuple[str, ...]
-) -> dict[str, float]:
-    """Standard deviations of the seven parameters (0 for those the model holds fixed)."""
+) -> dict[str, float | None]:
+    """Standard deviations of the seven parameters (None for those the model holds fixed, such as s of a
+    rigid fit)."""
     jac = jacobian(transform, convention, parameter_names)
-    cov = jac @ covariance @ jac.T
-    return dict(zip(NAMES, (float(v) for v in np.sqrt(np.clip(np.diag(cov), 0.0, None))), strict=True))
+    std = np.sqrt(np.clip(np.diag(jac @ covariance @ jac.T), 0.0, None))
+    free = np.any(jac != 0.0, axis=1)
+    return {name: (float(v) if f else None) for name, v, f in zip(NAMES, std, free, strict=True)}

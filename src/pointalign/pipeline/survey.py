@@ -76,6 +76,12 @@ def survey_fit(
         removed, critical, statistic = snooped.removed, snooped.critical, snooped.statistic
         if snooped.stopped == "no_redundancy" and snooped.removed:
             warnings.append("data snooping stopped: removing another point would leave no redundancy")
+        total = int(np.count_nonzero(used)) + len(removed)
+        if len(removed) > max(1, total // 10):
+            warnings.append(
+                f"data snooping removed {len(removed)} of {total} pairs: that many blunders suggests a wrong model "
+                "(a scale? --model similarity) or a too small --sigma; gross contamination is --ransac's job"
+            )
     else:
         adjustment = adjust(transform, source, target, model, weights, up, sigma, used)
     test = global_test(adjustment, sigma, options.alpha) if sigma is not None else None

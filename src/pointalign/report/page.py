@@ -92,6 +92,10 @@ def result_report(
 ) -> str:
     """The page for one alignment or check: views before and after, residuals, ICP, the numbers."""
     parts = [f"<h1>{escape(title)}</h1>", _numbers(doc)]
+    if doc.get("uncertainty"):
+        from .survey_section import survey_section
+
+        parts.append(survey_section(doc))
     if source is not None and target is not None and source.shape[1] in (2, 3):
         matrix = np.array(doc["transform"]["matrix"])
         d = source.shape[1]
