@@ -214,3 +214,36 @@ def test_cli_refuses_bad_up_and_vertical_line(cli, tmp_path):
     flat = write_pairs(tmp_path / "flat.csv", x[:, :2] + [[0, 0]] + np.arange(10.0).reshape(5, 2), x[:, :2] + 1)
     run = cli("align", flat, "--model", "planar", "--up", "y")
     assert run.code == 2 and "up axis is z" in run.err
+
+
+@pytest.mark.parametrize(("model", "method"), [("yaw", "plane"), ("planar", "point"), ("yaw-similarity", "point")])
+def test_cli_clouds_icp_keeps_the_constraint(cli, tmp_path, model, method):
+    gx, gy = np.random.default_rng(5).uniform(-1, 1, (2, 4000))  # scattered, not a grid (grids trap point-to-point)
+    surface = np.column_stack([gx, gy, 0.2 * np.sin(3 * gx) * np.cos(2 * gy)])
+    truth = Transform(yaw_rotation(np.radians(2.0), "z"), [0.02, -0.01, 0.0 if model == "planar" else 0.015])
+    if model == "yaw-similarity":
+        truth = Transform(truth.rotation, truth.translation, 1.01)
+    source = truth.inverse().apply(surface)
+    for name, points in (("src.xyz", source), ("dst.xyz", surface)):
+        (tmp_path / name).write_text("\n".join(" ".join(repr(float(v)) for v in p) for p in points) + "\n")
+    run = cli(
+        "align",
+        tmp_path / "src.xyz",
+        tmp_path / "dst.xyz",
+        "--pairing",
+        "nearest",
+        "--model",
+        model,
+        "--icp-method",
+        method,
+        "--icp-max-distance",
+        "0.2",
+        "--json",
+        "-q",
+    )
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    assert doc["icp"]["method"] == method and doc["model"] == model and doc["uncertainty"] is None
+    got = np.array(doc["transform"]["matrix"])
+    assert np.allclose(np.array(doc["transform"]["rotation"])[:, 2], [0, 0, 1], atol=1e-12)
+    assert np.allclose(got, truth.matrix, atol=2e-3)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from statistics import NormalDist
 
 import numpy as np
 
@@ -32,6 +33,7 @@ DEFAULT_POWER = 0.80
 # A coordinate with a redundancy number below this is hardly controlled by the others: a blunder in it
 # barely shows in its residual (Foerstner 1987: r < 0.1 is "badly controlled").
 LOW_REDUNDANCY = 0.1
+_NORMAL = NormalDist()  # Wichura's AS241 quantiles, accurate to 1e-16, without importing scipy
 
 
 @dataclass(frozen=True)
@@ -56,36 +58,32 @@ class SnoopingResult:
 
 def critical_value(alpha0: float, redundancy: int, known_sigma: bool) -> float | None:
     """k for a two-sided test at alpha0: normal with a known sigma, else Pope's tau (None when r < 2)."""
-    from scipy.special import ndtri, stdtrit  # normal and Student t quantiles, without scipy.stats' import cost
-
     if known_sigma:
-        return float(ndtri(1.0 - alpha0 / 2.0))
+        return _NORMAL.inv_cdf(1.0 - alpha0 / 2.0)
     if redundancy < 2:
         return None
+    from scipy.special import stdtrit  # Student t quantile (scipy.stats would cost seconds to import)
+
     tc = float(stdtrit(redundancy - 1, 1.0 - alpha0 / 2.0))
     return math.sqrt(redundancy) * tc / math.sqrt(redundancy - 1 + tc * tc)
 
 
 def noncentrality(alpha0: float = DEFAULT_ALPHA0, power: float = DEFAULT_POWER) -> float:
     """Baarda's lambda0 = (k_{1-alpha0/2} + k_{power})^2."""
-    from scipy.special import ndtri
-
-    return float((ndtri(1.0 - alpha0 / 2.0) + ndtri(power)) ** 2)
+    return (_NORMAL.inv_cdf(1.0 - alpha0 / 2.0) + _NORMAL.inv_cdf(power)) ** 2
 
 
 def point_statistics(adjustment: Adjustment, sigma: float) -> tuple[np.ndarray, np.ndarray]:
     """Per pair: the largest |w| over its coordinates (NaN when none is controlled) and the redundancy
     number of that coordinate."""
     w = np.abs(adjustment.standardized(sigma))
-    n = w.shape[0]
-    worst = np.full(n, np.nan)
-    number = np.full(n, np.nan)
-    rows = np.flatnonzero(~np.all(np.isnan(w), axis=1))
-    if rows.size:
-        columns = np.nanargmax(w[rows], axis=1)
-        worst[rows] = w[rows, columns]
-        number[rows] = adjustment.redundancy_numbers[rows, columns]
-    return worst, number
+    filled = np.where(np.isnan(w), -1.0, w)  # |w| >= 0: -1 marks an untested coordinate
+    columns = np.argmax(filled, axis=1)
+    rows = np.arange(w.shape[0])
+    worst = filled[rows, columns]
+    tested = worst >= 0
+    number = np.where(tested, adjustment.redundancy_numbers[rows, columns], np.nan)
+    return np.where(tested, worst, np.nan), number
 
 
 def snoop(

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .constrained import CONSTRAINED_MODELS, axes, planar_equivalent
+from .moments import _shifted
 from .transform import FloatArray, Transform
 
 
@@ -136,6 +137,14 @@ def design(transform: Transform, points: FloatArray, model: str, up: str = "z") 
     return np.concatenate(blocks, axis=2)
 
 
+def affine_design(transform: Transform, dimension: int, model: str, up: str = "z") -> FloatArray:
+    """(d+1, d, u): B_0 = A(0) and B_k = A(e_k) - A(0), so that ``design(p) = B_0 + sum_k p_k B_k``."""
+    probe = np.vstack([np.zeros((1, dimension)), np.eye(dimension)])
+    a = design(transform, probe, model, up)
+    a[1:] -= a[0]
+    return a
+
+
 def _centred_to_document(transform: Transform, centre: FloatArray, names: tuple[str, ...]) -> FloatArray:
     """Jacobian of the document parameters (omega, t, s) w.r.t. the centred ones (omega, t_c, s),
     from ``t = t_c - s R c``: dt/domega_k = -s e_k x (R c), dt/dt_c = I, dt/ds = -R c."""
@@ -183,11 +192,25 @@ def adjust(
     names = parameter_names(model, d, up)
     u = len(names)
     residuals = target - transform.apply(source)
-    x = source[mask]
-    centre = np.average(x, axis=0, weights=w[mask]) if x.shape[0] else np.zeros(d)
-    a = design(transform, x - centre, model, up)  # (M, d, u), centred parameters
-    pw = w[mask]
-    normal = np.einsum("m,mdi,mdj->ij", pw, a, a)
+    everything = bool(mask.all())
+    x = source if everything else source[mask]
+    pw = w if everything else w[mask]
+    unweighted = bool(np.all(pw == 1.0))
+    if x.shape[0] == 0:
+        centre = np.zeros(d)
+    else:
+        centre = x.mean(axis=0) if unweighted else (pw @ x) / pw.sum()
+    # The design rows are affine in the (centred) point: A(p) = B_0 + sum_k p_k B_k. So the normal matrix
+    # needs only the weighted moments of [1, p], and each redundancy number a quadratic form in [1, p]:
+    # O(N d^2) work and memory, never the (N, d, u) design matrix itself.
+    basis = affine_design(transform, d, model, up)  # (d+1, d, u)
+    p = _shifted(x, centre)
+    wp = p if unweighted else p * pw[:, None]
+    moments = np.empty((d + 1, d + 1))  # sum w [1, p]^T [1, p]
+    moments[0, 0] = pw.sum()
+    moments[0, 1:] = moments[1:, 0] = wp.sum(axis=0)
+    moments[1:, 1:] = wp.T @ p
+    normal = np.einsum("mn,mji,njk->ik", moments, basis, basis)
     observations = int(mask.sum()) * d
     redundancy = observations - u
     try:
@@ -198,10 +221,21 @@ def adjust(
     jac = _centred_to_document(transform, centre, names)
     cofactor = jac @ q_centred @ jac.T
     # redundancy numbers r_j = 1 - p_j a_j Q a_j^T (diagonal of Q_vv P)
-    hat = np.einsum("mdi,ij,mdj->md", a, q_centred, a) * pw[:, None]
-    numbers = np.full((n, d), np.nan)
-    numbers[mask] = np.clip(1.0 - hat, 0.0, 1.0)
-    vtpv = float(np.sum(w[:, None] * residuals * residuals))
+    forms = np.einsum("mji,ik,njk->jmn", basis, q_centred, basis)  # (d, d+1, d+1)
+    # h_j = G_00 + 2 p . G_0k + p^T G_kl p for every coordinate j, from two matrix products
+    linear = p @ (2.0 * forms[:, 0, 1:]).T + forms[:, 0, 0]  # (M, d)
+    quadratic = (p @ forms[:, 1:, 1:].transpose(1, 0, 2).reshape(d, d * d)).reshape(-1, d, d)  # (M, j, l)
+    hat = linear + np.einsum("mjl,ml->mj", quadratic, p)
+    if not unweighted:
+        hat *= pw[:, None]
+    np.subtract(1.0, hat, out=hat)
+    np.clip(hat, 0.0, 1.0, out=hat)
+    if everything:
+        numbers = hat
+    else:
+        numbers = np.full((n, d), np.nan)
+        numbers[mask] = hat
+    vtpv = float(w @ np.einsum("ij,ij->i", residuals, residuals))
     sigma0 = math.sqrt(vtpv / redundancy) if redundancy > 0 else None
     return Adjustment(
         parameters=names,

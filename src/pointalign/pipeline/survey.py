@@ -89,7 +89,7 @@ def survey_fit(
     low = [
         int(i)
         for i in np.flatnonzero(
-            adjustment.used & (np.nanmin(np.where(adjustment.used[:, None], numbers, 1.0), axis=1) < LOW_REDUNDANCY)
+            adjustment.used & (np.min(np.where(adjustment.used[:, None], numbers, 1.0), axis=1) < LOW_REDUNDANCY)
         )
     ]
     if low:
@@ -120,6 +120,20 @@ def _null(value: float | None) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 
 
+@dataclass(frozen=True)
+class Flags:
+    """Per-pair flags as boolean arrays; ``flags[i]`` lists pair i's names (built only for the rows shown)."""
+
+    removed: np.ndarray
+    outlier: np.ndarray
+    low_redundancy: np.ndarray
+    w_above_critical: np.ndarray
+
+    def __getitem__(self, i: int) -> list[str]:
+        names = ("removed", "outlier", "low_redundancy", "w_above_critical")
+        return [name for name in names if getattr(self, name)[i]]
+
+
 def point_table(survey: Survey, inliers: np.ndarray) -> dict[str, Any]:
     """Per pair (arrays): residual components, horizontal and vertical parts, redundancy, w, MDB and flags."""
     adj = survey.adjustment
@@ -137,26 +151,15 @@ def point_table(survey: Survey, inliers: np.ndarray) -> dict[str, Any]:
         w = number = np.full(n, np.nan)
     for r in survey.removed:  # a removed point keeps the w it was removed with
         w[r.index], number[r.index] = r.w, r.redundancy
-    weakest = np.where(adj.used, np.nanmin(np.where(adj.used[:, None], adj.redundancy_numbers, 1.0), axis=1), np.nan)
+    weakest = np.where(adj.used, np.min(np.where(adj.used[:, None], adj.redundancy_numbers, 1.0), axis=1), np.nan)
     mdb = np.full(n, np.nan)
     if sigma is not None:
         with np.errstate(divide="ignore", invalid="ignore"):
             mdb = np.where(weakest > 0, sigma * np.sqrt(noncentrality(survey.alpha0) / (adj.weights * weakest)), np.nan)
-    removed = {r.index for r in survey.removed}
-    low = weakest < LOW_REDUNDANCY
+    removed = np.zeros(n, dtype=bool)
+    removed[[r.index for r in survey.removed]] = True
     above = np.isfinite(w) & (w > survey.critical) if survey.critical is not None else np.zeros(n, dtype=bool)
-    flags = []
-    for i in range(n):
-        f = []
-        if i in removed:
-            f.append("removed")
-        elif not inliers[i]:
-            f.append("outlier")
-        if low[i]:
-            f.append("low_redundancy")
-        if above[i] and i not in removed:
-            f.append("w_above_critical")
-        flags.append(f)
+    flags = Flags(removed, ~removed & ~np.asarray(inliers, dtype=bool), weakest < LOW_REDUNDANCY, above & ~removed)
     return {
         "residuals": v,
         "horizontal": horizontal,
@@ -173,11 +176,15 @@ def point_table(survey: Survey, inliers: np.ndarray) -> dict[str, Any]:
 DOCUMENT_POINTS = 10_000
 
 
-def worst_first(table: dict[str, Any]) -> np.ndarray:
+def worst_first(table: dict[str, Any], limit: int = DOCUMENT_POINTS) -> np.ndarray:
     """Pair indices ordered by |w| (then residual) descending; ties by index."""
     w = np.where(np.isfinite(table["w"]), table["w"], -1.0)
-    residual = np.linalg.norm(table["residuals"], axis=1)
-    return np.lexsort((np.arange(w.shape[0]), -residual, -w))
+    residual = np.sqrt(np.einsum("ij,ij->i", table["residuals"], table["residuals"]))
+    index = np.arange(w.shape[0])
+    if limit < w.shape[0]:  # the top ``limit`` by w first (linear time), then sort only those
+        index = np.sort(np.argpartition(-w, limit - 1)[:limit])
+    order = np.lexsort((index, -residual[index], -w[index]))
+    return index[order]
 
 
 def point_rows(
@@ -188,7 +195,7 @@ def point_rows(
     v = table["residuals"]
     d = v.shape[1]
     rows = []
-    for i in worst_first(table)[:limit].tolist():
+    for i in worst_first(table, limit).tolist():
         row: dict[str, Any] = {"index": i, "id": None if ids is None else ids[i]}
         for k, axis in enumerate("xyz"[:d]):
             row[f"d{axis}"] = float(v[i, k])
