@@ -129,3 +129,12 @@ def test_low_redundancy_points_are_named(cli, tmp_path, rng):
 def test_snooping_refuses_clouds(cli, tmp_path):
     run = cli("align", "a.ply", "b.ply", "--pairing", "features", "--robust", "snooping")
     assert run.code == 2 and "snooping" in run.err
+
+
+def test_survey_options_refuse_clouds_without_pairs(cli):
+    from tests.conftest import SAMPLE_DATA
+
+    run = cli("align", SAMPLE_DATA / "scan_a.ply", SAMPLE_DATA / "scan_b.ply", "--sigma", "0.001")
+    assert run.code == 2 and "--sigma" in run.err and "features" in run.err
+    run = cli("align", SAMPLE_DATA / "scan_a.ply", SAMPLE_DATA / "scan_b.ply", "--robust", "snooping")
+    assert run.code == 2 and "snooping" in run.err

@@ -175,6 +175,13 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         read_done = time.perf_counter()
         x, y, w = data["source"], data["target"], data["weights"]
         survey = None
+        if data["pairing"] in ("features", "nearest") and (opts.sigma is not None or opts.require_global_test):
+            raise InputError(
+                f"--sigma and --require-global-test test matched pairs; --pairing {data['pairing']} registers clouds "
+                "without pairs (give matched points: an id column, or --pairing index)"
+            )
+        if opts.robust is not None and data["pairing"] in ("features", "nearest"):
+            raise InputError("--robust snooping tests matched pairs; clouds registered without pairs have none")
         if data["pairing"] not in ("features", "nearest"):
             w, sigma_unit = pair_weights(w, data.get("sigmas"), opts.sigma, data["inputs"][0].path)
             if opts.require_global_test and sigma_unit is None:
