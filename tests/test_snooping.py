@@ -138,3 +138,12 @@ def test_survey_options_refuse_clouds_without_pairs(cli):
     assert run.code == 2 and "--sigma" in run.err and "features" in run.err
     run = cli("align", SAMPLE_DATA / "scan_a.ply", SAMPLE_DATA / "scan_b.ply", "--robust", "snooping")
     assert run.code == 2 and "snooping" in run.err
+
+
+def test_snooping_that_removes_many_points_warns_of_a_wrong_model(cli, tmp_path, rng):
+    x = rng.uniform(0, 200, (20, 3))
+    tilt = Rotation.from_rotvec([np.radians(1.0), 0, 0]).as_matrix()
+    path = write_pairs(tmp_path / "tilt.csv", x, x @ tilt.T + rng.normal(0, 0.005, x.shape))
+    doc = json.loads(cli("align", path, "--model", "yaw", "--sigma", "0.005", "--robust", "snooping", "--json").out)
+    assert len(doc["uncertainty"]["snooping"]["removed"]) > 2
+    assert any("wrong model" in w for w in doc["warnings"])

@@ -60,9 +60,7 @@ def print_survey(document: dict[str, Any], verbose: int = 0) -> None:
             f"{snooping['statistic']}-test, alpha0 {snooping['alpha0']}, critical {_n(snooping['critical'])}: "
             + (f"removed {len(removed)}: {names}" if removed else "no point removed"),
         )
-    for warning in u["warnings"]:
-        table.add_row("[yellow]warning[/]", warning)
-    console.print(table)
+    console.print(table)  # the block's warnings are the result's, printed with the summary above
     points = u["points"] if verbose else u["points"][:_WORST_SHOWN]
     if not points:
         return

@@ -80,7 +80,7 @@ def survey_fit(
         if len(removed) > max(1, total // 10):
             warnings.append(
                 f"data snooping removed {len(removed)} of {total} pairs: that many blunders suggests a wrong model "
-                "(a scale? --model similarity) or a too small --sigma; gross contamination is --ransac's job"
+                "(a scale or a tilt it lacks) or too small a --sigma; gross contamination is --ransac's job"
             )
     else:
         adjustment = adjust(transform, source, target, model, weights, up, sigma, used)
