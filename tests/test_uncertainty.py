@@ -268,6 +268,8 @@ def test_apply_covariance_writes_a_sigma_column(cli, tmp_path, rng):
     got = np.array([[float(c) for c in line.split(",")] for line in lines[1:]])
     assert np.allclose(got[:, :3], t.apply(x[:5]), atol=1e-9)
     assert np.allclose(got[:, -1], np.sqrt(np.trace(expected, axis1=1, axis2=2)), rtol=1e-9)
+    run = cli("apply", doc_path, points, "-o", tmp_path / "inv.csv", "--covariance", "--inverse")
+    assert run.code == 2 and "--inverse" in run.err
     # a transform without uncertainty cannot give one
     txt = tmp_path / "T.txt"
     txt.write_text("1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")
