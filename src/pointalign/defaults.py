@@ -9,6 +9,10 @@ UP = "z"  # the vertical axis of the constrained models (yaw, yaw-similarity, pl
 METHOD = "svd"
 PAIRING = "auto"
 NAN = "error"
+# survey fits: the global test, data snooping, the Helmert step's rotation convention
+ALPHA = 0.05
+ALPHA0 = 0.001
+HELMERT_CONVENTION = "position_vector"
 # RANSAC
 CONFIDENCE = 0.999
 MAX_ITERATIONS = 10_000_000  # an upper bound: the adaptive stop (log(1-p)/log(1-w^m)) usually ends far sooner

@@ -25,6 +25,7 @@ from .gates import GateLimits, evaluate_gates
 from .options import AlignOptions, Distance
 from .pairing import index_misfit, pair_points, pairing_rule, require_rows_correspond
 from .result import AlignResult, IcpInfo, RansacInfo
+from .survey import global_test_gate, pair_weights, survey_fit
 
 
 def _is_path(value: Any) -> bool:
@@ -52,6 +53,7 @@ def _pairs_from_file_or_array(source: Any, options: AlignOptions) -> dict[str, A
             "ids": pairs.ids,
             "inputs": (pairs.info,),
             "dropped": pairs.dropped,
+            "sigmas": pairs.sigmas,
         }
     array = np.asarray(source, dtype=np.float64)
     if array.ndim != 2 or array.shape[1] % 2:
@@ -175,6 +177,18 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
                 data.update(source=src.points, target=dst.points, ids=None, detail={})
         read_done = time.perf_counter()
         x, y, w = data["source"], data["target"], data["weights"]
+        survey = None
+        if data["pairing"] in ("features", "nearest") and (opts.sigma is not None or opts.require_global_test):
+            raise InputError(
+                f"--sigma and --require-global-test test matched pairs; --pairing {data['pairing']} registers clouds "
+                "without pairs (give matched points: an id column, or --pairing index)"
+            )
+        if opts.robust is not None and data["pairing"] in ("features", "nearest"):
+            raise InputError("--robust snooping tests matched pairs; clouds registered without pairs have none")
+        if data["pairing"] not in ("features", "nearest"):
+            w, sigma_unit = pair_weights(w, data.get("sigmas"), opts.sigma, data["inputs"][0].path)
+            if opts.require_global_test and sigma_unit is None:
+                raise InputError("--require-global-test needs the a-priori sigma: --sigma S or a sigma column")
         diagonal = bounding_diagonal(y) if _uses_percent(opts) or data["pairing"] in ("features", "nearest") else np.nan
         icp_info = None
         warnings: tuple[str, ...] = ()
@@ -184,13 +198,15 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             data["detail"] = detail
         else:
             transform, inliers, conditioning, threshold, ransac_info = _estimate_pairs(x, y, w, opts, diagonal)
+            transform, inliers, survey = survey_fit(transform, x, y, w, inliers, opts, sigma_unit)
+            warnings = survey.warnings
             residuals = pair_residuals(transform, x, y)
         stats = residual_stats(residuals[inliers])
         if data["pairing"] == "index" and not opts.ransac:
             if data["rule"] == "tables_equal_counts":
                 require_rows_correspond(stats.rmse, src, dst)
             else:
-                warnings = _index_pairing_warning(stats.rmse, y)
+                warnings = warnings + _index_pairing_warning(stats.rmse, y)
     estimated = time.perf_counter()
     limits = GateLimits(
         opts.max_rmse,
@@ -205,6 +221,8 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             f"{opts.expect}: a {limits.expect.dimension}-D transform, the data are {transform.dimension}-D"
         )
     gates = evaluate_gates(limits, stats, inliers, diagonal, transform)
+    if opts.require_global_test and survey is not None:
+        gates = (*gates, global_test_gate(survey))
     timing = {"read": read_done - started, "estimate": estimated - read_done, "total": time.perf_counter() - started}
     return AlignResult(
         transform=transform,
@@ -230,6 +248,8 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         warnings=(*notes, *warnings),
         up=opts.up if opts.model in ("yaw", "yaw-similarity", "planar") else None,
         pairing_rule=data["rule"],
+        survey=survey,
+        helmert_convention=opts.helmert_convention,
     )
 
 
