@@ -68,12 +68,14 @@ def read_transform_noted(path: str) -> tuple[Transform, str | None]:
     ground truth) and was replaced by the nearest rotation, one line that says so."""
     ext = extension(path)
     if ext not in TRANSFORM_EXTENSIONS:
-        raise InputError(f"{path}: unsupported transform file type '.{ext}' (use .txt, .npy or .json)")
+        raise InputError(
+            f"{path}: unsupported transform file type '.{ext}' (use .txt, .npy, .json, .proj or .pdal.json)"
+        )
     data, _ = read_bytes(path)
     if ext == "proj":
         from .geodetic import read_proj
 
-        return read_proj(path, data.decode("utf-8", errors="replace"))
+        return read_proj(path, data.decode("utf-8", errors="replace")), None
     if path.lower().endswith(".pdal.json"):
         from .geodetic import read_pdal
 
