@@ -19,6 +19,7 @@ from .options import (
     report_option,
     verbosity_options,
 )
+from .stdio_options import check_stdio, format_option, named, set_stdin_format
 
 ALIGN_EXAMPLES = """
 \b
@@ -104,6 +105,7 @@ Examples:
     "-t", "--transform-out", type=click.Path(dir_okay=False), help="Write the transform: .txt, .npy or .json."
 )
 @click.option("--residuals-out", type=click.Path(dir_okay=False), help="Write index, residual, inlier per pair (CSV).")
+@format_option
 @json_option
 @overwrite_option
 @verbosity_options
@@ -140,7 +142,13 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     from .outputs import moved_source_bytes, residuals_csv, unwritten_source_attributes, warn_unwritten
 
     outputs = [opts["transform_out"], opts["residuals_out"], opts["output"], opts["report"]]
-    check_outputs(outputs, opts["overwrite"])
+    to_stdout = check_stdio(
+        [*files, opts["init_transform"], opts["expect"]],
+        dict(zip(("-t/--transform-out", "--residuals-out", "-o/--output", "--report"), outputs, strict=True)),
+        "--json" if session.json else None,
+    )
+    set_stdin_format(opts["stdio_format"])
+    check_outputs(outputs, opts["overwrite"], stdout=True)
     options = AlignOptions(
         model=opts["model"],
         method=opts["method"],
@@ -171,15 +179,20 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         max_rotation_error=opts["max_rotation_error"],
         max_translation_error=opts["max_translation_error"],
     )
-    result = align(files[0], files[1] if len(files) == 2 else None, options)
+    from .progress_line import progress_line
+
+    with progress_line(session.quiet):
+        result = align(files[0], files[1] if len(files) == 2 else None, options)
     document = result.to_dict()
     payloads: dict[str, bytes] = {}
     if opts["transform_out"]:
-        payloads[opts["transform_out"]] = matrix_bytes(opts["transform_out"], result.transform.matrix, document)
+        kind = opts["stdio_format"] if opts["stdio_format"] in ("txt", "npy", "json") else "txt"
+        transform_name = named(opts["transform_out"], kind)
+        payloads[opts["transform_out"]] = matrix_bytes(transform_name, result.transform.matrix, document)
     if opts["residuals_out"]:
         payloads[opts["residuals_out"]] = residuals_csv(result)
     if opts["output"]:
-        payloads[opts["output"]] = moved_source_bytes(opts["output"], result)
+        payloads[opts["output"]] = moved_source_bytes(named(opts["output"], opts["stdio_format"], files[0]), result)
     if opts["report"]:
         from ..report import result_report
 
@@ -190,7 +203,7 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
 
     if session.json:
         click.echo(json.dumps(document, indent=2))
-    else:
+    elif not to_stdout:
         from ..io.transforms import format_matrix
 
         click.echo(format_matrix(result.transform.matrix), nl=False)
@@ -198,7 +211,8 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         from .render import print_summary
 
         if opts["output"]:
-            warn_unwritten(opts["output"], unwritten_source_attributes(opts["output"], result))
+            output_name = named(opts["output"], opts["stdio_format"], files[0])
+            warn_unwritten(output_name, unwritten_source_attributes(output_name, result))
         print_summary(result, document, session.verbose)
     if result.status != "ok":
         from ..pipeline.gates import gate_summary

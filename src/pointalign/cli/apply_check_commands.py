@@ -8,6 +8,7 @@ import click
 
 from .main import GateFailed, Session, cli
 from .options import DISTANCE, gate_options, json_option, nan_option, overwrite_option, report_option, verbosity_options
+from .stdio_options import check_stdio, format_option, named, set_stdin_format
 
 
 @cli.command(
@@ -15,7 +16,8 @@ from .options import DISTANCE, gate_options, json_option, nan_option, overwrite_
     short_help="Move a cloud by a transform (attributes kept, normals rotated).",
     epilog="\b\nExamples:\n  pointalign apply T.txt scan.ply -o scan_in_target.ply\n"
     "  pointalign apply result.json scan.las -o scan_back.las --inverse\n"
-    "  pointalign apply T.npy points.csv -o moved.csv",
+    "  pointalign apply T.npy points.csv -o moved.csv\n"
+    "  cat scan.ply | pointalign apply T.txt - -o - --format ply > moved.ply",
 )
 @click.argument("transform", type=click.Path(dir_okay=False))
 @click.argument("input_path", metavar="INPUT", type=click.Path(dir_okay=False))
@@ -28,6 +30,7 @@ from .options import DISTANCE, gate_options, json_option, nan_option, overwrite_
 )
 @click.option("--inverse", is_flag=True, help="Apply the inverse transform (target frame back to source).")
 @nan_option
+@format_option
 @overwrite_option
 @verbosity_options
 @click.pass_obj
@@ -38,6 +41,7 @@ def apply_command(
     output: str,
     inverse: bool,
     nan: str,
+    stdio_format: str | None,
     overwrite: bool,
     verbose: int,
     quiet: bool,
@@ -48,12 +52,15 @@ def apply_command(
     from ..pipeline.apply import apply_transform
     from .outputs import warn_unwritten
 
-    check_outputs([output], overwrite)
-    payload, unwritten = apply_transform(transform, input_path, output, inverse, nan)
+    check_stdio([transform, input_path], {"-o/--output": output}, None)
+    set_stdin_format(stdio_format)
+    check_outputs([output], overwrite, stdout=True)
+    output_name = named(output, stdio_format, input_path)
+    payload, unwritten = apply_transform(transform, input_path, output_name, inverse, nan)
     write_outputs({output: payload}, overwrite)
     if not quiet:
-        warn_unwritten(output, unwritten)
-        click.echo(f"pointalign: wrote {output}", err=True)
+        warn_unwritten(output_name, unwritten)
+        click.echo(f"pointalign: wrote {output if output != '-' else 'standard output'}", err=True)
 
 
 @cli.command(
@@ -77,6 +84,7 @@ def apply_command(
 )
 @report_option
 @nan_option
+@format_option
 @json_option
 @overwrite_option
 @verbosity_options
@@ -93,6 +101,7 @@ def check_command(
     residuals_out,
     report,
     nan,
+    stdio_format,
     as_json,
     overwrite,
     verbose,
@@ -106,7 +115,13 @@ def check_command(
     from ..pipeline.check import check
     from ..pipeline.gates import GateLimits, gate_summary
 
-    check_outputs([residuals_out, report], overwrite)
+    to_stdout = check_stdio(
+        [source, target, transform],
+        {"--residuals-out": residuals_out, "--report": report},
+        "--json" if as_json else None,
+    )
+    set_stdin_format(stdio_format)
+    check_outputs([residuals_out, report], overwrite, stdout=True)
     result = check(source, target, transform, inlier_distance, GateLimits(max_rmse, max_p95, min_inlier_ratio), nan)
     document = result.to_dict()
     payloads: dict[str, bytes] = {}
@@ -130,7 +145,7 @@ def check_command(
         from .render import print_check_summary
 
         print_check_summary(document)
-    if not as_json:
+    if not as_json and not to_stdout:
         click.echo(format_matrix(result.transform.matrix), nl=False)
     if result.status != "ok":
         raise GateFailed(gate_summary(result.gates))

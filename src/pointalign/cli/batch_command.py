@@ -165,7 +165,7 @@ def batch_command(
 
     if scheduler and jobs > 1:
         raise click.UsageError("--jobs runs local processes and --scheduler a Dask cluster: choose one")
-    check_outputs([results, junit, report], overwrite)
+    check_outputs([results, junit, report], overwrite, stdout=True)  # one of them may be standard output
     rows = read_manifest(manifest)
     defaults = {
         k: v

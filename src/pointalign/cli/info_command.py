@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-import sys
 
 import click
 
 from .main import Session, cli
 from .options import json_option, nan_option, verbosity_options
+from .stdio_options import format_option, set_stdin_format
 
 
 @cli.command(
@@ -18,19 +18,22 @@ from .options import json_option, nan_option, verbosity_options
 )
 @click.argument("file", type=click.Path(dir_okay=False))
 @nan_option
+@format_option
 @json_option
 @verbosity_options
 @click.pass_obj
-def info_command(session: Session, file: str, nan: str, as_json: bool, verbose: int, quiet: bool) -> None:
+def info_command(
+    session: Session, file: str, nan: str, stdio_format: str | None, as_json: bool, verbose: int, quiet: bool
+) -> None:
     """Describe FILE: a correspondence file (pairs) or a cloud (any format align reads)."""
     session.json, session.verbose, session.quiet = as_json, verbose, quiet
     from ..pipeline.info import describe
 
+    set_stdin_format(stdio_format)
     description = describe(file, nan)
     if as_json:
         click.echo(json.dumps(description, indent=2))
         return
-    from rich.console import Console
     from rich.table import Table
 
     table = Table(show_header=False, box=None, padding=(0, 2), title=file, title_justify="left")
@@ -40,7 +43,9 @@ def info_command(session: Session, file: str, nan: str, as_json: bool, verbose: 
         if key == "path":
             continue
         table.add_row(key.replace("_", " "), _text(value))
-    Console(highlight=False, width=None if sys.stdout.isatty() else 120).print(table)
+    from .console import print_renderables
+
+    print_renderables(table, err=False)
 
 
 def _text(value: object) -> str:

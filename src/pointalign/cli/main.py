@@ -29,7 +29,10 @@ class GateFailed(Exception):
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
 @click.version_option(__version__, "--version", prog_name="pointalign")
-def cli() -> None:
+@click.option("-v", "--verbose", count=True, help="More detail on stderr, for every command (as the command's -v).")
+@click.option("-q", "--quiet", is_flag=True, help="Nothing on stderr but errors, for every command.")
+@click.pass_context
+def cli(ctx: click.Context, verbose: int, quiet: bool) -> None:
     """Estimate the transform that maps a SOURCE point set onto a TARGET: target ~ s*R*source + t.
 
     \b
@@ -41,7 +44,11 @@ def cli() -> None:
       pointalign demo
 
     Exit codes: 0 ok, 1 alignment failed, 2 bad input or usage, 3 a gate failed, 70 internal error.
+    A file name '-' is standard input or output. Without a command, this help goes to stderr (exit 2).
     """
+    from .group_options import pass_down
+
+    pass_down(ctx, verbose, quiet)
 
 
 def _exit_code(exc: BaseException) -> int:
@@ -66,6 +73,9 @@ def _error_kind(exc: BaseException) -> str:
 
 def _report(exc: BaseException, session: Session, args: list[str]) -> int:
     code = _exit_code(exc)
+    if isinstance(exc, click.exceptions.NoArgsIsHelpError):  # `pointalign` alone: the help, as click shows it
+        click.echo(exc.format_message(), err=True)
+        return EXIT_USAGE
     message = exc.format_message() if isinstance(exc, click.ClickException) else str(exc)
     message = " ".join(message.split())  # one line, whatever the exception carried
     if code == EXIT_INTERNAL:
@@ -78,6 +88,10 @@ def _report(exc: BaseException, session: Session, args: list[str]) -> int:
         from ..pipeline.result import error_document
 
         click.echo(json.dumps(error_document(_error_kind(exc), message), indent=2))
+    if isinstance(exc, click.UsageError):  # click's "Try 'pointalign align --help' for help." survives
+        from .group_options import usage_hint
+
+        message += usage_hint(exc, message)
     click.echo(f"pointalign: error: {message}", err=True)
     return code
 
@@ -86,7 +100,10 @@ def main(args: list[str] | None = None) -> None:
     """Console entry point: run the command, turn every outcome into an exit code."""
     argv = list(sys.argv[1:] if args is None else args)
     session = Session()
+    from ..io import stdio
     from . import commands  # noqa: F401  (registers the commands on the group)
+
+    stdio.reset()
 
     try:
         code = cli.main(argv, prog_name="pointalign", standalone_mode=False, obj=session)

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
-from rich.console import Console
 from rich.table import Table
 
 from ..pipeline.result import AlignResult
@@ -16,14 +14,15 @@ def _number(value: float) -> str:
 
 
 def _matrix_text(rows: list[list[float]]) -> str:
+    """The matrix, each column right-aligned to its own width, indented under the labels: a row of a
+    UTM transform is under 80 columns, and it is printed as one line however narrow the terminal."""
     cells = [[f"{v:.12g}" for v in row] for row in rows]
-    width = max(len(c) for row in cells for c in row)
-    return "\n".join("  ".join(c.rjust(width) for c in row) for row in cells)
+    widths = [max(len(row[k]) for row in cells) for k in range(len(cells[0]))]
+    return "\n".join("    " + "  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True)) for row in cells)
 
 
 def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 0) -> None:
     # Not a terminal (a log, CI): rich would assume 80 columns and fold the matrix.
-    console = Console(stderr=True, highlight=False, width=None if sys.stderr.isatty() else 120)
     t = result.transform
     table = Table(
         title="pointalign: source → target", show_header=False, title_justify="left", box=None, padding=(0, 2)
@@ -48,7 +47,7 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
     if result.dropped_rows:
         table.add_row("dropped rows", f"{result.dropped_rows} (NaN/Inf or empty, --nan drop)")
     table.add_row("model", f"{result.model}, {result.dimension}-D, method {result.method}")
-    table.add_row("matrix", _matrix_text(t.matrix.tolist()))
+    head, table = table, _continued(table)  # the matrix goes between the two halves, unfolded
     axis = t.rotation_axis
     rotation = f"{t.rotation_angle_deg:.6f}°"
     if axis is not None:
@@ -100,11 +99,34 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
     table.add_row(
         "time", f"read {timing['read']:.3f} s, estimate {timing['estimate']:.3f} s, total {timing['total']:.3f} s"
     )
-    console.print(table)
+    from rich.text import Text
+
+    from .console import print_renderables
+
+    _align_labels(head, table)
+    label = Text("  ") + Text("matrix (source → target)", style="bold cyan")
+    matrix = label + Text("\n" + _matrix_text(t.matrix.tolist()))
+    print_renderables(head, matrix, table, soft_wrap=(False, True, False))
+
+
+def _continued(table: Table) -> Table:
+    """A second table laid out as ``table`` (no title), for the rows after the matrix."""
+    rest = Table(show_header=False, box=None, padding=(0, 2))
+    rest.add_column(style="bold cyan", no_wrap=True)
+    rest.add_column()
+    return rest
+
+
+def _align_labels(*tables: Table) -> None:
+    """One width for the label column of every table, so that the halves line up."""
+    from rich.text import Text
+
+    width = max((Text.from_markup(str(cell)).cell_len for t in tables for cell in t.columns[0].cells), default=0)
+    for t in tables:
+        t.columns[0].min_width = width
 
 
 def print_check_summary(document: dict[str, Any]) -> None:
-    console = Console(stderr=True, highlight=False, width=None if sys.stderr.isatty() else 120)
     table = Table(title="pointalign check", show_header=False, title_justify="left", box=None, padding=(0, 2))
     table.add_column(style="bold cyan", no_wrap=True)
     table.add_column()
@@ -133,4 +155,6 @@ def print_check_summary(document: dict[str, Any]) -> None:
         table.add_row(
             f"gate {gate['name']}", f"{_number(gate['value'])} (limit {_number(gate['limit'])}) {verdict}{reason}"
         )
-    console.print(table)
+    from .console import print_renderables
+
+    print_renderables(table)

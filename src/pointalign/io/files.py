@@ -50,7 +50,13 @@ class Digest:
 
 
 def read_bytes(path: str) -> tuple[bytes, Digest]:
-    """The whole file and its SHA-256; InputError (naming the file) when it cannot be read."""
+    """The whole file and its SHA-256; InputError (naming the file) when it cannot be read. ``-`` is
+    standard input."""
+    if path == "-":
+        from .stdio import read_stdin
+
+        data = read_stdin()
+        return data, Digest(data)
     try:
         with open(path, "rb") as handle:
             data = handle.read()
@@ -64,4 +70,9 @@ def read_bytes(path: str) -> tuple[bytes, Digest]:
 
 
 def extension(path: str) -> str:
+    """The lower-case extension, which names the format; for ``-`` (standard input), its format."""
+    if path == "-":
+        from .stdio import stdin_extension
+
+        return stdin_extension()
     return os.path.splitext(path)[1].lower().lstrip(".")

@@ -9,15 +9,27 @@ from collections.abc import Iterable, Mapping
 from ..errors import InputError, OutputExistsError
 
 
-def check_outputs(paths: Iterable[str | None], overwrite: bool, make_folders: bool = False) -> None:
+def check_outputs(
+    paths: Iterable[str | None], overwrite: bool, make_folders: bool = False, stdout: bool = False
+) -> None:
     """Fail before any work when an output exists (and may not be replaced) or cannot be created.
 
     ``make_folders`` creates missing folders (as ``mkdir -p``): a batch manifest names outputs like
-    ``out/T1.txt`` for many rows; a single ``align`` does not, as ``cp`` does not."""
+    ``out/T1.txt`` for many rows; a single ``align`` does not, as ``cp`` does not. ``stdout``: one
+    output may be ``-`` (standard output); otherwise ``-`` is refused, never written as a file named ``-``."""
     seen: set[str] = set()
     for path in paths:
         if path is None:
             continue
+        if path == "-":
+            if not stdout:
+                raise InputError("-: standard output is not an output here (name a file)")
+            if "-" in seen:
+                raise InputError("-: only one output can go to standard output")
+            seen.add("-")
+            continue
+        if os.path.basename(path) == "-":
+            raise InputError(f"{path}: a file named '-' is refused (a bare '-' means standard output)")
         real = os.path.realpath(path)
         if real in seen:
             raise InputError(f"{path}: named for two outputs")
@@ -45,8 +57,11 @@ def write_outputs(payloads: Mapping[str, bytes], overwrite: bool) -> None:
     staged: list[tuple[str, str]] = []
     placed: list[str] = []
     current = ""
+    to_stdout = payloads.get("-")
     try:
         for path, data in payloads.items():
+            if path == "-":
+                continue
             current = path
             folder = os.path.dirname(os.path.abspath(path))
             fd, temporary = tempfile.mkstemp(prefix=".pointalign-", dir=folder)
@@ -71,6 +86,10 @@ def write_outputs(payloads: Mapping[str, bytes], overwrite: bool) -> None:
             # A full disk, a read-only folder, a missing permission: the user's to fix, not a bug.
             raise InputError(f"{current}: cannot write ({exc.strerror or exc})") from None
         raise
+    if to_stdout is not None:  # last: every file is in place when the data reach the pipe
+        from .stdio import write_stdout
+
+        write_stdout(to_stdout)
 
 
 def _umask() -> int:

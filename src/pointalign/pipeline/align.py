@@ -21,6 +21,7 @@ from ..io.clouds import read_cloud
 from ..io.correspondences import read_pairs
 from ..io.files import InputInfo
 from ..io.transforms import read_transform
+from ..progress import report
 from .gates import GateLimits, evaluate_gates
 from .options import AlignOptions, Distance
 from .pairing import choose_pairing, pair_points
@@ -152,10 +153,14 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
     expected = read_transform(opts.expect) if opts.expect else None
     with threadpool_limits(limits=1, user_api="blas"):
         if target is None:
+            report("reading", str(source) if _is_path(source) else "pairs")
             data = _pairs_from_file_or_array(source, opts)
             data.update(pairing="pairs", detail={}, cloud=None)
         else:
-            src, dst = _as_cloud(source, "source", opts.nan), _as_cloud(target, "target", opts.nan)
+            report("reading", str(source) if _is_path(source) else "source")
+            src = _as_cloud(source, "source", opts.nan)
+            report("reading", str(target) if _is_path(target) else "target")
+            dst = _as_cloud(target, "target", opts.nan)
             pairing = choose_pairing(opts.pairing, src, dst)
             data = {
                 "inputs": (src.info, dst.info),

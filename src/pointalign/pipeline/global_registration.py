@@ -14,6 +14,7 @@ from ..core.icp import IcpResult
 from ..core.ransac import RansacResult, ransac
 from ..core.transform import Transform, rotation_difference_deg
 from ..errors import DegenerateError, InputError, NoConsensusError
+from ..progress import report
 from .options import AlignOptions
 from .refine import IcpPlan, coarse_icp
 from .voxels import Grids, automatic_voxel
@@ -85,6 +86,7 @@ def _hypotheses(
             # that data RANSAC cannot settle (a cylinder: every match ambiguous) do not cost four budgets.
             first = not found and not failures
             budget = options.max_iterations if first else min(options.max_iterations, _EXTRA_SAMPLES)
+            report("RANSAC", f"{i.size} {name} feature matches, seed {seed}")
             try:
                 result = ransac(
                     source_down[i],
@@ -151,6 +153,7 @@ def global_registration(
         source_voxel = automatic_voxel(source)[0] * voxel / target_auto_voxel
     # The two clouds' features are independent and numpy releases the GIL in most of the work: two
     # threads take 0.15 s where one takes 0.27 s on a bunny pair, with the same bytes.
+    report("features", f"FPFH on voxel grids of {voxel:.4g}")
     with ThreadPoolExecutor(max_workers=2) as pool:
         source_job = pool.submit(_features, grids, "source", source_voxel, options.fpfh)
         target_down, target_features = _features(grids, "target", voxel, options.fpfh)
@@ -166,6 +169,7 @@ def global_registration(
     hypotheses, failures = _hypotheses(source_down, target_down, sets, tau, options)
     if not hypotheses:
         raise NoConsensusError(f"global registration on feature matches failed: {failures[-1]}")
+    report("ICP level 1/2", f"coarse, verifying {len(hypotheses)} RANSAC poses")
     (matching, matches, result), coarse, poses = _choose(hypotheses, grids, plan, options)
     detail = {
         "voxel": voxel,

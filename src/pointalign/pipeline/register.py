@@ -14,6 +14,7 @@ from ..core.ransac import RansacResult
 from ..core.sampling import bounding_diagonal
 from ..core.transform import Transform
 from ..errors import DegenerateError, NotConvergedError
+from ..progress import report
 from .global_registration import MIN_FEATURE_POINTS, global_registration
 from .options import AlignOptions
 from .refine import coarse_icp, fine_icp, icp_plan
@@ -85,7 +86,11 @@ def register(
     warnings: list[str] = []
     transform = start
     if options.icp and plan is not None:
-        refined = fine_icp(grids, coarse or coarse_icp(grids, start, plan, options), plan, options, target_tree)
+        if coarse is None:
+            report("ICP level 1/2", "coarse, on the voxel grids")
+            coarse = coarse_icp(grids, start, plan, options)
+        report("ICP level 2/2", "fine, on the full clouds")
+        refined = fine_icp(grids, coarse, plan, options, target_tree)
         transform = refined.transform
         if not refined.converged:
             message = f"ICP did not converge in {refined.iterations} iterations (raise --icp-iterations?)"
@@ -93,6 +98,7 @@ def register(
                 raise NotConvergedError(message)
             warnings.append(message)
     inlier_distance = refined.max_distance if refined is not None else (threshold or 1.5 * voxel)
+    report("residuals", "each source point to its nearest target point")
     distances = nearest_distances(target_tree, transform.apply(source), inlier_distance)
     in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
     return Registration(
