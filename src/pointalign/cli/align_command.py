@@ -7,6 +7,7 @@ from typing import Any
 
 import click
 
+from .e57_options import e57_options
 from .main import GateFailed, Session, cli
 from .options import (
     DISTANCE,
@@ -106,6 +107,7 @@ Examples:
 )
 @click.option("--residuals-out", type=click.Path(dir_okay=False), help="Write index, residual, inlier per pair (CSV).")
 @format_option
+@e57_options
 @json_option
 @overwrite_option
 @verbosity_options

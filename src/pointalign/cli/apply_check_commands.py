@@ -6,6 +6,7 @@ import json
 
 import click
 
+from .e57_options import e57_options
 from .main import GateFailed, Session, cli
 from .options import DISTANCE, gate_options, json_option, nan_option, overwrite_option, report_option, verbosity_options
 from .stdio_options import check_stdio, format_option, named, set_stdin_format
@@ -31,6 +32,7 @@ from .stdio_options import check_stdio, format_option, named, set_stdin_format
 @click.option("--inverse", is_flag=True, help="Apply the inverse transform (target frame back to source).")
 @nan_option
 @format_option
+@e57_options
 @overwrite_option
 @verbosity_options
 @click.pass_obj
@@ -85,6 +87,7 @@ def apply_command(
 @report_option
 @nan_option
 @format_option
+@e57_options
 @json_option
 @overwrite_option
 @verbosity_options

@@ -6,6 +6,7 @@ import json
 
 import click
 
+from .e57_options import e57_options
 from .main import Session, cli
 from .options import json_option, nan_option, verbosity_options
 from .stdio_options import format_option, set_stdin_format
@@ -19,6 +20,7 @@ from .stdio_options import format_option, set_stdin_format
 @click.argument("file", type=click.Path(dir_okay=False))
 @nan_option
 @format_option
+@e57_options
 @json_option
 @verbosity_options
 @click.pass_obj

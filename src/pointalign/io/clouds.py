@@ -23,7 +23,7 @@ from .text_cloud import (
     text_cloud_bytes,
 )
 
-CLOUD_EXTENSIONS = ("ply", "pcd", *TEXT_EXTENSIONS, "npy", *MESH_EXTENSIONS, "las", "laz")
+CLOUD_EXTENSIONS = ("ply", "pcd", *TEXT_EXTENSIONS, "npy", *MESH_EXTENSIONS, "las", "laz", "e57")
 
 
 def _unsupported(path: str, ext: str) -> InputError:
@@ -52,6 +52,10 @@ def read_cloud(path: str, nan: str = "error") -> Cloud:
         cloud = read_npy_cloud(path, data, digest.hexdigest())
     elif ext in MESH_EXTENSIONS:
         cloud = read_mesh(path, data, digest.hexdigest(), ext)
+    elif ext == "e57":
+        from .e57 import read_e57
+
+        cloud = read_e57(path, data, digest.hexdigest())
     else:
         cloud = read_las(path, data, digest.hexdigest(), ext)
     return _finite(cloud, nan)
@@ -97,6 +101,10 @@ def cloud_bytes(path: str, cloud: Cloud) -> bytes:
         return mesh_bytes(cloud, ext)
     if ext in ("las", "laz"):
         return las_bytes(cloud, ext)
+    if ext == "e57":
+        from .e57 import e57_bytes
+
+        return e57_bytes(cloud)
     raise _unsupported(path, ext)
 
 
@@ -109,6 +117,10 @@ def unwritten_attributes(path: str, cloud: Cloud) -> list[str]:
         return mesh_unwritten(cloud, ext)
     if ext in ("las", "laz"):
         return las_unwritten(cloud)
+    if ext == "e57":
+        from .e57 import e57_unwritten
+
+        return e57_unwritten(cloud)
     if ext in TEXT_EXTENSIONS:
         return []
     holds = {"ply": ply_holds, "pcd": pcd_holds, "npy": npy_holds}[ext]

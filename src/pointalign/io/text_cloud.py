@@ -33,7 +33,17 @@ def _coordinate_columns(table: Table) -> list[int]:
 
 
 def read_text_cloud(path: str, data: bytes, digest: str, fmt: str) -> Cloud:
+    from .pts import check_counts, pts_attribute, pts_names, strip_counts
+
+    counted = strip_counts(path, data)  # Leica PTS: the point count on the first line
+    if counted is not None:
+        data = counted[0]
     table = read_table(path, data, {"id"})
+    if counted is not None:
+        check_counts(path, counted[1], int(table.numeric.shape[0]))
+        names = pts_names(table.columns) if table.names is None else None
+        if names is not None:
+            table.names = ["x", "y", "z", *names]
     coords = _coordinate_columns(table)
     points = np.ascontiguousarray(table.numeric[:, coords])
     attributes: dict[str, np.ndarray] = {}
@@ -44,7 +54,8 @@ def read_text_cloud(path: str, data: bytes, digest: str, fmt: str) -> Cloud:
         if column in table.text:
             attributes[name.lower() if name.lower() == "id" else name] = np.array(table.text[column], dtype=object)
         else:
-            attributes[name] = table.numeric[:, column]
+            values = table.numeric[:, column]
+            attributes[name] = pts_attribute(name, values) if counted is not None else values
     line_of = table.data_lines
     cloud = Cloud(points, attributes, None, InputInfo(path, fmt, int(points.shape[0]), digest))
     if line_of is not None:

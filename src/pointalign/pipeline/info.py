@@ -74,4 +74,5 @@ def describe(path: str, nan: str = "error") -> dict[str, Any]:
     }
     if cloud.faces is not None:
         document["faces"] = int(cloud.faces.shape[0])
+    document.update(cloud.extras.get("info", {}))  # what only the format knows (an E57 file's scans)
     return document
