@@ -100,10 +100,9 @@ def main(args: list[str] | None = None) -> None:
     """Console entry point: run the command, turn every outcome into an exit code."""
     argv = list(sys.argv[1:] if args is None else args)
     session = Session()
-    from ..io import stdio
     from . import commands  # noqa: F401  (registers the commands on the group)
 
-    stdio.reset()
+    _reset_io_state()
 
     try:
         code = cli.main(argv, prog_name="pointalign", standalone_mode=False, obj=session)
@@ -123,4 +122,15 @@ def main(args: list[str] | None = None) -> None:
         code = EXIT_OK
     except Exception as exc:  # the boundary: nothing escapes as a bare traceback
         code = _report(exc, session, argv)
+    _reset_io_state()  # a caller in the same process (a test, a notebook) starts from the defaults
     sys.exit(code)
+
+
+def _reset_io_state() -> None:
+    """Standard input and the E57 options are per run (set by the command's options)."""
+    from ..io import stdio
+
+    stdio.reset()
+    e57 = sys.modules.get("pointalign.io.e57")  # not imported yet: nothing to reset (and --help stays fast)
+    if e57 is not None:
+        e57.set_e57_options()

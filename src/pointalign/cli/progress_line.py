@@ -1,11 +1,13 @@
 """The progress line on a terminal: the stage of a long single run and the time so far, on stderr.
 
 Shown only when stderr is a terminal and ``-q`` is not given, and only once the run has taken half a
-second (a quick job never flashes it); it disappears before the summary is printed. Piped, logged or
+second (a quick job never flashes it; ``POINTALIGN_PROGRESS_AFTER`` sets the delay); it disappears before
+the summary is printed. Piped, logged or
 quiet runs get nothing, so stderr stays the summary and the warnings."""
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -14,7 +16,7 @@ from contextlib import contextmanager
 
 from ..progress import listening
 
-_DELAY_S = 0.5
+_DELAY_S = 0.5  # POINTALIGN_PROGRESS_AFTER overrides it (seconds; 0 shows the line at once)
 
 
 @contextmanager
@@ -47,7 +49,11 @@ def progress_line(quiet: bool) -> Iterator[None]:
     def on_stage(stage: str, detail: str) -> None:
         state["text"] = f"{stage}: {detail}" if detail else stage
 
-    timer = threading.Timer(_DELAY_S, show)
+    try:
+        delay = float(os.environ.get("POINTALIGN_PROGRESS_AFTER", _DELAY_S))
+    except ValueError:
+        delay = _DELAY_S
+    timer = threading.Timer(delay, show)
     timer.daemon = True
     timer.start()
     try:

@@ -9,7 +9,9 @@ Attributes: ``intensity``, ``red``/``green``/``blue``, ``row``/``column`` (the s
 several scans, ``scan`` (the 0-based scan of each point).
 
 Writing: one E57 scan per value of ``scan`` (one scan when there is none), each with the original scan's
-name and, under ``keep``, its pose; points already in the common frame get the identity pose.
+name and, under ``keep``, its pose. pye57 stores coordinates as 32-bit floats, so points in the common
+frame are written relative to their scan's centre (a whole number of units), which goes into the scan's
+pose as its translation: precision follows the scan's extent, not its distance from the origin (UTM).
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ def _pye57():  # type: ignore[no-untyped-def]
     try:
         import pye57
     except ImportError:
-        raise MissingDependencyError("E57 files need pye57: pip install pye57") from None
+        raise MissingDependencyError("E57 files need pye57: pip install 'pointalign[e57]'") from None
     return pye57
 
 
@@ -195,10 +197,19 @@ def e57_bytes(cloud: Cloud) -> bytes:
         try:
             for value in values:
                 mask = slice(None) if value is None else groups == value
+                points = cloud.points[mask]
+                original = scans.get(value if value is not None else next(iter(scans), -1), {})
+                rotation, translation = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
+                if keep and original:  # the scan's own frame: its coordinates as read, its pose as it was
+                    rotation = _matrix_quaternion(np.array(original["pose"]["rotation"]))
+                    translation = np.array(original["pose"]["translation"])
+                elif points.size:  # the common frame: local coordinates, the offset in the pose
+                    translation = np.round((points.min(axis=0) + points.max(axis=0)) / 2)
+                    points = points - translation
                 data: dict[str, np.ndarray] = {
-                    "cartesianX": np.ascontiguousarray(cloud.points[mask, 0], dtype=np.float64),
-                    "cartesianY": np.ascontiguousarray(cloud.points[mask, 1], dtype=np.float64),
-                    "cartesianZ": np.ascontiguousarray(cloud.points[mask, 2], dtype=np.float64),
+                    "cartesianX": np.ascontiguousarray(points[:, 0], dtype=np.float64),
+                    "cartesianY": np.ascontiguousarray(points[:, 1], dtype=np.float64),
+                    "cartesianZ": np.ascontiguousarray(points[:, 2], dtype=np.float64),
                 }
                 for field, name in _FIELDS.items():
                     column = cloud.attributes.get(name)
@@ -210,11 +221,6 @@ def e57_bytes(cloud: Cloud) -> bytes:
                 if not {"rowIndex", "columnIndex"} <= set(data):
                     data.pop("rowIndex", None)
                     data.pop("columnIndex", None)
-                original = scans.get(value if value is not None else next(iter(scans), -1), {})
-                rotation, translation = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
-                if keep and original:
-                    rotation = _matrix_quaternion(np.array(original["pose"]["rotation"]))
-                    translation = np.array(original["pose"]["translation"])
                 name = str(original.get("name", f"pointalign scan {value or 0}"))
                 e57.write_scan_raw(data, name=name, rotation=rotation, translation=translation)
         finally:
