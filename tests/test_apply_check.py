@@ -138,7 +138,8 @@ def test_reports_hold_views_and_numbers(cli, tmp_path):
         ).code
         == 0
     )
-    assert "before · top" in pairs_page.read_text()
+    page = pairs_page.read_text()  # site and UTM frames: each input is drawn on its own
+    assert "source · top (x, y)" in page and "target · top (x, y)" in page and "after · top (x, y)" in page
 
 
 def test_whole_process_apply(tmp_path):

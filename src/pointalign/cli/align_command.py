@@ -199,7 +199,15 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         from ..report import result_report
 
         title = "pointalign align " + " ".join(files)
-        page = result_report(document, result.source_points, result.target_points, result.residuals, title)
+        page = result_report(
+            document,
+            result.source_points,
+            result.target_points,
+            result.residuals,
+            title,
+            inliers=result.inlier_mask,
+            ids=result.ids,
+        )
         payloads[opts["report"]] = page.encode()
     write_outputs(payloads, opts["overwrite"])
 

@@ -186,7 +186,13 @@ def batch_command(
     if report:
         from ..report import batch_report
 
-        payloads[report] = batch_report(records, f"pointalign batch {manifest}").encode()
+        payloads[report] = batch_report(
+            records,
+            f"pointalign batch {manifest}",
+            manifest=rows,
+            manifest_folder=arguments[0],
+            report_folder=None if report == "-" else os.path.dirname(os.path.abspath(report)),
+        ).encode()
     write_outputs(payloads, overwrite)
     _summary(records, quiet)
     return max(records, key=lambda r: _SEVERITY[r["exit_code"]])["exit_code"]

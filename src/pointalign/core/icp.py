@@ -39,6 +39,7 @@ class IcpResult:
     fitness: float  # source points with a target within max_distance, over all source points
     rmse: float  # over those inlier correspondences
     history: tuple[IcpStep, ...] = field(default=())
+    levels: tuple[int, ...] = ()  # iterations of each level when several ran one after another (coarse, fine)
 
 
 def _weights(residuals: FloatArray, max_distance: float, weighting: str, trim: float) -> FloatArray:

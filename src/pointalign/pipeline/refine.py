@@ -88,4 +88,5 @@ def fine_icp(grids: Grids, coarse: IcpResult, plan: IcpPlan, options: AlignOptio
         fine.fitness,
         fine.rmse,
         history,
+        (coarse.iterations, fine.iterations),
     )

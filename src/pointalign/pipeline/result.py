@@ -65,11 +65,15 @@ class IcpInfo:
     fitness: float
     rmse: float
     history: tuple[tuple[int, float, float, float], ...]  # (iteration, max_distance, fitness, rmse)
+    levels: tuple[int, ...] = ()  # iterations per level (coarse, fine) when ICP ran coarse to fine
 
     @classmethod
     def from_result(cls, result: Any, method: str) -> IcpInfo:
         steps = tuple((s.iteration, s.max_distance, s.fitness, s.rmse) for s in result.history)
-        return cls(method, result.iterations, result.converged, result.max_distance, result.fitness, result.rmse, steps)
+        levels = tuple(getattr(result, "levels", ()))
+        return cls(
+            method, result.iterations, result.converged, result.max_distance, result.fitness, result.rmse, steps, levels
+        )
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -80,6 +84,10 @@ class IcpInfo:
             "fitness": self.fitness,
             "rmse": self.rmse,
             "history": [{"iteration": i, "max_distance": d, "fitness": f, "rmse": r} for i, d, f, r in self.history],
+            "levels": [
+                {"level": name, "iterations": n}
+                for name, n in zip(("coarse", "fine") if len(self.levels) == 2 else (), self.levels, strict=False)
+            ],
         }
 
 
