@@ -30,4 +30,4 @@ def usage_hint(exc: click.UsageError, message: str) -> str:
     if ctx is None or ctx.command.get_help_option(ctx) is None:
         return ""
     option = max(ctx.command.get_help_option_names(ctx), key=len)
-    return f"{'' if message.endswith(('.', '?', '!')) else '.'} Try '{ctx.command_path} {option}' for help."
+    return f"{'' if message.endswith(('.', '?', '!', ')')) else '.'} Try '{ctx.command_path} {option}' for help."

@@ -18,8 +18,9 @@ format_option = click.option(
     "--format",
     "stdio_format",
     metavar="EXT",
-    help="Format of '-' (standard input or output): ply, pcd, las, laz, csv, xyz, txt, npy, obj, off, stl, e57... "
-    "Default: sniffed from standard input; for an output, the input's format.",
+    help="Format of '-': ply, pcd, las, laz, e57, npy, csv, xyz, pts, txt, obj, stl... Standard input in a format "
+    "with a signature (PLY, PCD, LAS, E57, NPY, GLB, OFF) is recognised whatever this says; other input is read "
+    "as this text format (default: delimited text). An output '-' is written in this format, else the input's.",
 )
 
 
