@@ -139,6 +139,8 @@ def test_stdio_misuse_is_refused(cli, tmp_path):
     run = cli("align", PAIRS, "-t", tmp_path / "out" / "-")
     assert run.code == 2 and "a file named '-' is refused" in run.err
     assert not (tmp_path / "out" / "-").exists()
+    run = cli("batch", "-")
+    assert run.code == 2 and "MANIFEST '-' (standard input) is not supported" in run.err
     manifest = tmp_path / "m.csv"
     manifest.write_text(f"pairs,transform_out\n{PAIRS},-\n")
     run = cli("batch", manifest, "-q")

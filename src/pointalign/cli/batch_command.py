@@ -165,6 +165,8 @@ def batch_command(
 
     if scheduler and jobs > 1:
         raise click.UsageError("--jobs runs local processes and --scheduler a Dask cluster: choose one")
+    if manifest == "-":  # its rows' relative paths need a folder to be relative to
+        raise click.UsageError("MANIFEST '-' (standard input) is not supported: name the manifest file")
     check_outputs([results, junit, report], overwrite, stdout=True)  # one of them may be standard output
     rows = read_manifest(manifest)
     defaults = {

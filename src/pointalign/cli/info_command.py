@@ -52,7 +52,12 @@ def info_command(
 
 def _text(value: object) -> str:
     if isinstance(value, list) and value and isinstance(value[0], dict) and "name" in value[0]:
-        return ", ".join(v["name"] + (f" ({v['dtype']})" if "dtype" in v else "") for v in value)
+        return ", ".join(
+            v["name"]
+            + (f" ({v['dtype']})" if "dtype" in v else "")
+            + (f" ({v['points']} points)" if "points" in v else "")
+            for v in value
+        )
     if isinstance(value, dict):
         return "; ".join(f"{k} {_text(v)}" for k, v in value.items())
     if isinstance(value, list):
