@@ -36,7 +36,8 @@ def progress_line(quiet: bool) -> Iterator[None]:
 
             return Text(state["text"]) + Text(f"  {time.perf_counter() - started:.1f} s", style="dim")
 
-    status = console.status(Line(), spinner="dots")
+    line = Line()
+    status = console.status(line, spinner="dots")
     lock = threading.Lock()
     shown = {"on": False}
 
@@ -48,6 +49,9 @@ def progress_line(quiet: bool) -> Iterator[None]:
 
     def on_stage(stage: str, detail: str) -> None:
         state["text"] = f"{stage}: {detail}" if detail else stage
+        with lock:
+            if shown["on"]:
+                status.update(line)  # drawn now: a stage shorter than a refresh is still seen
 
     try:
         delay = float(os.environ.get("POINTALIGN_PROGRESS_AFTER", _DELAY_S))

@@ -175,6 +175,7 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             else:
                 data.update(source=src.points, target=dst.points, ids=None, detail={})
         read_done = time.perf_counter()
+        report("estimating", data["pairing"])
         x, y, w = data["source"], data["target"], data["weights"]
         diagonal = bounding_diagonal(y) if _uses_percent(opts) or data["pairing"] in ("features", "nearest") else np.nan
         icp_info = None

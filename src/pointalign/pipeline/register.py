@@ -58,6 +58,7 @@ def register(
         )
     # Work in local frames, each cloud shifted by a point near its centroid: UTM or ECEF coordinates
     # (1e6-1e7) would otherwise make the point-to-plane step (rotations about the origin) meaningless.
+    report("preparing", "k-d tree, point spacing, voxel grids")
     source_origin, target_origin = _reference(source), _reference(target)
     source, target = source - source_origin, target - target_origin
     to_local = Transform(np.eye(source.shape[1]), -target_origin)
