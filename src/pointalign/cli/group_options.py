@@ -8,6 +8,9 @@ import click
 
 def pass_down(ctx: click.Context, verbose: int, quiet: bool) -> None:
     """Make the group's ``-v``/``-q`` the defaults of the command's own (``-q align`` = ``align -q``)."""
+    session = ctx.obj
+    if session is not None and hasattr(session, "verbose"):  # the error boundary reads them too
+        session.verbose, session.quiet = verbose, quiet
     if not verbose and not quiet:
         return
     group = ctx.command

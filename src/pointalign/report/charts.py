@@ -382,7 +382,7 @@ def line_chart(
         px = to_x(x)
         body.append(
             f'<line x1="{px:.1f}" y1="{y0:.1f}" x2="{px:.1f}" y2="{y1:.1f}" stroke="#555" stroke-dasharray="4 3"/>'
-            f'<text x="{px + 4:.1f}" y="{y0 + 12:.1f}" font-size="10" fill="#555">{escape(text)}</text>'
+            f'<text x="{px:.1f}" y="{y0 - 4:.1f}" font-size="10" fill="#555" text-anchor="middle">{escape(text)}</text>'
         )
     for s in series:
         project = to_r if s.axis == "right" else to_y
