@@ -85,4 +85,3 @@ def write_stdout(data: bytes) -> None:
         sys.stdout.flush()
         stream.write(data)
         stream.flush()
-
