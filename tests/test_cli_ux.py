@@ -120,6 +120,10 @@ def test_residuals_and_results_to_stdout(cli, tmp_path):
     assert run.code == 0
     lines = run.out.splitlines()
     assert lines[0] == "index,id,residual,inlier" and len(lines) == 41  # the matrix is not printed too
+    run = cli("align", PAIRS, "-t", "-", "--format", "json", "-q")
+    assert run.code == 0 and json.loads(run.out)["schema"] == "pointalign.result/1"
+    run = cli("align", PAIRS, "--report", "-", "-q")
+    assert run.code == 0 and run.out.startswith("<!DOCTYPE html>") and run.out.rstrip().endswith("</html>")
     manifest = tmp_path / "m.csv"
     manifest.write_text(f"pairs\n{PAIRS}\n{PAIRS}\n")
     run = cli("batch", manifest, "--results", "-", "-q")
