@@ -100,7 +100,9 @@ def _summary(records: list[dict[str, Any]], quiet: bool) -> None:
             f"{transform['rotation_angle_deg']:.3f}" if "rotation_angle_deg" in transform else "",
             message[:300],
         )
-    console.print(table)
+    from .console import print_renderables
+
+    print_renderables(table)  # off a terminal: no folding at 120 columns, no padded lines
     counts: dict[str, int] = {}
     for record in records:
         counts[record["status"]] = counts.get(record["status"], 0) + 1
