@@ -8,6 +8,7 @@ from typing import Any
 import click
 
 from .. import defaults
+from .e57_options import e57_options
 from .main import GateFailed, Session, cli
 from .options import (
     DISTANCE,
@@ -22,6 +23,7 @@ from .options import (
     survey_options,
     verbosity_options,
 )
+from .stdio_options import check_stdio, format_option, named, set_stdin_format
 
 ALIGN_EXAMPLES = """
 \b
@@ -125,6 +127,8 @@ Examples:
     help="Write the transform: .txt, .npy, .json, .proj (a PROJ Helmert step) or .pdal.json (PDAL).",
 )
 @click.option("--residuals-out", type=click.Path(dir_okay=False), help="Write index, residual, inlier per pair (CSV).")
+@format_option
+@e57_options
 @json_option
 @overwrite_option
 @verbosity_options
@@ -161,7 +165,13 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     from .outputs import moved_source, note, residuals_csv, unwritten_source_attributes, warn_unwritten
 
     outputs = [opts["transform_out"], opts["residuals_out"], opts["output"], opts["report"]]
-    check_outputs(outputs, opts["overwrite"])
+    to_stdout = check_stdio(
+        [*files, opts["init_transform"], opts["expect"]],
+        dict(zip(("-t/--transform-out", "--residuals-out", "-o/--output", "--report"), outputs, strict=True)),
+        "--json" if session.json else None,
+    )
+    set_stdin_format(opts["stdio_format"])
+    check_outputs(outputs, opts["overwrite"], stdout=True)
     options = AlignOptions(
         model=opts["model"],
         method=opts["method"],
@@ -199,27 +209,41 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         require_global_test=opts["require_global_test"],
         alpha0=opts["alpha0"],
     )
-    result = align(files[0], files[1] if len(files) == 2 else None, options)
+    from .progress_line import progress_line
+
+    with progress_line(session.quiet):
+        result = align(files[0], files[1] if len(files) == 2 else None, options)
     document = result.to_dict()
     payloads: dict[str, bytes] = {}
     output_notes: tuple[str, ...] = ()
     if opts["transform_out"]:
-        payloads[opts["transform_out"]] = matrix_bytes(opts["transform_out"], result.transform.matrix, document)
+        kind = opts["stdio_format"] if opts["stdio_format"] in ("txt", "npy", "json") else "txt"
+        transform_name = named(opts["transform_out"], kind)
+        payloads[opts["transform_out"]] = matrix_bytes(transform_name, result.transform.matrix, document)
     if opts["residuals_out"]:
         payloads[opts["residuals_out"]] = residuals_csv(result)
     if opts["output"]:
-        payloads[opts["output"]], output_notes = moved_source(opts["output"], result, opts["precision"])
+        output_name = named(opts["output"], opts["stdio_format"], files[0])
+        payloads[opts["output"]], output_notes = moved_source(output_name, result, opts["precision"])
     if opts["report"]:
         from ..report import result_report
 
         title = "pointalign align " + " ".join(files)
-        page = result_report(document, result.source_points, result.target_points, result.residuals, title)
+        page = result_report(
+            document,
+            result.source_points,
+            result.target_points,
+            result.residuals,
+            title,
+            inliers=result.inlier_mask,
+            ids=result.ids,
+        )
         payloads[opts["report"]] = page.encode()
     write_outputs(payloads, opts["overwrite"])
 
     if session.json:
         click.echo(json.dumps(document, indent=2))
-    else:
+    elif not to_stdout:
         from ..io.transforms import format_matrix
 
         click.echo(format_matrix(result.transform.matrix), nl=False)
@@ -227,7 +251,8 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         from .render import print_summary
 
         if opts["output"]:
-            warn_unwritten(opts["output"], unwritten_source_attributes(opts["output"], result))
+            output_name = named(opts["output"], opts["stdio_format"], files[0])
+            warn_unwritten(output_name, unwritten_source_attributes(output_name, result))
             for line in output_notes:
                 note(line)
         print_summary(result, document, session.verbose)

@@ -6,6 +6,7 @@ import json
 
 import click
 
+from .e57_options import e57_options
 from .main import GateFailed, Session, cli
 from .options import (
     DISTANCE,
@@ -17,6 +18,7 @@ from .options import (
     report_option,
     verbosity_options,
 )
+from .stdio_options import check_stdio, format_option, named, set_stdin_format
 
 
 @cli.command(
@@ -25,7 +27,9 @@ from .options import (
     epilog="\b\nExamples:\n  pointalign apply T.txt scan.ply -o scan_in_target.ply\n"
     "  pointalign apply result.json scan.las -o scan_back.las --inverse\n"
     "  pointalign apply T.npy points.csv -o moved.csv\n"
-    "  pointalign apply result.json stakeout.csv -o moved.csv --covariance",
+    "  pointalign apply result.json stakeout.csv -o moved.csv --covariance\n"
+
+    "  cat scan.ply | pointalign apply T.txt - -o - --format ply > moved.ply",
 )
 @click.argument("transform", type=click.Path(dir_okay=False))
 @click.argument("input_path", metavar="INPUT", type=click.Path(dir_okay=False))
@@ -39,6 +43,8 @@ from .options import (
 @click.option("--inverse", is_flag=True, help="Apply the inverse transform (target frame back to source).")
 @nan_option
 @precision_option
+@format_option
+@e57_options
 @overwrite_option
 @verbosity_options
 @click.option(
@@ -56,6 +62,7 @@ def apply_command(
     inverse: bool,
     nan: str,
     precision: str,
+    stdio_format: str | None,
     overwrite: bool,
     verbose: int,
     quiet: bool,
@@ -67,14 +74,19 @@ def apply_command(
     from ..pipeline.apply import apply_transform
     from .outputs import note, warn_unwritten
 
-    check_outputs([output], overwrite)
-    payload, unwritten, notes = apply_transform(transform, input_path, output, inverse, nan, precision, covariance)
+    check_stdio([transform, input_path], {"-o/--output": output}, None)
+    set_stdin_format(stdio_format)
+    check_outputs([output], overwrite, stdout=True)
+    output_name = named(output, stdio_format, input_path)
+    payload, unwritten, notes = apply_transform(
+        transform, input_path, output_name, inverse, nan, precision, covariance
+    )
     write_outputs({output: payload}, overwrite)
     if not quiet:
-        warn_unwritten(output, unwritten)
+        warn_unwritten(output_name, unwritten)
         for line in notes:
             note(line)
-        click.echo(f"pointalign: wrote {output}", err=True)
+        click.echo(f"pointalign: wrote {output if output != '-' else 'standard output'}", err=True)
 
 
 @cli.command(
@@ -98,6 +110,8 @@ def apply_command(
 )
 @report_option
 @nan_option
+@format_option
+@e57_options
 @json_option
 @overwrite_option
 @verbosity_options
@@ -114,6 +128,7 @@ def check_command(
     residuals_out,
     report,
     nan,
+    stdio_format,
     as_json,
     overwrite,
     verbose,
@@ -127,7 +142,13 @@ def check_command(
     from ..pipeline.check import check
     from ..pipeline.gates import GateLimits, gate_summary
 
-    check_outputs([residuals_out, report], overwrite)
+    to_stdout = check_stdio(
+        [source, target, transform],
+        {"--residuals-out": residuals_out, "--report": report},
+        "--json" if as_json else None,
+    )
+    set_stdin_format(stdio_format)
+    check_outputs([residuals_out, report], overwrite, stdout=True)
     result = check(source, target, transform, inlier_distance, GateLimits(max_rmse, max_p95, min_inlier_ratio), nan)
     document = result.to_dict()
     payloads: dict[str, bytes] = {}
@@ -151,7 +172,7 @@ def check_command(
         from .render import print_check_summary
 
         print_check_summary(document)
-    if not as_json:
+    if not as_json and not to_stdout:
         click.echo(format_matrix(result.transform.matrix), nl=False)
     if result.status != "ok":
         raise GateFailed(gate_summary(result.gates))

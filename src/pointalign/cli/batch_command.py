@@ -100,7 +100,9 @@ def _summary(records: list[dict[str, Any]], quiet: bool) -> None:
             f"{transform['rotation_angle_deg']:.3f}" if "rotation_angle_deg" in transform else "",
             message[:300],
         )
-    console.print(table)
+    from .console import print_renderables
+
+    print_renderables(table)  # off a terminal: no folding at 120 columns, no padded lines
     counts: dict[str, int] = {}
     for record in records:
         counts[record["status"]] = counts.get(record["status"], 0) + 1
@@ -165,7 +167,9 @@ def batch_command(
 
     if scheduler and jobs > 1:
         raise click.UsageError("--jobs runs local processes and --scheduler a Dask cluster: choose one")
-    check_outputs([results, junit, report], overwrite)
+    if manifest == "-":  # its rows' relative paths need a folder to be relative to
+        raise click.UsageError("MANIFEST '-' (standard input) is not supported: name the manifest file")
+    check_outputs([results, junit, report], overwrite, stdout=True)  # one of them may be standard output
     rows = read_manifest(manifest)
     defaults = {
         k: v
@@ -186,7 +190,13 @@ def batch_command(
     if report:
         from ..report import batch_report
 
-        payloads[report] = batch_report(records, f"pointalign batch {manifest}").encode()
+        payloads[report] = batch_report(
+            records,
+            f"pointalign batch {manifest}",
+            manifest=rows,
+            manifest_folder=arguments[0],
+            report_folder=None if report == "-" else os.path.dirname(os.path.abspath(report)),
+        ).encode()
     write_outputs(payloads, overwrite)
     _summary(records, quiet)
     return max(records, key=lambda r: _SEVERITY[r["exit_code"]])["exit_code"]

@@ -21,6 +21,7 @@ from ..io.clouds import read_cloud
 from ..io.correspondences import read_pairs
 from ..io.files import InputInfo
 from ..io.transforms import read_transform_noted
+from ..progress import report
 from .gates import GateLimits, evaluate_gates
 from .options import AlignOptions, Distance
 from .pairing import index_misfit, pair_points, pairing_rule, require_rows_correspond
@@ -156,10 +157,14 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
     notes = tuple(note for note in (init_note, expect_note) if note)
     with threadpool_limits(limits=1, user_api="blas"):
         if target is None:
+            report("reading", str(source) if _is_path(source) else "pairs")
             data = _pairs_from_file_or_array(source, opts)
             data.update(pairing="pairs", detail={}, cloud=None, rule="pairs_file")
         else:
-            src, dst = _as_cloud(source, "source", opts.nan), _as_cloud(target, "target", opts.nan)
+            report("reading", str(source) if _is_path(source) else "source")
+            src = _as_cloud(source, "source", opts.nan)
+            report("reading", str(target) if _is_path(target) else "target")
+            dst = _as_cloud(target, "target", opts.nan)
             choice = pairing_rule(opts.pairing, src, dst)
             pairing = choice.pairing
             data = {
@@ -176,6 +181,7 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             else:
                 data.update(source=src.points, target=dst.points, ids=None, detail={})
         read_done = time.perf_counter()
+        report("estimating", data["pairing"])
         x, y, w = data["source"], data["target"], data["weights"]
         survey = None
         if data["pairing"] in ("features", "nearest") and (opts.sigma is not None or opts.require_global_test):

@@ -90,4 +90,5 @@ def fine_icp(grids: Grids, coarse: IcpResult, plan: IcpPlan, options: AlignOptio
         fine.fitness,
         fine.rmse,
         history,
+        (coarse.iterations, fine.iterations),
     )
