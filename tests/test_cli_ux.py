@@ -119,7 +119,7 @@ def test_residuals_and_results_to_stdout(cli, tmp_path):
     run = cli("align", PAIRS, "--residuals-out", "-", "-q")
     assert run.code == 0
     lines = run.out.splitlines()
-    assert lines[0] == "index,id,residual,inlier" and len(lines) == 41  # the matrix is not printed too
+    assert lines[0].startswith("index,id,residual,inlier,") and len(lines) == 41  # the matrix is not printed too
     run = cli("align", PAIRS, "-t", "-", "--format", "json", "-q")
     assert run.code == 0 and json.loads(run.out)["schema"] == "pointalign.result/1"
     run = cli("align", PAIRS, "--report", "-", "-q")

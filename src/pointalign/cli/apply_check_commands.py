@@ -28,7 +28,6 @@ from .stdio_options import check_stdio, format_option, named, set_stdin_format
     "  pointalign apply result.json scan.las -o scan_back.las --inverse\n"
     "  pointalign apply T.npy points.csv -o moved.csv\n"
     "  pointalign apply result.json stakeout.csv -o moved.csv --covariance\n"
-
     "  cat scan.ply | pointalign apply T.txt - -o - --format ply > moved.ply",
 )
 @click.argument("transform", type=click.Path(dir_okay=False))
