@@ -3,11 +3,12 @@ blunders and the worst points (from the document's ``uncertainty`` and ``helmert
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
-from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
+
+from .console import print_renderables
 
 _WORST_SHOWN = 10  # points listed without -v
 
@@ -18,7 +19,6 @@ def _n(value: float | None, digits: int = 4) -> str:
 
 def print_survey(document: dict[str, Any], verbose: int = 0) -> None:
     u = document["uncertainty"]
-    console = Console(stderr=True, highlight=False, width=None if sys.stderr.isatty() else 120)
     table = Table(title="uncertainty (Gauss-Markov)", show_header=False, title_justify="left", box=None, padding=(0, 2))
     table.add_column(style="bold cyan", no_wrap=True)
     table.add_column()
@@ -52,7 +52,7 @@ def print_survey(document: dict[str, Any], verbose: int = 0) -> None:
     if snooping is not None:
         removed = snooping["removed"]
         names = ", ".join(
-            f"{r['id'] if r['id'] is not None else r['index']} (w {r['w']:.3g}, r {_n(r['redundancy'], 2)})"
+            f"{escape(r['id']) if r['id'] is not None else r['index']} (w {r['w']:.3g}, r {_n(r['redundancy'], 2)})"
             for r in removed
         )
         table.add_row(
@@ -60,7 +60,7 @@ def print_survey(document: dict[str, Any], verbose: int = 0) -> None:
             f"{snooping['statistic']}-test, alpha0 {snooping['alpha0']}, critical {_n(snooping['critical'])}: "
             + (f"removed {len(removed)}: {names}" if removed else "no point removed"),
         )
-    console.print(table)  # the block's warnings are the result's, printed with the summary above
+    print_renderables(table)  # the block's warnings are the result's, printed with the summary above
     points = u["points"] if verbose else u["points"][:_WORST_SHOWN]
     if not points:
         return
@@ -69,10 +69,11 @@ def print_survey(document: dict[str, Any], verbose: int = 0) -> None:
     for name in ("point", *(f"d{a}" for a in "xyz"[:d]), "horizontal", "vertical", "w", "redundancy", "flags"):
         rows.add_column(name, justify="left" if name in ("point", "flags") else "right")
     for p in points:
-        label = p["id"] if p["id"] is not None else str(p["index"])
+        label = escape(p["id"]) if p["id"] is not None else str(p["index"])
         cells = [label, *(f"{p[f'd{a}']:.4g}" for a in "xyz"[:d]), f"{p['horizontal']:.4g}", _n(p["vertical"])]
         cells += [_n(p["w"], 3), _n(p["redundancy"], 2), ", ".join(p["flags"])]
         rows.add_row(*cells)
-    console.print(rows)
+    print_renderables(rows)
     if not verbose and len(u["points"]) > _WORST_SHOWN:
-        console.print(f"  ... {len(u['points']) - _WORST_SHOWN} more (-v lists all; --residuals-out writes every pair)")
+        more = len(u["points"]) - _WORST_SHOWN
+        print_renderables(f"  ... {more} more (-v lists all; --residuals-out writes every pair)")
