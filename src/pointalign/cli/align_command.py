@@ -34,6 +34,8 @@ Examples:
   pointalign align scan.las ref.las --pairing nearest --init rough.txt --icp-max-distance 0.5
   pointalign align scan.ply ref.ply --expect T_survey.txt --max-rotation-error 0.5 --max-translation-error 0.01
   pointalign align scan.ply ref.ply --report report.html
+  pointalign align scan_a.csv scan_b.csv --pairing phase               # 2-D scans: phase correlation, ICP
+  pointalign align a.png b.png --pairing phase                         # two grey images: rotation, shift
 """
 
 
@@ -66,7 +68,7 @@ Examples:
 @nan_option
 @click.option(
     "--pairing",
-    type=click.Choice(["auto", "index", "id", "features", "nearest"]),
+    type=click.Choice(["auto", "index", "id", "features", "nearest", "phase"]),
     default="auto",
     show_default=True,
     help="How the rows of SOURCE and TARGET are matched (two files only).",
@@ -114,7 +116,8 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     PAIRS is one file of matched pairs (source and target coordinates on each row). SOURCE TARGET
     are two point files or clouds (PLY, PCD, CSV/XYZ/TXT/PTS, NPY, OBJ/OFF/STL/GLB/GLTF, LAS/LAZ): paired
     by id or by index, or registered without correspondences (--pairing features: FPFH matches,
-    RANSAC, then ICP; --pairing nearest: ICP from --init). stdout gets the (d+1)x(d+1) matrix, or the
+    RANSAC, then ICP; --pairing phase: phase correlation (De Castro & Morandi 1987) for 2-D scans,
+    gravity-aligned clouds and grey images; --pairing nearest: ICP from --init). stdout gets the (d+1)x(d+1) matrix, or the
     result document with --json; the summary goes to stderr.
     """
     session.json, session.verbose, session.quiet = opts["as_json"], opts["verbose"], opts["quiet"]
@@ -170,6 +173,7 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         expect=opts["expect"],
         max_rotation_error=opts["max_rotation_error"],
         max_translation_error=opts["max_translation_error"],
+        phase_cell=opts["phase_cell"],
     )
     result = align(files[0], files[1] if len(files) == 2 else None, options)
     document = result.to_dict()

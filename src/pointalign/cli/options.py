@@ -126,4 +126,9 @@ cloud_options = stack(
         type=click.Path(dir_okay=False),
         help="Clouds: starting transform (.txt, .npy, .json) for --pairing nearest.",
     ),
+    click.option(
+        "--phase-cell",
+        type=DISTANCE,
+        help="Clouds, --pairing phase: the finest raster's cell (default: the larger cloud's diameter / 128).",
+    ),
 )

@@ -58,6 +58,25 @@ def measure(moments: Moments) -> Conditioning:
     )
 
 
+def image_conditioning(source: np.ndarray, target: np.ndarray) -> Conditioning:
+    """The singular values of two images' pixel positions weighted by intensity: how far the content
+    spreads along its two main directions."""
+
+    def values(image: np.ndarray) -> np.ndarray:
+        rows, cols = np.indices(image.shape)
+        w = image.ravel()
+        total = float(w.sum())
+        if total <= 0:
+            return np.zeros(2)
+        xy = np.column_stack([cols.ravel(), rows.ravel()]).astype(np.float64)
+        centred = xy - (w @ xy) / total
+        cov = (centred * w[:, None]).T @ centred / total
+        return _singular_values(cov, total)
+
+    sx, sy = values(source), values(target)
+    return Conditioning(tuple(float(v) for v in sx), tuple(float(v) for v in sy), min(_rank_ratio(sx), _rank_ratio(sy)))
+
+
 def minimal_pairs(model: str, dimension: int) -> int:
     """Pairs in a minimal sample: 1 for a translation, d for a rotation (3 in 3-D, 2 in 2-D)."""
     return 1 if model == "translation" else max(dimension, 2)

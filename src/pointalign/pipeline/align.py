@@ -10,7 +10,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ..core.closed_form import estimate
-from ..core.conditioning import Conditioning, measure, require_well_posed
+from ..core.conditioning import Conditioning, image_conditioning, measure, require_well_posed
 from ..core.metrics import pair_residuals, residual_stats
 from ..core.moments import weighted_moments
 from ..core.ransac import ransac
@@ -20,6 +20,7 @@ from ..io.cloud import Cloud
 from ..io.clouds import read_cloud
 from ..io.correspondences import read_pairs
 from ..io.files import InputInfo
+from ..io.image import is_image, read_image
 from ..io.transforms import read_transform
 from .gates import GateLimits, evaluate_gates
 from .options import AlignOptions, Distance
@@ -116,7 +117,8 @@ def _register_clouds(
     if pairing == "features" and x.shape[1] != 3:
         raise InputError(
             f"registration without correspondences (--pairing features) needs 3-D clouds; for {x.shape[1]}-D "
-            "scans use --pairing nearest (point-to-point ICP) from --init, or matched points"
+            "scans use --pairing phase (phase correlation), --pairing nearest (point-to-point ICP) from --init, "
+            "or matched points"
         )
     conditioning = _cloud_conditioning(x, y, opts.model)
     threshold = opts.threshold.resolve(diagonal) if opts.threshold is not None else None
@@ -150,13 +152,15 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
     # Transforms named by options are read first: a wrong path fails before any work is done.
     init = read_transform(opts.init) if opts.init else None
     expected = read_transform(opts.expect) if opts.expect else None
+    if target is not None and is_image(source) and is_image(target):
+        return _align_images(str(source), str(target), opts, started)
     with threadpool_limits(limits=1, user_api="blas"):
         if target is None:
             data = _pairs_from_file_or_array(source, opts)
             data.update(pairing="pairs", detail={}, cloud=None)
         else:
             src, dst = _as_cloud(source, "source", opts.nan), _as_cloud(target, "target", opts.nan)
-            pairing = choose_pairing(opts.pairing, src, dst)
+            pairing = choose_pairing(opts.pairing, src, dst, opts.model)
             data = {
                 "inputs": (src.info, dst.info),
                 "dropped": src.dropped + dst.dropped,
@@ -171,10 +175,10 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
                 data.update(source=src.points, target=dst.points, ids=None, detail={})
         read_done = time.perf_counter()
         x, y, w = data["source"], data["target"], data["weights"]
-        diagonal = bounding_diagonal(y) if _uses_percent(opts) or data["pairing"] in ("features", "nearest") else np.nan
+        diagonal = bounding_diagonal(y) if _uses_percent(opts) or data["pairing"] in _REGISTRATIONS else np.nan
         icp_info = None
         warnings: tuple[str, ...] = ()
-        if data["pairing"] in ("features", "nearest"):
+        if data["pairing"] in _REGISTRATIONS:
             registered = _register_clouds(x, y, data["pairing"], opts, diagonal, init)
             transform, residuals, inliers, threshold, conditioning, ransac_info, icp_info, detail, warnings = registered
             data["detail"] = detail
@@ -224,6 +228,37 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
     )
 
 
+def _align_images(source: str, target: str, opts: AlignOptions, started: float) -> AlignResult:
+    """Two grey images: phase correlation of the pixels themselves; no points, so no residuals."""
+    from .phase_image import register_images
+
+    if opts.pairing not in ("auto", "phase"):
+        raise InputError(f"two images are registered by phase correlation: --pairing phase, not {opts.pairing}")
+    if opts.model != "rigid":
+        raise InputError(f"two images are registered with a rotation and a translation: --model rigid, not {opts.model}")
+    a, b = read_image(source), read_image(target)
+    read_done = time.perf_counter()
+    with threadpool_limits(limits=1, user_api="blas"):
+        transform, detail = register_images(a, b)
+    estimated = time.perf_counter()
+    empty = np.zeros(0)
+    timing = {"read": read_done - started, "estimate": estimated - read_done, "total": time.perf_counter() - started}
+    return AlignResult(
+        transform=transform,
+        model=opts.model,
+        method="phase",
+        pairing="phase",
+        residuals=empty,
+        inlier_mask=np.zeros(0, dtype=bool),
+        stats=residual_stats(empty),
+        inlier_threshold=None,
+        conditioning=image_conditioning(a.pixels, b.pixels),
+        inputs=(a.info, b.info),
+        timing=timing,
+        pairing_detail=detail,
+    )
+
+
 def _index_pairing_warning(rmse: float, target: np.ndarray) -> tuple[str, ...]:
     """``auto`` pairs equal-sized files by row; for two unordered scans that is meaningless: say so."""
     size = bounding_diagonal(target)
@@ -235,6 +270,7 @@ def _index_pairing_warning(rmse: float, target: np.ndarray) -> tuple[str, ...]:
     return ()
 
 
+_REGISTRATIONS = ("features", "nearest", "phase")  # pairings of two clouds without correspondences
 _INDEX_PAIRING_SUSPECT = 0.05  # rmse above this fraction of the target's diagonal: probably not matched rows
 
 
@@ -246,6 +282,7 @@ def _uses_percent(options: AlignOptions) -> bool:
         options.voxel,
         options.icp_max_distance,
         options.max_translation_error,
+        options.phase_cell,
     )
     return any(d is not None and d.percent for d in distances)
 
@@ -253,13 +290,13 @@ def _uses_percent(options: AlignOptions) -> bool:
 def _coerce(kwargs: dict[str, Any]) -> dict[str, Any]:
     """Accept plain values for the distance options in the library API (``threshold="1%"``)."""
     out = dict(kwargs)
-    for key in ("threshold", "max_rmse", "max_p95", "voxel", "icp_max_distance", "max_translation_error"):
+    for key in ("threshold", "max_rmse", "max_p95", "voxel", "icp_max_distance", "max_translation_error", "phase_cell"):
         if out.get(key) is not None:
             out[key] = Distance.parse(out[key], key)
     if isinstance(out.get("columns"), str):
         out["columns"] = tuple(c for c in out["columns"].split(",") if c)
     elif isinstance(out.get("columns"), Sequence):
         out["columns"] = tuple(out["columns"])
-    if "threshold" in out and "ransac" not in out and out.get("pairing") not in ("features", "nearest"):
+    if "threshold" in out and "ransac" not in out and out.get("pairing") not in _REGISTRATIONS:
         out["ransac"] = True
     return out

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import InputError
 
-PAIRINGS = ("auto", "index", "id", "features", "nearest")
+PAIRINGS = ("auto", "index", "id", "features", "nearest", "phase")
 _DISTANCE = re.compile(r"^\s*([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(%?)\s*$")
 
 
@@ -77,6 +77,8 @@ class AlignOptions:
     expect: str | None = None  # path of the expected transform
     max_rotation_error: float | None = None  # degrees
     max_translation_error: Distance | None = None
+    # phase correlation (--pairing phase): the finest raster's cell
+    phase_cell: Distance | None = None
 
     def __post_init__(self) -> None:
         if self.pairing not in PAIRINGS:

@@ -22,15 +22,22 @@ class Paired:
     ids: list[str] | None
 
 
-def choose_pairing(requested: str, source: Cloud, target: Cloud) -> str:
-    """The contract's ``auto``: id when both files carry ids, index when the counts agree, else features."""
+def choose_pairing(requested: str, source: Cloud, target: Cloud, model: str = "rigid") -> str:
+    """The contract's ``auto``: id when both files carry ids, index when the counts agree, else a
+    registration without correspondences (``global_pairing``)."""
     if requested != "auto":
         return requested
     if "id" in source.attributes and "id" in target.attributes:
         return "id"
     if source.count == target.count:
         return "index"
-    return "features"
+    return global_pairing(source.dimension, model)
+
+
+def global_pairing(dimension: int, model: str) -> str:
+    """Phase correlation for 2-D scans (FPFH is 3-D only) and for gravity-aligned 3-D clouds
+    (``--model yaw``: yaw and a translation are what it estimates); features otherwise."""
+    return "phase" if dimension == 2 or model == "yaw" else "features"
 
 
 def _id_positions(points: Cloud) -> dict[str, int]:

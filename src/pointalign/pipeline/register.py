@@ -16,6 +16,7 @@ from ..core.transform import Transform
 from ..errors import DegenerateError, NotConvergedError
 from .global_registration import MIN_FEATURE_POINTS, global_registration
 from .options import AlignOptions
+from .phase_registration import phase_registration
 from .refine import coarse_icp, fine_icp, icp_plan
 from .voxels import Grids, automatic_voxel
 
@@ -44,7 +45,8 @@ def register(
     init: Transform | None = None,
     threshold: float | None = None,
 ) -> Registration:
-    """``pairing`` 'features' (global registration, then ICP) or 'nearest' (ICP from ``init``, else identity).
+    """``pairing`` 'features' (global registration, then ICP), 'phase' (phase correlation, then ICP) or
+    'nearest' (ICP from ``init``, else identity).
 
     ``options`` supplies the model, the RANSAC budget and the ICP settings; ``threshold`` (absolute) is
     the feature-match inlier distance, by default 1.5 voxels.
@@ -72,13 +74,18 @@ def register(
     detail: dict[str, Any] = {"voxel": voxel, "spacing": spacing}
     grids = Grids(source, target, spacing)
     # The features' verification runs coarse ICP even under --no-icp: the plan serves both.
-    plan = icp_plan(options, grids, voxel, diagonal) if options.icp or pairing == "features" else None
+    plan = icp_plan(options, grids, voxel, diagonal) if options.icp or pairing in ("features", "phase") else None
     robust = coarse = None
     if pairing == "features" and plan is not None:
         found = global_registration(source, grids, voxel, options, plan, threshold, auto_voxel)
         robust, coarse = found.ransac, found.coarse
         detail.update(found.detail)
         start = robust.transform
+    elif pairing == "phase" and plan is not None:
+        cell = options.phase_cell.resolve(diagonal) if options.phase_cell is not None else None
+        phased = phase_registration(grids, options, plan, cell, getattr(options, "up", "z"), target_tree)
+        coarse, start = phased.coarse, phased.start
+        detail.update(phased.detail)
     else:
         start = init if init is not None else Transform.identity(source.shape[1])
     refined = None
