@@ -78,7 +78,10 @@ def image_conditioning(source: np.ndarray, target: np.ndarray) -> Conditioning:
 
 
 def minimal_pairs(model: str, dimension: int) -> int:
-    """Pairs in a minimal sample: 1 for a translation, d for a rotation (3 in 3-D, 2 in 2-D)."""
+    """Pairs in a minimal sample: 1 for a translation, d for a rotation (3 in 3-D, 2 in 2-D), 2 for a
+    rotation about the up axis (yaw, yaw-similarity, planar)."""
+    if model in ("yaw", "yaw-similarity", "planar"):
+        return 2
     return 1 if model == "translation" else max(dimension, 2)
 
 

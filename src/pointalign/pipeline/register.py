@@ -83,7 +83,7 @@ def register(
         start = robust.transform
     elif pairing == "phase" and plan is not None:
         cell = options.phase_cell.resolve(diagonal) if options.phase_cell is not None else None
-        phased = phase_registration(grids, options, plan, cell, getattr(options, "up", "z"), target_tree)
+        phased = phase_registration(grids, options, plan, cell, options.up, target_tree)
         coarse, start = phased.coarse, phased.start
         detail.update(phased.detail)
     else:
