@@ -3,6 +3,8 @@ and tests (deterministic for a given generator)."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from .core.phase import rotation_2d
@@ -13,7 +15,7 @@ Segments = np.ndarray  # (S, 2, 2): wall segments, each from [0] to [1], metres
 
 def _polyline(*corners: tuple[float, float], closed: bool = False) -> list[tuple[tuple[float, float], ...]]:
     points = [*corners, corners[0]] if closed else list(corners)
-    return [(a, b) for a, b in zip(points[:-1], points[1:], strict=True)]
+    return list(itertools.pairwise(points))
 
 
 def _post(x: float, y: float, radius: float, sides: int = 8) -> list[tuple[tuple[float, float], ...]]:
@@ -91,7 +93,7 @@ def scan_pair(
     return source, target, world_target.inverse().compose(world_source)
 
 
-def test_image(rng: np.random.Generator, size: int = 256) -> np.ndarray:
+def sample_image(rng: np.random.Generator, size: int = 256) -> np.ndarray:
     """A grey image in 0..1 with texture and a few shapes (no symmetry)."""
     from scipy import ndimage
 

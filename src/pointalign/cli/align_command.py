@@ -126,8 +126,8 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     are two point files or clouds (PLY, PCD, CSV/XYZ/TXT/PTS, NPY, OBJ/OFF/STL/GLB/GLTF, LAS/LAZ): paired
     by id or by index, or registered without correspondences (--pairing features: FPFH matches,
     RANSAC, then ICP; --pairing phase: phase correlation (De Castro & Morandi 1987) for 2-D scans,
-    gravity-aligned clouds and grey images; --pairing nearest: ICP from --init). stdout gets the (d+1)x(d+1) matrix, or the
-    result document with --json; the summary goes to stderr.
+    gravity-aligned clouds and grey images; --pairing nearest: ICP from --init). stdout gets the
+    (d+1)x(d+1) matrix, or the result document with --json; the summary goes to stderr.
     """
     session.json, session.verbose, session.quiet = opts["as_json"], opts["verbose"], opts["quiet"]
     if len(files) > 2:

@@ -167,8 +167,8 @@ def search_rotation(
     hypotheses: list[PhaseHypothesis] = []
     for angle in candidates:
         # Parabolic refinement of the angle on the finest level, then the pulse at that angle.
-        trial = [angle - step, angle, angle + step]
-        h = [score(a, last)[0].height for a in trial]
+        around = [angle - step, angle, angle + step]
+        h = [score(a, last)[0].height for a in around]
         curvature = h[0] - 2.0 * h[1] + h[2]
         best = angle + (0.5 * (h[0] - h[2]) / curvature * step if curvature < 0 else 0.0)
         found = score(best, last)

@@ -237,7 +237,7 @@ def _align_images(source: str, target: str, opts: AlignOptions, started: float) 
     if opts.pairing not in ("auto", "phase"):
         raise InputError(f"two images are registered by phase correlation: --pairing phase, not {opts.pairing}")
     if opts.model != "rigid":
-        raise InputError(f"two images are registered with a rotation and a translation: --model rigid, not {opts.model}")
+        raise InputError(f"two images are registered by a rotation and a translation: --model rigid, not {opts.model}")
     a, b = read_image(source), read_image(target)
     read_done = time.perf_counter()
     with threadpool_limits(limits=1, user_api="blas"):

@@ -20,6 +20,7 @@ from .options import AlignOptions
 from .refine import IcpPlan, coarse_icp
 from .voxels import Grids
 
+PHASE_MODELS = ("rigid", "yaw", "planar")  # what a rotation about the vertical and a shift can start
 PHASE_CELLS = 128  # the finest raster spans the larger cloud's diameter in about this many cells
 _LEVELS = 3  # rasters of 4, 2 and 1 times the finest cell
 _MIN_OCCUPIED = 16  # fewer occupied cells than this carry no shape to correlate
@@ -108,10 +109,11 @@ def _height_offset(
 
 
 def phase_hypotheses(
-    source: np.ndarray, target: np.ndarray, cell: float, up: str
+    source: np.ndarray, target: np.ndarray, cell: float, up: str, vertical: bool = True
 ) -> tuple[list[Transform], dict[str, Any]]:
     """Rotation and translation hypotheses (best pulse first) between centred clouds, in 2-D or about
-    ``up`` in 3-D, from occupancy rasters at three levels."""
+    ``up`` in 3-D, from occupancy rasters at three levels; ``vertical`` False keeps the heights (the
+    planar model)."""
     source_plane, source_height = _horizontal(source, up)
     target_plane, target_height = _horizontal(target, up)
     size = _grid_size(source_plane, target_plane, cell)
@@ -136,7 +138,7 @@ def phase_hypotheses(
     for h in search.hypotheses:
         shift = h.shift * cells[-1]
         height = 0.0
-        if source.shape[1] == 3:
+        if source.shape[1] == 3 and vertical:
             moved = source_plane @ rotation_2d(h.angle).T + shift
             height = _height_offset(moved, source_height, target_plane, target_height, cells[-1], sizes[-1])
         hypotheses.append(_embed(h.angle, shift, height, source.shape[1], up))
@@ -182,13 +184,13 @@ def phase_registration(
     at the final ICP distance wins, and a distinct pose that fits within 5 % of it is an ambiguous
     registration."""
     source, target = grids.clouds["source"], grids.clouds["target"]
-    if options.model not in ("rigid", "yaw"):
+    if options.model not in PHASE_MODELS:
         raise InputError(
-            f"--pairing phase estimates a rotation and a translation; --model {options.model} is not one of "
-            "rigid, yaw"
+            f"--pairing phase estimates a rotation and a translation, not a scale: --model {options.model} is not "
+            f"one of {', '.join(PHASE_MODELS)}"
         )
     used_cell = phase_cell(source, target, cell, grids.spacing)
-    hypotheses, detail = phase_hypotheses(source, target, used_cell, up)
+    hypotheses, detail = phase_hypotheses(source, target, used_cell, up, options.model != "planar")
     tried: list[tuple[Transform, IcpResult, float]] = []
     for start in hypotheses:
         if len(tried) == _TRIED:
