@@ -172,8 +172,13 @@ def test_2d_scans_register_with_nearest_icp(cli, tmp_path, rng):
     assert doc["dimension"] == 2 and doc["icp"]["method"] == "point" and doc["icp"]["converged"]
     assert rotation_difference_deg(found, truth) < 0.1
     assert np.linalg.norm(found.translation - truth.translation) < 0.01
-    run = cli("align", src, dst)  # auto picks features for different counts: 3-D only, and it says what to do
-    assert run.code == 2 and "--pairing nearest" in run.err
+    run = cli("align", src, dst, "--json")  # auto: phase correlation for 2-D clouds of different sizes (#16)
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    assert doc["pairing"] == "phase"
+    assert rotation_difference_deg(Transform.from_matrix(doc["transform"]["matrix"]), truth) < 0.1
+    run = cli("align", src, dst, "--pairing", "features")  # FPFH is 3-D only, and it says what to do
+    assert run.code == 2 and "--pairing phase" in run.err and "--pairing nearest" in run.err
 
 
 @pytest.mark.parametrize("matching", ["mutual", "ratio", "nearest"])
