@@ -51,8 +51,7 @@ def test_2d_scans_are_registered_from_any_rotation(cli, tmp_path, kind, turns):
 
 
 def test_auto_uses_phase_for_2d_clouds_of_different_sizes(cli, tmp_path):
-    source, target, truth = scan_pair("rooms", 64.0, np.random.default_rng(5))
-    source = source[: source.shape[0] - 100]
+    source, target, truth = scan_pair("rooms", 64.0, np.random.default_rng(5))  # 1440 and 1080 beams
     run = cli("align", _write_scan(tmp_path / "a.csv", source), _write_scan(tmp_path / "b.csv", target), "--json")
     assert run.code == 0, run.err
     document = json.loads(run.out)

@@ -18,6 +18,12 @@ FILES = (
     "scan_a.ply",
     "scan_b.ply",
     "scan_b_from_a_truth.txt",
+    "floor_scan_a.csv",
+    "floor_scan_b.csv",
+    "floor_scan_b_from_a_truth.txt",
+    "image_a.png",
+    "image_b.png",
+    "image_b_from_a_truth.txt",
 )
 
 
@@ -116,6 +122,40 @@ def scans(rng: np.random.Generator) -> tuple[bytes, bytes, Transform]:
     return _ply(a, shade_a), _ply(b, shade_b), truth
 
 
+def _phase_samples() -> dict[str, bytes]:
+    """Two 2-D laser scans of an apartment (the source turned 137 degrees from the target) and a grey
+    image with its rotated, shifted copy: phase correlation's examples. Their own generator, so that the
+    other samples keep their bytes."""
+    import io
+
+    from PIL import Image
+
+    from .io.transforms import format_matrix
+    from .sample_scenes import moved_image, sample_image, scan_pair
+
+    rng = np.random.default_rng(SEED + 16)
+    source, target, truth = scan_pair("rooms", 137.0, rng)
+    image = sample_image(rng)
+    moved, image_truth = moved_image(image, 28.0, (14.5, -9.25))
+
+    def csv(points: np.ndarray) -> bytes:
+        return ("x,y\n" + "".join(f"{x:.4f},{y:.4f}\n" for x, y in points)).encode()
+
+    def png(pixels: np.ndarray) -> bytes:
+        buffer = io.BytesIO()
+        Image.fromarray(np.round(pixels * 255).astype(np.uint8)).save(buffer, format="PNG")
+        return buffer.getvalue()
+
+    return {
+        "floor_scan_a.csv": csv(source),
+        "floor_scan_b.csv": csv(target),
+        "floor_scan_b_from_a_truth.txt": format_matrix(truth.matrix).encode(),
+        "image_a.png": png(image),
+        "image_b.png": png(moved),
+        "image_b_from_a_truth.txt": format_matrix(image_truth.matrix).encode(),
+    }
+
+
 def write_sample_data(folder: str) -> list[str]:
     """Write every sample file into ``folder`` (created if needed); the same bytes on every run."""
     from .io.transforms import format_matrix
@@ -135,6 +175,7 @@ def write_sample_data(folder: str) -> list[str]:
         # scan_b = T(scan_a's frame): aligning A onto B must recover this matrix.
         "scan_b_from_a_truth.txt": format_matrix(t_scan.matrix).encode(),
     }
+    contents.update(_phase_samples())
     written = []
     for name in FILES:
         path = os.path.join(folder, name)

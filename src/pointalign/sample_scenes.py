@@ -86,8 +86,8 @@ def scan_pair(
     pa, pb = (np.array(p, dtype=np.float64) for p in positions.get(kind, (middle, middle)))
     target_heading = float(rng.uniform(0, 2 * np.pi))
     source_heading = target_heading + np.radians(turn_deg)
-    source = laser_scan(walls, pa, source_heading, rng)
-    target = laser_scan(walls, pb, target_heading, rng)
+    source = laser_scan(walls, pa, source_heading, rng, beams=1440)
+    target = laser_scan(walls, pb, target_heading, rng, beams=1080)  # another scanner: equal counts are chance
     world_source = Transform(rotation_2d(source_heading), pa)
     world_target = Transform(rotation_2d(target_heading), pb)
     return source, target, world_target.inverse().compose(world_source)

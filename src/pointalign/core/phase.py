@@ -20,17 +20,20 @@ import numpy as np
 from .transform import FloatArray
 
 _TAPER = 0.125  # share of each border a Tukey window tapers to zero (the paper's edge effects)
-_CANDIDATES = 6  # rotations carried from one level of the search to the next
+_CANDIDATES = 12  # rotations carried from one level of the search to the next
 _PEAK_EXCLUSION = 3  # cells around a pulse that belong to it (a second pulse lies further away)
 
 
 @dataclass(frozen=True)
 class Pulse:
-    """One peak of a phase-correlation surface: its height (1 for a perfect replica, about 1/cells for
-    noise) and the shift of the target against the source, in cells, refined below one cell."""
+    """One peak of a phase-correlation surface: its height (1 for a perfect replica, about 1/sqrt(cells)
+    for noise), its energy (the 3 x 3 cells around it: a pulse between two cells splits its height,
+    not its energy, so the rotation search compares energies) and the shift of the target against the
+    source, in cells, refined below one cell."""
 
     height: float
     shift: FloatArray
+    energy: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -107,7 +110,9 @@ def pulses(surface: FloatArray, count: int = 2) -> list[Pulse]:
         height = float(surface[i, j])
         shift = np.array([i, j], dtype=np.float64) + _subcell(surface, i, j)
         shift = (shift + np.array([n0, n1]) / 2.0) % np.array([n0, n1]) - np.array([n0, n1]) / 2.0
-        found.append(Pulse(height, shift))
+        near_rows, near_cols = np.arange(i - 1, i + 2) % n0, np.arange(j - 1, j + 2) % n1
+        energy = float(np.clip(surface[np.ix_(near_rows, near_cols)], 0.0, None).sum())
+        found.append(Pulse(height, shift, energy))
         rows = np.arange(i - _PEAK_EXCLUSION, i + _PEAK_EXCLUSION + 1) % n0
         cols = np.arange(j - _PEAK_EXCLUSION, j + _PEAK_EXCLUSION + 1) % n1
         work[np.ix_(rows, cols)] = -np.inf
@@ -151,7 +156,7 @@ def search_rotation(
 
     span = 2.0 * np.pi if full_circle else first_step
     angles = np.arange(0.0, span, first_step)
-    heights = np.array([score(float(a), 0)[0].height for a in angles])
+    heights = np.array([score(float(a), 0)[0].energy for a in angles])
     candidates = _local_maxima(angles, heights, _CANDIDATES)
     step = first_step
     for level in range(1, len(targets)):
@@ -159,7 +164,7 @@ def search_rotation(
         refined = []
         for angle in candidates:
             trial = angle + step_below * np.arange(-4, 5)
-            trial_heights = [score(float(a), level)[0].height for a in trial]
+            trial_heights = [score(float(a), level)[0].energy for a in trial]
             refined.append(float(trial[int(np.argmax(trial_heights))]))
         candidates = _distinct(refined, step_below)
         step = step_below
@@ -168,7 +173,7 @@ def search_rotation(
     for angle in candidates:
         # Parabolic refinement of the angle on the finest level, then the pulse at that angle.
         around = [angle - step, angle, angle + step]
-        h = [score(a, last)[0].height for a in around]
+        h = [score(a, last)[0].energy for a in around]
         curvature = h[0] - 2.0 * h[1] + h[2]
         best = angle + (0.5 * (h[0] - h[2]) / curvature * step if curvature < 0 else 0.0)
         found = score(best, last)

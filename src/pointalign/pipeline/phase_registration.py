@@ -22,9 +22,9 @@ from .voxels import Grids
 
 PHASE_MODELS = ("rigid", "yaw", "planar")  # what a rotation about the vertical and a shift can start
 PHASE_CELLS = 128  # the finest raster spans the larger cloud's diameter in about this many cells
-_LEVELS = 3  # rasters of 4, 2 and 1 times the finest cell
+_LEVELS = 2  # rasters of 2 and 1 times the finest cell
 _MIN_OCCUPIED = 16  # fewer occupied cells than this carry no shape to correlate
-_TRIED = 4  # distinct hypotheses refined by ICP
+_TRIED = 8  # distinct hypotheses refined by ICP
 _SHARP_SAMPLE = 20_000  # source points that judge a refined hypothesis
 _AMBIGUOUS = 0.95  # a distinct pose fitting this well relative to the best: the data do not decide
 _SAME_POSE_DEG = 5.0
