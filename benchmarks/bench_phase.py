@@ -43,7 +43,7 @@ def _run(args: list[str], repeat: int) -> tuple[float, dict | None]:
     samples, document = [], None
     for _ in range(repeat):
         start = time.perf_counter()
-        done = subprocess.run([*pointalign_command(), *args, "--json", "-q"], capture_output=True, text=True)
+        done = subprocess.run([*pointalign_command(), "align", *args, "--json", "-q"], capture_output=True, text=True)
         samples.append(time.perf_counter() - start)
         document = json.loads(done.stdout) if done.stdout else None
     return float(np.median(samples)), document
