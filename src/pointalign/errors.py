@@ -31,6 +31,12 @@ class DegenerateError(PointAlignError):
     kind = "degenerate"
 
 
+class RowsDoNotCorrespondError(DegenerateError):
+    """Two tables paired by row (``--pairing auto``) whose fit shows the rows are not matched (exit 1)."""
+
+    kind = "rows_do_not_correspond"
+
+
 class NoConsensusError(PointAlignError):
     """Robust estimation found no set of inliers to trust (exit 1)."""
 
@@ -47,3 +53,10 @@ class MissingDependencyError(PointAlignError):
     """An optional library needed for this path is not importable (exit 2)."""
 
     kind = "missing_dependency"
+
+
+class InternalError(PointAlignError):
+    """A failure pointalign did not expect (a bug, or a library below it), raised by the Python API with the
+    original exception chained, so that library users catch one family."""
+
+    kind = "internal"

@@ -7,6 +7,7 @@ from typing import Any
 
 import click
 
+from .. import defaults
 from .main import GateFailed, Session, cli
 from .options import (
     DISTANCE,
@@ -16,6 +17,7 @@ from .options import (
     json_option,
     nan_option,
     overwrite_option,
+    precision_option,
     report_option,
     verbosity_options,
 )
@@ -49,7 +51,7 @@ Examples:
 @click.option(
     "--model",
     type=click.Choice(["rigid", "similarity", "translation", "yaw", "yaw-similarity", "planar"]),
-    default="rigid",
+    default=defaults.MODEL,
     show_default=True,
     help="rigid: R, t. similarity: s, R, t (Umeyama 1991). translation: t only. yaw: rotation about --up and "
     "a 3-D translation (4 DoF). yaw-similarity: plus scale (5 DoF). planar: horizontal x, y and yaw (3 DoF).",
@@ -57,14 +59,14 @@ Examples:
 @click.option(
     "--up",
     type=click.Choice(["x", "y", "z"]),
-    default="z",
+    default=defaults.UP,
     show_default=True,
     help="The vertical axis of --model yaw, yaw-similarity and planar (2-D data: z, the plane's normal).",
 )
 @click.option(
     "--method",
     type=click.Choice(["svd", "quaternion"]),
-    default="svd",
+    default=defaults.METHOD,
     show_default=True,
     help="Closed form: SVD (Arun 1987, Umeyama 1991) or unit quaternion (Horn 1987, 3-D).",
 )
@@ -78,9 +80,10 @@ Examples:
 @click.option(
     "--pairing",
     type=click.Choice(["auto", "index", "id", "features", "nearest", "phase"]),
-    default="auto",
+    default=defaults.PAIRING,
     show_default=True,
-    help="How the rows of SOURCE and TARGET are matched (two files only).",
+    help="How the rows of SOURCE and TARGET are matched (two files only). auto: id when both carry one; "
+    "two tables of points (CSV/TXT with named columns) of equal length by row; otherwise features.",
 )
 @click.option("--ransac", is_flag=True, help="Robust estimation: find the inliers first (needs --threshold).")
 @click.option(
@@ -89,18 +92,20 @@ Examples:
 @click.option(
     "--confidence",
     type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True),
-    default=0.999,
+    default=defaults.CONFIDENCE,
     show_default=True,
     help="RANSAC: wanted probability of drawing one all-inlier sample.",
 )
 @click.option(
     "--max-iterations",
     type=click.IntRange(min=1),
-    default=10_000_000,
+    default=defaults.MAX_ITERATIONS,
     show_default=True,
     help="RANSAC: most samples to draw.",
 )
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="RANSAC random seed.")
+@click.option(
+    "--seed", type=click.IntRange(min=0), default=defaults.SEED, show_default=True, help="RANSAC random seed."
+)
 @cloud_options
 @gate_options
 @expect_options
@@ -111,6 +116,7 @@ Examples:
     type=click.Path(dir_okay=False),
     help="Write the transformed source cloud (format from the extension; attributes kept, normals rotated).",
 )
+@precision_option
 @click.option(
     "-t", "--transform-out", type=click.Path(dir_okay=False), help="Write the transform: .txt, .npy or .json."
 )
@@ -149,7 +155,7 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     from ..io.transforms import matrix_bytes
     from ..pipeline.align import align
     from ..pipeline.options import AlignOptions
-    from .outputs import moved_source_bytes, residuals_csv, unwritten_source_attributes, warn_unwritten
+    from .outputs import moved_source, note, residuals_csv, unwritten_source_attributes, warn_unwritten
 
     outputs = [opts["transform_out"], opts["residuals_out"], opts["output"], opts["report"]]
     check_outputs(outputs, opts["overwrite"])
@@ -188,12 +194,13 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     result = align(files[0], files[1] if len(files) == 2 else None, options)
     document = result.to_dict()
     payloads: dict[str, bytes] = {}
+    output_notes: tuple[str, ...] = ()
     if opts["transform_out"]:
         payloads[opts["transform_out"]] = matrix_bytes(opts["transform_out"], result.transform.matrix, document)
     if opts["residuals_out"]:
         payloads[opts["residuals_out"]] = residuals_csv(result)
     if opts["output"]:
-        payloads[opts["output"]] = moved_source_bytes(opts["output"], result)
+        payloads[opts["output"]], output_notes = moved_source(opts["output"], result, opts["precision"])
     if opts["report"]:
         from ..report import result_report
 
@@ -213,6 +220,8 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
 
         if opts["output"]:
             warn_unwritten(opts["output"], unwritten_source_attributes(opts["output"], result))
+            for line in output_notes:
+                note(line)
         print_summary(result, document, session.verbose)
     if result.status != "ok":
         from ..pipeline.gates import gate_summary

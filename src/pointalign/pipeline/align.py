@@ -21,10 +21,10 @@ from ..io.clouds import read_cloud
 from ..io.correspondences import read_pairs
 from ..io.files import InputInfo
 from ..io.image import is_image, read_image
-from ..io.transforms import read_transform
+from ..io.transforms import read_transform_noted
 from .gates import GateLimits, evaluate_gates
 from .options import AlignOptions, Distance
-from .pairing import choose_pairing, pair_points
+from .pairing import index_misfit, pair_points, pairing_rule, require_rows_correspond
 from .result import AlignResult, IcpInfo, RansacInfo
 
 
@@ -151,22 +151,25 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
     opts = options if options is not None else AlignOptions(**_coerce(kwargs))
     started = time.perf_counter()
     # Transforms named by options are read first: a wrong path fails before any work is done.
-    init = read_transform(opts.init) if opts.init else None
-    expected = read_transform(opts.expect) if opts.expect else None
+    init, init_note = read_transform_noted(opts.init) if opts.init else (None, None)
+    expected, expect_note = read_transform_noted(opts.expect) if opts.expect else (None, None)
+    notes = tuple(note for note in (init_note, expect_note) if note)
     if target is not None and is_image(source) and is_image(target):
         return _align_images(str(source), str(target), opts, started)
     with threadpool_limits(limits=1, user_api="blas"):
         if target is None:
             data = _pairs_from_file_or_array(source, opts)
-            data.update(pairing="pairs", detail={}, cloud=None)
+            data.update(pairing="pairs", detail={}, cloud=None, rule="pairs_file")
         else:
             src, dst = _as_cloud(source, "source", opts.nan), _as_cloud(target, "target", opts.nan)
-            pairing = choose_pairing(opts.pairing, src, dst, opts.model)
+            choice = pairing_rule(opts.pairing, src, dst, opts.model)
+            pairing = choice.pairing
             data = {
                 "inputs": (src.info, dst.info),
                 "dropped": src.dropped + dst.dropped,
                 "cloud": src,
                 "pairing": pairing,
+                "rule": choice.rule,
                 "weights": None,
             }
             if pairing in ("index", "id"):
@@ -187,8 +190,11 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             transform, inliers, conditioning, threshold, ransac_info = _estimate_pairs(x, y, w, opts, diagonal)
             residuals = pair_residuals(transform, x, y)
         stats = residual_stats(residuals[inliers])
-        if data["pairing"] == "index" and opts.pairing == "auto" and not opts.ransac:
-            warnings = _index_pairing_warning(stats.rmse, y)
+        if data["pairing"] == "index" and not opts.ransac:
+            if data["rule"] == "tables_equal_counts":
+                require_rows_correspond(stats.rmse, src, dst)
+            else:
+                warnings = _index_pairing_warning(stats.rmse, y)
     estimated = time.perf_counter()
     limits = GateLimits(
         opts.max_rmse,
@@ -225,8 +231,9 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         source_cloud=data["cloud"],
         source_points=x,
         target_points=y,
-        warnings=warnings,
+        warnings=(*notes, *warnings),
         up=opts.up if opts.model in ("yaw", "yaw-similarity", "planar") else None,
+        pairing_rule=data["rule"],
     )
 
 
@@ -261,19 +268,18 @@ def _align_images(source: str, target: str, opts: AlignOptions, started: float) 
     )
 
 
-def _index_pairing_warning(rmse: float, target: np.ndarray) -> tuple[str, ...]:
-    """``auto`` pairs equal-sized files by row; for two unordered scans that is meaningless: say so."""
-    size = bounding_diagonal(target)
-    if size > 0 and rmse > _INDEX_PAIRING_SUSPECT * size:
+def _index_pairing_warning(rmse: float | None, target: np.ndarray) -> tuple[str, ...]:
+    """``--pairing index`` was asked for and stays allowed; when the fit says the rows do not match, say so."""
+    ratio = index_misfit(rmse, target)
+    if ratio is not None:
         return (
-            f"rows were paired by index (equal point counts) and the rmse is {rmse / size:.0%} of the target's "
-            "size: if the rows do not correspond, use --pairing features",
+            f"rows were paired by index (--pairing index) and the rmse is {ratio:.0%} of the target's spread: "
+            "if the rows do not correspond, use --pairing features or an id column",
         )
     return ()
 
 
 _REGISTRATIONS = ("features", "nearest", "phase")  # pairings of two clouds without correspondences
-_INDEX_PAIRING_SUSPECT = 0.05  # rmse above this fraction of the target's diagonal: probably not matched rows
 
 
 def _uses_percent(options: AlignOptions) -> bool:
