@@ -1,6 +1,7 @@
 """Constrained models (yaw, yaw-similarity, planar): closed form against a general optimiser, RANSAC, ICP, CLI."""
 
 import json
+import zlib
 
 import numpy as np
 import pytest
@@ -49,7 +50,7 @@ def _optimise(x, y, w, model, up, start):
 @pytest.mark.parametrize("model", MODELS)
 @pytest.mark.parametrize("weighted", [False, True])
 def test_closed_form_is_the_least_squares_optimum(model, up, weighted):
-    rng = np.random.default_rng(hash((model, up, weighted)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(f"{model}-{up}-{weighted}".encode()))  # hash() of str varies by process
     for _ in range(5):
         n = int(rng.integers(3, 40))
         x = rng.normal(0, 5, (n, 3)) * rng.uniform(0.2, 2, 3) + rng.normal(0, 100, 3)
@@ -62,7 +63,8 @@ def test_closed_form_is_the_least_squares_optimum(model, up, weighted):
         start = Transform(truth.rotation @ yaw_rotation(0.2, up), truth.translation + 1.0)
         optimum, optimum_cost = _optimise(x, y, w, model, up, start)
         assert cost <= optimum_cost * (1 + 1e-9) + 1e-12
-        assert np.allclose(ours.matrix, optimum.matrix, atol=1e-6)
+        # the same point, to the optimiser's own precision (coordinates ~100 offset from the origin)
+        assert np.allclose(ours.matrix, optimum.matrix, atol=1e-5)
         # the rotation is about up only
         v = axes(up)[2]
         assert np.allclose(ours.rotation[:, v], np.eye(3)[v], atol=1e-15)
