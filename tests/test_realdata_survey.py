@@ -19,9 +19,9 @@ def test_pcl_office_keypoints_with_the_yaw_model(cli):
     u, _, vt = np.linalg.svd(expected[:3, :3])  # the reference is rounded to 4 decimals: the nearest rotation
     truth = Transform(u @ vt, expected[:3, 3])
     keypoints = REALDATA / "pcl_test"
-    run = cli(
-        "align", keypoints / "office1_keypoints.pcd", keypoints / "office2_keypoints.pcd", "--model", "yaw", "--json"
-    )
+    office1, office2 = keypoints / "office1_keypoints.pcd", keypoints / "office2_keypoints.pcd"
+    # features asked for: under --model yaw, auto would pick phase correlation (#16), which sparse keypoints defeat
+    run = cli("align", office1, office2, "--model", "yaw", "--pairing", "features", "--json")
     assert run.code == 0, run.err
     doc = json.loads(run.out)
     found = Transform.from_matrix(doc["transform"]["matrix"])
