@@ -6,7 +6,8 @@ import shlex
 
 from tests.conftest import REPO, run_process
 
-EXPECTED_EXIT = {"--min-inlier-ratio 0.95": 3}
+# The scans unmoved do not overlap: check says so with exit 3 (an unverified transform), never ok.
+EXPECTED_EXIT = {"--min-inlier-ratio 0.95": 3, "check sample_data/scan_a.ply sample_data/scan_b.ply --report": 3}
 OUTPUT_OPTIONS = ("-t", "--transform-out", "--residuals-out", "--out", "-o", "--output", "--report")
 
 

@@ -18,6 +18,7 @@ from .options import (
     overwrite_option,
     report_option,
     verbosity_options,
+    verification_options,
 )
 
 ALIGN_EXAMPLES = """
@@ -91,6 +92,7 @@ Examples:
 )
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="RANSAC random seed.")
 @cloud_options
+@verification_options
 @gate_options
 @expect_options
 @report_option
@@ -170,6 +172,9 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         expect=opts["expect"],
         max_rotation_error=opts["max_rotation_error"],
         max_translation_error=opts["max_translation_error"],
+        accept_unverified=opts["accept_unverified"],
+        source_viewpoint=opts["source_viewpoint"],
+        target_viewpoint=opts["target_viewpoint"],
     )
     result = align(files[0], files[1] if len(files) == 2 else None, options)
     document = result.to_dict()
@@ -200,7 +205,9 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         if opts["output"]:
             warn_unwritten(opts["output"], unwritten_source_attributes(opts["output"], result))
         print_summary(result, document, session.verbose)
-    if result.status != "ok":
+    if result.status == "unverified":  # only with --accept-unverified; printed even with -q, like a gate
+        click.echo(f"pointalign: warning: unverified registration: {result.verification.summary()}", err=True)
+    if not all(g.passed for g in result.gates):
         from ..pipeline.gates import gate_summary
 
         raise GateFailed(gate_summary(result.gates))

@@ -132,5 +132,10 @@ def check_command(
         print_check_summary(document)
     if not as_json:
         click.echo(format_matrix(result.transform.matrix), nl=False)
+    if result.verification is not None and not result.verification.confident:  # exit 3, like a gate
+        failed = "; ".join(result.verification.reasons)
+        click.echo(f"pointalign: unverified registration: {failed}", err=True)
+        if result.status == "unverified":
+            raise click.exceptions.Exit(3)
     if result.status != "ok":
         raise GateFailed(gate_summary(result.gates))

@@ -81,7 +81,7 @@ def _summary(records: list[dict[str, Any]], quiet: bool) -> None:
     table = Table(title="pointalign batch", title_justify="left")
     for column in ("#", "name", "status", "rmse", "inliers", "rotation °", "message"):
         table.add_column(column, overflow="fold")
-    colours = {"ok": "green", "gate_failed": "red", "error": "magenta", "skipped": "dim"}
+    colours = {"ok": "green", "gate_failed": "red", "error": "magenta", "skipped": "dim", "unverified": "yellow"}
     for record in records:
         doc = record["result"]
         residuals, inliers, transform = doc.get("residuals") or {}, doc.get("inliers") or {}, doc.get("transform") or {}
@@ -95,7 +95,7 @@ def _summary(records: list[dict[str, Any]], quiet: bool) -> None:
             str(record["row"]),
             record["name"],
             f"[{colours[record['status']]}]{record['status']}[/]",
-            f"{residuals['rmse']:.4g}" if "rmse" in residuals else "",
+            f"{residuals['rmse']:.4g}" if residuals.get("rmse") is not None else "",
             f"{inliers['ratio']:.1%}" if "ratio" in inliers else "",
             f"{transform['rotation_angle_deg']:.3f}" if "rotation_angle_deg" in transform else "",
             message[:300],

@@ -127,3 +127,22 @@ cloud_options = stack(
         help="Clouds: starting transform (.txt, .npy, .json) for --pairing nearest.",
     ),
 )
+verification_options = stack(
+    click.option(
+        "--accept-unverified",
+        is_flag=True,
+        help="Clouds: keep a pose the verification does not support (status unverified, exit 0, the reason on "
+        "stderr) instead of exit 1.",
+    ),
+    click.option(
+        "--source-viewpoint",
+        metavar="X,Y,Z",
+        help="Clouds: where the source's scanner stood (source frame), for the free-space check "
+        "(default: a PCD's VIEWPOINT).",
+    ),
+    click.option(
+        "--target-viewpoint",
+        metavar="X,Y,Z",
+        help="Clouds: where the target's scanner stood (target frame), for the free-space check.",
+    ),
+)

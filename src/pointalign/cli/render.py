@@ -11,8 +11,8 @@ from rich.table import Table
 from ..pipeline.result import AlignResult
 
 
-def _number(value: float) -> str:
-    return f"{value:.6g}"
+def _number(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.6g}"
 
 
 def _matrix_text(rows: list[list[float]]) -> str:
@@ -58,12 +58,16 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
     if result.model == "similarity":
         table.add_row("scale", f"{t.scale:.9g}")
     s = result.stats
-    table.add_row(
-        "residuals",
-        f"rmse {_number(s.rmse)}  mean {_number(s.mean)}  median {_number(s.median)}  "
-        f"p95 {_number(s.p95)}  max {_number(s.max)}  "
-        f"(over {s.count} {'inlier points' if result.icp is not None or result.pairing == 'features' else 'pairs'})",
-    )
+    what = "inlier points" if result.icp is not None or result.pairing == "features" else "pairs"
+    if s.count == 0:
+        table.add_row("residuals", "no overlap: no inlier points, so no residual statistics")
+    else:
+        table.add_row(
+            "residuals",
+            f"rmse {_number(s.rmse)}  mean {_number(s.mean)}  median {_number(s.median)}  "
+            f"p95 {_number(s.p95)}  max {_number(s.max)}  "
+            f"(over {s.count} {what})",
+        )
     inl = document["inliers"]
     if inl["threshold"] is not None:
         table.add_row(
@@ -84,6 +88,8 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
             f"point-to-{icp.method}, {icp.iterations} iterations, {state}; fitness {icp.fitness:.3f}, "
             f"inlier rmse {_number(icp.rmse)} within {_number(icp.max_distance)}",
         )
+    if result.verification is not None:
+        table.add_row("verification", verification_text(document["verification"]))
     for warning in result.warnings:
         table.add_row("[yellow]warning[/]", warning)
     c = result.conditioning
@@ -103,6 +109,18 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
     console.print(table)
 
 
+def verification_text(block: dict[str, Any]) -> str:
+    """The verdict and each measured signal against its threshold, one line."""
+    verdict = block["verdict"]
+    colour = "green" if verdict == "confident" else "bold red"
+    parts = [
+        f"{name} {signal['value']:.3g}{'' if signal['passed'] else ' [red]FAILED[/]'}"
+        for name, signal in block["signals"].items()
+        if signal["value"] is not None
+    ]
+    return f"[{colour}]{verdict}[/]: " + ", ".join(parts)
+
+
 def print_check_summary(document: dict[str, Any]) -> None:
     console = Console(stderr=True, highlight=False, width=None if sys.stderr.isatty() else 120)
     table = Table(title="pointalign check", show_header=False, title_justify="left", box=None, padding=(0, 2))
@@ -118,15 +136,20 @@ def print_check_summary(document: dict[str, Any]) -> None:
         + ")",
     )
     r, inl = document["residuals"], document["inliers"]
-    table.add_row(
-        "residuals",
-        f"rmse {_number(r['rmse'])}  median {_number(r['median'])}  p95 {_number(r['p95'])}  "
-        f"max {_number(r['max'])}  (over {r['count']} inlier points)",
-    )
+    if r["count"] == 0:
+        table.add_row("residuals", "no overlap: no source point lies within the inlier distance")
+    else:
+        table.add_row(
+            "residuals",
+            f"rmse {_number(r['rmse'])}  median {_number(r['median'])}  p95 {_number(r['p95'])}  "
+            f"max {_number(r['max'])}  (over {r['count']} inlier points)",
+        )
     table.add_row(
         "fitness",
         f"{inl['count']} of {inl['total']} source points ({inl['ratio']:.1%}) within {_number(inl['threshold'])}",
     )
+    if document.get("verification") is not None:
+        table.add_row("verification", verification_text(document["verification"]))
     for gate in document["gates"]:
         verdict = "[green]passed[/]" if gate["passed"] else "[bold red]FAILED[/]"
         reason = f" ({gate['reason']})" if gate.get("reason") else ""

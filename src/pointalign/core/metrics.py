@@ -12,13 +12,13 @@ from .transform import FloatArray, Transform
 @dataclass(frozen=True)
 class ResidualStats:
     count: int
-    rmse: float
-    mean: float
-    median: float
-    p95: float
-    max: float
+    rmse: float | None  # None over no residuals: a statistic of nothing is not 0
+    mean: float | None
+    median: float | None
+    p95: float | None
+    max: float | None
 
-    def to_dict(self) -> dict[str, float | int]:
+    def to_dict(self) -> dict[str, float | int | None]:
         return asdict(self)
 
 
@@ -32,7 +32,7 @@ def pair_residuals(transform: Transform, source: FloatArray, target: FloatArray)
 def residual_stats(residuals: FloatArray) -> ResidualStats:
     r = np.asarray(residuals, dtype=np.float64)
     if r.size == 0:
-        return ResidualStats(0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return ResidualStats(0, None, None, None, None, None)
     median, p95 = np.percentile(r, [50.0, 95.0])
     return ResidualStats(
         count=int(r.size),

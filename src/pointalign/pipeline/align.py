@@ -134,6 +134,7 @@ def _register_clouds(
         icp_info,
         reg.detail,
         reg.warnings,
+        reg.verification,
     )
 
 
@@ -173,17 +174,22 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         x, y, w = data["source"], data["target"], data["weights"]
         diagonal = bounding_diagonal(y) if _uses_percent(opts) or data["pairing"] in ("features", "nearest") else np.nan
         icp_info = None
+        verification = None
         warnings: tuple[str, ...] = ()
         if data["pairing"] in ("features", "nearest"):
-            registered = _register_clouds(x, y, data["pairing"], opts, diagonal, init)
-            transform, residuals, inliers, threshold, conditioning, ransac_info, icp_info, detail, warnings = registered
+            viewed = _with_viewpoints(opts, data["inputs"])
+            registered = _register_clouds(x, y, data["pairing"], viewed, diagonal, init)
+            transform, residuals, inliers, threshold, conditioning, ransac_info, icp_info, detail, warnings = (
+                registered[:9]
+            )
+            verification = registered[9]
             data["detail"] = detail
         else:
             transform, inliers, conditioning, threshold, ransac_info = _estimate_pairs(x, y, w, opts, diagonal)
             residuals = pair_residuals(transform, x, y)
         stats = residual_stats(residuals[inliers])
         if data["pairing"] == "index" and opts.pairing == "auto" and not opts.ransac:
-            warnings = _index_pairing_warning(stats.rmse, y)
+            warnings = _index_pairing_warning(stats.rmse if stats.rmse is not None else 0.0, y)
     estimated = time.perf_counter()
     limits = GateLimits(
         opts.max_rmse,
@@ -199,6 +205,8 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         )
     gates = evaluate_gates(limits, stats, inliers, diagonal, transform)
     timing = {"read": read_done - started, "estimate": estimated - read_done, "total": time.perf_counter() - started}
+    if verification is not None:
+        timing["verification"] = verification.seconds  # part of "estimate"
     return AlignResult(
         transform=transform,
         model=opts.model,
@@ -221,7 +229,19 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         source_points=x,
         target_points=y,
         warnings=warnings,
+        verification=verification,
     )
+
+
+def _with_viewpoints(options: AlignOptions, inputs: tuple[InputInfo, ...]) -> AlignOptions:
+    """The scanners' positions for the verification: the options', else the files' (PCD VIEWPOINT)."""
+    from dataclasses import replace
+
+    from ..io.viewpoints import pcd_viewpoint
+
+    source = options.source_viewpoint or pcd_viewpoint(inputs[0].path)
+    target = options.target_viewpoint or pcd_viewpoint(inputs[1].path)
+    return replace(options, source_viewpoint=source, target_viewpoint=target)
 
 
 def _index_pairing_warning(rmse: float, target: np.ndarray) -> tuple[str, ...]:

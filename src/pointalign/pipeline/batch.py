@@ -190,7 +190,8 @@ def run_row(
             payloads[paths["output"]] = cloud_bytes(paths["output"], moved)
         write_outputs(payloads, overwrite)
         status = result.status
-        return {**record, "status": status, "exit_code": 0 if status == "ok" else 3, "result": document}
+        failed_gate = not all(g.passed for g in result.gates)
+        return {**record, "status": status, "exit_code": 3 if failed_gate else 0, "result": document}
     except Exception as exc:  # one bad row never stops the others: every failure is a record
         kind = getattr(exc, "kind", "internal")
         message = " ".join(str(exc).split())

@@ -35,10 +35,15 @@ class CheckResult:
     timing: dict[str, float]
     source_cloud: Cloud | None = None
     target_cloud: Cloud | None = None
+    verification: Any = None  # pipeline.verification.Verification of the transform on the data
 
     @property
     def status(self) -> str:
-        return "ok" if all(g.passed for g in self.gates) else "gate_failed"
+        if not all(g.passed for g in self.gates):
+            return "gate_failed"
+        if self.verification is not None and not self.verification.confident:
+            return "unverified"  # no gate failed, but the data do not support the transform
+        return "ok"
 
     def to_dict(self) -> dict[str, Any]:
         t = self.transform
@@ -57,12 +62,13 @@ class CheckResult:
             "inliers": {
                 "count": count,
                 "total": total,
-                "ratio": count / total if total else 0.0,
+                "ratio": count / total if total else None,
                 "threshold": self.inlier_distance,
             },
             "conditioning": None,
             "ransac": None,
             "icp": None,
+            "verification": None if self.verification is None else self.verification.to_dict(),
             "gates": [g.to_dict() for g in self.gates],
             "inputs": [i.to_dict() for i in self.inputs],
             "timing_s": dict(self.timing),
@@ -100,10 +106,29 @@ def check(
         residuals = nearest_distances(tree, t.apply(src.points), distance)
         inliers = residuals <= distance
         stats = residual_stats(residuals[inliers])
+        verification = _verification(src, dst, t, tree, distance, residuals)
     gates = evaluate_gates(limits or GateLimits(), stats, inliers, diagonal, t)
     timing = {
         "read": read_done - started,
         "estimate": time.perf_counter() - read_done,
         "total": time.perf_counter() - started,
     }
-    return CheckResult(t, residuals, inliers, distance, stats, gates, (src.info, dst.info), timing, src, dst)
+    return CheckResult(
+        t, residuals, inliers, distance, stats, gates, (src.info, dst.info), timing, src, dst, verification
+    )
+
+
+def _verification(src: Cloud, dst: Cloud, t: Transform, tree: Any, distance: float, residuals: np.ndarray) -> Any:
+    """The registration's verification, on the given transform: does the data support it?"""
+    from ..io.viewpoints import pcd_viewpoint
+    from .verification import Evidence, parse_viewpoint, verify
+    from .voxels import automatic_voxel
+
+    if dst.count < 2 or src.count < 2:
+        return None
+    voxel = automatic_voxel(dst.points, tree)[0]
+    evidence = Evidence(
+        source_viewpoint=parse_viewpoint(pcd_viewpoint(src.info.path), "VIEWPOINT"),
+        target_viewpoint=parse_viewpoint(pcd_viewpoint(dst.info.path), "VIEWPOINT"),
+    )
+    return verify(src.points, dst.points, t, tree, distance, voxel, evidence, residuals)

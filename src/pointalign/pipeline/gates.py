@@ -40,10 +40,10 @@ def evaluate_gates(
     empty = "no inliers: the statistic is over no points" if stats.count == 0 else None
     if get("max_rmse") is not None:
         limit = get("max_rmse").resolve(diagonal)
-        gates.append(Gate("max_rmse", limit, stats.rmse, stats.rmse <= limit and empty is None, empty))
+        gates.append(Gate("max_rmse", limit, stats.rmse, empty is None and stats.rmse <= limit, empty))  # type: ignore[arg-type,operator]
     if get("max_p95") is not None:
         limit = get("max_p95").resolve(diagonal)
-        gates.append(Gate("max_p95", limit, stats.p95, stats.p95 <= limit and empty is None, empty))
+        gates.append(Gate("max_p95", limit, stats.p95, empty is None and stats.p95 <= limit, empty))  # type: ignore[arg-type,operator]
     if get("min_inlier_ratio") is not None:
         ratio = float(np.count_nonzero(inliers)) / max(inliers.shape[0], 1)
         gates.append(Gate("min_inlier_ratio", get("min_inlier_ratio"), ratio, ratio >= get("min_inlier_ratio")))
@@ -69,5 +69,5 @@ def gate_summary(gates: tuple[Gate, ...]) -> str:
             parts.append(f"{g.name}: {g.reason}")
         elif not g.passed:
             relation = "<" if g.name == "min_inlier_ratio" else ">"
-            parts.append(f"{g.name} {g.value:.6g} {relation} limit {g.limit:.6g}")
+            parts.append(f"{g.name} {g.value:.6g} {relation} limit {g.limit:.6g}")  # value None has a reason
     return "; ".join(parts)

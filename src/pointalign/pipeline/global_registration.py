@@ -16,6 +16,7 @@ from ..core.transform import Transform, rotation_difference_deg
 from ..errors import DegenerateError, InputError, NoConsensusError
 from .options import AlignOptions
 from .refine import IcpPlan, coarse_icp
+from .verification import ransac_consensus
 from .voxels import Grids, automatic_voxel
 
 MIN_FEATURE_POINTS = 100  # fewer points than this carry no usable local geometry
@@ -23,7 +24,6 @@ _MIN_MATCHES = 30
 _SAME_POSE_DEG = 5.0  # two poses closer than this (and _SAME_POSE_VOXELS) are one
 _SAME_POSE_VOXELS = 2.0
 _EXTRA_SAMPLES = 1_000_000  # RANSAC samples of each search after the first
-_AMBIGUOUS = 0.95  # a different pose fitting this well relative to the best one: the data do not decide
 
 
 @dataclass(frozen=True)
@@ -31,6 +31,7 @@ class GlobalResult:
     ransac: RansacResult  # the chosen start, between the centred frames
     coarse: IcpResult  # coarse ICP from it: the pose the verification judged
     detail: dict[str, Any]
+    consensus: tuple[int, int, int, int, float] | None = None  # the chosen consensus against chance (verification)
 
 
 def _features(grids: Grids, cloud: str, voxel: float, engine: str) -> tuple[np.ndarray, np.ndarray]:
@@ -104,27 +105,26 @@ def _hypotheses(
 
 def _choose(
     hypotheses: list[tuple[str, int, RansacResult]], grids: Grids, plan: IcpPlan, options: AlignOptions
-) -> tuple[tuple[str, int, RansacResult], IcpResult, int]:
-    """Coarse ICP from each distinct pose; the best fitness wins. A different pose that fits nearly as
-    well means the geometry does not fix the pose (a symmetric room, a cylinder): that is a failure,
-    not a guess."""
+) -> tuple[tuple[str, int, RansacResult], IcpResult, int, tuple[float | None, float | None]]:
+    """Coarse ICP from each distinct pose; the best fitness wins. Also returns the best distinct rival:
+    (its fitness over the best one's, degrees apart), for the verification's unique-optimum rule (a
+    different pose that fits nearly as well means the geometry does not fix the pose: a symmetric room,
+    a cylinder)."""
     tried: list[tuple[tuple[str, int, RansacResult], IcpResult]] = []
     for hypothesis in hypotheses:
         if not any(_same_pose(hypothesis[2].transform, h[2].transform, plan.voxel) for h, _ in tried):
             tried.append((hypothesis, coarse_icp(grids, hypothesis[2].transform, plan, options)))
     tried.sort(key=lambda t: -t[1].fitness)  # stable: equal fitness keeps the order of the search
     (best, best_icp), rivals = tried[0], tried[1:]
-    for _, rival in rivals:
-        if rival.fitness >= _AMBIGUOUS * best_icp.fitness and not _same_pose(
-            rival.transform, best_icp.transform, plan.voxel
-        ):
-            apart = rotation_difference_deg(rival.transform, best_icp.transform)
-            raise DegenerateError(
-                f"ambiguous registration: two poses {apart:.0f} degrees apart fit about equally well (fitness "
-                f"{best_icp.fitness:.3f} and {rival.fitness:.3f}); the clouds' shape does not fix the pose: "
-                "give matched points or --pairing nearest --init"
-            )
-    return best, best_icp, len(tried)
+    rival: tuple[float | None, float | None] = (None, None)
+    for _, other in rivals:
+        if not _same_pose(other.transform, best_icp.transform, plan.voxel):
+            ratio = other.fitness / best_icp.fitness if best_icp.fitness > 0 else 1.0
+            if rival[0] is None or ratio > rival[0]:
+                rival = (ratio, rotation_difference_deg(other.transform, best_icp.transform))
+    if rival[0] is None:
+        rival = (0.0, None)
+    return best, best_icp, len(tried), rival
 
 
 def global_registration(
@@ -166,7 +166,7 @@ def global_registration(
     hypotheses, failures = _hypotheses(source_down, target_down, sets, tau, options)
     if not hypotheses:
         raise NoConsensusError(f"global registration on feature matches failed: {failures[-1]}")
-    (matching, matches, result), coarse, poses = _choose(hypotheses, grids, plan, options)
+    (matching, matches, result), coarse, poses, rival = _choose(hypotheses, grids, plan, options)
     detail = {
         "voxel": voxel,
         "source_downsampled": int(source_down.shape[0]),
@@ -178,5 +178,7 @@ def global_registration(
         "match_inliers": int(result.inliers.sum()),
         "global_hypotheses": len(hypotheses),
         "distinct_poses": poses,
+        "rival_ratio": rival[0],
+        "rival_degrees": rival[1],
     }
-    return GlobalResult(result, coarse, detail)
+    return GlobalResult(result, coarse, detail, ransac_consensus(result, target_down, options.model))

@@ -77,6 +77,10 @@ class AlignOptions:
     expect: str | None = None  # path of the expected transform
     max_rotation_error: float | None = None  # degrees
     max_translation_error: Distance | None = None
+    # verification of registrations without correspondences (pipeline/verification.py)
+    accept_unverified: bool = False  # keep a pose the verification does not support (status "unverified")
+    source_viewpoint: str | None = None  # "X,Y,Z": the scanner's position in the source's frame
+    target_viewpoint: str | None = None
 
     def __post_init__(self) -> None:
         if self.pairing not in PAIRINGS:
@@ -105,6 +109,10 @@ class AlignOptions:
             raise InputError(f"--match-ratio must be in (0, 1], got {self.match_ratio}")
         if self.icp_iterations < 1:
             raise InputError(f"--icp-iterations must be at least 1, got {self.icp_iterations}")
+        from .verification import parse_viewpoint  # X,Y,Z: refused before any work is done
+
+        parse_viewpoint(self.source_viewpoint, "--source-viewpoint")
+        parse_viewpoint(self.target_viewpoint, "--target-viewpoint")
 
     def icp_method_for(self, dimension: int) -> str:
         """The ICP step used: point-to-plane needs 3-D normals and has no scale, so a similarity and 2-D

@@ -17,6 +17,7 @@ from ..errors import DegenerateError, NotConvergedError
 from .global_registration import MIN_FEATURE_POINTS, global_registration
 from .options import AlignOptions
 from .refine import coarse_icp, fine_icp, icp_plan
+from .verification import Evidence, UnverifiedError, Verification, parse_viewpoint, verify
 from .voxels import Grids, automatic_voxel
 
 
@@ -33,6 +34,7 @@ class Registration:
     icp: IcpResult | None
     detail: dict[str, Any] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
+    verification: Verification | None = None
 
 
 def register(
@@ -74,6 +76,7 @@ def register(
     # The features' verification runs coarse ICP even under --no-icp: the plan serves both.
     plan = icp_plan(options, grids, voxel, diagonal) if options.icp or pairing == "features" else None
     robust = coarse = None
+    found = None
     if pairing == "features" and plan is not None:
         found = global_registration(source, grids, voxel, options, plan, threshold, auto_voxel)
         robust, coarse = found.ransac, found.coarse
@@ -95,6 +98,12 @@ def register(
     inlier_distance = refined.max_distance if refined is not None else (threshold or 1.5 * voxel)
     distances = nearest_distances(target_tree, transform.apply(source), inlier_distance)
     in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
+    origins = (source_origin, target_origin)
+    verification = _verify(
+        source, target, transform, target_tree, distances, inlier_distance, voxel, options, found, origins
+    )
+    if not verification.confident:
+        warnings.append(f"unverified registration ({verification.verdict}): {verification.summary()}")
     return Registration(
         in_global_frames,
         distances,
@@ -104,7 +113,43 @@ def register(
         refined,
         detail,
         tuple(warnings),
+        verification,
     )
+
+
+def _verify(
+    source: np.ndarray,
+    target: np.ndarray,
+    transform: Transform,
+    target_tree: Any,
+    distances: np.ndarray,
+    inlier_distance: float,
+    voxel: float,
+    options: AlignOptions,
+    found: Any,
+    origins: tuple[np.ndarray, np.ndarray],
+) -> Verification:
+    """The verification of the final pose (local frames); a pose the data do not support is refused
+    (UnverifiedError, exit 1) unless ``options.accept_unverified``."""
+    rival = consensus = None
+    if found is not None:
+        rival = (found.detail.get("rival_ratio"), found.detail.get("rival_degrees"))
+        consensus = found.consensus
+    views = [
+        parse_viewpoint(options.source_viewpoint, "--source-viewpoint"),
+        parse_viewpoint(options.target_viewpoint, "--target-viewpoint"),
+    ]
+    evidence = Evidence(
+        rival_ratio=None if rival is None else rival[0],
+        rival_degrees=None if rival is None else rival[1],
+        consensus=consensus,
+        source_viewpoint=None if views[0] is None or views[0].shape[0] != source.shape[1] else views[0] - origins[0],
+        target_viewpoint=None if views[1] is None or views[1].shape[0] != target.shape[1] else views[1] - origins[1],
+    )
+    verification = verify(source, target, transform, target_tree, inlier_distance, voxel, evidence, distances)
+    if not verification.confident and not options.accept_unverified:
+        raise UnverifiedError(f"unverified registration: {verification.summary()}")
+    return verification
 
 
 def _reference(points: np.ndarray) -> np.ndarray:

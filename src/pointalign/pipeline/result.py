@@ -106,6 +106,7 @@ class AlignResult:
     source_points: Any = None  # what was aligned (pairs or clouds), for the report's views
     target_points: Any = None
     warnings: tuple[str, ...] = ()
+    verification: Any = None  # pipeline.verification.Verification, for registrations of clouds
 
     @property
     def dimension(self) -> int:
@@ -113,6 +114,8 @@ class AlignResult:
 
     @property
     def status(self) -> str:
+        if self.verification is not None and not self.verification.confident:
+            return "unverified"  # only with --accept-unverified: otherwise the registration raised
         return "ok" if all(g.passed for g in self.gates) else "gate_failed"
 
     @property
@@ -134,12 +137,13 @@ class AlignResult:
             "inliers": {
                 "count": self.inlier_count,
                 "total": total,
-                "ratio": self.inlier_count / total if total else 0.0,
+                "ratio": self.inlier_count / total if total else None,
                 "threshold": self.inlier_threshold,
             },
             "conditioning": self.conditioning.to_dict(),
             "ransac": None if self.ransac is None else self.ransac.to_dict(),
             "icp": None if self.icp is None else self.icp.to_dict(),
+            "verification": None if self.verification is None else self.verification.to_dict(),
             "gates": [g.to_dict() for g in self.gates],
             "inputs": [i.to_dict() for i in self.inputs],
             "method": self.method,

@@ -1,0 +1,187 @@
+"""Negative controls (pairs where the only right answer is a refusal) and low-overlap crops, generated
+from ../shared/realdata at test time: nothing here is a copy of those files.
+
+Each control is a ``Control``: two point arrays written to PLY files by ``write``; the tests and
+benchmarks/bench_registration.py run the CLI on them. ``python -m tests.negative_controls OUT_DIR``
+writes them all (scripts/make_negative_controls.py calls the same).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
+
+
+@dataclass(frozen=True)
+class Control:
+    name: str
+    kind: str  # disjoint, different_scenes, flat, mirror, low_overlap
+    source: np.ndarray
+    target: np.ndarray
+    truth: np.ndarray | None = None  # T_target_source where one exists (low-overlap crops)
+    overlap: float | None = None  # the crop's overlap at the true pose
+    refuse: bool = True  # the right answer is a refusal
+
+    def write(self, folder: Path) -> tuple[Path, Path]:
+        """Binary PLY files (a cloud format: never paired by index, whatever the point counts)."""
+        from pointalign.io.cloud import Cloud
+        from pointalign.io.clouds import cloud_bytes
+
+        folder.mkdir(parents=True, exist_ok=True)
+        # Equal counts would make `--pairing auto` pair rows by index (pipeline/pairing.py, today even for
+        # clouds): one point fewer keeps every control on the registration path a user of two scans gets.
+        target_points = self.target if len(self.target) != len(self.source) else self.target[:-1]
+        source, target = folder / f"{self.name}_source.ply", folder / f"{self.name}_target.ply"
+        source.write_bytes(cloud_bytes(str(source), Cloud(np.ascontiguousarray(self.source))))
+        target.write_bytes(cloud_bytes(str(target), Cloud(np.ascontiguousarray(target_points))))
+        return source, target
+
+
+def _points(relative: str) -> np.ndarray:
+    from pointalign.io.clouds import read_cloud
+
+    return read_cloud(str(REALDATA / relative), "error").points
+
+
+def bunny_truth(source: str, target: str) -> np.ndarray:
+    poses = next(iter(json.loads((REALDATA / "stanford_bunny_scans/bun_conf_as_matrices.json").read_text()).values()))
+    return np.linalg.inv(np.array(poses[f"{target}.ply"])) @ np.array(poses[f"{source}.ply"])
+
+
+def _moved(points: np.ndarray, degrees: float, shift: np.ndarray) -> np.ndarray:
+    a = np.radians(degrees)
+    rotation = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    return points @ rotation.T + shift
+
+
+def disjoint_halves() -> Control:
+    """One bunny scan cut in two at its median x: left half against right half (no common surface)."""
+    scan = _points("stanford_bunny_scans/bun000.ply")
+    cut = np.median(scan[:, 0])
+    return Control("disjoint_bun000_halves", "disjoint", scan[scan[:, 0] < cut], scan[scan[:, 0] >= cut])
+
+
+def different_scenes() -> list[Control]:
+    return [
+        Control(
+            "scenes_carpark_vs_apartment",
+            "different_scenes",
+            _points("libpointmatcher/cloud.00000.ply"),
+            _points("libpointmatcher/apartment_cloud_0.ply"),
+        ),
+        Control(
+            "scenes_bunny_vs_dragon",
+            "different_scenes",
+            _points("stanford_bunny_scans/bun000.ply"),
+            _points("dragon_stand/dragonStandRight_0.ply"),
+        ),
+        Control(
+            "scenes_lidar_vs_office",
+            "different_scenes",
+            _points("fast_gicp/251371071.pcd"),
+            _points("pcl_test/office1_keypoints.pcd"),
+        ),
+    ]
+
+
+def flat_terrain() -> Control:
+    """The ground of a Velodyne scan (within 15 cm of its best plane, 20 m around the sensor), pressed
+    onto that plane: every other point against the rest, turned by 30 degrees and shifted by 2 m. Two
+    samplings of one plane: any slide within it fits as well, the shape does not fix the pose."""
+    scan = _points("fast_gicp/251370668.pcd")
+    near = scan[(np.linalg.norm(scan[:, :2], axis=1) < 20.0) & (scan[:, 2] < np.percentile(scan[:, 2], 30))]
+    centre = near.mean(axis=0)
+    normal = np.linalg.svd(near - centre, full_matrices=False)[2][2]
+    height = (near - centre) @ normal
+    ground = near[np.abs(height) < 0.15]
+    plane = ground - np.outer((ground - centre) @ normal, normal)
+    return Control("flat_lidar_ground", "flat", plane[::2], _moved(plane[1::2], 30.0, np.array([2.0, 1.0, 0.0])))
+
+
+def mirror_image() -> Control:
+    """A bunny scan against its mirror image (x negated): no rigid motion maps one onto the other."""
+    scan = _points("stanford_bunny_scans/bun000.ply")
+    mirrored = scan * np.array([-1.0, 1.0, 1.0])
+    return Control("mirror_bun000", "mirror", scan, mirrored)
+
+
+def _share_within(points: np.ndarray, other: np.ndarray, distance: float) -> float:
+    from scipy.spatial import cKDTree
+
+    return float(np.mean(cKDTree(other).query(points, k=1, distance_upper_bound=distance)[0] <= distance))
+
+
+def overlap_crop(source: np.ndarray, target: np.ndarray, truth: np.ndarray, wanted: float, name: str) -> Control:
+    """Both scans of a pair cut by planes across the target's longest axis, the band they share narrowed
+    until ``wanted`` of the cropped source (at the true pose) lies within 3 point spacings of the cropped
+    target. The source stays in its own frame: ``truth`` still maps it."""
+    from scipy.spatial import cKDTree
+
+    moved = source @ truth[:3, :3].T + truth[:3, 3]
+    axis = np.linalg.svd(target - target.mean(axis=0), full_matrices=False)[2][0]
+    spacing = float(np.median(cKDTree(target).query(target[::20], k=2)[0][:, 1]))
+    s, t = moved @ axis, target @ axis
+    middle = float(np.median(t))
+    low, high = 0.0, float(t.max() - t.min())
+    for _ in range(30):  # bisection on the half-width of the shared band
+        half = 0.5 * (low + high)
+        keep_s, keep_t = s >= middle - half, t <= middle + half
+        share = _share_within(moved[keep_s][::4], target[keep_t], 3.0 * spacing)
+        low, high = (half, high) if share < wanted else (low, half)
+    keep_s, keep_t = s >= middle - high, t <= middle + high
+    share = _share_within(moved[keep_s], target[keep_t], 3.0 * spacing)
+    return Control(
+        f"{name}_overlap{round(100 * wanted):02d}",
+        "low_overlap",
+        source[keep_s],
+        target[keep_t],
+        truth=truth,
+        overlap=share,
+        refuse=wanted < 0.15,
+    )
+
+
+def low_overlap_series(fractions: tuple[float, ...] = (0.5, 0.3, 0.2, 0.1, 0.05)) -> list[Control]:
+    source = _points("stanford_bunny_scans/bun045.ply")
+    target = _points("stanford_bunny_scans/bun000.ply")
+    truth = bunny_truth("bun045", "bun000")
+    return [overlap_crop(source, target, truth, f, "bun045_bun000") for f in fractions]
+
+
+BUILDERS: dict[str, Callable[[], Control | list[Control]]] = {
+    "disjoint": disjoint_halves,
+    "different_scenes": different_scenes,
+    "flat": flat_terrain,
+    "mirror": mirror_image,
+    "low_overlap": low_overlap_series,
+}
+
+
+def all_controls() -> list[Control]:
+    controls: list[Control] = []
+    for build in BUILDERS.values():
+        made = build()
+        controls.extend(made if isinstance(made, list) else [made])
+    return controls
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) != 1:
+        print("usage: python -m tests.negative_controls OUT_DIR", file=sys.stderr)
+        return 2
+    for control in all_controls():
+        source, target = control.write(Path(argv[0]))
+        overlap = "" if control.overlap is None else f" overlap {control.overlap:.2f}"
+        print(f"{control.name} ({control.kind}{overlap}): {source} {target}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
