@@ -31,7 +31,7 @@ CONFIDENT, AMBIGUOUS, UNSUPPORTED = "confident", "ambiguous", "unsupported"
 # The thresholds (docs/verification.md: why these values).
 MIN_OVERLAP = 0.10  # each cloud: share of its points within the inlier distance of the other
 MAX_SHARPNESS = 0.38  # median inlier residual / inlier distance (0.5 for residuals spread evenly)
-MIN_NORMAL_AGREEMENT = 0.60  # share of overlapping pairs whose normals agree within 30 degrees
+MIN_NORMAL_AGREEMENT = 0.30  # share of pairs with normals within 30 degrees; chance (unrelated) gives 0.134
 MIN_BASIN_CURVATURE = 2e-3  # flattest / steepest curvature of the point-to-plane cost
 MAX_RIVAL = 0.95  # fitness of the best distinct rival pose over the best pose's
 MAX_FREE_SPACE = 0.10  # share of moved points in space the other scanner saw through
