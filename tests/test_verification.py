@@ -132,3 +132,24 @@ def test_check_of_the_true_transform_is_confident(cli):
 def test_viewpoint_options_are_checked(cli):
     run = cli("align", A, B, "--source-viewpoint", "1,2", "-q")
     assert run.code == 2 and "--source-viewpoint: expected three finite numbers" in run.err
+
+
+def test_correspondence_graph_finds_a_small_consensus(rng):
+    """60 right matches among 1000 (6 %): the graph's cliques give the pose; RANSAC's triples would need
+    about 32,000 samples for the same confidence."""
+    from pointalign.core.correspondence_graph import graph_hypotheses
+    from pointalign.core.transform import Transform, rotation_difference_deg
+    from tests.conftest import random_rotation
+
+    truth = Transform(random_rotation(rng, 3), rng.normal(size=3))
+    source = rng.uniform(-1, 1, (1000, 3))
+    target = rng.uniform(-1, 1, (1000, 3)) * 1.5
+    right = rng.choice(1000, 60, replace=False)
+    target[right] = truth.apply(source[right]) + rng.normal(scale=0.002, size=(60, 3))
+    found, seeds = graph_hypotheses(source, target, 0.01)
+    assert found and seeds > 0
+    best = found[0]
+    assert rotation_difference_deg(best.transform, truth) < 0.5
+    assert np.linalg.norm(best.transform.translation - truth.translation) < 0.01
+    assert set(np.flatnonzero(best.inliers)) >= set(right.tolist()) - {int(i) for i in right[:3]}
+    assert np.isin(best.clique, right).mean() > 0.9

@@ -78,3 +78,22 @@ def test_check_refuses_a_wrong_transform_of_a_real_pair(cli, tmp_path):
     assert run.code == 0 and json.loads(run.out)["verification"]["verdict"] == "confident", run.err
     run = cli("check", source, target, "--transform", wrong, "--json", "-q")
     assert run.code == 3 and "unverified registration: overlap" in run.err, run.err
+
+
+def test_a_20_percent_overlap_crop_is_solved(cli, tmp_path):
+    """The best-fitting pose of this crop is 174 degrees off (its fitness beats the truth's, 0.29 to 0.25);
+    the verification refutes it and the next distinct pose, the right one, is confident."""
+    from tests import negative_controls
+
+    source = negative_controls._points("stanford_bunny_scans/bun045.ply")
+    target = negative_controls._points("stanford_bunny_scans/bun000.ply")
+    truth = negative_controls.bunny_truth("bun045", "bun000")
+    control = negative_controls.overlap_crop(source, target, truth, 0.20, "bun045_bun000")
+    assert not control.refuse and 0.18 < control.overlap < 0.22
+    a, b = control.write(tmp_path)
+    run = cli("align", a, b, "--json", "-q")
+    assert run.code == 0, run.err
+    document = json.loads(run.out)
+    assert document["verification"]["verdict"] == "confident" and document["pairing_detail"]["chosen_pose"] > 1
+    found = Transform.from_matrix(document["transform"]["matrix"])
+    assert rotation_difference_deg(found, Transform.from_matrix(truth)) < 1.0

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.correspondence_graph import graph_hypotheses, top_k_candidates
 from ..core.features import descriptor_matches, estimate_normals, fpfh, ratio_matches
 from ..core.icp import IcpResult
 from ..core.ransac import RansacResult, ransac
@@ -32,6 +33,11 @@ class GlobalResult:
     coarse: IcpResult  # coarse ICP from it: the pose the verification judged
     detail: dict[str, Any]
     consensus: tuple[int, int, int, int, float] | None = None  # the chosen consensus against chance (verification)
+    # The next distinct poses by fitness, for when the best one fails the verification: (the hypothesis,
+    # its coarse ICP, its best distinct rival below it: fitness ratio and degrees apart).
+    alternatives: tuple[tuple[RansacResult, IcpResult, float, float | None], ...] = ()
+    poses: tuple[IcpResult, ...] = ()  # every distinct pose's coarse ICP, best fitness first
+    features: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None = None  # downs, FPFHs, tau
 
 
 def _features(grids: Grids, cloud: str, voxel: float, engine: str) -> tuple[np.ndarray, np.ndarray]:
@@ -103,9 +109,49 @@ def _hypotheses(
     return found, failures
 
 
+_GRAPH_K = 3  # candidate matches per source point for the correspondence graph (top-k in descriptor space)
+_GRAPH_POSES = 4  # the graph's best hypotheses (by inlier count) that go on to coarse ICP
+
+
+def _graph_hypotheses(
+    source_down: np.ndarray,
+    target_down: np.ndarray,
+    source_features: np.ndarray,
+    target_features: np.ndarray,
+    tau: float,
+    options: AlignOptions,
+) -> list[tuple[str, int, RansacResult]]:
+    """Hypotheses of the correspondence graph (core/correspondence_graph.py) on the top-k descriptor
+    matches, in RANSAC's result type, so that the same coarse ICP and verification judge them all."""
+    from scipy.spatial import cKDTree  # the descriptor space's tree, as core.features' matching uses
+
+    if options.model != "rigid":
+        return []
+    i, j, distance = top_k_candidates(source_features, target_features, _GRAPH_K, cKDTree)
+    order = np.lexsort((np.arange(distance.size), distance))  # the closest descriptors first
+    found, seeds = graph_hypotheses(source_down[i], target_down[j], tau, model=options.model, order=order)
+    results = []
+    for hypothesis in found[:_GRAPH_POSES]:
+        result = RansacResult(
+            transform=hypothesis.transform,
+            inliers=hypothesis.inliers,
+            iterations=seeds,
+            hypotheses=seeds,
+            threshold=tau,
+            confidence=options.confidence,
+            seed=options.seed,
+            stopped="graph",
+            conditioning=hypothesis.conditioning,
+        )
+        results.append(("graph", int(i.size), result))
+    return results
+
+
 def _choose(
     hypotheses: list[tuple[str, int, RansacResult]], grids: Grids, plan: IcpPlan, options: AlignOptions
-) -> tuple[tuple[str, int, RansacResult], IcpResult, int, tuple[float | None, float | None]]:
+) -> tuple[
+    tuple[str, int, RansacResult], IcpResult, tuple[IcpResult, ...], tuple[float | None, float | None], tuple[Any, ...]
+]:
     """Coarse ICP from each distinct pose; the best fitness wins. Also returns the best distinct rival:
     (its fitness over the best one's, degrees apart), for the verification's unique-optimum rule (a
     different pose that fits nearly as well means the geometry does not fix the pose: a symmetric room,
@@ -124,7 +170,30 @@ def _choose(
                 rival = (ratio, rotation_difference_deg(other.transform, best_icp.transform))
     if rival[0] is None:
         rival = (0.0, None)
-    return best, best_icp, len(tried), rival
+    return best, best_icp, tuple(t[1] for t in tried), rival, _alternatives(tried, plan.voxel)
+
+
+_ALTERNATIVES = 3  # distinct poses after the best that the verification may fall back on
+
+
+def _alternatives(
+    tried: list[tuple[tuple[str, int, RansacResult], IcpResult]], voxel: float
+) -> tuple[tuple[RansacResult, IcpResult, float, float | None], ...]:
+    """The next distinct poses by coarse fitness, each with its best distinct rival among those below it
+    (the ones above it are only considered when the verification refuted them)."""
+    found = []
+    for k in range(1, min(len(tried), 1 + _ALTERNATIVES)):
+        (_, _, result), icp_result = tried[k]
+        if any(_same_pose(icp_result.transform, t[1].transform, voxel) for t in tried[:k]):
+            continue  # coarse ICP took it to a pose already tried
+        ratio, apart = 0.0, None
+        for _, other in tried[k + 1 :]:
+            if not _same_pose(other.transform, icp_result.transform, voxel) and icp_result.fitness > 0:
+                if other.fitness / icp_result.fitness > ratio:
+                    ratio = other.fitness / icp_result.fitness
+                    apart = rotation_difference_deg(other.transform, icp_result.transform)
+        found.append((result, icp_result, ratio, apart))
+    return tuple(found)
 
 
 def global_registration(
@@ -166,7 +235,8 @@ def global_registration(
     hypotheses, failures = _hypotheses(source_down, target_down, sets, tau, options)
     if not hypotheses:
         raise NoConsensusError(f"global registration on feature matches failed: {failures[-1]}")
-    (matching, matches, result), coarse, poses, rival = _choose(hypotheses, grids, plan, options)
+    (matching, matches, result), coarse, distinct, rival, alternatives = _choose(hypotheses, grids, plan, options)
+    poses = len(distinct)
     detail = {
         "voxel": voxel,
         "source_downsampled": int(source_down.shape[0]),
@@ -181,4 +251,39 @@ def global_registration(
         "rival_ratio": rival[0],
         "rival_degrees": rival[1],
     }
-    return GlobalResult(result, coarse, detail, ransac_consensus(result, target_down, options.model))
+    features = (source_down, target_down, source_features, target_features, tau)
+    consensus = ransac_consensus(result, target_down, options.model)
+    return GlobalResult(result, coarse, detail, consensus, alternatives, distinct, features)
+
+
+def graph_fallback(
+    found: GlobalResult, grids: Grids, plan: IcpPlan, options: AlignOptions, refuted: list[Transform]
+) -> list[tuple[RansacResult, IcpResult, float, float | None]]:
+    """When every RANSAC pose the verification tried is refuted: the correspondence graph's hypotheses
+    (core/correspondence_graph.py), each after coarse ICP, with its best distinct rival among the poses
+    not refuted (the other graph poses and the RANSAC poses not yet verified), best fitness first."""
+    if found.features is None:
+        return []
+    source_down, target_down, source_features, target_features, tau = found.features
+    candidates: list[tuple[RansacResult, IcpResult]] = []
+    known = [p.transform for p in found.poses]
+    for _, _, result in _graph_hypotheses(source_down, target_down, source_features, target_features, tau, options):
+        refined = coarse_icp(grids, result.transform, plan, options)
+        if any(_same_pose(refined.transform, k, plan.voxel) for k in known):
+            continue
+        known.append(refined.transform)
+        candidates.append((result, refined))
+    candidates.sort(key=lambda c: -c[1].fitness)
+    standing = [p for p in found.poses if not any(_same_pose(p.transform, r, plan.voxel) for r in refuted)]
+    standing += [c[1] for c in candidates]
+    out = []
+    for result, refined in candidates:
+        ratio, apart = 0.0, None
+        for other in standing:
+            if other is refined or refined.fitness <= 0 or _same_pose(other.transform, refined.transform, plan.voxel):
+                continue
+            if other.fitness / refined.fitness > ratio:
+                ratio = other.fitness / refined.fitness
+                apart = rotation_difference_deg(other.transform, refined.transform)
+        out.append((result, refined, ratio, apart))
+    return out

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -14,10 +14,17 @@ from ..core.ransac import RansacResult
 from ..core.sampling import bounding_diagonal
 from ..core.transform import Transform
 from ..errors import DegenerateError, NotConvergedError
-from .global_registration import MIN_FEATURE_POINTS, global_registration
+from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback
 from .options import AlignOptions
 from .refine import coarse_icp, fine_icp, icp_plan
-from .verification import Evidence, UnverifiedError, Verification, parse_viewpoint, verify
+from .verification import (
+    Evidence,
+    UnverifiedError,
+    Verification,
+    parse_viewpoint,
+    ransac_consensus,
+    verify,
+)
 from .voxels import Grids, automatic_voxel
 
 
@@ -102,6 +109,22 @@ def register(
     verification = _verify(
         source, target, transform, target_tree, distances, inlier_distance, voxel, options, found, origins
     )
+    if not verification.confident and found is not None and options.icp and plan is not None:
+        # The best-fitting pose is refuted: the next distinct ones, then the correspondence graph's, go
+        # through the same ICP and verification (a wrong pose of a low-overlap pair can fit better than the
+        # right one; the signals tell them apart).
+        refuted = [found.coarse.transform]
+        tries = _Tries(source, target, grids, plan, options, target_tree, voxel, found, origins)
+        chosen = tries.first_confident(found.alternatives, refuted)
+        if chosen is None:
+            chosen = tries.first_confident(graph_fallback(found, grids, plan, options, refuted), refuted)
+        if chosen is not None:
+            robust, refined, distances, verification, rank = chosen
+            transform, inlier_distance = refined.transform, refined.max_distance
+            in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
+            detail.update(chosen_pose=rank, match_inliers=int(robust.inliers.sum()))
+    if not verification.confident and not options.accept_unverified:
+        raise UnverifiedError(f"unverified registration: {verification.summary()}")
     if not verification.confident:
         warnings.append(f"unverified registration ({verification.verdict}): {verification.summary()}")
     return Registration(
@@ -117,6 +140,42 @@ def register(
     )
 
 
+class _Tries:
+    """Fine ICP and verification of the fallback poses, in order, until one is confident."""
+
+    def __init__(self, source, target, grids, plan, options, tree, voxel, found, origins) -> None:  # type: ignore[no-untyped-def]
+        self.source, self.target, self.grids, self.plan, self.options = source, target, grids, plan, options
+        self.tree, self.voxel, self.found, self.origins = tree, voxel, found, origins
+        self.rank = 1
+
+    def first_confident(self, poses: Any, refuted: list[Transform]) -> tuple[Any, ...] | None:
+        for alternative, coarse, rival, apart in poses:
+            self.rank += 1
+            candidate = fine_icp(self.grids, coarse, self.plan, self.options, self.tree)
+            near = nearest_distances(self.tree, candidate.transform.apply(self.source), candidate.max_distance)
+            evidence_of = replace(
+                self.found,
+                detail={"rival_ratio": rival, "rival_degrees": apart},
+                consensus=ransac_consensus(alternative, self.grids.get("target", self.voxel)[0], self.options.model),
+            )
+            checked = _verify(
+                self.source,
+                self.target,
+                candidate.transform,
+                self.tree,
+                near,
+                candidate.max_distance,
+                self.voxel,
+                self.options,
+                evidence_of,
+                self.origins,
+            )
+            if checked.confident:
+                return alternative, candidate, near, checked, self.rank
+            refuted.append(coarse.transform)
+        return None
+
+
 def _verify(
     source: np.ndarray,
     target: np.ndarray,
@@ -129,8 +188,7 @@ def _verify(
     found: Any,
     origins: tuple[np.ndarray, np.ndarray],
 ) -> Verification:
-    """The verification of the final pose (local frames); a pose the data do not support is refused
-    (UnverifiedError, exit 1) unless ``options.accept_unverified``."""
+    """The verification of a pose (local frames), with the evidence of the feature search ``found``."""
     rival = consensus = None
     if found is not None:
         rival = (found.detail.get("rival_ratio"), found.detail.get("rival_degrees"))
@@ -146,10 +204,7 @@ def _verify(
         source_viewpoint=None if views[0] is None or views[0].shape[0] != source.shape[1] else views[0] - origins[0],
         target_viewpoint=None if views[1] is None or views[1].shape[0] != target.shape[1] else views[1] - origins[1],
     )
-    verification = verify(source, target, transform, target_tree, inlier_distance, voxel, evidence, distances)
-    if not verification.confident and not options.accept_unverified:
-        raise UnverifiedError(f"unverified registration: {verification.summary()}")
-    return verification
+    return verify(source, target, transform, target_tree, inlier_distance, voxel, evidence, distances)
 
 
 def _reference(points: np.ndarray) -> np.ndarray:
