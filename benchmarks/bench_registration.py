@@ -211,7 +211,9 @@ def main() -> int:
             code, document, seconds, reason = run_pointalign(case)
             found = np.array(document["transform"]["matrix"]) if document and "transform" in document else None
             verdict = (document or {}).get("verification") or {}
-            verdict_text = verdict.get("verdict", (document or {}).get("error", {}).get("kind", "?"))
+            verdict_text = verdict.get("verdict", (document or {}).get("error", {}).get("kind", ""))
+            if document and document.get("status") == "ok" and not verdict:
+                verdict_text = f"({document['pairing']} pairing: not a registration)"  # rows that correspond
             ours = judge(case, code, found, extent)
             err = errors(found, case.truth) if found is not None and case.truth is not None else None
             voxel = (document or {}).get("pairing_detail", {}).get("voxel") or automatic_voxel(target)[0]

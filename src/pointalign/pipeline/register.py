@@ -109,10 +109,11 @@ def register(
     verification = _verify(
         source, target, transform, target_tree, distances, inlier_distance, voxel, options, found, origins
     )
-    if not verification.confident and found is not None and options.icp and plan is not None:
-        # The best-fitting pose is refuted: the next distinct ones, then the correspondence graph's, go
-        # through the same ICP and verification (a wrong pose of a low-overlap pair can fit better than the
-        # right one; the signals tell them apart).
+    tie = verification.signals["unique_optimum"].passed is False  # a rival as good: the others are no answer
+    if not verification.confident and not tie and found is not None and options.icp and plan is not None:
+        # The best-fitting pose is refuted by the data: the next distinct ones, then the correspondence
+        # graph's, go through the same ICP and verification (a wrong pose of a low-overlap pair can fit
+        # better than the right one; the signals tell them apart).
         refuted = [found.coarse.transform]
         tries = _Tries(source, target, grids, plan, options, target_tree, voxel, found, origins)
         chosen = tries.first_confident(found.alternatives, refuted)
