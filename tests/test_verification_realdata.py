@@ -97,3 +97,26 @@ def test_a_20_percent_overlap_crop_is_solved(cli, tmp_path):
     assert document["verification"]["verdict"] == "confident" and document["pairing_detail"]["chosen_pose"] > 1
     found = Transform.from_matrix(document["transform"]["matrix"])
     assert rotation_difference_deg(found, Transform.from_matrix(truth)) < 1.0
+
+
+def test_check_free_space_of_a_lidar_pair(cli, tmp_path):
+    """The Velodyne pair, sensors at the origin: the true pose leaves the space both scanners saw through
+    empty; shifted by 2 m, moved points land in it (and the residuals spread)."""
+    case = _case("fastgicp_velodyne")
+    truth = np.array(case["T_target_source"])
+    shifted = truth.copy()
+    shifted[0, 3] += 2.0
+    good, wrong = tmp_path / "good.txt", tmp_path / "wrong.txt"
+    np.savetxt(good, truth)
+    np.savetxt(wrong, shifted)
+    views = ["--source-viewpoint", "0,0,0", "--target-viewpoint", "0,0,0", "--json", "-q"]
+    source, target = REALDATA / case["source"], REALDATA / case["target"]
+    run = cli("check", source, target, "--transform", good, *views)
+    assert run.code == 0, run.err
+    signal = json.loads(run.out)["verification"]["signals"]["free_space"]
+    assert signal["passed"] is True and signal["value"] < signal["threshold"]
+    run = cli("check", source, target, "--transform", wrong, *views)
+    assert run.code == 3 and "free space: " in run.err, run.err
+    assert json.loads(run.out)["verification"]["signals"]["free_space"]["passed"] is False
+    run = cli("check", source, target, "--transform", good, "--source-viewpoint", "0,0", "-q")
+    assert run.code == 2 and "--source-viewpoint: expected three finite numbers" in run.err

@@ -77,6 +77,12 @@ def apply_command(
 )
 @report_option
 @nan_option
+@click.option(
+    "--source-viewpoint", metavar="X,Y,Z", help="Where the source's scanner stood (source frame), for free space."
+)
+@click.option(
+    "--target-viewpoint", metavar="X,Y,Z", help="Where the target's scanner stood (target frame), for free space."
+)
 @json_option
 @overwrite_option
 @verbosity_options
@@ -93,6 +99,8 @@ def check_command(
     residuals_out,
     report,
     nan,
+    source_viewpoint,
+    target_viewpoint,
     as_json,
     overwrite,
     verbose,
@@ -107,7 +115,8 @@ def check_command(
     from ..pipeline.gates import GateLimits, gate_summary
 
     check_outputs([residuals_out, report], overwrite)
-    result = check(source, target, transform, inlier_distance, GateLimits(max_rmse, max_p95, min_inlier_ratio), nan)
+    limits = GateLimits(max_rmse, max_p95, min_inlier_ratio)
+    result = check(source, target, transform, inlier_distance, limits, nan, source_viewpoint, target_viewpoint)
     document = result.to_dict()
     payloads: dict[str, bytes] = {}
     if residuals_out:

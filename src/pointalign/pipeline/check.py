@@ -82,12 +82,20 @@ def check(
     inlier_distance: Distance | None = None,
     limits: GateLimits | None = None,
     nan: str = "error",
+    source_viewpoint: str | None = None,
+    target_viewpoint: str | None = None,
 ) -> CheckResult:
     """Nearest-neighbour residuals of ``source`` (moved by ``transform``, else as it is) on ``target``.
 
     The inlier distance defaults to three times the target's median point spacing; residual statistics
     are over the inliers, fitness (the inlier ratio) over all source points, as Open3D's evaluation.
+    The viewpoints (``"X,Y,Z"``, each in its cloud's frame; default: a PCD's VIEWPOINT) feed the
+    verification's free-space signal.
     """
+    from .verification import parse_viewpoint
+
+    parse_viewpoint(source_viewpoint, "--source-viewpoint")  # refused before any work is done
+    parse_viewpoint(target_viewpoint, "--target-viewpoint")
     started = time.perf_counter()
     with threadpool_limits(limits=1, user_api="blas"):
         src, dst = read_cloud(source, nan), read_cloud(target, nan)
@@ -106,7 +114,8 @@ def check(
         residuals = nearest_distances(tree, t.apply(src.points), distance)
         inliers = residuals <= distance
         stats = residual_stats(residuals[inliers])
-        verification = _verification(src, dst, t, tree, distance, residuals)
+        views = (source_viewpoint, target_viewpoint)
+        verification = _verification(src, dst, t, tree, distance, residuals, views, inlier_distance is None)
     gates = evaluate_gates(limits or GateLimits(), stats, inliers, diagonal, t)
     timing = {
         "read": read_done - started,
@@ -118,8 +127,20 @@ def check(
     )
 
 
-def _verification(src: Cloud, dst: Cloud, t: Transform, tree: Any, distance: float, residuals: np.ndarray) -> Any:
-    """The registration's verification, on the given transform: does the data support it?"""
+def _verification(
+    src: Cloud,
+    dst: Cloud,
+    t: Transform,
+    tree: Any,
+    distance: float,
+    residuals: np.ndarray,
+    views: tuple[str | None, str | None] = (None, None),
+    default_distance: bool = True,
+) -> Any:
+    """The registration's verification, on the given transform: does the data support it? Without an
+    --inlier-distance it judges at the distance registration's last ICP level uses, max(3 spacings,
+    half a voxel): on scans of uneven density (LiDAR rings) 3 median spacings is the densest part's noise."""
+    from ..core.nearest import nearest_distances
     from ..io.viewpoints import pcd_viewpoint
     from .verification import Evidence, parse_viewpoint, verify
     from .voxels import automatic_voxel
@@ -128,7 +149,10 @@ def _verification(src: Cloud, dst: Cloud, t: Transform, tree: Any, distance: flo
         return None
     voxel = automatic_voxel(dst.points, tree)[0]
     evidence = Evidence(
-        source_viewpoint=parse_viewpoint(pcd_viewpoint(src.info.path), "VIEWPOINT"),
-        target_viewpoint=parse_viewpoint(pcd_viewpoint(dst.info.path), "VIEWPOINT"),
+        source_viewpoint=parse_viewpoint(views[0] or pcd_viewpoint(src.info.path), "--source-viewpoint"),
+        target_viewpoint=parse_viewpoint(views[1] or pcd_viewpoint(dst.info.path), "--target-viewpoint"),
     )
+    if default_distance and 0.5 * voxel > distance:
+        distance = 0.5 * voxel
+        residuals = nearest_distances(tree, t.apply(src.points), distance)
     return verify(src.points, dst.points, t, tree, distance, voxel, evidence, residuals)
