@@ -22,6 +22,7 @@ from .options import (
     report_option,
     survey_options,
     verbosity_options,
+    verification_options,
 )
 from .stdio_options import check_stdio, format_option, named, set_stdin_format
 
@@ -112,6 +113,7 @@ Examples:
 )
 @cloud_options
 @survey_options
+@verification_options
 @gate_options
 @expect_options
 @report_option
@@ -212,6 +214,9 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         helmert_convention=opts["helmert_convention"],
         require_global_test=opts["require_global_test"],
         alpha0=opts["alpha0"],
+        accept_unverified=opts["accept_unverified"],
+        source_viewpoint=opts["source_viewpoint"],
+        target_viewpoint=opts["target_viewpoint"],
     )
     from .progress_line import progress_line
 
@@ -264,7 +269,9 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
             from .survey_render import print_survey
 
             print_survey(document, session.verbose)
-    if result.status != "ok":
+    if result.status == "unverified":  # only with --accept-unverified; printed even with -q, like a gate
+        click.echo(f"pointalign: warning: unverified registration: {result.verification.summary()}", err=True)
+    if not all(g.passed for g in result.gates):
         from ..pipeline.gates import gate_summary
 
         raise GateFailed(gate_summary(result.gates))

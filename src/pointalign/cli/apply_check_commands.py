@@ -111,6 +111,12 @@ def apply_command(
 @nan_option
 @format_option
 @e57_options
+@click.option(
+    "--source-viewpoint", metavar="X,Y,Z", help="Where the source's scanner stood (source frame), for free space."
+)
+@click.option(
+    "--target-viewpoint", metavar="X,Y,Z", help="Where the target's scanner stood (target frame), for free space."
+)
 @json_option
 @overwrite_option
 @verbosity_options
@@ -128,6 +134,8 @@ def check_command(
     report,
     nan,
     stdio_format,
+    source_viewpoint,
+    target_viewpoint,
     as_json,
     overwrite,
     verbose,
@@ -148,7 +156,8 @@ def check_command(
     )
     set_stdin_format(stdio_format)
     check_outputs([residuals_out, report], overwrite, stdout=True)
-    result = check(source, target, transform, inlier_distance, GateLimits(max_rmse, max_p95, min_inlier_ratio), nan)
+    limits = GateLimits(max_rmse, max_p95, min_inlier_ratio)
+    result = check(source, target, transform, inlier_distance, limits, nan, source_viewpoint, target_viewpoint)
     document = result.to_dict()
     payloads: dict[str, bytes] = {}
     if residuals_out:
@@ -173,5 +182,10 @@ def check_command(
         print_check_summary(document)
     if not as_json and not to_stdout:
         click.echo(format_matrix(result.transform.matrix), nl=False)
+    if result.verification is not None and not result.verification.confident:  # exit 3, like a gate
+        failed = "; ".join(result.verification.reasons)
+        click.echo(f"pointalign: unverified registration: {failed}", err=True)
+        if result.status == "unverified":
+            raise click.exceptions.Exit(3)
     if result.status != "ok":
         raise GateFailed(gate_summary(result.gates))

@@ -140,6 +140,7 @@ def _register_clouds(
         icp_info,
         reg.detail,
         reg.warnings,
+        reg.verification,
     )
 
 
@@ -201,10 +202,15 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
                 raise InputError("--require-global-test needs the a-priori sigma: --sigma S or a sigma column")
         diagonal = bounding_diagonal(y) if _uses_percent(opts) or data["pairing"] in _REGISTRATIONS else np.nan
         icp_info = None
+        verification = None
         warnings: tuple[str, ...] = ()
         if data["pairing"] in _REGISTRATIONS:
-            registered = _register_clouds(x, y, data["pairing"], opts, diagonal, init)
-            transform, residuals, inliers, threshold, conditioning, ransac_info, icp_info, detail, warnings = registered
+            viewed = _with_viewpoints(opts, data["inputs"])
+            registered = _register_clouds(x, y, data["pairing"], viewed, diagonal, init)
+            transform, residuals, inliers, threshold, conditioning, ransac_info, icp_info, detail, warnings = (
+                registered[:9]
+            )
+            verification = registered[9]
             data["detail"] = detail
         else:
             transform, inliers, conditioning, threshold, ransac_info = _estimate_pairs(x, y, w, opts, diagonal)
@@ -234,6 +240,8 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
     if opts.require_global_test and survey is not None:
         gates = (*gates, global_test_gate(survey))
     timing = {"read": read_done - started, "estimate": estimated - read_done, "total": time.perf_counter() - started}
+    if verification is not None:
+        timing["verification"] = verification.seconds  # part of "estimate"
     return AlignResult(
         transform=transform,
         model=opts.model,
@@ -260,6 +268,7 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         pairing_rule=data["rule"],
         survey=survey,
         helmert_convention=opts.helmert_convention,
+        verification=verification,
     )
 
 
@@ -292,6 +301,17 @@ def _align_images(source: str, target: str, opts: AlignOptions, started: float) 
         timing=timing,
         pairing_detail=detail,
     )
+
+
+def _with_viewpoints(options: AlignOptions, inputs: tuple[InputInfo, ...]) -> AlignOptions:
+    """The scanners' positions for the verification: the options', else the files' (PCD VIEWPOINT)."""
+    from dataclasses import replace
+
+    from ..io.viewpoints import pcd_viewpoint
+
+    source = options.source_viewpoint or pcd_viewpoint(inputs[0].path)
+    target = options.target_viewpoint or pcd_viewpoint(inputs[1].path)
+    return replace(options, source_viewpoint=source, target_viewpoint=target)
 
 
 def _index_pairing_warning(rmse: float | None, target: np.ndarray) -> tuple[str, ...]:

@@ -36,10 +36,15 @@ class CheckResult:
     source_cloud: Cloud | None = None
     target_cloud: Cloud | None = None
     warnings: tuple[str, ...] = ()  # a --transform projected onto the nearest rotation, say
+    verification: Any = None  # pipeline.verification.Verification of the transform on the data
 
     @property
     def status(self) -> str:
-        return "ok" if all(g.passed for g in self.gates) else "gate_failed"
+        if not all(g.passed for g in self.gates):
+            return "gate_failed"
+        if self.verification is not None and not self.verification.confident:
+            return "unverified"  # no gate failed, but the data do not support the transform
+        return "ok"
 
     def to_dict(self) -> dict[str, Any]:
         t = self.transform
@@ -58,12 +63,13 @@ class CheckResult:
             "inliers": {
                 "count": count,
                 "total": total,
-                "ratio": count / total if total else 0.0,
+                "ratio": count / total if total else None,
                 "threshold": self.inlier_distance,
             },
             "conditioning": None,
             "ransac": None,
             "icp": None,
+            "verification": None if self.verification is None else self.verification.to_dict(),
             "gates": [g.to_dict() for g in self.gates],
             "inputs": [i.to_dict() for i in self.inputs],
             "timing_s": dict(self.timing),
@@ -80,12 +86,20 @@ def check(
     inlier_distance: Distance | None = None,
     limits: GateLimits | None = None,
     nan: str = "error",
+    source_viewpoint: str | None = None,
+    target_viewpoint: str | None = None,
 ) -> CheckResult:
     """Nearest-neighbour residuals of ``source`` (moved by ``transform``, else as it is) on ``target``.
 
     The inlier distance defaults to three times the target's median point spacing; residual statistics
     are over the inliers, fitness (the inlier ratio) over all source points, as Open3D's evaluation.
+    The viewpoints (``"X,Y,Z"``, each in its cloud's frame; default: a PCD's VIEWPOINT) feed the
+    verification's free-space signal.
     """
+    from .verification import parse_viewpoint
+
+    parse_viewpoint(source_viewpoint, "--source-viewpoint")  # refused before any work is done
+    parse_viewpoint(target_viewpoint, "--target-viewpoint")
     started = time.perf_counter()
     with threadpool_limits(limits=1, user_api="blas"):
         src, dst = read_cloud(source, nan), read_cloud(target, nan)
@@ -104,6 +118,8 @@ def check(
         residuals = nearest_distances(tree, t.apply(src.points), distance)
         inliers = residuals <= distance
         stats = residual_stats(residuals[inliers])
+        views = (source_viewpoint, target_viewpoint)
+        verification = _verification(src, dst, t, tree, distance, residuals, views, inlier_distance is None)
     gates = evaluate_gates(limits or GateLimits(), stats, inliers, diagonal, t)
     timing = {
         "read": read_done - started,
@@ -111,4 +127,37 @@ def check(
         "total": time.perf_counter() - started,
     }
     notes = (note,) if note else ()
-    return CheckResult(t, residuals, inliers, distance, stats, gates, (src.info, dst.info), timing, src, dst, notes)
+    return CheckResult(
+        t, residuals, inliers, distance, stats, gates, (src.info, dst.info), timing, src, dst, notes, verification
+    )
+
+
+def _verification(
+    src: Cloud,
+    dst: Cloud,
+    t: Transform,
+    tree: Any,
+    distance: float,
+    residuals: np.ndarray,
+    views: tuple[str | None, str | None] = (None, None),
+    default_distance: bool = True,
+) -> Any:
+    """The registration's verification, on the given transform: does the data support it? Without an
+    --inlier-distance it judges at the distance registration's last ICP level uses, max(3 spacings,
+    half a voxel): on scans of uneven density (LiDAR rings) 3 median spacings is the densest part's noise."""
+    from ..core.nearest import nearest_distances
+    from ..io.viewpoints import pcd_viewpoint
+    from .verification import Evidence, parse_viewpoint, verify
+    from .voxels import automatic_voxel
+
+    if dst.count < 2 or src.count < 2:
+        return None
+    voxel = automatic_voxel(dst.points, tree)[0]
+    evidence = Evidence(
+        source_viewpoint=parse_viewpoint(views[0] or pcd_viewpoint(src.info.path), "--source-viewpoint"),
+        target_viewpoint=parse_viewpoint(views[1] or pcd_viewpoint(dst.info.path), "--target-viewpoint"),
+    )
+    if default_distance and 0.5 * voxel > distance:
+        distance = 0.5 * voxel
+        residuals = nearest_distances(tree, t.apply(src.points), distance)
+    return verify(src.points, dst.points, t, tree, distance, voxel, evidence, residuals)

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.correspondence_graph import graph_hypotheses, top_k_candidates
 from ..core.features import descriptor_matches, estimate_normals, fpfh, ratio_matches
 from ..core.icp import IcpResult
 from ..core.ransac import RansacResult, ransac
@@ -17,6 +18,7 @@ from ..errors import DegenerateError, InputError, NoConsensusError
 from ..progress import report
 from .options import AlignOptions
 from .refine import IcpPlan, coarse_icp
+from .verification import ransac_consensus
 from .voxels import Grids, automatic_voxel
 
 MIN_FEATURE_POINTS = 100  # fewer points than this carry no usable local geometry
@@ -24,7 +26,6 @@ _MIN_MATCHES = 30
 _SAME_POSE_DEG = 5.0  # two poses closer than this (and _SAME_POSE_VOXELS) are one
 _SAME_POSE_VOXELS = 2.0
 _EXTRA_SAMPLES = 1_000_000  # RANSAC samples of each search after the first
-_AMBIGUOUS = 0.95  # a different pose fitting this well relative to the best one: the data do not decide
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,12 @@ class GlobalResult:
     ransac: RansacResult  # the chosen start, between the centred frames
     coarse: IcpResult  # coarse ICP from it: the pose the verification judged
     detail: dict[str, Any]
+    consensus: tuple[int, int, int, int, float] | None = None  # the chosen consensus against chance (verification)
+    # The next distinct poses by fitness, for when the best one fails the verification: (the hypothesis,
+    # its coarse ICP, its best distinct rival below it: fitness ratio and degrees apart).
+    alternatives: tuple[tuple[RansacResult, IcpResult, float, float | None], ...] = ()
+    poses: tuple[IcpResult, ...] = ()  # every distinct pose's coarse ICP, best fitness first
+    features: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None = None  # downs, FPFHs, tau
 
 
 def _features(grids: Grids, cloud: str, voxel: float, engine: str) -> tuple[np.ndarray, np.ndarray]:
@@ -105,29 +112,91 @@ def _hypotheses(
     return found, failures
 
 
+_GRAPH_K = 3  # candidate matches per source point for the correspondence graph (top-k in descriptor space)
+_GRAPH_POSES = 4  # the graph's best hypotheses (by inlier count) that go on to coarse ICP
+
+
+def _graph_hypotheses(
+    source_down: np.ndarray,
+    target_down: np.ndarray,
+    source_features: np.ndarray,
+    target_features: np.ndarray,
+    tau: float,
+    options: AlignOptions,
+) -> list[tuple[str, int, RansacResult]]:
+    """Hypotheses of the correspondence graph (core/correspondence_graph.py) on the top-k descriptor
+    matches, in RANSAC's result type, so that the same coarse ICP and verification judge them all."""
+    from scipy.spatial import cKDTree  # the descriptor space's tree, as core.features' matching uses
+
+    if options.model != "rigid":
+        return []
+    i, j, distance = top_k_candidates(source_features, target_features, _GRAPH_K, cKDTree)
+    order = np.lexsort((np.arange(distance.size), distance))  # the closest descriptors first
+    found, seeds = graph_hypotheses(source_down[i], target_down[j], tau, model=options.model, order=order)
+    results = []
+    for hypothesis in found[:_GRAPH_POSES]:
+        result = RansacResult(
+            transform=hypothesis.transform,
+            inliers=hypothesis.inliers,
+            iterations=seeds,
+            hypotheses=seeds,
+            threshold=tau,
+            confidence=options.confidence,
+            seed=options.seed,
+            stopped="graph",
+            conditioning=hypothesis.conditioning,
+        )
+        results.append(("graph", int(i.size), result))
+    return results
+
+
 def _choose(
     hypotheses: list[tuple[str, int, RansacResult]], grids: Grids, plan: IcpPlan, options: AlignOptions
-) -> tuple[tuple[str, int, RansacResult], IcpResult, int]:
-    """Coarse ICP from each distinct pose; the best fitness wins. A different pose that fits nearly as
-    well means the geometry does not fix the pose (a symmetric room, a cylinder): that is a failure,
-    not a guess."""
+) -> tuple[
+    tuple[str, int, RansacResult], IcpResult, tuple[IcpResult, ...], tuple[float | None, float | None], tuple[Any, ...]
+]:
+    """Coarse ICP from each distinct pose; the best fitness wins. Also returns the best distinct rival:
+    (its fitness over the best one's, degrees apart), for the verification's unique-optimum rule (a
+    different pose that fits nearly as well means the geometry does not fix the pose: a symmetric room,
+    a cylinder)."""
     tried: list[tuple[tuple[str, int, RansacResult], IcpResult]] = []
     for hypothesis in hypotheses:
         if not any(_same_pose(hypothesis[2].transform, h[2].transform, plan.voxel) for h, _ in tried):
             tried.append((hypothesis, coarse_icp(grids, hypothesis[2].transform, plan, options)))
     tried.sort(key=lambda t: -t[1].fitness)  # stable: equal fitness keeps the order of the search
     (best, best_icp), rivals = tried[0], tried[1:]
-    for _, rival in rivals:
-        if rival.fitness >= _AMBIGUOUS * best_icp.fitness and not _same_pose(
-            rival.transform, best_icp.transform, plan.voxel
-        ):
-            apart = rotation_difference_deg(rival.transform, best_icp.transform)
-            raise DegenerateError(
-                f"ambiguous registration: two poses {apart:.0f} degrees apart fit about equally well (fitness "
-                f"{best_icp.fitness:.3f} and {rival.fitness:.3f}); the clouds' shape does not fix the pose: "
-                "give matched points or --pairing nearest --init"
-            )
-    return best, best_icp, len(tried)
+    rival: tuple[float | None, float | None] = (None, None)
+    for _, other in rivals:
+        if not _same_pose(other.transform, best_icp.transform, plan.voxel):
+            ratio = other.fitness / best_icp.fitness if best_icp.fitness > 0 else 1.0
+            if rival[0] is None or ratio > rival[0]:
+                rival = (ratio, rotation_difference_deg(other.transform, best_icp.transform))
+    if rival[0] is None:
+        rival = (0.0, None)
+    return best, best_icp, tuple(t[1] for t in tried), rival, _alternatives(tried, plan.voxel)
+
+
+_ALTERNATIVES = 3  # distinct poses after the best that the verification may fall back on
+
+
+def _alternatives(
+    tried: list[tuple[tuple[str, int, RansacResult], IcpResult]], voxel: float
+) -> tuple[tuple[RansacResult, IcpResult, float, float | None], ...]:
+    """The next distinct poses by coarse fitness, each with its best distinct rival among those below it
+    (the ones above it are only considered when the verification refuted them)."""
+    found = []
+    for k in range(1, min(len(tried), 1 + _ALTERNATIVES)):
+        (_, _, result), icp_result = tried[k]
+        if any(_same_pose(icp_result.transform, t[1].transform, voxel) for t in tried[:k]):
+            continue  # coarse ICP took it to a pose already tried
+        ratio, apart = 0.0, None
+        for _, other in tried[k + 1 :]:
+            if not _same_pose(other.transform, icp_result.transform, voxel) and icp_result.fitness > 0:
+                if other.fitness / icp_result.fitness > ratio:
+                    ratio = other.fitness / icp_result.fitness
+                    apart = rotation_difference_deg(other.transform, icp_result.transform)
+        found.append((result, icp_result, ratio, apart))
+    return tuple(found)
 
 
 def global_registration(
@@ -172,7 +241,8 @@ def global_registration(
     if not hypotheses:
         raise NoConsensusError(f"global registration on feature matches failed: {failures[-1]}")
     report("ICP level 1/2", f"coarse, verifying {len(hypotheses)} RANSAC poses")
-    (matching, matches, result), coarse, poses = _choose(hypotheses, grids, plan, options)
+    (matching, matches, result), coarse, distinct, rival, alternatives = _choose(hypotheses, grids, plan, options)
+    poses = len(distinct)
     detail = {
         "voxel": voxel,
         "source_downsampled": int(source_down.shape[0]),
@@ -184,5 +254,42 @@ def global_registration(
         "match_inliers": int(result.inliers.sum()),
         "global_hypotheses": len(hypotheses),
         "distinct_poses": poses,
+        "rival_ratio": rival[0],
+        "rival_degrees": rival[1],
     }
-    return GlobalResult(result, coarse, detail)
+    features = (source_down, target_down, source_features, target_features, tau)
+    consensus = ransac_consensus(result, target_down, options.model)
+    return GlobalResult(result, coarse, detail, consensus, alternatives, distinct, features)
+
+
+def graph_fallback(
+    found: GlobalResult, grids: Grids, plan: IcpPlan, options: AlignOptions, refuted: list[Transform]
+) -> list[tuple[RansacResult, IcpResult, float, float | None]]:
+    """When every RANSAC pose the verification tried is refuted: the correspondence graph's hypotheses
+    (core/correspondence_graph.py), each after coarse ICP, with its best distinct rival among the poses
+    not refuted (the other graph poses and the RANSAC poses not yet verified), best fitness first."""
+    if found.features is None:
+        return []
+    source_down, target_down, source_features, target_features, tau = found.features
+    candidates: list[tuple[RansacResult, IcpResult]] = []
+    known = [p.transform for p in found.poses]
+    for _, _, result in _graph_hypotheses(source_down, target_down, source_features, target_features, tau, options):
+        refined = coarse_icp(grids, result.transform, plan, options)
+        if any(_same_pose(refined.transform, k, plan.voxel) for k in known):
+            continue
+        known.append(refined.transform)
+        candidates.append((result, refined))
+    candidates.sort(key=lambda c: -c[1].fitness)
+    standing = [p for p in found.poses if not any(_same_pose(p.transform, r, plan.voxel) for r in refuted)]
+    standing += [c[1] for c in candidates]
+    out = []
+    for result, refined in candidates:
+        ratio, apart = 0.0, None
+        for other in standing:
+            if other is refined or refined.fitness <= 0 or _same_pose(other.transform, refined.transform, plan.voxel):
+                continue
+            if other.fitness / refined.fitness > ratio:
+                ratio = other.fitness / refined.fitness
+                apart = rotation_difference_deg(other.transform, refined.transform)
+        out.append((result, refined, ratio, apart))
+    return out

@@ -89,6 +89,10 @@ class AlignOptions:
     helmert_convention: str = defaults.HELMERT_CONVENTION
     require_global_test: bool = False
     alpha0: float = defaults.ALPHA0  # data snooping, per test
+    # verification of registrations without correspondences (pipeline/verification.py)
+    accept_unverified: bool = False  # keep a pose the verification does not support (status "unverified")
+    source_viewpoint: str | None = None  # "X,Y,Z": the scanner's position in the source's frame
+    target_viewpoint: str | None = None
 
     def __post_init__(self) -> None:
         if self.pairing not in PAIRINGS:
@@ -132,6 +136,10 @@ class AlignOptions:
             )
         if self.robust is not None and self.pairing in ("features", "nearest", "phase"):
             raise InputError("--robust snooping tests matched pairs; clouds registered without pairs have none")
+        from .verification import parse_viewpoint  # X,Y,Z: refused before any work is done
+
+        parse_viewpoint(self.source_viewpoint, "--source-viewpoint")
+        parse_viewpoint(self.target_viewpoint, "--target-viewpoint")
 
     def icp_method_for(self, dimension: int) -> str:
         """The ICP step used: point-to-plane needs 3-D normals and has no scale, so a similarity, a

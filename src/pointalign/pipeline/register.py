@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -15,10 +15,18 @@ from ..core.sampling import bounding_diagonal
 from ..core.transform import Transform
 from ..errors import DegenerateError, NotConvergedError
 from ..progress import report
-from .global_registration import MIN_FEATURE_POINTS, global_registration
+from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback
 from .options import AlignOptions
 from .phase_registration import phase_registration
 from .refine import coarse_icp, fine_icp, icp_plan
+from .verification import (
+    Evidence,
+    UnverifiedError,
+    Verification,
+    parse_viewpoint,
+    ransac_consensus,
+    verify,
+)
 from .voxels import Grids, automatic_voxel
 
 
@@ -35,6 +43,7 @@ class Registration:
     icp: IcpResult | None
     detail: dict[str, Any] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
+    verification: Verification | None = None
 
 
 def register(
@@ -78,6 +87,7 @@ def register(
     # The features' verification runs coarse ICP even under --no-icp: the plan serves both.
     plan = icp_plan(options, grids, voxel, diagonal) if options.icp or pairing in ("features", "phase") else None
     robust = coarse = None
+    found = None
     if pairing == "features" and plan is not None:
         found = global_registration(source, grids, voxel, options, plan, threshold, auto_voxel)
         robust, coarse = found.ransac, found.coarse
@@ -109,6 +119,29 @@ def register(
     report("residuals", "each source point to its nearest target point")
     distances = nearest_distances(target_tree, transform.apply(source), inlier_distance)
     in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
+    origins = (source_origin, target_origin)
+    verification = _verify(
+        source, target, transform, target_tree, distances, inlier_distance, voxel, options, found, origins
+    )
+    tie = verification.signals["unique_optimum"].passed is False  # a rival as good: the others are no answer
+    if not verification.confident and not tie and found is not None and options.icp and plan is not None:
+        # The best-fitting pose is refuted by the data: the next distinct ones, then the correspondence
+        # graph's, go through the same ICP and verification (a wrong pose of a low-overlap pair can fit
+        # better than the right one; the signals tell them apart).
+        refuted = [found.coarse.transform]
+        tries = _Tries(source, target, grids, plan, options, target_tree, voxel, found, origins)
+        chosen = tries.first_confident(found.alternatives, refuted)
+        if chosen is None:
+            chosen = tries.first_confident(graph_fallback(found, grids, plan, options, refuted), refuted)
+        if chosen is not None:
+            robust, refined, distances, verification, rank = chosen
+            transform, inlier_distance = refined.transform, refined.max_distance
+            in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
+            detail.update(chosen_pose=rank, match_inliers=int(robust.inliers.sum()))
+    if not verification.confident and not options.accept_unverified:
+        raise UnverifiedError(f"unverified registration: {verification.summary()}")
+    if not verification.confident:
+        warnings.append(f"unverified registration ({verification.verdict}): {verification.summary()}")
     return Registration(
         in_global_frames,
         distances,
@@ -118,7 +151,75 @@ def register(
         refined,
         detail,
         tuple(warnings),
+        verification,
     )
+
+
+class _Tries:
+    """Fine ICP and verification of the fallback poses, in order, until one is confident."""
+
+    def __init__(self, source, target, grids, plan, options, tree, voxel, found, origins) -> None:  # type: ignore[no-untyped-def]
+        self.source, self.target, self.grids, self.plan, self.options = source, target, grids, plan, options
+        self.tree, self.voxel, self.found, self.origins = tree, voxel, found, origins
+        self.rank = 1
+
+    def first_confident(self, poses: Any, refuted: list[Transform]) -> tuple[Any, ...] | None:
+        for alternative, coarse, rival, apart in poses:
+            self.rank += 1
+            candidate = fine_icp(self.grids, coarse, self.plan, self.options, self.tree)
+            near = nearest_distances(self.tree, candidate.transform.apply(self.source), candidate.max_distance)
+            evidence_of = replace(
+                self.found,
+                detail={"rival_ratio": rival, "rival_degrees": apart},
+                consensus=ransac_consensus(alternative, self.grids.get("target", self.voxel)[0], self.options.model),
+            )
+            checked = _verify(
+                self.source,
+                self.target,
+                candidate.transform,
+                self.tree,
+                near,
+                candidate.max_distance,
+                self.voxel,
+                self.options,
+                evidence_of,
+                self.origins,
+            )
+            if checked.confident:
+                return alternative, candidate, near, checked, self.rank
+            refuted.append(coarse.transform)
+        return None
+
+
+def _verify(
+    source: np.ndarray,
+    target: np.ndarray,
+    transform: Transform,
+    target_tree: Any,
+    distances: np.ndarray,
+    inlier_distance: float,
+    voxel: float,
+    options: AlignOptions,
+    found: Any,
+    origins: tuple[np.ndarray, np.ndarray],
+) -> Verification:
+    """The verification of a pose (local frames), with the evidence of the feature search ``found``."""
+    rival = consensus = None
+    if found is not None:
+        rival = (found.detail.get("rival_ratio"), found.detail.get("rival_degrees"))
+        consensus = found.consensus
+    views = [
+        parse_viewpoint(options.source_viewpoint, "--source-viewpoint"),
+        parse_viewpoint(options.target_viewpoint, "--target-viewpoint"),
+    ]
+    evidence = Evidence(
+        rival_ratio=None if rival is None else rival[0],
+        rival_degrees=None if rival is None else rival[1],
+        consensus=consensus,
+        source_viewpoint=None if views[0] is None or views[0].shape[0] != source.shape[1] else views[0] - origins[0],
+        target_viewpoint=None if views[1] is None or views[1].shape[0] != target.shape[1] else views[1] - origins[1],
+    )
+    return verify(source, target, transform, target_tree, inlier_distance, voxel, evidence, distances)
 
 
 def _reference(points: np.ndarray) -> np.ndarray:
