@@ -24,6 +24,7 @@ _EXPORTS = {
     "NoConsensusError": ("pointalign.errors", "NoConsensusError"),
     "NotConvergedError": ("pointalign.errors", "NotConvergedError"),
     "RowsDoNotCorrespondError": ("pointalign.errors", "RowsDoNotCorrespondError"),
+    "UnverifiedError": ("pointalign.errors", "UnverifiedError"),
     "InternalError": ("pointalign.errors", "InternalError"),
 }
 
@@ -38,6 +39,7 @@ __all__ = [
     "PointAlignError",
     "RowsDoNotCorrespondError",
     "Transform",
+    "UnverifiedError",
     "__version__",
     "align",
     "estimate",
@@ -57,6 +59,7 @@ if TYPE_CHECKING:
         NotConvergedError,
         PointAlignError,
         RowsDoNotCorrespondError,
+        UnverifiedError,
     )
     from .io.transforms import read_transform
     from .library import align, fit, ransac

@@ -37,6 +37,13 @@ class RowsDoNotCorrespondError(DegenerateError):
     kind = "rows_do_not_correspond"
 
 
+class UnverifiedError(DegenerateError):
+    """The data do not support the registered pose: no overlap, ambiguous, a flat basin (exit 1, unless
+    --accept-unverified)."""
+
+    kind = "unverified"
+
+
 class NoConsensusError(PointAlignError):
     """Robust estimation found no set of inliers to trust (exit 1)."""
 

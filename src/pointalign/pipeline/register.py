@@ -13,7 +13,7 @@ from ..core.nearest import nearest_distances
 from ..core.ransac import RansacResult
 from ..core.sampling import bounding_diagonal
 from ..core.transform import Transform
-from ..errors import DegenerateError, NotConvergedError
+from ..errors import DegenerateError, NotConvergedError, UnverifiedError
 from ..progress import report
 from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback
 from .options import AlignOptions
@@ -21,7 +21,6 @@ from .phase_registration import phase_registration
 from .refine import coarse_icp, fine_icp, icp_plan
 from .verification import (
     Evidence,
-    UnverifiedError,
     Verification,
     parse_viewpoint,
     ransac_consensus,

@@ -24,7 +24,6 @@ from ..core.verification_signals import (
     overlap,
     residual_sharpness,
 )
-from ..errors import DegenerateError
 
 CONFIDENT, AMBIGUOUS, UNSUPPORTED = "confident", "ambiguous", "unsupported"
 
@@ -38,12 +37,6 @@ MAX_FREE_SPACE = 0.10  # share of moved points in space the other scanner saw th
 MAX_LOG10_FALSE_ALARMS = 0.0  # the consensus beats what chance gives (a-contrario, log10 NFA < 0)
 
 _SAMPLE = 6000  # points of each cloud the signals are measured on (strided: deterministic)
-
-
-class UnverifiedError(DegenerateError):
-    """The data do not support the registered pose (exit 1, unless --accept-unverified)."""
-
-    kind = "unverified"
 
 
 @dataclass(frozen=True)
