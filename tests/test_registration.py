@@ -55,12 +55,13 @@ def test_fpfh_agrees_with_open3d(rng):
 
 
 def test_nearest_distances_are_exact_near_and_far(rng):
-    from scipy.spatial import cKDTree
     from scipy.spatial.distance import cdist
+
+    from pointalign.core.nearest import NearestTree
 
     surface, _ = _surface(rng, 3000)
     queries = np.vstack([surface[:200] + rng.normal(0, 1e-3, (200, 3)), rng.uniform(-2, 2, (300, 3))])
-    distances = nearest_distances(cKDTree(surface), queries, near=5e-3)
+    distances = nearest_distances(NearestTree(surface), queries, near=5e-3)
     assert np.isfinite(distances).all()
     np.testing.assert_allclose(distances, cdist(queries, surface).min(axis=1), rtol=1e-12)
     assert (distances > 5e-3).sum() >= 250  # both passes ran

@@ -1,4 +1,4 @@
-"""The math layer: numpy and scipy only; no IO, no CLI, no open3d."""
+"""The math layer: numpy and scipy only (and pykdtree, the k-d tree of core.nearest); no IO, no CLI, no open3d."""
 
 from .closed_form import MODELS, Estimate, estimate, fit
 from .conditioning import Conditioning

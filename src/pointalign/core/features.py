@@ -1,39 +1,55 @@
 """Normals and FPFH descriptors (Rusu et al. 2009), computed as Open3D's ComputeFPFHFeature does.
 
-Neighbourhoods are hybrid searches (at most ``max_nn`` neighbours within ``radius``), found with
-scipy's cKDTree; every per-pair quantity is vectorised, histograms are built with bincount.
+Neighbourhoods are hybrid searches (at most ``max_nn`` neighbours within ``radius``) on one k-d tree
+(core.nearest); every per-pair quantity is vectorised, histograms are built with bincount and the
+neighbours' weighted sum with a sorted ``np.add.reduceat``.
 """
 
 from __future__ import annotations
 
-import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.spatial import cKDTree
+import itertools
 
+import numpy as np
+
+from .nearest import NearestTree
 from .transform import FloatArray
 
 BINS = 11
 _PAIRS_PER_BLOCK = 1 << 20  # point pairs processed at once: bounds the temporaries to ~200 MB
 
 
-def _neighbourhoods(tree: cKDTree, points: FloatArray, radius: float, max_nn: int) -> tuple[np.ndarray, np.ndarray]:
-    """(distances, indices) of shape (N, max_nn), nearest first; missing neighbours have index N."""
-    k = min(max_nn, tree.n)
-    distances, indices = tree.query(points, k=k, distance_upper_bound=radius)
-    if k == 1:
-        distances, indices = distances[:, None], indices[:, None]
-    return distances, indices
+Neighbourhood = tuple[np.ndarray, np.ndarray]  # (distances, indices), (N, k), nearest first; missing: inf, N
 
 
-def estimate_normals(points: FloatArray, radius: float, max_nn: int = 30) -> FloatArray:
+def neighbourhoods(points: FloatArray, radius: float, max_nn: int) -> Neighbourhood:
+    """Every point's hybrid neighbourhood in ``points`` (itself first, at distance 0)."""
+    return NearestTree(points).neighbourhoods(points, max_nn, radius)
+
+
+def narrower(found: Neighbourhood, radius: float, max_nn: int) -> Neighbourhood:
+    """The hybrid neighbourhood (``max_nn``, ``radius``) inside a wider one (as many or more neighbours, a
+    radius as large or larger) of the same N points: its first ``max_nn`` columns, those nearer than
+    ``radius`` (the tree's bound is strict), the same neighbours in the same order as their own search."""
+    distances, indices = found[0][:, :max_nn], found[1][:, :max_nn]
+    missing = distances >= radius
+    return np.where(missing, np.inf, distances), np.where(missing, found[1].shape[0], indices)
+
+
+def estimate_normals(
+    points: FloatArray, radius: float, max_nn: int = 30, found: Neighbourhood | None = None
+) -> FloatArray:
     """Unit normals from the covariance of each hybrid neighbourhood (smallest-eigenvalue vector),
-    oriented away from the cloud's centroid so that two scans of one surface agree in sign."""
-    tree = cKDTree(points)
+    oriented away from the cloud's centroid so that two scans of one surface agree in sign.
+    ``found``: the neighbourhoods already searched (``neighbourhoods(points, radius, max_nn)``)."""
+    tree = NearestTree(points) if found is None else None
     normals = np.empty_like(points)
     step = max(1, _PAIRS_PER_BLOCK // max_nn)
     for start in range(0, points.shape[0], step):  # blocks of points: (block, max_nn, 3) temporaries
         block = points[start : start + step]
-        distances, indices = _neighbourhoods(tree, block, radius, max_nn)
+        if tree is not None:
+            distances, indices = tree.neighbourhoods(block, max_nn, radius)
+        else:
+            distances, indices = found[0][start : start + step], found[1][start : start + step]  # type: ignore[index]
         valid = np.isfinite(distances)
         count = valid.sum(axis=1)
         safe = np.where(valid, indices, 0)
@@ -77,15 +93,17 @@ def _bin(values: FloatArray, low: float, high: float) -> np.ndarray:
     return np.clip(index, 0, BINS - 1)
 
 
-def fpfh(points: FloatArray, normals: FloatArray, radius: float, max_nn: int = 100) -> FloatArray:
-    """(N, 33) FPFH descriptors, as Open3D computes them (rows here, columns there)."""
+def fpfh(
+    points: FloatArray, normals: FloatArray, radius: float, max_nn: int = 100, found: Neighbourhood | None = None
+) -> FloatArray:
+    """(N, 33) FPFH descriptors, as Open3D computes them (rows here, columns there). ``found``: the
+    neighbourhoods already searched (``neighbourhoods(points, radius, max_nn)``)."""
     n = points.shape[0]
-    tree = cKDTree(points)
-    distances, indices = _neighbourhoods(tree, points, radius, max_nn)
+    distances, indices = found if found is not None else neighbourhoods(points, radius, max_nn)
     # Column 0 is the point itself (distance 0), as in Open3D's loop that starts at k = 1.
-    found = np.isfinite(distances)
-    counts = found.sum(axis=1)
-    rows, cols = np.nonzero(found[:, 1:])
+    present = np.isfinite(distances)
+    counts = present.sum(axis=1)
+    rows, cols = np.nonzero(present[:, 1:])
     cols = cols + 1
     neighbour = indices[rows, cols]
     spfh = np.zeros((n, 3 * BINS))
@@ -103,8 +121,20 @@ def fpfh(points: FloatArray, normals: FloatArray, radius: float, max_nn: int = 1
     squared = distances[rows, cols] ** 2
     keep = squared > 0
     rows, neighbour, weight = rows[keep], neighbour[keep], 1.0 / squared[keep]
-    # The weighted sum over neighbours is one sparse (N x N) by (N x 33) product.
-    weighted = csr_matrix((weight, (rows, neighbour)), shape=(n, n)) @ spfh
+    order = np.lexsort((neighbour, rows))  # each point's neighbours by index, as a canonical sparse row holds them
+    rows, neighbour, weight = rows[order], neighbour[order], weight[order]
+    # The weighted sum over each point's neighbours, in index order: the same additions, in the same order,
+    # as the sparse (N x N) by (N x 33) product it replaces (scipy's csr_matvecs), so the same bits. Pass r
+    # adds every point's r-th neighbour: vectorised over the points, each temporary at most (N, 33).
+    weighted = np.zeros((n, 3 * BINS))
+    if rows.size:
+        starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
+        rank = np.arange(rows.size) - np.repeat(starts, np.diff(np.r_[starts, rows.size]))
+        by_rank = np.argsort(rank, kind="stable")
+        edges = np.searchsorted(rank[by_rank], np.arange(int(rank.max()) + 2))
+        for lo, hi in itertools.pairwise(edges):
+            pick = by_rank[lo:hi]
+            weighted[rows[pick]] += weight[pick, None] * spfh[neighbour[pick]]
     sums = weighted.reshape(n, 3, BINS).sum(axis=2)
     scale = np.where(sums != 0, 100.0 / np.where(sums != 0, sums, 1.0), 0.0)
     feature = weighted * np.repeat(scale, BINS, axis=1) + spfh
@@ -115,8 +145,8 @@ def fpfh(points: FloatArray, normals: FloatArray, radius: float, max_nn: int = 1
 def descriptor_matches(source_features: FloatArray, target_features: FloatArray) -> tuple[np.ndarray, np.ndarray]:
     """(forward, mutual): each source descriptor's nearest target descriptor, and whether that target's
     nearest source descriptor is the same one (a mutual match)."""
-    forward = cKDTree(target_features).query(source_features, k=1)[1]
-    backward = cKDTree(source_features).query(target_features, k=1)[1]
+    forward = NearestTree(target_features).nearest(source_features)[1]
+    backward = NearestTree(source_features).nearest(target_features)[1]
     return forward, backward[forward] == np.arange(source_features.shape[0])
 
 
@@ -125,6 +155,6 @@ def ratio_matches(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Lowe's (2004) ratio test: (i, j) where target j is source i's nearest descriptor and clearly
     nearer than the second nearest (d1 < ratio * d2)."""
-    distances, indices = cKDTree(target_features).query(source_features, k=2)
+    distances, indices = NearestTree(target_features).neighbourhoods(source_features, 2, None)
     keep = distances[:, 0] < ratio * distances[:, 1]
     return np.flatnonzero(keep), indices[keep, 0]

@@ -1,18 +1,18 @@
 """Iterative closest point: point-to-point (Besl & McKay 1992, each step the closed form of Arun/
 Umeyama) and point-to-plane (Chen & Medioni 1992, linearised), with robust weights and a
-correspondence distance that may shrink; numpy and scipy only."""
+correspondence distance that may shrink; numpy and one k-d tree (core.nearest)."""
 
 from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .closed_form import transform_from_moments
 from .moments import weighted_moments
-from .nearest import query_workers
+from .nearest import NearestTree
 from .transform import FloatArray, Transform
 
 _ROTATION_TOL = 1e-7  # radians per step
@@ -84,8 +84,8 @@ def icp(
     max_distance: float,
     *,
     method: str = "point",
-    target_normals: FloatArray | None = None,
-    target_tree: cKDTree | None = None,
+    target_normals: Any = None,  # (M, d) array, or anything indexed like one (normals[indices])
+    target_tree: NearestTree | None = None,
     model: str = "rigid",
     iterations: int = 50,
     weighting: str = "tukey",
@@ -102,7 +102,7 @@ def icp(
     """
     if method == "plane" and target_normals is None:
         raise ValueError("point-to-plane ICP needs target normals")
-    tree = target_tree if target_tree is not None else cKDTree(target)
+    tree = target_tree if target_tree is not None else NearestTree(target)
     transform = init
     distance = max_distance
     floor = final_distance if final_distance is not None else max_distance
@@ -110,15 +110,14 @@ def icp(
     converged = False
     recent: deque[float] = deque(maxlen=_CYCLE)
     n = source.shape[0]
-    workers = query_workers(n)
     for iteration in range(1, iterations + 1):
         moved = transform.apply(source)
-        found, index = tree.query(moved, k=1, distance_upper_bound=distance, workers=workers)
+        found, index = tree.nearest(moved, distance)
         inlier = np.isfinite(found)
         if model == "similarity":
             # Reciprocal pairs only: with one-way nearest neighbours, source points past the overlap
             # pull inwards and the scale shrinks step after step towards zero.
-            back = cKDTree(moved).query(target[index[inlier]], k=1, workers=workers)[1]
+            back = NearestTree(moved).nearest(target[index[inlier]])[1]
             keep = np.zeros(n, dtype=bool)
             keep[np.flatnonzero(inlier)[back == np.flatnonzero(inlier)]] = True
             inlier = keep
@@ -155,7 +154,7 @@ def icp(
             distance = max(floor, distance * _SHRINK)  # settled at this distance: tighten it
             recent.clear()
     moved = transform.apply(source)
-    found, _ = tree.query(moved, k=1, distance_upper_bound=distance, workers=workers)
+    found, _ = tree.nearest(moved, distance)
     inlier = np.isfinite(found)
     fitness = float(inlier.mean()) if n else 0.0
     rmse = float(np.sqrt(np.mean(found[inlier] ** 2))) if inlier.any() else 0.0

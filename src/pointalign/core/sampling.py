@@ -1,4 +1,4 @@
-"""Voxel-grid downsampling and spacing estimates (numpy and scipy only)."""
+"""Voxel-grid downsampling and spacing estimates (numpy and one k-d tree)."""
 
 from __future__ import annotations
 
@@ -33,12 +33,12 @@ def median_spacing(points: FloatArray, sample: int = _SPACING_SAMPLE, tree: Any 
     ``sample`` points (the neighbours are searched among all points)."""
     if points.shape[0] < 2:
         return 0.0
-    from scipy.spatial import cKDTree  # here, not at the top: the correspondence path never needs it
+    from .nearest import NearestTree  # here, not at the top: the correspondence path never needs it
 
     if tree is None:
-        tree = cKDTree(points)
+        tree = NearestTree(points)
     probe = points[:: max(1, points.shape[0] // sample)]
-    distances, _ = tree.query(probe, k=2)
+    distances, _ = tree.neighbourhoods(probe, 2, None)
     return float(np.median(distances[:, 1]))
 
 

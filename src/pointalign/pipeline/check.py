@@ -91,11 +91,10 @@ def check(
             raise InputError(f"dimensions differ: {source} is {src.dimension}-D, {target} is {dst.dimension}-D{named}")
         read_done = time.perf_counter()
         diagonal = bounding_diagonal(dst.points)
-        from scipy.spatial import cKDTree
 
-        from ..core.nearest import nearest_distances
+        from ..core.nearest import NearestTree, nearest_distances
 
-        tree = cKDTree(dst.points)  # one tree: the default inlier distance and the residuals
+        tree = NearestTree(dst.points)  # one tree: the default inlier distance and the residuals
         distance = inlier_distance.resolve(diagonal) if inlier_distance else 3.0 * median_spacing(dst.points, tree=tree)
         residuals = nearest_distances(tree, t.apply(src.points), distance)
         inliers = residuals <= distance

@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..core.features import estimate_normals
 from ..core.icp import IcpResult, icp
+from ..core.nearest import NearestTree
 from ..core.transform import Transform
 from .options import AlignOptions
 from .voxels import Grids
@@ -54,7 +54,9 @@ def coarse_icp(grids: Grids, start: Transform, plan: IcpPlan, options: AlignOpti
     )
 
 
-def fine_icp(grids: Grids, coarse: IcpResult, plan: IcpPlan, options: AlignOptions, target_tree: cKDTree) -> IcpResult:
+def fine_icp(
+    grids: Grids, coarse: IcpResult, plan: IcpPlan, options: AlignOptions, target_tree: NearestTree
+) -> IcpResult:
     """ICP of (a strided sample of) the full source on the full target, from the coarse result; the
     result carries both levels' iterations and history."""
     source, target = grids.clouds["source"], grids.clouds["target"]
@@ -62,7 +64,7 @@ def fine_icp(grids: Grids, coarse: IcpResult, plan: IcpPlan, options: AlignOptio
     # Each full-resolution target point takes the normal of its voxel: surfaces turn slowly over a voxel,
     # and a second normal estimate on the full cloud would cost more than the whole fine level.
     target_cell = grids.get("target", plan.voxel)[1]
-    fine_normals = plan.coarse_normals[target_cell] if plan.coarse_normals is not None else None
+    fine_normals = _VoxelNormals(plan.coarse_normals, target_cell) if plan.coarse_normals is not None else None
     fine = icp(
         fine_source,
         target,
@@ -89,3 +91,14 @@ def fine_icp(grids: Grids, coarse: IcpResult, plan: IcpPlan, options: AlignOptio
         fine.rmse,
         history,
     )
+
+
+class _VoxelNormals:
+    """Each full-resolution target point's normal is its voxel's, looked up for the matched points only:
+    gathering them for every target point would cost time and memory in proportion to the target."""
+
+    def __init__(self, normals: np.ndarray, cell: np.ndarray) -> None:
+        self.normals, self.cell = normals, cell
+
+    def __getitem__(self, index: np.ndarray) -> np.ndarray:
+        return self.normals[self.cell[index]]

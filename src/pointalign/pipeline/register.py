@@ -6,10 +6,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..core.icp import IcpResult
-from ..core.nearest import nearest_distances
+from ..core.nearest import NearestTree, nearest_distances
 from ..core.ransac import RansacResult
 from ..core.sampling import bounding_diagonal
 from ..core.transform import Transform
@@ -63,7 +62,7 @@ def register(
     from_local = Transform(np.eye(source.shape[1]), source_origin)
     if init is not None:
         init = to_local.compose(init.compose(from_local))
-    target_tree = cKDTree(target)  # one tree of the full target: spacing, fine ICP, final residuals
+    target_tree = NearestTree(target)  # one tree of the full target: spacing, fine ICP, final residuals
     voxel, spacing = automatic_voxel(target, target_tree)
     auto_voxel = voxel
     diagonal = bounding_diagonal(target)

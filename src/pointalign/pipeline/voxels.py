@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
+from ..core.nearest import NearestTree
 from ..core.sampling import bounding_diagonal, median_spacing, voxel_downsample
 
 TARGET_CELLS = 2500  # automatic voxel: about this many occupied cells in the downsampled target
 _VOXEL_SAMPLE = 200_000  # at most about this many points count the cells of a candidate voxel
 
 
-def automatic_voxel(cloud: np.ndarray, tree: cKDTree | None = None) -> tuple[float, float]:
+def automatic_voxel(cloud: np.ndarray, tree: NearestTree | None = None) -> tuple[float, float]:
     """(voxel, spacing): the voxel that leaves about ``TARGET_CELLS`` occupied cells of ``cloud``
     (a bisection on the cell count, which follows the surface's area whatever its shape: an object
     of 0.2 m, a street of 70 m), never finer than 2.5 point spacings."""

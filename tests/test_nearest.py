@@ -1,0 +1,121 @@
+"""The clouds path's k-d tree (core.nearest): exact answers, scipy's conventions, no scipy imported by
+``align`` of two clouds, the same bytes whatever the thread count."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pointalign.core.features import estimate_normals, fpfh, narrower, neighbourhoods
+from pointalign.core.nearest import NearestTree, nearest_distances
+
+from .conftest import REPO, SAMPLE_DATA
+
+
+def _brute(points: np.ndarray, queries: np.ndarray) -> np.ndarray:
+    return np.sqrt(((queries[:, None, :] - points[None, :, :]) ** 2).sum(axis=2))
+
+
+def test_queries_are_exact_and_follow_scipys_conventions() -> None:
+    rng = np.random.default_rng(3)
+    points, queries = rng.normal(size=(500, 3)), rng.normal(size=(200, 3)) * 2.0
+    tree = NearestTree(points)
+    every = _brute(points, queries)
+    distances, indices = tree.nearest(queries)
+    assert np.allclose(distances, every.min(axis=1)) and np.array_equal(indices, every.argmin(axis=1))
+    bound = float(np.median(distances))
+    bounded, bounded_index = tree.nearest(queries, bound)
+    far = distances >= bound
+    assert np.all(np.isinf(bounded[far])) and np.all(bounded_index[far] == points.shape[0])
+    assert np.array_equal(bounded[~far], distances[~far])
+    d, i = tree.neighbourhoods(queries, 5, 0.5)
+    assert d.shape == i.shape == (200, 5)
+    expected = np.sort(every, axis=1)[:, :5]
+    assert np.allclose(np.where(expected < 0.5, expected, np.inf), d)
+    assert np.all(i[np.isinf(d)] == points.shape[0])
+    assert tree.neighbourhoods(queries[:3], 900, None)[0].shape == (3, 500)  # k capped at N
+
+
+def test_an_empty_tree_finds_nothing() -> None:
+    d, i = NearestTree(np.empty((0, 3))).nearest(np.zeros((2, 3)))
+    assert np.all(np.isinf(d)) and np.all(i == 0)
+
+
+def test_bounded_residuals_leave_far_points_infinite_unless_exact() -> None:
+    rng = np.random.default_rng(4)
+    points = rng.normal(size=(300, 3))
+    queries = np.vstack([points[:50] + 0.001, points[:20] + 5.0])
+    tree = NearestTree(points)
+    exact = nearest_distances(tree, queries, 0.1)
+    assert np.allclose(exact, _brute(points, queries).min(axis=1))
+    bounded = nearest_distances(tree, queries, 0.1, exact=False)
+    assert np.array_equal(bounded[:50], exact[:50]) and np.all(np.isinf(bounded[50:]))
+    # a point at exactly the bound is found by the bounded pass (inliers are distances <= bound)
+    assert nearest_distances(tree, queries[:1], float(exact[0]), exact=False)[0] == exact[0]
+
+
+def test_one_wide_neighbourhood_serves_normals_and_fpfh_bit_for_bit() -> None:
+    rng = np.random.default_rng(5)
+    points = rng.normal(size=(800, 3)) * np.array([1.0, 1.0, 0.05])
+    wide = neighbourhoods(points, 0.5, 100)
+    normals = estimate_normals(points, 0.2, 30)
+    assert np.array_equal(normals, estimate_normals(points, 0.2, 30, found=narrower(wide, 0.2, 30)))
+    assert np.array_equal(fpfh(points, normals, 0.5, 100), fpfh(points, normals, 0.5, 100, found=wide))
+
+
+_PROBE = """
+import sys
+from pointalign.cli.main import main
+sys.argv = ["pointalign", *sys.argv[1:]]
+try:
+    main()
+except SystemExit as exit:
+    code = exit.code
+sys.stderr.write("MODULES " + " ".join(sorted(m for m in sys.modules if m.split(".")[0] == "scipy")) + "\\n")
+sys.exit(code)
+"""
+
+
+def _align(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-c", _PROBE, "align", *args],
+        capture_output=True,
+        text=True,
+        env={**__import__("os").environ, **(env or {})},
+        cwd=REPO,
+        timeout=600,
+    )
+
+
+def _scans() -> tuple[str, str]:
+    a, b = SAMPLE_DATA / "scan_a.ply", SAMPLE_DATA / "scan_b.ply"
+    if not (a.exists() and b.exists()):
+        pytest.skip("sample_data/ is not generated")
+    return str(a), str(b)
+
+
+def test_align_of_two_clouds_does_not_import_scipy() -> None:
+    a, b = _scans()
+    done = _align(a, b, "--json", "-q")
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["pairing"] == "features"
+    assert done.stderr.strip().splitlines()[-1] == "MODULES", done.stderr
+    nearest = _align(a, b, "--pairing", "nearest", "--json", "-q")
+    assert nearest.returncode == 0 and nearest.stderr.strip().splitlines()[-1] == "MODULES"
+
+
+def test_clouds_give_the_same_bytes_whatever_the_thread_count(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    a, b = _scans()
+    outputs = []
+    for threads in ("1", "2"):
+        residuals = tmp_path / f"residuals_{threads}.csv"
+        done = _align(a, b, "--json", "-q", "--residuals-out", str(residuals), env={"OMP_NUM_THREADS": threads})
+        assert done.returncode == 0, done.stderr
+        document = json.loads(done.stdout)
+        document.pop("timing_s")
+        outputs.append((document, residuals.read_bytes()))
+    assert outputs[0] == outputs[1]
