@@ -119,3 +119,26 @@ def test_clouds_give_the_same_bytes_whatever_the_thread_count(tmp_path) -> None:
         document.pop("timing_s")
         outputs.append((document, residuals.read_bytes()))
     assert outputs[0] == outputs[1]
+
+
+def test_far_residuals_are_searched_only_when_an_output_shows_them(tmp_path, cli) -> None:  # type: ignore[no-untyped-def]
+    a, b = _scans()
+    plain = cli("align", a, b, "--json", "-q")
+    residuals = tmp_path / "residuals.csv"
+    with_file = cli("align", a, b, "--json", "-q", "--residuals-out", residuals)
+    assert plain.code == with_file.code == 0
+    documents = [json.loads(run.out) for run in (plain, with_file)]
+    for document in documents:
+        document.pop("timing_s")
+    assert documents[0] == documents[1]  # the statistics never needed the far points
+    rows = np.loadtxt(residuals, delimiter=",", skiprows=1)
+    threshold = documents[0]["inliers"]["threshold"]
+    far = rows[:, 2] == 0
+    assert far.sum() > 1000 and np.all(np.isfinite(rows[:, 1]))  # outside the overlap: exact distances
+    assert np.all(rows[far, 1] > threshold) and np.all(rows[~far, 1] <= threshold)
+    from pointalign import align
+
+    library = align(a, b)  # the library's residuals are exact by default
+    assert np.array_equal(library.residuals, rows[:, 1])
+    bounded = align(a, b, exact_residuals=False)
+    assert np.all(np.isinf(bounded.residuals[far])) and np.array_equal(bounded.residuals[~far], rows[~far, 1])

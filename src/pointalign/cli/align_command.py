@@ -170,6 +170,7 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         expect=opts["expect"],
         max_rotation_error=opts["max_rotation_error"],
         max_translation_error=opts["max_translation_error"],
+        exact_residuals=bool(opts["residuals_out"] or opts["report"]),  # only these show the far points
     )
     result = align(files[0], files[1] if len(files) == 2 else None, options)
     document = result.to_dict()

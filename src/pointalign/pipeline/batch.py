@@ -142,6 +142,7 @@ def row_options(row: Row, base: str, defaults: dict[str, Any]) -> tuple[dict[str
         raise InputError(f"row {row.index} ({row.name}): give either pairs, or source and target")
     if "source" in paths and "target" not in paths:
         raise InputError(f"row {row.index} ({row.name}): source without target")
+    settings.setdefault("exact_residuals", "residuals_out" in paths)  # only the residuals file shows far points
     return paths, AlignOptions(**settings)
 
 

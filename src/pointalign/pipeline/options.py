@@ -77,6 +77,9 @@ class AlignOptions:
     expect: str | None = None  # path of the expected transform
     max_rotation_error: float | None = None  # degrees
     max_translation_error: Distance | None = None
+    # clouds: the exact distance of every source point, also those beyond the inlier distance (an unbounded
+    # search each); False leaves those residuals inf: the statistics only use the inliers
+    exact_residuals: bool = True
 
     def __post_init__(self) -> None:
         if self.pairing not in PAIRINGS:

@@ -25,7 +25,8 @@ class Registration:
     results, whose transforms are between the centred (local) frames the steps ran in."""
 
     transform: Transform
-    residuals: np.ndarray  # per source point: distance to the nearest target point
+    residuals: np.ndarray  # per source point: distance to the nearest target point (inf beyond the inlier
+    # distance unless options.exact_residuals)
     inliers: np.ndarray  # per source point: within the inlier distance
     inlier_distance: float
     ransac: RansacResult | None
@@ -92,7 +93,7 @@ def register(
                 raise NotConvergedError(message)
             warnings.append(message)
     inlier_distance = refined.max_distance if refined is not None else (threshold or 1.5 * voxel)
-    distances = nearest_distances(target_tree, transform.apply(source), inlier_distance)
+    distances = nearest_distances(target_tree, transform.apply(source), inlier_distance, options.exact_residuals)
     in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
     return Registration(
         in_global_frames,
