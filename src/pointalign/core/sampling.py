@@ -9,6 +9,8 @@ import numpy as np
 from .transform import FloatArray
 
 _SPACING_SAMPLE = 20_000
+_DENSE_CELLS = 1 << 24  # a grid of at most this many cells (or _DENSE_PER_POINT per point) is counted densely
+_DENSE_PER_POINT = 4
 
 
 def voxel_downsample(points: FloatArray, voxel: float) -> tuple[FloatArray, np.ndarray]:
@@ -17,11 +19,17 @@ def voxel_downsample(points: FloatArray, voxel: float) -> tuple[FloatArray, np.n
     origin = points.min(axis=0)
     cells = np.floor((points - origin) / voxel).astype(np.int64)
     extent = cells.max(axis=0) + 1
-    keys = np.ravel_multi_index(cells.T, extent) if np.prod(extent.astype(float)) < 2**62 else None
-    if keys is None:  # a huge grid: fall back to unique rows
+    size = float(np.prod(extent.astype(float)))
+    if size <= max(_DENSE_CELLS, _DENSE_PER_POINT * points.shape[0]):
+        # A dense count over the grid's cells, O(N): the occupied cells in key order are the sorted unique
+        # keys, so the same inverse as the sort below (and, summed by the same bincount, the same centroids).
+        keys = np.ravel_multi_index(cells.T, extent)
+        occupied = np.bincount(keys, minlength=int(size)) > 0
+        inverse = (np.cumsum(occupied) - 1)[keys]
+    elif size < 2**62:
+        _, inverse = np.unique(np.ravel_multi_index(cells.T, extent), return_inverse=True)
+    else:  # a huge grid: fall back to unique rows
         _, inverse = np.unique(cells, axis=0, return_inverse=True)
-    else:
-        _, inverse = np.unique(keys, return_inverse=True)
     inverse = inverse.reshape(-1)
     counts = np.bincount(inverse)
     centroids = np.column_stack([np.bincount(inverse, weights=points[:, k]) for k in range(points.shape[1])])

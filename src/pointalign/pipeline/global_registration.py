@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.features import descriptor_matches, estimate_normals, fpfh, ratio_matches
+from ..core.features import descriptor_matches, fpfh, ratio_matches
 from ..core.icp import IcpResult
 from ..core.ransac import RansacResult, ransac
 from ..core.transform import Transform, rotation_difference_deg
@@ -35,12 +35,12 @@ class GlobalResult:
 
 def _features(grids: Grids, cloud: str, voxel: float, engine: str) -> tuple[np.ndarray, np.ndarray]:
     down = grids.get(cloud, voxel)[0]
-    normals = estimate_normals(down, 2.0 * voxel, 30)
+    normals = grids.normals(cloud, voxel)  # the target's: the ICP plan's, computed once
     if engine == "open3d":
         from .open3d_fpfh import open3d_fpfh
 
         return down, open3d_fpfh(down, normals, 5.0 * voxel, 100)
-    return down, fpfh(down, normals, 5.0 * voxel, 100)
+    return down, fpfh(down, normals, 5.0 * voxel, 100, found=grids.neighbourhood(cloud, voxel))
 
 
 def _same_pose(a: Transform, b: Transform, voxel: float) -> bool:

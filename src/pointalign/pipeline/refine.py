@@ -6,7 +6,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.features import estimate_normals
 from ..core.icp import IcpResult, icp
 from ..core.nearest import NearestTree
 from ..core.transform import Transform
@@ -34,7 +33,7 @@ def icp_plan(options: AlignOptions, grids: Grids, voxel: float, diagonal: float)
     # The last distance: three point spacings, but not below half a voxel, where scans of uneven
     # density (LiDAR rings) would keep only their densest, flattest part.
     final = min(first, max(3.0 * grids.spacing, 0.5 * voxel, 1e-12))
-    normals = estimate_normals(grids.get("target", voxel)[0], 2.0 * voxel, 30) if method == "plane" else None
+    normals = grids.normals("target", voxel) if method == "plane" else None
     return IcpPlan(method, options.model, voxel, first, final, normals)
 
 

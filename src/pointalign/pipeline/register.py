@@ -70,7 +70,7 @@ def register(
     if options.voxel is not None:
         voxel = options.voxel.resolve(diagonal)
     detail: dict[str, Any] = {"voxel": voxel, "spacing": spacing}
-    grids = Grids(source, target, spacing)
+    grids = Grids(source, target, spacing, features=pairing == "features" and options.fpfh == "numpy")
     # The features' verification runs coarse ICP even under --no-icp: the plan serves both.
     plan = icp_plan(options, grids, voxel, diagonal) if options.icp or pairing == "features" else None
     robust = coarse = None

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.features import Neighbourhood, estimate_normals, narrower, neighbourhoods
 from ..core.nearest import NearestTree
 from ..core.sampling import bounding_diagonal, median_spacing, voxel_downsample
 
@@ -30,14 +31,23 @@ def automatic_voxel(cloud: np.ndarray, tree: NearestTree | None = None) -> tuple
     return float(np.sqrt(low * high)), spacing
 
 
-class Grids:
-    """Voxel grids of the source and the target, each made once: the features and the coarse ICP use the
-    same grid (0.25 s saved on two 1M-point clouds)."""
+NORMALS = (2.0, 30)  # normals: neighbours within 2 voxels, at most 30 (Open3D's tutorial pipeline)
+FEATURES = (5.0, 100)  # FPFH: within 5 voxels, at most 100
 
-    def __init__(self, source: np.ndarray, target: np.ndarray, spacing: float) -> None:
+
+class Grids:
+    """Voxel grids of the source and the target, each made once, and their normals: the features and the
+    coarse ICP use the same grid (0.25 s saved on two 1M-point clouds) and the target grid's normals.
+    With ``features`` (numpy FPFH will run on the grids) one neighbourhood search per grid serves both the
+    normals and the FPFH; without, the normals search only their own, smaller neighbourhoods."""
+
+    def __init__(self, source: np.ndarray, target: np.ndarray, spacing: float, features: bool = False) -> None:
         self.clouds = {"source": source, "target": target}
         self.spacing = spacing  # the target's median point spacing
+        self.features = features
         self._made: dict[tuple[str, float], tuple[np.ndarray, np.ndarray]] = {}
+        self._normals: dict[tuple[str, float], np.ndarray] = {}
+        self._found: dict[tuple[str, float], Neighbourhood] = {}
 
     def get(self, cloud: str, voxel: float) -> tuple[np.ndarray, np.ndarray]:
         """(centroids, index of each point's centroid) of ``cloud`` ('source' or 'target') at ``voxel``."""
@@ -45,3 +55,20 @@ class Grids:
         if key not in self._made:
             self._made[key] = voxel_downsample(self.clouds[cloud], voxel)
         return self._made[key]
+
+    def neighbourhood(self, cloud: str, voxel: float) -> Neighbourhood:
+        """The FPFH's neighbourhoods (``FEATURES``) of the grid's centroids."""
+        key = (cloud, voxel)
+        if key not in self._found:
+            self._found[key] = neighbourhoods(self.get(cloud, voxel)[0], FEATURES[0] * voxel, FEATURES[1])
+        return self._found[key]
+
+    def normals(self, cloud: str, voxel: float) -> np.ndarray:
+        """Normals (``NORMALS``) of the grid's centroids, computed once."""
+        key = (cloud, voxel)
+        if key not in self._normals:
+            radius, count = NORMALS[0] * voxel, NORMALS[1]
+            down = self.get(cloud, voxel)[0]
+            found = narrower(self.neighbourhood(cloud, voxel), radius, count) if self.features else None
+            self._normals[key] = estimate_normals(down, radius, count, found=found)
+        return self._normals[key]
