@@ -142,3 +142,21 @@ def test_far_residuals_are_searched_only_when_an_output_shows_them(tmp_path, cli
     assert np.array_equal(library.residuals, rows[:, 1])
     bounded = align(a, b, exact_residuals=False)
     assert np.all(np.isinf(bounded.residuals[far])) and np.array_equal(bounded.residuals[~far], rows[~far, 1])
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_z_ordered_trees_and_queries_give_the_callers_indices(d: int) -> None:
+    from scipy.spatial import cKDTree  # the oracle
+
+    rng = np.random.default_rng(9)
+    points = rng.uniform(-50, 50, (20_000, d))
+    queries = rng.uniform(-60, 60, (9_000, d))
+    tree = NearestTree(points)
+    assert tree._original is not None  # enough points: the tree holds them in Z-order
+    distances, indices = tree.nearest(queries, 1.0)
+    expected, expected_index = cKDTree(points).query(queries, distance_upper_bound=1.0)
+    assert np.array_equal(distances, expected) and np.array_equal(indices, expected_index)
+    d5, i5 = tree.neighbourhoods(queries, 5, None)
+    e5, ei5 = cKDTree(points).query(queries, k=5)
+    assert np.array_equal(d5, e5) and np.array_equal(i5, ei5)
+    assert np.array_equal(np.linalg.norm(points[i5[:, 0]] - queries, axis=1), d5[:, 0])

@@ -13,6 +13,41 @@ import numpy as np
 from .transform import FloatArray
 
 _BLOCK = 1 << 21  # query points answered at once: bounds the (block, k) result arrays
+_ORDERED = 4096  # from this many points (data or queries) on, they are put in Z-order first
+
+# Morton (Z-order) codes: each coordinate's bits spread apart, then interleaved (Morton 1966).
+_SPREAD = {  # dimension: (bits per coordinate, the (shift, mask) steps that spread them)
+    3: (
+        21,
+        ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF), (8, 0x100F00F00F00F00F), (4, 0x10C30C30C30C30C3),
+         (2, 0x1249249249249249)),
+    ),
+    2: (
+        32,
+        ((16, 0x0000FFFF0000FFFF), (8, 0x00FF00FF00FF00FF), (4, 0x0F0F0F0F0F0F0F0F), (2, 0x3333333333333333),
+         (1, 0x5555555555555555)),
+    ),
+}  # fmt: skip
+
+
+def z_order(points: FloatArray) -> np.ndarray | None:
+    """A permutation that puts 2-D or 3-D points in Z-order (near points near each other in memory), or
+    None for other dimensions and few points. A k-d tree walks its data and its queries by locality: in
+    scan or random order, a million queries on a million points take 3.5-6x the CPU (cache misses)."""
+    n, d = points.shape
+    if d not in _SPREAD or n < _ORDERED:
+        return None
+    bits, steps = _SPREAD[d]
+    low = points.min(axis=0)
+    span = float((points.max(axis=0) - low).max())
+    scale = (2.0**bits - 1.0) / span if span > 0 else 0.0
+    code = np.zeros(n, dtype=np.uint64)
+    for axis in range(d):
+        x = ((points[:, axis] - low[axis]) * scale).astype(np.uint64)
+        for shift, mask in steps:
+            x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+        code |= x << np.uint64(axis)
+    return np.argsort(code, kind="stable")
 
 
 class NearestTree:
@@ -24,7 +59,10 @@ class NearestTree:
 
         self.data = np.ascontiguousarray(points, dtype=np.float64)
         self.n = int(self.data.shape[0])
-        self._tree = KDTree(self.data) if self.n else None
+        # The tree holds the points in Z-order; ``_original`` maps its indices back to the caller's.
+        self._original = z_order(self.data)
+        ordered = self.data if self._original is None else self.data[self._original]
+        self._tree = KDTree(ordered) if self.n else None
 
     def _query(self, queries: FloatArray, k: int, bound: float | None) -> tuple[FloatArray, np.ndarray]:
         q = np.ascontiguousarray(queries, dtype=np.float64)
@@ -34,12 +72,20 @@ class NearestTree:
         if self._tree is None or m == 0 or k == 0:
             return distances, indices
         upper = None if bound is None or not np.isfinite(bound) else float(bound)
+        order = z_order(q)  # each query is answered on its own: the order changes the speed, not the answers
+        if order is not None:
+            q = q[order]
         for start in range(0, m, _BLOCK):
             d, i = self._tree.query(q[start : start + _BLOCK], k=k, distance_upper_bound=upper)
             stop = start + d.shape[0]
             distances[start:stop] = d.reshape(-1, k)
             found = np.isfinite(distances[start:stop])
-            indices[start:stop] = np.where(found, i.reshape(-1, k), self.n)
+            i = i.reshape(-1, k).astype(np.intp)
+            if self._original is not None:
+                i = self._original[np.where(found, i, 0)]
+            indices[start:stop] = np.where(found, i, self.n)
+        if order is not None:
+            distances[order], indices[order] = distances.copy(), indices.copy()
         return distances, indices
 
     def nearest(self, queries: FloatArray, bound: float | None = None) -> tuple[FloatArray, np.ndarray]:

@@ -1,0 +1,212 @@
+"""Registration at scale: small_gicp's real outdoor LiDAR pair densified to 100k, 1M, 3M (and 10M) points per
+cloud, the source moved by a known 30-degree transform; and the bunny and LiDAR pairs as they are.
+
+Each peer runs as a whole process (start-up, reading, every stage, writing), one at a time, in the same run:
+- ``pointalign align S T`` (features, then ICP) against Open3D's tutorial pipeline (voxel grid, normals, FPFH,
+  RANSAC on feature matches, point-to-plane ICP on the full clouds) at pointalign's own voxel;
+- ``pointalign align S T --pairing nearest --init INIT`` (ICP alone) against small_gicp's GICP from the same
+  start (its own voxel grid at the same voxel, its defaults otherwise).
+Wall time, CPU time (user + system of the process), peak resident memory, and the error against the known
+pose (degrees, metres). ``python benchmarks/bench_scale.py [--sizes 100000,1000000] [--repeat 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from common import REPO, report
+
+sys.path.insert(0, str(REPO / "src"))
+from pointalign.core.transform import Transform, rotation_difference_deg
+
+REALDATA = REPO.parent / "shared" / "realdata"
+LIDAR = REALDATA / "small_gicp"
+SCANS = REALDATA / "stanford_bunny_scans"
+SIZES = (100_000, 1_000_000, 3_000_000, 10_000_000)
+_JITTER = 0.02  # metres: densified copies scatter about each real LiDAR return (ring spacing is 0.1-1 m)
+
+
+def _rotation_z(degrees: float) -> np.ndarray:
+    a = np.radians(degrees)
+    return np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+
+
+MOVE = Transform(_rotation_z(30.0), np.array([2.0, -1.0, 0.5]))  # applied to the source: the known transform
+NUDGE = Transform(_rotation_z(2.0), np.array([0.3, -0.2, 0.1]))  # the ICP-alone start: 2 degrees, 0.37 m off
+
+
+def write_ply(path: Path, points: np.ndarray) -> None:
+    header = f"ply\nformat binary_little_endian 1.0\nelement vertex {len(points)}\n"
+    header += "property float x\nproperty float y\nproperty float z\nend_header\n"
+    path.write_bytes(header.encode() + points.astype("<f4").tobytes())
+
+
+def densified_pair(folder: Path, count: int) -> tuple[Path, Path, Transform]:
+    """(source, target, T_target_source): both real scans resampled to ``count`` points (jittered copies,
+    shuffled), the source then moved by MOVE; the truth is small_gicp's reference pose after MOVE's inverse."""
+    from pointalign.io.clouds import read_cloud
+
+    rng = np.random.default_rng(count)
+    paths = []
+    for name in ("source", "target"):
+        points = read_cloud(str(LIDAR / f"{name}.ply")).points
+        picks = rng.integers(0, len(points), count)
+        dense = points[picks] + rng.normal(0.0, _JITTER, (count, 3))
+        if name == "source":
+            dense = MOVE.apply(dense)
+        path = folder / f"{name}_{count}.ply"
+        write_ply(path, dense)
+        paths.append(path)
+    truth = Transform.from_matrix(np.loadtxt(LIDAR / "T_target_source.txt")).compose(MOVE.inverse())
+    return paths[0], paths[1], truth
+
+
+def measure(args: list[str]) -> tuple[float, float, float, str]:
+    """(wall s, CPU s, peak MB, stdout) of one whole process, from a fresh wrapper (RUSAGE_CHILDREN)."""
+    wrapper = (
+        "import json, resource, subprocess, sys, time; start = time.perf_counter(); "
+        "done = subprocess.run(sys.argv[1:], capture_output=True, text=True); wall = time.perf_counter() - start; "
+        "u = resource.getrusage(resource.RUSAGE_CHILDREN); "
+        "print(json.dumps([wall, u.ru_utime + u.ru_stime, u.ru_maxrss / 1024.0, done.returncode, "
+        "done.stderr[-400:]])); "
+        "print(done.stdout)"
+    )
+    done = subprocess.run([sys.executable, "-c", wrapper, *args], capture_output=True, text=True, check=True)
+    first, stdout = done.stdout.split("\n", 1)
+    wall, cpu, peak, code, err = json.loads(first)
+    if code != 0:
+        raise RuntimeError(f"{' '.join(args[:4])}... exited {code}: {err}")
+    return wall, cpu, peak, stdout
+
+
+def _matrix(stdout: str) -> Transform:
+    """The last 4x4 matrix a process printed (pointalign's --json document or a peer's rows)."""
+    text = stdout.strip()
+    if text.startswith("{"):
+        return Transform.from_matrix(json.loads(text)["transform"]["matrix"])
+    return Transform.from_matrix(np.array([[float(v) for v in line.split()] for line in text.splitlines()[-4:]]))
+
+
+def error(found: Transform, truth: Transform) -> str:
+    metres = np.linalg.norm(found.translation - truth.translation)
+    return f"{rotation_difference_deg(found, truth):6.3f} deg {metres:7.4f} m"
+
+
+OPEN3D = """
+import sys, numpy as np, open3d as o3d
+reg = o3d.pipelines.registration
+source, target, voxel = sys.argv[1], sys.argv[2], float(sys.argv[3])
+a, b = o3d.io.read_point_cloud(source), o3d.io.read_point_cloud(target)
+def prepare(cloud):
+    down = cloud.voxel_down_sample(voxel)
+    down.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel, max_nn=30))
+    return down, reg.compute_fpfh_feature(down, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel, max_nn=100))
+(a_down, a_fpfh), (b_down, b_fpfh) = prepare(a), prepare(b)
+distance = 1.5 * voxel
+coarse = reg.registration_ransac_based_on_feature_matching(
+    a_down, b_down, a_fpfh, b_fpfh, True, distance, reg.TransformationEstimationPointToPoint(False), 3,
+    [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(distance)],
+    reg.RANSACConvergenceCriteria(100000, 0.999))
+b.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel, max_nn=30))
+fine = reg.registration_icp(a, b, 0.4 * voxel, coarse.transformation, reg.TransformationEstimationPointToPlane())
+np.savetxt(sys.stdout, fine.transformation)
+"""
+
+SMALL_GICP = """
+import sys, numpy as np, small_gicp
+from pointalign.io.clouds import read_cloud
+source, target, init, voxel = sys.argv[1], sys.argv[2], np.loadtxt(sys.argv[3]), float(sys.argv[4])
+s, t = read_cloud(source).points, read_cloud(target).points
+result = small_gicp.align(t, s, init, registration_type="GICP", downsampling_resolution=voxel,
+                          max_correspondence_distance=2.0 * voxel, num_threads=os.cpu_count())
+np.savetxt(sys.stdout, result.T_target_source)
+""".replace("import sys,", "import os, sys,")
+
+
+def _median(samples: list[tuple[float, ...]]) -> tuple[float, ...]:
+    return tuple(float(np.median([s[i] for s in samples])) for i in range(len(samples[0])))
+
+
+def _run(args: list[str], repeat: int, env: dict[str, str]) -> tuple[float, float, float, Transform]:
+    samples, out = [], ""
+    for _ in range(repeat):
+        wall, cpu, peak, out = measure(args)
+        samples.append((wall, cpu, peak))
+    return (*_median(samples), _matrix(out))  # type: ignore[return-value]
+
+
+def row(name: str, measured: tuple[float, float, float, Transform], truth: Transform, base: tuple | None) -> tuple:
+    wall, cpu, peak, found = measured
+    ratio = f"  CPU {cpu / base[1]:4.2f}x, wall {wall / base[0]:4.2f}x of pointalign" if base else ""
+    return (name, f"wall {wall:6.2f} s  CPU {cpu:6.2f} s  peak {peak:6.0f} MB  {error(found, truth)}{ratio}")
+
+
+def compare(source: Path, target: Path, truth: Transform, label: str, repeat: int, folder: Path) -> list[tuple]:
+    python = [sys.executable]
+    env = dict(os.environ)
+    ours = _run([*python, "-m", "pointalign", "align", str(source), str(target), "--json", "-q"], repeat, env)
+    document = measure([*python, "-m", "pointalign", "align", str(source), str(target), "--json", "-q"])[3]
+    voxel = json.loads(document)["pairing_detail"]["voxel"]
+    rows = [row(f"{label}: pointalign align (features + ICP), voxel {voxel:.3g}", ours, truth, None)]
+    theirs = _run([*python, "-c", OPEN3D, str(source), str(target), str(voxel)], repeat, env)
+    rows.append(row(f"{label}: Open3D pipeline, same voxel", theirs, truth, ours[:3]))
+    init = folder / "init.txt"
+    np.savetxt(init, NUDGE.compose(truth).matrix)
+    nearest = _run(
+        [*python, "-m", "pointalign", "align", str(source), str(target), "--pairing", "nearest", "--init", str(init),
+         "--json", "-q"], repeat, env,
+    )  # fmt: skip
+    rows.append(row(f"{label}: pointalign --pairing nearest (ICP alone)", nearest, truth, None))
+    gicp = _run([*python, "-c", SMALL_GICP, str(source), str(target), str(init), str(voxel)], repeat, env)
+    rows.append(row(f"{label}: small_gicp GICP, same start and voxel", gicp, truth, nearest[:3]))
+    return rows
+
+
+def bunny_truth(source: str, target: str) -> Transform:
+    poses = json.loads((SCANS / "bun_conf_as_matrices.json").read_text())
+    world = {k.removesuffix(".ply"): np.array(v) for k, v in poses.items()}
+    return Transform.from_matrix(np.linalg.inv(world[target]) @ world[source])
+
+
+def real_pairs(repeat: int) -> list[tuple]:
+    """The bunny pair bun045 -> bun000 and the LiDAR pair as they are: pointalign against Open3D."""
+    rows = []
+    pairs = [
+        ("bunny 045->000", SCANS / "bun045.ply", SCANS / "bun000.ply", bunny_truth("bun045", "bun000")),
+        ("LiDAR pair", LIDAR / "source.ply", LIDAR / "target.ply",
+         Transform.from_matrix(np.loadtxt(LIDAR / "T_target_source.txt"))),
+    ]  # fmt: skip
+    for label, source, target, truth in pairs:
+        command = [sys.executable, "-m", "pointalign", "align", str(source), str(target), "--json", "-q"]
+        ours = _run(command, repeat, dict(os.environ))
+        voxel = json.loads(measure(command)[3])["pairing_detail"]["voxel"]
+        rows.append(row(f"{label}: pointalign align, voxel {voxel:.3g}", ours, truth, None))
+        theirs = _run([sys.executable, "-c", OPEN3D, str(source), str(target), str(voxel)], repeat, dict(os.environ))
+        rows.append(row(f"{label}: Open3D pipeline, same voxel", theirs, truth, ours[:3]))
+    return rows
+
+
+def main(sizes: tuple[int, ...] = SIZES[:3], repeat: int = 3) -> None:
+    report(f"real pairs, whole processes, medians of {repeat}", real_pairs(repeat))
+    for count in sizes:
+        with tempfile.TemporaryDirectory() as name:
+            folder = Path(name)
+            source, target, truth = densified_pair(folder, count)
+            runs = 1 if count >= 3_000_000 else repeat
+            rows = compare(source, target, truth, f"{count / 1e6:g}M", runs, folder)
+        report(f"{count:,} points per cloud, whole processes, median of {runs}", rows)
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", default=",".join(str(s) for s in SIZES[:3]))
+    parser.add_argument("--repeat", type=int, default=3)
+    parsed = parser.parse_args()
+    main(tuple(int(s) for s in parsed.sizes.split(",") if s), parsed.repeat)
