@@ -151,8 +151,10 @@ def row(name: str, measured: tuple[float, float, float, Transform], truth: Trans
 def compare(source: Path, target: Path, truth: Transform, label: str, repeat: int, folder: Path) -> list[tuple]:
     python = [sys.executable]
     env = dict(os.environ)
-    ours = _run([*python, "-m", "pointalign", "align", str(source), str(target), "--json", "-q"], repeat, env)
-    document = measure([*python, "-m", "pointalign", "align", str(source), str(target), "--json", "-q"])[3]
+    # --pairing features said: two clouds of equal counts are otherwise paired by index (a known defect)
+    command = [*python, "-m", "pointalign", "align", str(source), str(target), "--pairing", "features", "--json", "-q"]
+    ours = _run(command, repeat, env)
+    document = measure(command)[3]
     voxel = json.loads(document)["pairing_detail"]["voxel"]
     rows = [row(f"{label}: pointalign align (features + ICP), voxel {voxel:.3g}", ours, truth, None)]
     theirs = _run([*python, "-c", OPEN3D, str(source), str(target), str(voxel)], repeat, env)

@@ -7,6 +7,7 @@ import bench_clouds
 import bench_fit
 import bench_ransac
 import bench_read
+import bench_scale
 
 if __name__ == "__main__":
     bench_arun_table1.main()
@@ -16,3 +17,4 @@ if __name__ == "__main__":
     bench_read.main()
     bench_ransac.main()
     bench_clouds.main()
+    bench_scale.main()

@@ -14,6 +14,9 @@ from .transform import FloatArray
 
 _BLOCK = 1 << 21  # query points answered at once: bounds the (block, k) result arrays
 _ORDERED = 4096  # from this many points (data or queries) on, they are put in Z-order first
+_SERIAL = 100_000  # fewer (query, neighbour) answers than this run on one thread: a team of threads costs more
+# (15k bounded k=1 queries, an ICP step: 0.9 s of CPU on one thread, 2.1 s on two on a busy machine, where the
+# idle threads of pykdtree's OpenMP team spin after each query)
 
 # Morton (Z-order) codes: each coordinate's bits spread apart, then interleaved (Morton 1966).
 _SPREAD = {  # dimension: (bits per coordinate, the (shift, mask) steps that spread them)
@@ -50,6 +53,33 @@ def z_order(points: FloatArray) -> np.ndarray | None:
     return np.argsort(code, kind="stable")
 
 
+class _Threads:
+    """The thread count of pykdtree's OpenMP runtime (found by threadpoolctl, set per query batch)."""
+
+    def __init__(self) -> None:
+        from threadpoolctl import ThreadpoolController
+
+        found = ThreadpoolController().lib_controllers
+        self.controllers = [c for c in found if c.user_api == "openmp" and "pykdtree" in c.filepath]
+        self.default = max([int(c.num_threads) for c in self.controllers] or [1])
+
+    def use(self, count: int) -> None:
+        # omp_set_num_threads sets the calling thread's own count (a ctypes call, microseconds): every time,
+        # because the features of the two clouds are searched from two threads
+        for controller in self.controllers:
+            controller.set_num_threads(count)
+
+
+_threads: _Threads | None = None
+
+
+def _team(work: int) -> None:
+    global _threads
+    if _threads is None:
+        _threads = _Threads()
+    _threads.use(1 if work < _SERIAL else _threads.default)
+
+
 class NearestTree:
     """A k-d tree over ``points`` (N, d). Queries return (distances, indices) with the indices as intp;
     a query with no point within the bound gets distance ``inf`` and index N (scipy's convention)."""
@@ -72,6 +102,7 @@ class NearestTree:
         if self._tree is None or m == 0 or k == 0:
             return distances, indices
         upper = None if bound is None or not np.isfinite(bound) else float(bound)
+        _team(m * k)
         order = z_order(q)  # each query is answered on its own: the order changes the speed, not the answers
         if order is not None:
             q = q[order]
