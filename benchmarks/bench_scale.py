@@ -172,7 +172,7 @@ def compare(source: Path, target: Path, truth: Transform, label: str, repeat: in
 
 
 def bunny_truth(source: str, target: str) -> Transform:
-    poses = json.loads((SCANS / "bun_conf_as_matrices.json").read_text())
+    poses = next(iter(json.loads((SCANS / "bun_conf_as_matrices.json").read_text()).values()))
     world = {k.removesuffix(".ply"): np.array(v) for k, v in poses.items()}
     return Transform.from_matrix(np.linalg.inv(world[target]) @ world[source])
 
