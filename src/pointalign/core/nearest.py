@@ -33,7 +33,7 @@ _SPREAD = {  # dimension: (bits per coordinate, the (shift, mask) steps that spr
 }  # fmt: skip
 
 
-def z_order(points: FloatArray) -> np.ndarray | None:
+def z_order(points: FloatArray, stable: bool = True) -> np.ndarray | None:
     """A permutation that puts 2-D or 3-D points in Z-order (near points near each other in memory), or
     None for other dimensions and few points. A k-d tree walks its data and its queries by locality: in
     scan or random order, a million queries on a million points take 3.5-6x the CPU (cache misses)."""
@@ -50,7 +50,7 @@ def z_order(points: FloatArray) -> np.ndarray | None:
         for shift, mask in steps:
             x = (x | (x << np.uint64(shift))) & np.uint64(mask)
         code |= x << np.uint64(axis)
-    return np.argsort(code, kind="stable")
+    return np.argsort(code, kind="stable" if stable else "quicksort")
 
 
 class _Threads:
@@ -103,7 +103,9 @@ class NearestTree:
             return distances, indices
         upper = None if bound is None or not np.isfinite(bound) else float(bound)
         _team(m * k)
-        order = z_order(q)  # each query is answered on its own: the order changes the speed, not the answers
+        # each query is answered on its own: the order changes the speed, not the answers (so any sort will do:
+        # quicksort takes half the time of the stable sort the tree's data need for a fixed tie order)
+        order = z_order(q, stable=False)
         if order is not None:
             q = q[order]
         for start in range(0, m, _BLOCK):
