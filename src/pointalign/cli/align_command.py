@@ -217,6 +217,7 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         accept_unverified=opts["accept_unverified"],
         source_viewpoint=opts["source_viewpoint"],
         target_viewpoint=opts["target_viewpoint"],
+        exact_residuals=bool(opts["residuals_out"] or opts["report"]),  # only these show the far points
     )
     from .progress_line import progress_line
 

@@ -35,13 +35,13 @@ class GraphHypothesis:
 
 
 def top_k_candidates(
-    source_features: FloatArray, target_features: FloatArray, k: int, tree_factory: object
+    source_features: FloatArray, target_features: FloatArray, k: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(source index, target index, descriptor distance) of each source descriptor's ``k`` nearest target
-    descriptors. ``tree_factory(points)`` builds a KD-tree with ``query(x, k)`` (the caller's choice)."""
-    tree = tree_factory(target_features)  # type: ignore[operator]
-    distances, indices = tree.query(source_features, k=k)
-    distances, indices = distances.reshape(len(source_features), -1), indices.reshape(len(source_features), -1)
+    descriptors (the k-d tree of core.nearest, in descriptor space)."""
+    from .nearest import NearestTree
+
+    distances, indices = NearestTree(target_features).neighbourhoods(source_features, k, None)
     rows = np.repeat(np.arange(len(source_features)), distances.shape[1])
     return rows, indices.reshape(-1), distances.reshape(-1)
 

@@ -1,32 +1,147 @@
-"""Exact nearest-neighbour distances from query points to a cloud, fast also for queries far off it."""
+"""Nearest neighbours on a cloud: one k-d tree (pykdtree) behind the three queries the clouds path asks.
+
+pykdtree builds 2.2-2.5x faster than scipy's cKDTree and answers bounded k=1 queries about 5x faster; it
+is imported here, not ``scipy.spatial`` (258 ms of imports that two clouds never need). Its queries run
+in parallel (OpenMP) over the query points, each query on its own: the answers are the same bytes
+whatever the number of threads.
+"""
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .transform import FloatArray
 
-_PARALLEL_QUERIES = 10_000  # fewer queries than this run faster on one thread than the threads cost to start
+_BLOCK = 1 << 21  # query points answered at once: bounds the (block, k) result arrays
+_ORDERED = 4096  # from this many points (data or queries) on, they are put in Z-order first
+_SERIAL = 100_000  # fewer (query, neighbour) answers than this run on one thread: a team of threads costs more
+# (15k bounded k=1 queries, an ICP step: 0.9 s of CPU on one thread, 2.1 s on two on a busy machine, where the
+# idle threads of pykdtree's OpenMP team spin after each query)
+
+# Morton (Z-order) codes: each coordinate's bits spread apart, then interleaved (Morton 1966).
+_SPREAD = {  # dimension: (bits per coordinate, the (shift, mask) steps that spread them)
+    3: (
+        21,
+        ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF), (8, 0x100F00F00F00F00F), (4, 0x10C30C30C30C30C3),
+         (2, 0x1249249249249249)),
+    ),
+    2: (
+        32,
+        ((16, 0x0000FFFF0000FFFF), (8, 0x00FF00FF00FF00FF), (4, 0x0F0F0F0F0F0F0F0F), (2, 0x3333333333333333),
+         (1, 0x5555555555555555)),
+    ),
+}  # fmt: skip
 
 
-def query_workers(count: int) -> int:
-    """cKDTree's ``workers`` for ``count`` queries: all cores when there are enough to pay for the threads
-    (2500 queries take 0.6 ms on one thread, 3.7 ms on two)."""
-    return -1 if count >= _PARALLEL_QUERIES else 1
+def z_order(points: FloatArray, stable: bool = True) -> np.ndarray | None:
+    """A permutation that puts 2-D or 3-D points in Z-order (near points near each other in memory), or
+    None for other dimensions and few points. A k-d tree walks its data and its queries by locality: in
+    scan or random order, a million queries on a million points take 3.5-6x the CPU (cache misses)."""
+    n, d = points.shape
+    if d not in _SPREAD or n < _ORDERED:
+        return None
+    bits, steps = _SPREAD[d]
+    low = points.min(axis=0)
+    span = float((points.max(axis=0) - low).max())
+    scale = (2.0**bits - 1.0) / span if span > 0 else 0.0
+    code = np.zeros(n, dtype=np.uint64)
+    for axis in range(d):
+        x = ((points[:, axis] - low[axis]) * scale).astype(np.uint64)
+        for shift, mask in steps:
+            x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+        code |= x << np.uint64(axis)
+    return np.argsort(code, kind="stable" if stable else "quicksort")
 
 
-def nearest_distances(tree: cKDTree, queries: FloatArray, near: float) -> FloatArray:
-    """Distance from each query to the nearest point of ``tree``, exact for every query.
+class _Threads:
+    """The thread count of pykdtree's OpenMP runtime (found by threadpoolctl, set per query batch)."""
 
-    Two passes. Queries within ``near`` are answered by a bounded search, which is cheap. The rest (the
-    part of a scan outside the overlap) are answered by a second tree built without compact nodes: on a
-    scanned surface, an unbounded search from a point off the surface visits about 15 times more nodes of
-    scipy's compact (shrunk-box) tree, 0.41 s against 0.03 s for 30k bunny points.
+    def __init__(self) -> None:
+        from threadpoolctl import ThreadpoolController
+
+        found = ThreadpoolController().lib_controllers
+        self.controllers = [c for c in found if c.user_api == "openmp" and "pykdtree" in c.filepath]
+        self.default = max([int(c.num_threads) for c in self.controllers] or [1])
+
+    def use(self, count: int) -> None:
+        # omp_set_num_threads sets the calling thread's own count (a ctypes call, microseconds): every time,
+        # because the features of the two clouds are searched from two threads
+        for controller in self.controllers:
+            controller.set_num_threads(count)
+
+
+_threads: _Threads | None = None
+
+
+def _team(work: int) -> None:
+    global _threads
+    if _threads is None:
+        _threads = _Threads()
+    _threads.use(1 if work < _SERIAL else _threads.default)
+
+
+class NearestTree:
+    """A k-d tree over ``points`` (N, d). Queries return (distances, indices) with the indices as intp;
+    a query with no point within the bound gets distance ``inf`` and index N (scipy's convention)."""
+
+    def __init__(self, points: FloatArray) -> None:
+        from pykdtree.kdtree import KDTree  # a compiled extension: imported when a tree is made
+
+        self.data = np.ascontiguousarray(points, dtype=np.float64)
+        self.n = int(self.data.shape[0])
+        # The tree holds the points in Z-order; ``_original`` maps its indices back to the caller's.
+        self._original = z_order(self.data)
+        ordered = self.data if self._original is None else self.data[self._original]
+        self._tree = KDTree(ordered) if self.n else None
+
+    def _query(self, queries: FloatArray, k: int, bound: float | None) -> tuple[FloatArray, np.ndarray]:
+        q = np.ascontiguousarray(queries, dtype=np.float64)
+        m = q.shape[0]
+        distances = np.full((m, k), np.inf)
+        indices = np.full((m, k), self.n, dtype=np.intp)
+        if self._tree is None or m == 0 or k == 0:
+            return distances, indices
+        upper = None if bound is None or not np.isfinite(bound) else float(bound)
+        _team(m * k)
+        # each query is answered on its own: the order changes the speed, not the answers (so any sort will do:
+        # quicksort takes half the time of the stable sort the tree's data need for a fixed tie order)
+        order = z_order(q, stable=False)
+        if order is not None:
+            q = q[order]
+        for start in range(0, m, _BLOCK):
+            d, i = self._tree.query(q[start : start + _BLOCK], k=k, distance_upper_bound=upper)
+            stop = start + d.shape[0]
+            distances[start:stop] = d.reshape(-1, k)
+            found = np.isfinite(distances[start:stop])
+            i = i.reshape(-1, k).astype(np.intp)
+            if self._original is not None:
+                i = self._original[np.where(found, i, 0)]
+            indices[start:stop] = np.where(found, i, self.n)
+        if order is not None:
+            distances[order], indices[order] = distances.copy(), indices.copy()
+        return distances, indices
+
+    def nearest(self, queries: FloatArray, bound: float | None = None) -> tuple[FloatArray, np.ndarray]:
+        """Each query's nearest point: (distances (M,), indices (M,)); only points nearer than ``bound``
+        count (``None``: no bound)."""
+        distances, indices = self._query(queries, 1, bound)
+        return distances[:, 0], indices[:, 0]
+
+    def neighbourhoods(self, queries: FloatArray, k: int, radius: float | None) -> tuple[FloatArray, np.ndarray]:
+        """Hybrid search: each query's (at most) ``k`` nearest points nearer than ``radius``, nearest
+        first, as (M, min(k, N)) arrays."""
+        return self._query(queries, min(k, self.n), radius)
+
+
+def nearest_distances(tree: NearestTree, queries: FloatArray, near: float, exact: bool = True) -> FloatArray:
+    """Distance from each query to the nearest point of ``tree``.
+
+    One bounded pass answers the queries within ``near`` (cheap: the search stops at the bound). With
+    ``exact`` the rest (the part of a scan outside the overlap) are answered by an unbounded pass on the
+    same tree; without it they stay ``inf``: the statistics only use the points within ``near``.
     """
-    distances, _ = tree.query(queries, k=1, distance_upper_bound=near, workers=query_workers(len(queries)))
+    distances, _ = tree.nearest(queries, near * (1.0 + 1e-9))  # a hair past: a point at exactly ``near`` is found
     far = ~np.isfinite(distances)
-    if far.any():
-        loose = cKDTree(tree.data, balanced_tree=False, compact_nodes=False)
-        distances[far] = loose.query(queries[far], k=1, workers=query_workers(int(far.sum())))[0]
+    if exact and far.any():
+        distances[far] = tree.nearest(queries[far])[0]
     return distances

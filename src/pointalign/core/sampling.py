@@ -1,4 +1,4 @@
-"""Voxel-grid downsampling and spacing estimates (numpy and scipy only)."""
+"""Voxel-grid downsampling and spacing estimates (numpy and one k-d tree)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,8 @@ import numpy as np
 from .transform import FloatArray
 
 _SPACING_SAMPLE = 20_000
+_DENSE_CELLS = 1 << 24  # a grid of at most this many cells (or _DENSE_PER_POINT per point) is counted densely
+_DENSE_PER_POINT = 4
 
 
 def voxel_downsample(points: FloatArray, voxel: float) -> tuple[FloatArray, np.ndarray]:
@@ -17,11 +19,17 @@ def voxel_downsample(points: FloatArray, voxel: float) -> tuple[FloatArray, np.n
     origin = points.min(axis=0)
     cells = np.floor((points - origin) / voxel).astype(np.int64)
     extent = cells.max(axis=0) + 1
-    keys = np.ravel_multi_index(cells.T, extent) if np.prod(extent.astype(float)) < 2**62 else None
-    if keys is None:  # a huge grid: fall back to unique rows
+    size = float(np.prod(extent.astype(float)))
+    if size <= max(_DENSE_CELLS, _DENSE_PER_POINT * points.shape[0]):
+        # A dense count over the grid's cells, O(N): the occupied cells in key order are the sorted unique
+        # keys, so the same inverse as the sort below (and, summed by the same bincount, the same centroids).
+        keys = np.ravel_multi_index(cells.T, extent)
+        occupied = np.bincount(keys, minlength=int(size)) > 0
+        inverse = (np.cumsum(occupied) - 1)[keys]
+    elif size < 2**62:
+        _, inverse = np.unique(np.ravel_multi_index(cells.T, extent), return_inverse=True)
+    else:  # a huge grid: fall back to unique rows
         _, inverse = np.unique(cells, axis=0, return_inverse=True)
-    else:
-        _, inverse = np.unique(keys, return_inverse=True)
     inverse = inverse.reshape(-1)
     counts = np.bincount(inverse)
     centroids = np.column_stack([np.bincount(inverse, weights=points[:, k]) for k in range(points.shape[1])])
@@ -33,12 +41,12 @@ def median_spacing(points: FloatArray, sample: int = _SPACING_SAMPLE, tree: Any 
     ``sample`` points (the neighbours are searched among all points)."""
     if points.shape[0] < 2:
         return 0.0
-    from scipy.spatial import cKDTree  # here, not at the top: the correspondence path never needs it
+    from .nearest import NearestTree  # here, not at the top: the correspondence path never needs it
 
     if tree is None:
-        tree = cKDTree(points)
+        tree = NearestTree(points)
     probe = points[:: max(1, points.shape[0] // sample)]
-    distances, _ = tree.query(probe, k=2)
+    distances, _ = tree.neighbourhoods(probe, 2, None)
     return float(np.median(distances[:, 1]))
 
 

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..core.correspondence_graph import graph_hypotheses, top_k_candidates
-from ..core.features import descriptor_matches, estimate_normals, fpfh, ratio_matches
+from ..core.features import descriptor_matches, fpfh, ratio_matches
 from ..core.icp import IcpResult
 from ..core.ransac import RansacResult, ransac
 from ..core.transform import Transform, rotation_difference_deg
@@ -43,12 +43,12 @@ class GlobalResult:
 
 def _features(grids: Grids, cloud: str, voxel: float, engine: str) -> tuple[np.ndarray, np.ndarray]:
     down = grids.get(cloud, voxel)[0]
-    normals = estimate_normals(down, 2.0 * voxel, 30)
+    normals = grids.normals(cloud, voxel)  # the target's: the ICP plan's, computed once
     if engine == "open3d":
         from .open3d_fpfh import open3d_fpfh
 
         return down, open3d_fpfh(down, normals, 5.0 * voxel, 100)
-    return down, fpfh(down, normals, 5.0 * voxel, 100)
+    return down, fpfh(down, normals, 5.0 * voxel, 100, found=grids.neighbourhood(cloud, voxel))
 
 
 def _same_pose(a: Transform, b: Transform, voxel: float) -> bool:
@@ -126,11 +126,9 @@ def _graph_hypotheses(
 ) -> list[tuple[str, int, RansacResult]]:
     """Hypotheses of the correspondence graph (core/correspondence_graph.py) on the top-k descriptor
     matches, in RANSAC's result type, so that the same coarse ICP and verification judge them all."""
-    from scipy.spatial import cKDTree  # the descriptor space's tree, as core.features' matching uses
-
     if options.model != "rigid":
         return []
-    i, j, distance = top_k_candidates(source_features, target_features, _GRAPH_K, cKDTree)
+    i, j, distance = top_k_candidates(source_features, target_features, _GRAPH_K)
     order = np.lexsort((np.arange(distance.size), distance))  # the closest descriptors first
     found, seeds = graph_hypotheses(source_down[i], target_down[j], tau, model=options.model, order=order)
     results = []

@@ -93,6 +93,9 @@ class AlignOptions:
     accept_unverified: bool = False  # keep a pose the verification does not support (status "unverified")
     source_viewpoint: str | None = None  # "X,Y,Z": the scanner's position in the source's frame
     target_viewpoint: str | None = None
+    # clouds: the exact distance of every source point, also those beyond the inlier distance (an unbounded
+    # search each); False leaves those residuals inf: the statistics only use the inliers
+    exact_residuals: bool = True
 
     def __post_init__(self) -> None:
         if self.pairing not in PAIRINGS:

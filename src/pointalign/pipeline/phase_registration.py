@@ -173,7 +173,7 @@ def _sharp_fitness(grids: Grids, transform: Transform, distance: float, target_t
     the coarse level's voxel-wide distance forgives."""
     source = grids.clouds["source"]
     sample = source[:: max(1, source.shape[0] // _SHARP_SAMPLE)]
-    found, _ = target_tree.query(transform.apply(sample), k=1, distance_upper_bound=distance)
+    found, _ = target_tree.nearest(transform.apply(sample), distance)
     return float(np.isfinite(found).mean())
 
 

@@ -6,10 +6,9 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..core.icp import IcpResult
-from ..core.nearest import nearest_distances
+from ..core.nearest import NearestTree, nearest_distances
 from ..core.ransac import RansacResult
 from ..core.sampling import bounding_diagonal
 from ..core.transform import Transform
@@ -35,7 +34,8 @@ class Registration:
     results, whose transforms are between the centred (local) frames the steps ran in."""
 
     transform: Transform
-    residuals: np.ndarray  # per source point: distance to the nearest target point
+    residuals: np.ndarray  # per source point: distance to the nearest target point (inf beyond the inlier
+    # distance unless options.exact_residuals)
     inliers: np.ndarray  # per source point: within the inlier distance
     inlier_distance: float
     ransac: RansacResult | None
@@ -75,14 +75,14 @@ def register(
     from_local = Transform(np.eye(source.shape[1]), source_origin)
     if init is not None:
         init = to_local.compose(init.compose(from_local))
-    target_tree = cKDTree(target)  # one tree of the full target: spacing, fine ICP, final residuals
+    target_tree = NearestTree(target)  # one tree of the full target: spacing, fine ICP, final residuals
     voxel, spacing = automatic_voxel(target, target_tree)
     auto_voxel = voxel
     diagonal = bounding_diagonal(target)
     if options.voxel is not None:
         voxel = options.voxel.resolve(diagonal)
     detail: dict[str, Any] = {"voxel": voxel, "spacing": spacing}
-    grids = Grids(source, target, spacing)
+    grids = Grids(source, target, spacing, features=pairing == "features" and options.fpfh == "numpy")
     # The features' verification runs coarse ICP even under --no-icp: the plan serves both.
     plan = icp_plan(options, grids, voxel, diagonal) if options.icp or pairing in ("features", "phase") else None
     robust = coarse = None
@@ -116,7 +116,7 @@ def register(
             warnings.append(message)
     inlier_distance = refined.max_distance if refined is not None else (threshold or 1.5 * voxel)
     report("residuals", "each source point to its nearest target point")
-    distances = nearest_distances(target_tree, transform.apply(source), inlier_distance)
+    distances = nearest_distances(target_tree, transform.apply(source), inlier_distance, options.exact_residuals)
     in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
     origins = (source_origin, target_origin)
     verification = _verify(

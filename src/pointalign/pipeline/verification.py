@@ -107,13 +107,13 @@ def verify(
 ) -> Verification:
     """Signals on ``transform`` (source into target frame) between ``source`` and ``target``.
 
-    ``target_tree`` is a KD-tree of ``target`` (query with distance_upper_bound, as cKDTree); ``distance``
+    ``target_tree`` is the core.nearest.NearestTree of ``target``; ``distance``
     the inlier distance; ``voxel`` the registration's voxel (the normals' scale); ``source_distances``
     each source point's nearest-target distance when the caller has them.
     """
     import time
 
-    from scipy.spatial import cKDTree
+    from ..core.nearest import NearestTree
 
     started = time.perf_counter()
     evidence = evidence or Evidence()
@@ -122,11 +122,11 @@ def verify(
     # 1. Overlap both ways.
     if source_distances is None:
         sample = _strided(moved_all)
-        source_distances = target_tree.query(sample, k=1, distance_upper_bound=distance)[0]
+        source_distances = target_tree.nearest(sample, distance)[0]
     forward = overlap(source_distances, distance) or 0.0  # no points measured: no overlap shown
     target_sample = _strided(target)
-    moved_tree = cKDTree(moved_all)
-    backward_distances = moved_tree.query(target_sample, k=1, distance_upper_bound=distance)[0]
+    moved_tree = NearestTree(moved_all)
+    backward_distances = moved_tree.nearest(target_sample, distance)[0]
     backward = overlap(backward_distances, distance) or 0.0
     signals["overlap_source"] = _threshold_signal(
         forward,
@@ -155,7 +155,7 @@ def verify(
     # 3. Normals of the overlapping pairs, and 4. the basin's curvature along its flattest direction.
     probe_index = np.arange(0, source.shape[0], max(1, -(-source.shape[0] // _SAMPLE)))
     probe = moved_all[probe_index]
-    found, index = target_tree.query(probe, k=1, distance_upper_bound=distance)
+    found, index = target_tree.nearest(probe, distance)
     pair = np.isfinite(found)
     agreement = curvature = None
     planar = source.shape[1] != 3  # normals and the point-to-plane basin are 3-D measurements
@@ -251,7 +251,7 @@ def _free_space(
 
 def _in_front(points: np.ndarray, scan: np.ndarray, viewpoint: np.ndarray, margin: float) -> float | None:
     """Share of ``points`` nearer to ``viewpoint`` than the surface ``scan`` saw in their direction."""
-    from scipy.spatial import cKDTree
+    from ..core.nearest import NearestTree
 
     rays = _strided(scan, 4 * _SAMPLE) - viewpoint
     ranges = np.linalg.norm(rays, axis=1)
@@ -260,14 +260,14 @@ def _in_front(points: np.ndarray, scan: np.ndarray, viewpoint: np.ndarray, margi
     if ranges.size < 2:
         return None
     directions = rays / ranges[:, None]
-    tree = cKDTree(directions)
+    tree = NearestTree(directions)
     # The scan's angular sampling: the median angle to the nearest other direction; a point is on a ray
     # the scanner sampled when a direction lies within two of those.
-    step = float(np.median(tree.query(directions[:: max(1, directions.shape[0] // 2000)], k=2)[0][:, 1]))
+    step = float(np.median(tree.neighbourhoods(directions[:: max(1, directions.shape[0] // 2000)], 2, None)[0][:, 1]))
     offsets = points - viewpoint
     point_ranges = np.linalg.norm(offsets, axis=1)
     ok = point_ranges > 0
-    found, index = tree.query(offsets[ok] / point_ranges[ok, None], k=1, distance_upper_bound=max(2.0 * step, 1e-9))
+    found, index = tree.nearest(offsets[ok] / point_ranges[ok, None], max(2.0 * step, 1e-9))
     seen = np.full(int(ok.sum()), np.nan)
     hit = np.isfinite(found)
     seen[hit] = ranges[index[hit]]
