@@ -104,7 +104,8 @@ def test_align_of_two_clouds_does_not_import_scipy() -> None:
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["pairing"] == "features"
     assert done.stderr.strip().splitlines()[-1] == "MODULES", done.stderr
-    nearest = _align(a, b, "--pairing", "nearest", "--json", "-q")
+    # ICP from the identity lands in a local minimum here, which the verification refuses: kept, for the imports
+    nearest = _align(a, b, "--pairing", "nearest", "--accept-unverified", "--json", "-q")
     assert nearest.returncode == 0 and nearest.stderr.strip().splitlines()[-1] == "MODULES"
 
 
