@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import stat
 import threading
 from dataclasses import asdict, dataclass
 
@@ -49,10 +50,50 @@ class Digest:
         return self._hexdigest
 
 
-def read_bytes(path: str) -> tuple[bytes, Digest]:
-    """The whole file and its SHA-256; InputError (naming the file) when it cannot be read."""
+_KINDS = (
+    (stat.S_ISCHR, "character device"),
+    (stat.S_ISBLK, "block device"),
+    (stat.S_ISFIFO, "FIFO"),
+    (stat.S_ISSOCK, "socket"),
+    (stat.S_ISDIR, "directory"),
+)
+
+
+def special_kind(mode: int) -> str | None:
+    """What a file of ``mode`` is when it is not a regular file ("character device", "FIFO", ...), else None."""
+    if stat.S_ISREG(mode):
+        return None
+    return next((name for test, name in _KINDS if test(mode)), "special file")
+
+
+def open_regular(path: str):  # type: ignore[no-untyped-def]
+    """``path`` opened for reading bytes, refused unless it is a regular file (after symlinks): a device,
+    a FIFO or a socket would be read without bound, or block for ever. The check is made on the opened
+    descriptor (O_NONBLOCK, so that a FIFO without a writer does not block the open)."""
     try:
-        with open(path, "rb") as handle:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a directory, expected a file") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})") from None
+    kind = special_kind(os.fstat(fd).st_mode)
+    if kind is not None:
+        os.close(fd)
+        if kind == "directory":
+            raise InputError(f"{path}: is a directory, expected a file")
+        raise InputError(f"{path}: not a regular file ({kind})")
+    if hasattr(os, "O_NONBLOCK"):
+        os.set_blocking(fd, True)
+    return os.fdopen(fd, "rb")
+
+
+def read_bytes(path: str) -> tuple[bytes, Digest]:
+    """The whole file and its SHA-256; InputError (naming the file) when it cannot be read or is not a
+    regular file."""
+    try:
+        with open_regular(path) as handle:
             data = handle.read()
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None

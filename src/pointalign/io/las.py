@@ -9,6 +9,7 @@ import numpy as np
 from ..errors import InputError, MissingDependencyError
 from .cloud import Cloud
 from .files import InputInfo
+from .las_guard import check_las_header, decompress_laz, is_compressed
 
 
 def _laspy():  # type: ignore[no-untyped-def]
@@ -21,6 +22,9 @@ def _laspy():  # type: ignore[no-untyped-def]
 
 def read_las(path: str, data: bytes, digest: str, extension: str) -> Cloud:
     laspy = _laspy()
+    _, uncompressed = check_las_header(path, data, extension.upper())
+    if is_compressed(data):
+        data = decompress_laz(path, data, uncompressed)
     try:
         las = laspy.read(io.BytesIO(data))
     except Exception as exc:  # laspy raises its own and numpy's errors on damaged files

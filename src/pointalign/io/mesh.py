@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import io
+import os
 
 import numpy as np
 
 from ..errors import InputError, MissingDependencyError
 from .cloud import COLOUR_CHANNELS, Cloud, eight_bit_colours
-from .files import InputInfo
+from .files import InputInfo, open_regular
 
 MESH_EXTENSIONS = ("obj", "off", "stl", "glb", "gltf")
 
@@ -24,10 +25,44 @@ def _trimesh():  # type: ignore[no-untyped-def]
 def _geometries(trimesh, path: str, data: bytes, extension: str) -> list:  # type: ignore[no-untyped-def]
     """The meshes and point clouds in the file, placed by its scene graph (a GLB/GLTF scene may hold many)."""
     # A .gltf may keep its buffers in files beside it; a resolver finds them (a .glb embeds them).
-    resolver = trimesh.resolvers.FilePathResolver(path) if extension == "gltf" else None
+    resolver = _regular_resolver(trimesh, path) if extension == "gltf" else None
     loaded = trimesh.load(io.BytesIO(data), file_type=extension, process=False, resolver=resolver)
     geometries = loaded.dump() if isinstance(loaded, trimesh.Scene) else [loaded]
     return [g for g in geometries if isinstance(g, trimesh.Trimesh | trimesh.PointCloud)]
+
+
+def _regular_resolver(trimesh, path: str):  # type: ignore[no-untyped-def]
+    """trimesh's resolver of files beside ``path``, refusing a buffer that is not a regular file
+    (``/dev/zero`` as a buffer would be read without bound)."""
+
+    class RegularFiles(trimesh.resolvers.FilePathResolver):  # type: ignore[misc]
+        def get(self, name: str) -> bytes:
+            for candidate in (name.strip(), name.strip().lstrip("/"), os.path.split(name)[-1]):
+                try:
+                    found = self.absolute(candidate)
+                except ValueError:
+                    continue
+                if os.path.lexists(found):
+                    with open_regular(str(found)) as handle:
+                        return bytes(handle.read())
+            return bytes(super().get(name))
+
+    return RegularFiles(path)
+
+
+def _check_off_counts(path: str, data: bytes) -> None:
+    """OFF's counts line (vertices, faces, edges) holds non-negative integers that the file can hold."""
+    lines = (line.split(b"#")[0].strip() for line in data[:4096].splitlines())
+    words = [w for line in lines if line for w in line.split()]
+    if words and words[0].endswith(b"OFF"):
+        words = words[1:]
+    try:
+        counts = [int(w) for w in words[:3]]
+    except ValueError:
+        return  # trimesh names the problem
+    if any(c < 0 for c in counts) or any(c > len(data) for c in counts):
+        shown = " ".join(map(str, counts))
+        raise InputError(f"{path}: OFF counts {shown} (expected non-negative counts that the file holds)")
 
 
 def _vertex_colours(geometry) -> np.ndarray | None:  # type: ignore[no-untyped-def]
@@ -42,11 +77,15 @@ def read_mesh(path: str, data: bytes, digest: str, extension: str) -> Cloud:
     """Vertices (and faces, when every geometry is a mesh) of an OBJ, OFF, STL, GLB or GLTF file; a file of
     points only (as trimesh and pointalign write a cloud without faces) reads as a cloud."""
     trimesh = _trimesh()
+    if extension == "off":
+        _check_off_counts(path, data)
     try:
         geometries = _geometries(trimesh, path, data, extension)
         meshes = [g for g in geometries if hasattr(g, "faces")]
         if meshes and len(meshes) == len(geometries):
             geometries = [meshes[0] if len(meshes) == 1 else trimesh.util.concatenate(meshes)]
+    except InputError:
+        raise
     except Exception as exc:  # trimesh raises many types for damaged files
         raise InputError(f"{path}: cannot read the {extension.upper()} mesh ({type(exc).__name__}: {exc})") from None
     if not geometries or sum(len(g.vertices) for g in geometries) == 0:

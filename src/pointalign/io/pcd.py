@@ -26,11 +26,32 @@ _TYPE = {
 _HEADER_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
 
 
+# LZF's densest code is a 3-byte back reference that copies 264 bytes: no stream expands more than 88-fold.
+LZF_MAX_RATIO = 88
+
+
 def lzf_decompress(data: bytes, expected: int) -> bytes:
-    """LZF (liblzf) decompression, as PCL writes binary_compressed data."""
+    """LZF (liblzf) decompression, as PCL writes binary_compressed data, of exactly ``expected`` bytes.
+
+    liblzf itself (the python-lzf package) when it is importable; this loop otherwise. Either stops as
+    soon as the output would pass ``expected``: a damaged or hostile stream costs no more than that."""
+    try:
+        import lzf
+    except ImportError:
+        return _lzf_python(data, expected)
+    out = lzf.decompress(data, expected) if expected else b""
+    if out is None or len(out) != expected:
+        raise ValueError(f"corrupt LZF stream, or one that does not expand to the {expected} bytes the header says")
+    return bytes(out)
+
+
+def _lzf_python(data: bytes, expected: int) -> bytes:
+    """The pure-Python LZF decoder, the fallback of ``lzf_decompress``."""
     out = bytearray()
     i, n = 0, len(data)
     while i < n:
+        if len(out) > expected:
+            raise ValueError(f"LZF data expands past the {expected} bytes the header says")
         ctrl = data[i]
         i += 1
         if ctrl < 32:  # a literal run of ctrl + 1 bytes
@@ -75,15 +96,42 @@ def _parse_header(path: str, data: bytes) -> tuple[dict[str, list[str]], int]:
     raise InputError(f"{path}: not a PCD file (no DATA line in its header)")
 
 
-def _dtype(path: str, header: dict[str, list[str]]) -> tuple[np.dtype, int]:
+def _check_numbers(
+    path: str, fields: list[str], counts: list[int], width: int | None, height: int, points: int, size: int
+) -> None:
+    """Header numbers that can be true of a file of ``size`` bytes: every field named once, counts of at
+    least 1 (x, y and z exactly 1), WIDTH x HEIGHT = POINTS, and no more values than the file has bytes."""
+    named = [f for f in fields if f != "_"]
+    for name in named:
+        if named.count(name) > 1:
+            raise InputError(f"{path}: PCD header names the field {name!r} twice")
+    for name, count in zip(fields, counts, strict=False):
+        if count < 1 or count > size:
+            raise InputError(f"{path}: PCD field {name!r} has COUNT {count} (expected 1 or more, within the file)")
+        if name in ("x", "y", "z") and count != 1:
+            raise InputError(f"{path}: PCD field {name!r} has COUNT {count}; a coordinate has COUNT 1")
+    if points < 0 or (width is not None and width < 0) or height < 0:
+        raise InputError(f"{path}: PCD header: negative WIDTH, HEIGHT or POINTS")
+    if width is not None and width * height != points:
+        raise InputError(f"{path}: PCD header: WIDTH {width} x HEIGHT {height} is not POINTS {points}")
+    if points > size:
+        raise InputError(f"{path}: truncated: the header promises {points} points in a file of {size} bytes")
+
+
+def _dtype(path: str, header: dict[str, list[str]], size: int) -> tuple[np.dtype, int]:
     try:
         fields = header["FIELDS"]
         sizes = [int(s) for s in header["SIZE"]]
         types = header["TYPE"]
         counts = [int(c) for c in header.get("COUNT", ["1"] * len(fields))]
-        points = int(header.get("POINTS", [0])[0]) or int(header["WIDTH"][0]) * int(header.get("HEIGHT", ["1"])[0])
+        width = int(header["WIDTH"][0]) if "WIDTH" in header else None
+        height = int(header["HEIGHT"][0]) if "HEIGHT" in header else 1
+        points = int(header["POINTS"][0]) if "POINTS" in header else None
+        if points is None:
+            points = width * height if width is not None else int(header["POINTS"][0])
     except (KeyError, ValueError, IndexError):
         raise InputError(f"{path}: PCD header lacks FIELDS, SIZE, TYPE or POINTS") from None
+    _check_numbers(path, fields, counts, width, height, points, size)
     if not (len(fields) == len(sizes) == len(types) == len(counts)):
         raise InputError(f"{path}: PCD header: FIELDS, SIZE, TYPE and COUNT have different lengths")
     spec = []
@@ -98,7 +146,7 @@ def _dtype(path: str, header: dict[str, list[str]]) -> tuple[np.dtype, int]:
 
 def read_pcd(path: str, data: bytes, digest: str) -> Cloud:
     header, offset = _parse_header(path, data)
-    dtype, count = _dtype(path, header)
+    dtype, count = _dtype(path, header, len(data))
     mode = header["DATA"][0].lower() if header.get("DATA") else ""
     if not {"x", "y", "z"} <= set(dtype.names or ()):
         raise InputError(f"{path}: PCD fields have no x, y, z (found {', '.join(dtype.names or ())})")
@@ -114,6 +162,15 @@ def read_pcd(path: str, data: bytes, digest: str) -> Cloud:
         if offset + 8 > len(data):
             raise InputError(f"{path}: truncated: no compressed block after the header")
         compressed, uncompressed = struct.unpack("<II", data[offset : offset + 8])
+        if uncompressed != count * dtype.itemsize:
+            raise InputError(
+                f"{path}: binary_compressed data declares {uncompressed} bytes, {count} points take "
+                f"{count * dtype.itemsize}"
+            )
+        if uncompressed > compressed * LZF_MAX_RATIO + 32:
+            raise InputError(
+                f"{path}: binary_compressed data: {compressed} compressed bytes cannot expand to {uncompressed}"
+            )
         block = data[offset + 8 : offset + 8 + compressed]
         if len(block) < compressed:
             raise InputError(f"{path}: truncated: the compressed block is {len(block)} of {compressed} bytes")

@@ -6,6 +6,7 @@ Only the vertex element (and a triangle ``face`` element) is kept; other element
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -64,12 +65,16 @@ class _Element:
         return any(p.count_dtype for p in self.properties)
 
 
+_END_HEADER = re.compile(rb"(?m)^end_header[ \t]*\r?$")
+
+
 def _header(path: str, data: bytes) -> tuple[str, list[_Element], int]:
     if not data.startswith(b"ply"):
         raise InputError(f"{path}: not a PLY file (it does not start with 'ply')")
-    end = data.find(b"end_header")
-    if end < 0:
+    found = _END_HEADER.search(data)  # a whole line: a comment may well mention end_header
+    if found is None:
         raise InputError(f"{path}: PLY header has no end_header line")
+    end = found.start()
     body = data.index(b"\n", end) + 1 if b"\n" in data[end:] else len(data)
     lines = data[:end].decode("ascii", errors="replace").splitlines()
     fmt = ""
@@ -94,7 +99,40 @@ def _header(path: str, data: bytes) -> tuple[str, list[_Element], int]:
             raise InputError(f"{path}: header line {number}: unexpected {line.strip()!r}")
     if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
         raise InputError(f"{path}: unknown PLY format {fmt!r}")
+    _check_layout(path, elements, len(data) - body, fmt == "ascii")
     return fmt, elements, body
+
+
+def _check_layout(path: str, elements: list[_Element], body_bytes: int, ascii: bool) -> None:
+    """Unique names, and counts the body can hold: every element record takes at least one byte (ascii:
+    a value and a line end; binary: its fixed fields and list counts), so a count past the bytes left is
+    refused before anything is allocated or walked."""
+    names = [e.name for e in elements]
+    for name in names:
+        if names.count(name) > 1:
+            raise InputError(f"{path}: PLY header declares the element {name!r} twice")
+    for element in elements:
+        props = [p.name for p in element.properties]
+        for name in props:
+            if props.count(name) > 1:
+                raise InputError(f"{path}: PLY element {element.name!r} declares the property {name!r} twice")
+        if element.name == "vertex" and element.has_lists:
+            listed = next(p.name for p in element.properties if p.count_dtype)
+            raise InputError(f"{path}: PLY vertex property {listed!r} is a list; vertex properties must be scalars")
+        if element.name == "face" and element.has_lists:
+            for p in element.properties:
+                if p.count_dtype and np.dtype(p.dtype).kind not in "iu":
+                    raise InputError(
+                        f"{path}: PLY face property {p.name!r} holds {_NAMES[p.dtype]} values; "
+                        "vertex indices must be integers"
+                    )
+        smallest = 2 if ascii else sum(np.dtype(p.count_dtype or p.dtype).itemsize for p in element.properties)
+        if element.count and element.count * max(smallest, 1) - (1 if ascii else 0) > body_bytes:
+            held = (body_bytes + 1) // 2 if ascii else body_bytes // smallest
+            raise InputError(
+                f"{path}: truncated: the header promises {element.count} {element.name} records, "
+                f"the file holds {'at most ' if ascii or element.has_lists else ''}{held}"
+            )
 
 
 def _fixed_dtype(element: _Element, order: str) -> np.dtype:
@@ -116,31 +154,47 @@ def _read_binary_element(path: str, data: bytes, offset: int, element: _Element,
     if len(element.properties) == 1 and element.count:
         prop = element.properties[0]
         first = np.frombuffer(data, dtype=order + prop.count_dtype, count=1, offset=offset)  # type: ignore[operator]
-        if first.size == 1:
+        if first.size == 1 and int(first[0]) >= 0:
             k = int(first[0])
             dtype = np.dtype([("n", order + prop.count_dtype), ("v", order + prop.dtype, (k,))])  # type: ignore[operator]
             size = element.count * dtype.itemsize
             if offset + size <= len(data):
                 records = np.frombuffer(data, dtype=dtype, count=element.count, offset=offset)
                 if np.all(records["n"] == k):
-                    return (_triangles(records["v"]) if element.name == "face" else records["v"]), offset + size
+                    if element.name == "face":
+                        return _triangles(_face_lists(path, records["v"], k)), offset + size
+                    return records["v"], offset + size
     polygons: list[np.ndarray] = []
     keep = element.name == "face" and len(element.properties) == 1  # mixed triangles and quads, say
-    for _ in range(element.count):  # ragged lists: walk them
+    for record in range(element.count):  # ragged lists: walk them
         for prop in element.properties:
             if prop.count_dtype:
                 if offset >= len(data):
                     raise InputError(f"{path}: truncated inside the {element.name} element")
                 n = int(np.frombuffer(data, dtype=order + prop.count_dtype, count=1, offset=offset)[0])
+                if n < 0:
+                    raise InputError(f"{path}: {element.name} record {record + 1}: negative list length {n}")
                 offset += np.dtype(prop.count_dtype).itemsize
-                if keep and offset + n * np.dtype(prop.dtype).itemsize <= len(data):
-                    polygons.append(np.frombuffer(data, dtype=order + prop.dtype, count=n, offset=offset))
+                if keep:
+                    if offset + n * np.dtype(prop.dtype).itemsize > len(data):
+                        raise InputError(f"{path}: truncated inside the {element.name} element")
+                    indices = np.frombuffer(data, dtype=order + prop.dtype, count=n, offset=offset)
+                    polygons.append(_face_lists(path, indices.reshape(1, -1), n, record))
                 offset += n * np.dtype(prop.dtype).itemsize
             else:
                 offset += np.dtype(prop.dtype).itemsize
+            if offset > len(data):  # every walk is bounded by the bytes left
+                raise InputError(f"{path}: truncated inside the {element.name} element")
     if offset > len(data):
         raise InputError(f"{path}: truncated inside the {element.name} element")
     return (_fans(polygons) if keep else None), offset
+
+
+def _face_lists(path: str, indices: np.ndarray, k: int, record: int = 0) -> np.ndarray:
+    """Faces of ``k`` vertex indices each, checked: a face has at least 3 vertices."""
+    if k < 3:
+        raise InputError(f"{path}: face {record + 1} has {k} vertex indices (a face needs at least 3)")
+    return indices
 
 
 def _triangles(polygons: np.ndarray) -> np.ndarray:
@@ -155,7 +209,7 @@ def _triangles(polygons: np.ndarray) -> np.ndarray:
 
 
 def _fans(polygons: list[np.ndarray]) -> np.ndarray:
-    pieces = [_triangles(p.reshape(1, -1)) for p in polygons if p.size >= 3]
+    pieces = [_triangles(p.reshape(1, -1)) for p in polygons]
     return np.vstack(pieces) if pieces else np.empty((0, 3), dtype=np.int64)
 
 
@@ -169,11 +223,20 @@ def _ascii_rows(path: str, lines: list[bytes], start: int, element: _Element, fi
     if element.has_lists:
         if element.name == "face" and len(element.properties) == 1:
             tokens = [row.split() for row in rows]
-            if tokens and all(len(t) == 4 and t[0] == b"3" for t in tokens):
-                return np.array([t[1:] for t in tokens], dtype=np.int64)
             try:
-                return _fans([np.array(t[1 : 1 + int(t[0])], dtype=np.int64) for t in tokens if t])
-            except ValueError:
+                if tokens and all(len(t) == 4 and t[0] == b"3" for t in tokens):
+                    return np.array([t[1:] for t in tokens], dtype=np.int64)
+                faces = []
+                for i, t in enumerate(tokens):
+                    n = int(t[0]) if t else 0
+                    if n < 3 or len(t) != n + 1:
+                        line = first_line + start + i
+                        raise InputError(
+                            f"{path}: line {line}: a face needs a count of at least 3 and that many vertex numbers"
+                        )
+                    faces.append(np.array(t[1:], dtype=np.int64))
+                return _fans(faces)
+            except (ValueError, OverflowError):
                 raise InputError(f"{path}: a face of the PLY file is not a list of vertex numbers") from None
         return None
     width = len(element.properties)
@@ -261,7 +324,9 @@ def read_ply(path: str, data: bytes, digest: str) -> Cloud:
     points = np.column_stack([np.asarray(vertices[a], dtype=np.float64) for a in ("x", "y", "z")])
     if faces is not None and faces.size == 0:
         faces = None
-    if faces is not None and (faces.min() < 0 or faces.max() >= points.shape[0]):
+    if faces is not None and faces.min() < 0:
+        raise InputError(f"{path}: a face names vertex {int(faces.min())}; vertex numbers start at 0")
+    if faces is not None and faces.max() >= points.shape[0]:
         raise InputError(f"{path}: a face names vertex {int(faces.max())}, but the file has {points.shape[0]} vertices")
     attributes = {
         p.name: np.ascontiguousarray(vertices[p.name]).astype(np.dtype(p.dtype).newbyteorder("="))

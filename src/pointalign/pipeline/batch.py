@@ -44,11 +44,11 @@ class Row:
 
 def read_manifest(path: str) -> list[Row]:
     """Rows of a CSV (with a header) or JSON Lines manifest; a malformed manifest is an InputError."""
+    from ..io.files import open_regular
+
     try:
-        with open(path, encoding="utf-8-sig") as handle:
-            text = handle.read()
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
+        with open_regular(path) as handle:
+            text = handle.read().decode("utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: cannot read the manifest ({exc})") from None
     rows: list[Row] = []
