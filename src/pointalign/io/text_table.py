@@ -205,6 +205,28 @@ def _parse_polars(path: str, data: bytes, text_columns: set[str]) -> Table | Non
     return Table(path, delimiter, first_tokens if has_header else None, numeric, text, None)
 
 
+MAX_COLUMNS = 4096  # a sanity limit: tables of points or pairs have a few columns, scanner exports a few dozen
+
+
+def _check_width(path: str, data: bytes) -> None:
+    """Refuse, before any parser allocates per cell, a first content line of more than MAX_COLUMNS cells:
+    a one-line file of millions of cells would otherwise cost gigabytes."""
+    start = 0
+    for number in range(1, 1001):
+        end = data.find(b"\n", start)
+        line = data[start : len(data) if end < 0 else end].split(b"#", 1)[0]
+        if line.strip():
+            cells = 1 + max(line.count(b","), line.count(b";"), line.count(b"\t"), line.strip().count(b" "))
+            if cells > MAX_COLUMNS:
+                raise InputError(
+                    f"{path}: line {number}: about {cells} cells, more than the {MAX_COLUMNS} columns a table may have"
+                )
+            return
+        if end < 0:
+            return
+        start = end + 1
+
+
 def read_table(path: str, data: bytes, text_columns: set[str] = frozenset()) -> Table:  # type: ignore[assignment]
     """Read a delimited text table from ``data`` (the bytes of ``path``)."""
     if not data or data.isspace():  # isspace stops at the first other byte; strip() would copy
@@ -212,6 +234,7 @@ def read_table(path: str, data: bytes, text_columns: set[str] = frozenset()) -> 
     nul = data.find(b"\0", 0, 1 << 16)
     if nul >= 0:
         raise InputError(f"{path}: not a text file (binary data at byte {nul})")
+    _check_width(path, data)
     if len(data) > FAST_PATH_BYTES:
         table = _parse_polars(path, data, text_columns)
         if table is not None:

@@ -37,6 +37,31 @@ def matrix_bytes(path: str, matrix: np.ndarray, document: dict[str, object] | No
     raise InputError(f"{path}: unsupported transform file type '.{ext}' (use .txt, .npy or .json)")
 
 
+def _json_matrix(path: str, data: bytes) -> np.ndarray:
+    """transform.matrix of a result document: rows of JSON numbers only (no null, string, boolean, NaN)."""
+
+    def refuse(constant: str) -> None:
+        raise ValueError(f"{constant} is not a JSON number")
+
+    try:
+        document = json.loads(data, parse_constant=refuse)
+        rows = document["transform"]["matrix"]
+    except RecursionError:
+        raise InputError(f"{path}: not a pointalign result document (JSON nested too deeply)") from None
+    except (ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"{path}: not a pointalign result document with transform.matrix ({exc})") from None
+    if not isinstance(rows, list) or not all(isinstance(row, list) for row in rows):
+        raise InputError(f"{path}: transform.matrix is not a list of rows")
+    for i, row in enumerate(rows):
+        for j, value in enumerate(row):
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise InputError(f"{path}: transform.matrix[{i}][{j}] is {value!r}, expected a number")
+    try:
+        return np.array(rows, dtype=np.float64)
+    except (ValueError, OverflowError) as exc:
+        raise InputError(f"{path}: transform.matrix is not a matrix of numbers ({exc})") from None
+
+
 def read_transform(path: str) -> Transform:
     """A transform from ``.txt``, ``.npy`` or a result document ``.json``."""
     ext = extension(path)
@@ -46,18 +71,14 @@ def read_transform(path: str) -> Transform:
     if ext == "npy":
         matrix = load_npy(path, data)
     elif ext == "json":
-        try:
-            document = json.loads(data)
-            matrix = np.array(document["transform"]["matrix"], dtype=np.float64)
-        except (ValueError, KeyError, TypeError) as exc:
-            raise InputError(f"{path}: not a pointalign result document with transform.matrix ({exc})") from None
+        matrix = _json_matrix(path, data)
     else:
         from .text_table import read_table
 
         table = read_table(path, data)
         matrix = table.numeric
-        if not np.isfinite(matrix).all():
-            raise InputError(f"{path}: the matrix holds NaN or infinite values")
+    if not np.isfinite(matrix).all():
+        raise InputError(f"{path}: the matrix holds NaN or infinite values")
     if matrix.ndim == 2 and matrix.shape[1] == matrix.shape[0] + 1:  # d x (d+1): the last row is implied
         matrix = np.vstack([matrix, np.eye(1, matrix.shape[1], matrix.shape[0])])
     try:

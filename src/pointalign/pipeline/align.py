@@ -75,7 +75,8 @@ def _estimate_pairs(x: np.ndarray, y: np.ndarray, w: np.ndarray | None, opts: Al
         return fitted.transform, np.ones(x.shape[0], dtype=bool), fitted.conditioning, None, None
     if opts.threshold is None:
         raise InputError("--ransac needs --threshold (a distance such as 0.05, or 1% of the target's size)")
-    threshold = opts.threshold.resolve(diagonal)
+    scale = diagonal if np.isfinite(diagonal) else bounding_diagonal(y)
+    threshold = opts.threshold.resolve_within(scale, "--threshold")
     robust = ransac(
         x,
         y,
@@ -119,7 +120,7 @@ def _register_clouds(
             "scans use --pairing nearest (point-to-point ICP) from --init, or matched points"
         )
     conditioning = _cloud_conditioning(x, y, opts.model)
-    threshold = opts.threshold.resolve(diagonal) if opts.threshold is not None else None
+    threshold = opts.threshold.resolve_within(diagonal, "--threshold") if opts.threshold is not None else None
     reg = register(x, y, pairing, opts, init=init, threshold=threshold)
     ransac_info = RansacInfo.from_result(reg.ransac, opts.max_iterations) if reg.ransac is not None else None
     method = opts.icp_method_for(x.shape[1])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 
@@ -38,8 +39,21 @@ class Distance:
     def resolve(self, diagonal: float) -> float:
         return self.value * diagonal / 100.0 if self.percent else self.value
 
+    def resolve_within(self, diagonal: float, what: str) -> float:
+        """``resolve``, refused (InputError) when the distance is beyond any scale of the data: more than
+        1e12 diagonals (its powers overflow) or less than 1e-12 of one (a voxel grid past int64)."""
+        value = self.resolve(diagonal)
+        if diagonal > 0 and not DISTANCE_RANGE[0] <= value / diagonal <= DISTANCE_RANGE[1]:
+            raise InputError(
+                f"{what} {self}: {value:.3g} is out of scale with the data (bounding-box diagonal {diagonal:.6g})"
+            )
+        return value
+
     def __str__(self) -> str:
         return f"{self.value:g}%" if self.percent else f"{self.value:g}"
+
+
+DISTANCE_RANGE = (1e-12, 1e12)  # of the target's bounding-box diagonal
 
 
 MATCHINGS = ("auto", "mutual", "ratio", "nearest")
@@ -103,6 +117,8 @@ class AlignOptions:
             raise InputError(f"--fpfh must be numpy or open3d, got {self.fpfh!r}")
         if not 0.0 < self.match_ratio <= 1.0:
             raise InputError(f"--match-ratio must be in (0, 1], got {self.match_ratio}")
+        if self.max_rotation_error is not None and not 0.0 <= self.max_rotation_error < math.inf:
+            raise InputError(f"--max-rotation-error must be a number of degrees >= 0, got {self.max_rotation_error}")
         if self.icp_iterations < 1:
             raise InputError(f"--icp-iterations must be at least 1, got {self.icp_iterations}")
 

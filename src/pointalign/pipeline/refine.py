@@ -30,7 +30,9 @@ class IcpPlan:
 
 def icp_plan(options: AlignOptions, grids: Grids, voxel: float, diagonal: float) -> IcpPlan:
     method = options.icp_method_for(grids.clouds["source"].shape[1])
-    first = options.icp_max_distance.resolve(diagonal) if options.icp_max_distance else 2.0 * voxel
+    first = 2.0 * voxel
+    if options.icp_max_distance:
+        first = options.icp_max_distance.resolve_within(diagonal, "--icp-max-distance")
     # The last distance: three point spacings, but not below half a voxel, where scans of uneven
     # density (LiDAR rings) would keep only their densest, flattest part.
     final = min(first, max(3.0 * grids.spacing, 0.5 * voxel, 1e-12))

@@ -68,7 +68,7 @@ def register(
     auto_voxel = voxel
     diagonal = bounding_diagonal(target)
     if options.voxel is not None:
-        voxel = options.voxel.resolve(diagonal)
+        voxel = options.voxel.resolve_within(diagonal, "--voxel")
     detail: dict[str, Any] = {"voxel": voxel, "spacing": spacing}
     grids = Grids(source, target, spacing)
     # The features' verification runs coarse ICP even under --no-icp: the plan serves both.
