@@ -47,3 +47,26 @@ class MissingDependencyError(PointAlignError):
     """An optional library needed for this path is not importable (exit 2)."""
 
     kind = "missing_dependency"
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived (``timeout``, CI cancellation, ``docker stop``): it unwinds like KeyboardInterrupt, so that
+    cleanups run (no temporary output is left), and the command exits 143."""
+
+
+def raise_terminated(signum: int, frame: object) -> None:
+    """A SIGTERM handler: raise Terminated in the main thread."""
+    raise Terminated()
+
+
+_ESCAPES = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
+
+
+def one_line(message: str) -> str:
+    """``message`` on one line, its control characters written as escapes (``\\n``, ``\\x1b``) rather than
+    collapsed into spaces: a newline in a file name stays visible, and a terminal escape stays inert."""
+    import re
+
+    return re.sub(
+        "[\x00-\x1f\x7f]", lambda m: _ESCAPES.get(m.group(), f"\\x{ord(m.group()):02x}"), message.strip()
+    )

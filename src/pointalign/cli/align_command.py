@@ -140,7 +140,7 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     from .outputs import moved_source_bytes, residuals_csv, unwritten_source_attributes, warn_unwritten
 
     outputs = [opts["transform_out"], opts["residuals_out"], opts["output"], opts["report"]]
-    check_outputs(outputs, opts["overwrite"])
+    check_outputs(outputs, opts["overwrite"], inputs=[*files, opts["init_transform"], opts["expect"]])
     options = AlignOptions(
         model=opts["model"],
         method=opts["method"],

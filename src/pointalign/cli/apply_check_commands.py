@@ -48,7 +48,7 @@ def apply_command(
     from ..pipeline.apply import apply_transform
     from .outputs import warn_unwritten
 
-    check_outputs([output], overwrite)
+    check_outputs([output], overwrite, inputs=[transform, input_path])
     payload, unwritten = apply_transform(transform, input_path, output, inverse, nan)
     write_outputs({output: payload}, overwrite)
     if not quiet:
@@ -106,7 +106,7 @@ def check_command(
     from ..pipeline.check import check
     from ..pipeline.gates import GateLimits, gate_summary
 
-    check_outputs([residuals_out, report], overwrite)
+    check_outputs([residuals_out, report], overwrite, inputs=[source, target, transform])
     result = check(source, target, transform, inlier_distance, GateLimits(max_rmse, max_p95, min_inlier_ratio), nan)
     document = result.to_dict()
     payloads: dict[str, bytes] = {}

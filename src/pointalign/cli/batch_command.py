@@ -28,21 +28,18 @@ voxel, icp_method, max_rmse, expect, max_rotation_error, ...). Paths are relativ
 """
 
 
-def _local(rows: list[Any], arguments: tuple[Any, ...], jobs: int) -> Iterator[tuple[int, dict[str, Any]]]:
+def _local(
+    rows: list[Any], arguments: tuple[Any, ...], jobs: int, row_timeout: float | None = None
+) -> Iterator[tuple[int, dict[str, Any]]]:
     from ..pipeline.batch import run_row
 
-    if jobs <= 1:
-        for i, row in enumerate(rows):
-            yield i, run_row(row, *arguments)
-        return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    if jobs > 1 or row_timeout is not None:  # worker processes: one that dies or hangs costs only its row
+        from ..pipeline.batch_workers import run_in_workers
 
-    # spawn, not fork: a forked BLAS or OpenMP runtime can deadlock in the child
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(run_row, row, *arguments): i for i, row in enumerate(rows)}
-        for future in as_completed(futures):
-            yield futures[future], future.result()
+        yield from run_in_workers(rows, arguments, jobs, row_timeout)
+        return
+    for i, row in enumerate(rows):
+        yield i, run_row(row, *arguments)
 
 
 def _dask(rows: list[Any], arguments: tuple[Any, ...], address: str) -> Iterator[tuple[int, dict[str, Any]]]:
@@ -75,6 +72,7 @@ def _summary(records: list[dict[str, Any]], quiet: bool) -> None:
     if quiet:
         return
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     console = Console(stderr=True, highlight=False, width=None if sys.stderr.isatty() else 120)
@@ -93,12 +91,12 @@ def _summary(records: list[dict[str, Any]], quiet: bool) -> None:
             message = gate_summary(tuple(Gate(**g) for g in doc.get("gates", [])))
         table.add_row(
             str(record["row"]),
-            record["name"],
+            escape(record["name"]),  # user text, not markup
             f"[{colours[record['status']]}]{record['status']}[/]",
             f"{residuals['rmse']:.4g}" if "rmse" in residuals else "",
             f"{inliers['ratio']:.1%}" if "ratio" in inliers else "",
             f"{transform['rotation_angle_deg']:.3f}" if "rotation_angle_deg" in transform else "",
-            message[:300],
+            escape(message[:300]),
         )
     console.print(table)
     counts: dict[str, int] = {}
@@ -137,6 +135,12 @@ def _run(
 @click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True, help="Local worker processes.")
 @click.option("--scheduler", metavar="ADDRESS", help="Run on a Dask distributed cluster (e.g. tcp://host:8786).")
 @click.option("--skip-existing", is_flag=True, help="Skip rows whose declared outputs all exist (resume a batch).")
+@click.option(
+    "--row-timeout",
+    type=click.FloatRange(min=0.0, min_open=True, max=1e9),
+    metavar="S",
+    help="Stop a row that runs longer than S seconds (its record says so, exit code 1); rows run in worker processes.",
+)
 @gate_options
 @overwrite_option
 @verbosity_options
@@ -150,6 +154,7 @@ def batch_command(
     jobs: int,
     scheduler: str | None,
     skip_existing: bool,
+    row_timeout: float | None,
     max_rmse,
     max_p95,
     min_inlier_ratio,
@@ -165,8 +170,11 @@ def batch_command(
 
     if scheduler and jobs > 1:
         raise click.UsageError("--jobs runs local processes and --scheduler a Dask cluster: choose one")
-    check_outputs([results, junit, report], overwrite)
+    check_outputs([results, junit, report], overwrite, inputs=[manifest])
     rows = read_manifest(manifest)
+    from ..pipeline.batch import check_distinct_outputs
+
+    check_distinct_outputs(manifest, rows, [results, junit, report])
     defaults = {
         k: v
         for k, v in {"max_rmse": max_rmse, "max_p95": max_p95, "min_inlier_ratio": min_inlier_ratio}.items()
@@ -176,7 +184,7 @@ def batch_command(
     if scheduler:
         records = _run(_dask, rows, quiet, arguments, scheduler)
     else:
-        records = _run(_local, rows, quiet, arguments, jobs)
+        records = _run(_local, rows, quiet, arguments, jobs, row_timeout)
     payloads: dict[str, bytes] = {}
     if results:
         lines = [json.dumps({"row": r["row"], "name": r["name"], **r["result"]}) for r in records]

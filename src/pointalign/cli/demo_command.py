@@ -55,7 +55,7 @@ def demo_command(session: Session, out_dir: str | None, overwrite: bool, quiet: 
     if data is None:
         data = Path(tempfile.mkdtemp(prefix="pointalign-samples-"))
         write_sample_data(str(data))
-        console.print(f"[dim]sample_data/ not found beside the package: generated it in {data}[/]")
+        console.print(f"[dim]sample_data/ not found beside the package: generated it in {_escaped(data)}[/]")
     out = Path(out_dir) if out_dir else Path(tempfile.mkdtemp(prefix="pointalign-demo-"))
     out.mkdir(parents=True, exist_ok=True)
     jobs = [
@@ -129,7 +129,7 @@ def demo_command(session: Session, out_dir: str | None, overwrite: bool, quiet: 
         failures.append("scans")
     console.rule()
     console.print(
-        f"Outputs in {out}: *_T.json (the result document), *_residuals.csv (index, residual, inlier), "
+        f"Outputs in {_escaped(out)}: *_T.json (the result document), *_residuals.csv (index, residual, inlier), "
         "scan_a_moved.ply (scan A in scan B's frame)."
     )
     console.print("Next: `pointalign align --help`, and the README's examples.")
@@ -139,5 +139,14 @@ def demo_command(session: Session, out_dir: str | None, overwrite: bool, quiet: 
 
 
 def _short(path: Path) -> str:
+    """The path as printed (relative when shorter), escaped: a path is never rich markup."""
+    from rich.markup import escape
+
     relative = os.path.relpath(path)
-    return str(path) if relative.startswith("..") else relative
+    return escape(str(path) if relative.startswith("..") else relative)
+
+
+def _escaped(path: Path) -> str:
+    from rich.markup import escape
+
+    return escape(str(path))

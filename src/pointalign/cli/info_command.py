@@ -31,15 +31,16 @@ def info_command(session: Session, file: str, nan: str, as_json: bool, verbose: 
         click.echo(json.dumps(description, indent=2))
         return
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
-    table = Table(show_header=False, box=None, padding=(0, 2), title=file, title_justify="left")
+    table = Table(show_header=False, box=None, padding=(0, 2), title=escape(file), title_justify="left")
     table.add_column(style="bold cyan")
     table.add_column()
     for key, value in description.items():
         if key == "path":
             continue
-        table.add_row(key.replace("_", " "), _text(value))
+        table.add_row(key.replace("_", " "), escape(_text(value)))
     Console(highlight=False, width=None if sys.stdout.isatty() else 120).print(table)
 
 

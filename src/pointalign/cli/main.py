@@ -67,7 +67,9 @@ def _error_kind(exc: BaseException) -> str:
 def _report(exc: BaseException, session: Session, args: list[str]) -> int:
     code = _exit_code(exc)
     message = exc.format_message() if isinstance(exc, click.ClickException) else str(exc)
-    message = " ".join(message.split())  # one line, whatever the exception carried
+    from ..errors import one_line
+
+    message = one_line(message)  # one line, whatever the exception carried
     if code == EXIT_INTERNAL:
         message = f"internal error ({type(exc).__name__}: {message}); please report it" + (
             "" if session.verbose else " (run with -v for the traceback)"
@@ -86,8 +88,10 @@ def main(args: list[str] | None = None) -> None:
     """Console entry point: run the command, turn every outcome into an exit code."""
     argv = list(sys.argv[1:] if args is None else args)
     session = Session()
+    from ..errors import Terminated, raise_terminated
     from . import commands  # noqa: F401  (registers the commands on the group)
 
+    previous = _on_sigterm(raise_terminated)
     try:
         code = cli.main(argv, prog_name="pointalign", standalone_mode=False, obj=session)
         code = code if isinstance(code, int) else EXIT_OK
@@ -102,8 +106,26 @@ def main(args: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         click.echo("pointalign: interrupted", err=True)
         code = 130
+    except Terminated:  # SIGTERM (timeout, CI cancellation, docker stop): cleaned up as for Ctrl-C
+        click.echo("pointalign: terminated", err=True)
+        code = 143
     except BrokenPipeError:
         code = EXIT_OK
     except Exception as exc:  # the boundary: nothing escapes as a bare traceback
         code = _report(exc, session, argv)
+    finally:
+        _on_sigterm(previous)
     sys.exit(code)
+
+
+def _on_sigterm(handler):  # type: ignore[no-untyped-def]
+    """Install ``handler`` for SIGTERM (in the main thread; elsewhere nothing) and return the one it replaced."""
+    import signal
+    import threading
+
+    if handler is _NOT_INSTALLED or threading.current_thread() is not threading.main_thread():
+        return _NOT_INSTALLED
+    return signal.signal(signal.SIGTERM, signal.SIG_DFL if handler is None else handler)
+
+
+_NOT_INSTALLED = object()

@@ -60,8 +60,17 @@ expect_options = stack(
     click.option("--max-rotation-error", type=click.FloatRange(min=0.0), help="Gate with --expect: most degrees off."),
     click.option("--max-translation-error", type=DISTANCE, help="Gate with --expect: most translation off (D or P%)."),
 )
+def _html_path(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    if value is not None and not value.lower().endswith((".html", ".htm")):
+        raise click.BadParameter(f"{value!r}: a report is an HTML page, name it *.html", ctx, param)
+    return value
+
+
 report_option = click.option(
-    "--report", type=click.Path(dir_okay=False), help="Write a self-contained HTML report (views, histogram, numbers)."
+    "--report",
+    type=click.Path(dir_okay=False),
+    callback=_html_path,
+    help="Write a self-contained HTML report (views, histogram, numbers).",
 )
 cloud_options = stack(
     click.option(

@@ -6,6 +6,7 @@ import sys
 from typing import Any
 
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from ..pipeline.result import AlignResult
@@ -30,7 +31,7 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
     )
     table.add_column(style="bold cyan", no_wrap=True)
     table.add_column()
-    inputs = ", ".join(f"{i.path} ({i.points} {i.format})" for i in result.inputs)
+    inputs = escape(", ".join(f"{i.path} ({i.points} {i.format})" for i in result.inputs))  # paths are not markup
     table.add_row("inputs", inputs)
     pairing = result.pairing
     detail = result.pairing_detail
@@ -85,7 +86,7 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
             f"inlier rmse {_number(icp.rmse)} within {_number(icp.max_distance)}",
         )
     for warning in result.warnings:
-        table.add_row("[yellow]warning[/]", warning)
+        table.add_row("[yellow]warning[/]", escape(warning))
     c = result.conditioning
     condition = f"ratio {c.ratio:.3g}"
     if verbose:
@@ -94,7 +95,7 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
     table.add_row("conditioning", condition)
     for gate in result.gates:
         verdict = "[green]passed[/]" if gate.passed else "[bold red]FAILED[/]"
-        reason = f" ({gate.reason})" if gate.reason else ""
+        reason = escape(f" ({gate.reason})") if gate.reason else ""
         table.add_row(f"gate {gate.name}", f"{_number(gate.value)} (limit {_number(gate.limit)}) {verdict}{reason}")
     timing = result.timing
     table.add_row(
@@ -108,7 +109,7 @@ def print_check_summary(document: dict[str, Any]) -> None:
     table = Table(title="pointalign check", show_header=False, title_justify="left", box=None, padding=(0, 2))
     table.add_column(style="bold cyan", no_wrap=True)
     table.add_column()
-    table.add_row("inputs", ", ".join(f"{i['path']} ({i['points']} {i['format']})" for i in document["inputs"]))
+    table.add_row("inputs", escape(", ".join(f"{i['path']} ({i['points']} {i['format']})" for i in document["inputs"])))
     t = document["transform"]
     table.add_row(
         "transform",
@@ -129,7 +130,7 @@ def print_check_summary(document: dict[str, Any]) -> None:
     )
     for gate in document["gates"]:
         verdict = "[green]passed[/]" if gate["passed"] else "[bold red]FAILED[/]"
-        reason = f" ({gate['reason']})" if gate.get("reason") else ""
+        reason = escape(f" ({gate['reason']})") if gate.get("reason") else ""
         table.add_row(
             f"gate {gate['name']}", f"{_number(gate['value'])} (limit {_number(gate['limit'])}) {verdict}{reason}"
         )

@@ -94,7 +94,10 @@ def cloud_bytes(path: str, cloud: Cloud) -> bytes:
     if ext == "npy":
         return npy_cloud_bytes(cloud)
     if ext in MESH_EXTENSIONS:
-        return mesh_bytes(cloud, ext)
+        try:
+            return mesh_bytes(cloud, ext)
+        except InputError as exc:  # name the output the problem is about
+            raise exc if str(exc).startswith(path) else InputError(f"{path}: {exc}") from None
     if ext in ("las", "laz"):
         return las_bytes(cloud, ext)
     raise _unsupported(path, ext)

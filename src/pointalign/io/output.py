@@ -3,18 +3,26 @@
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
 from collections.abc import Iterable, Mapping
 
 from ..errors import InputError, OutputExistsError
+from .files import special_kind
 
 
-def check_outputs(paths: Iterable[str | None], overwrite: bool, make_folders: bool = False) -> None:
+def check_outputs(
+    paths: Iterable[str | None], overwrite: bool, make_folders: bool = False, inputs: Iterable[str | None] = ()
+) -> None:
     """Fail before any work when an output exists (and may not be replaced) or cannot be created.
+
+    Never replaced, even with ``overwrite``: an input of the same run (its real path, after symlinks), and
+    an existing file that is not a regular file (a symlink, a device, a FIFO, a socket).
 
     ``make_folders`` creates missing folders (as ``mkdir -p``): a batch manifest names outputs like
     ``out/T1.txt`` for many rows; a single ``align`` does not, as ``cp`` does not."""
     seen: set[str] = set()
+    read = {os.path.realpath(p) for p in inputs if p}
     for path in paths:
         if path is None:
             continue
@@ -22,8 +30,15 @@ def check_outputs(paths: Iterable[str | None], overwrite: bool, make_folders: bo
         if real in seen:
             raise InputError(f"{path}: named for two outputs")
         seen.add(real)
+        if real in read:
+            raise InputError(f"{path}: is also an input of this run; write the output to another file")
         if os.path.isdir(path):
             raise InputError(f"{path}: is a directory, expected a file name for an output")
+        if os.path.lexists(path):
+            mode = os.lstat(path).st_mode
+            kind = "symbolic link" if stat.S_ISLNK(mode) else special_kind(mode)
+            if kind is not None:
+                raise InputError(f"{path}: exists and is not a regular file ({kind}); it is never replaced")
         if os.path.exists(path) and not overwrite:
             raise OutputExistsError(f"{path}: already exists (use --overwrite to replace it)")
         folder = os.path.dirname(os.path.abspath(path))

@@ -15,7 +15,7 @@ import traceback
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from ..errors import DegenerateError, InputError, NoConsensusError, NotConvergedError, PointAlignError
+from ..errors import DegenerateError, InputError, NoConsensusError, NotConvergedError, PointAlignError, one_line
 from .options import AlignOptions, Distance
 
 PATH_FIELDS = ("source", "target", "pairs", "output", "transform_out", "residuals_out", "init", "expect")
@@ -61,18 +61,29 @@ def read_manifest(path: str) -> list[Row]:
                 values = json.loads(line)
             except json.JSONDecodeError as exc:
                 raise InputError(f"{path}: line {number}, column {exc.colno}: not JSON ({exc.msg})") from None
+            except RecursionError:
+                raise InputError(f"{path}: line {number}: JSON nested too deeply") from None
             if not isinstance(values, dict):
                 raise InputError(f"{path}: line {number}: expected a JSON object per line")
             rows.append(_row(len(rows) + 1, number, values))
     else:
-        lines = [line for line in text.splitlines() if not line.lstrip().startswith("#")]
-        reader = csv.DictReader(io.StringIO("\n".join(lines)))
-        if not reader.fieldnames:
-            raise InputError(f"{path}: the manifest is empty")
-        for record in reader:
-            if None in record:
-                raise InputError(f"{path}: line {reader.line_num}: more cells than header columns")
-            rows.append(_row(len(rows) + 1, reader.line_num, {k.strip(): v for k, v in record.items() if k}))
+        kept = [(n, line) for n, line in enumerate(text.splitlines(), start=1) if not line.lstrip().startswith("#")]
+        numbers = [n for n, _ in kept] or [1]  # the file's line number of each line the csv reader sees
+
+        def file_line(seen: int) -> int:
+            return numbers[min(max(seen, 1), len(numbers)) - 1]
+
+        reader = csv.DictReader(io.StringIO("\n".join(line for _, line in kept)))
+        try:
+            if not reader.fieldnames:
+                raise InputError(f"{path}: the manifest is empty")
+            for record in reader:
+                if None in record:
+                    raise InputError(f"{path}: line {file_line(reader.line_num)}: more cells than header columns")
+                values = {k.strip(): v for k, v in record.items() if k}
+                rows.append(_row(len(rows) + 1, file_line(reader.line_num), values))
+        except csv.Error as exc:
+            raise InputError(f"{path}: line {file_line(reader.line_num + 1)}: {exc}") from None  # the line being read
     if not rows:
         raise InputError(f"{path}: the manifest has no rows")
     return rows
@@ -104,12 +115,18 @@ def _option(key: str, value: Any) -> Any:
         return _BOOLEAN[str(value).lower()]
     if value in ("", None):
         return None
+    if kind.startswith("str") and not isinstance(value, str):
+        raise InputError(f"expected text, got {value!r}")
     if kind == "int":
+        if isinstance(value, bool) or (isinstance(value, float) and not value.is_integer()):
+            raise InputError(f"expected a whole number, got {value!r}")
         return int(value)
     if "float" in kind:
         return float(value)
     if key == "columns":
-        return tuple(c for c in (value.split(",") if isinstance(value, str) else value) if str(c).strip())
+        if not isinstance(value, str | list):
+            raise InputError(f"expected column names or numbers (a list, or text with commas), got {value!r}")
+        return tuple(str(c).strip() for c in (value.split(",") if isinstance(value, str) else value) if str(c).strip())
     return value
 
 
@@ -125,7 +142,7 @@ def row_options(row: Row, base: str, defaults: dict[str, Any]) -> tuple[dict[str
         elif key in _OPTION_TYPES:
             try:
                 converted = _option(key, value)
-            except (ValueError, InputError) as exc:
+            except (ValueError, TypeError, OverflowError, InputError) as exc:
                 raise InputError(f"row {row.index} ({row.name}): {key}: {exc}") from None
             if converted is not None:
                 settings[key] = converted
@@ -143,6 +160,28 @@ def row_options(row: Row, base: str, defaults: dict[str, Any]) -> tuple[dict[str
     if "source" in paths and "target" not in paths:
         raise InputError(f"row {row.index} ({row.name}): source without target")
     return paths, AlignOptions(**settings)
+
+
+def check_distinct_outputs(manifest: str, rows: list[Row], others: list[str | None]) -> None:
+    """Refuse, before any row runs, two rows (or a row and the batch's own --results/--junit/--report) that
+    name the same output file: the second would fail or replace the first's. Rows that cannot be read are
+    left to fail on their own."""
+    base = os.path.dirname(os.path.abspath(manifest))
+    owners = {os.path.realpath(p): "the batch's own outputs" for p in others if p}
+    for row in rows:
+        try:
+            paths, _ = row_options(row, base, {})
+        except InputError:
+            continue
+        for key in OUTPUT_FIELDS:
+            if key in paths:
+                real = os.path.realpath(paths[key])
+                if real in owners:
+                    raise InputError(
+                        f"{manifest}: line {row.line}: row {row.index} ({row.name}) names {paths[key]} as its {key}, "
+                        f"as does {owners[real]}"
+                    )
+                owners[real] = f"row {row.index} ({row.name})"
 
 
 def exit_code(exc: BaseException) -> int:
@@ -171,7 +210,8 @@ def run_row(
         if skip_existing and outputs and all(os.path.exists(p) for p in outputs):
             document = {"schema": "pointalign.result/1", "status": "skipped", "outputs": outputs}
             return {**record, "status": "skipped", "exit_code": 0, "result": document}
-        check_outputs(outputs, overwrite, make_folders=True)
+        inputs = [paths.get(k) for k in ("source", "target", "pairs")] + [options.init, options.expect]
+        check_outputs(outputs, overwrite, make_folders=True, inputs=inputs)
         if "pairs" in paths:
             result = align(paths["pairs"], None, options)
         else:
@@ -193,7 +233,7 @@ def run_row(
         return {**record, "status": status, "exit_code": 0 if status == "ok" else 3, "result": document}
     except Exception as exc:  # one bad row never stops the others: every failure is a record
         kind = getattr(exc, "kind", "internal")
-        message = " ".join(str(exc).split())
+        message = one_line(str(exc))
         document = error_document(kind, message)
         if not isinstance(exc, PointAlignError):  # a bug: one line to read, the traceback kept beside it
             document["error"]["message"] = f"internal error ({type(exc).__name__}: {message}); please report it"
