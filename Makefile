@@ -18,6 +18,14 @@ lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 
+# Mutated files of every format through the CLI (tests/fuzz): FUZZ_CASES=10000 FUZZ_JOBS=2 FUZZ_SEED=0
+FUZZ_CASES ?= 10000
+FUZZ_JOBS  ?= 2
+FUZZ_SEED  ?= 0
+.PHONY: fuzz
+fuzz: setup
+	$(BIN)/python -m tests.fuzz.run --cases $(FUZZ_CASES) --jobs $(FUZZ_JOBS) --seed $(FUZZ_SEED)
+
 bench: setup
 	$(BIN)/python benchmarks/run_all.py
 

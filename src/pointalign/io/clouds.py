@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import InputError
 from .cloud import Cloud
 from .columns import NAN_POLICIES
-from .files import extension, read_bytes
+from .files import check_magnitude, extension, read_bytes
 from .las import las_bytes, las_unwritten, read_las
 from .mesh import MESH_EXTENSIONS, mesh_bytes, mesh_unwritten, read_mesh
 from .pcd import pcd_bytes, pcd_holds, read_pcd
@@ -59,6 +59,7 @@ def read_cloud(path: str, nan: str = "error") -> Cloud:
 
 def _finite(cloud: Cloud, nan: str) -> Cloud:
     finite = np.isfinite(cloud.points).all(axis=1)
+    check_magnitude(cloud.info.path, np.where(np.isfinite(cloud.points), cloud.points, 0.0), "point")
     if finite.all():
         return cloud
     if nan == "drop":

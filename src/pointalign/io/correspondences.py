@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import InputError, NotPairsLayoutError
 from .columns import NAN_POLICIES, find_named, finite_rows, lower_names, resolve_column
-from .files import InputInfo, extension, read_bytes
+from .files import InputInfo, check_magnitude, extension, read_bytes
 from .npy import load_npy
 from .text_table import Table, read_table
 
@@ -127,5 +127,6 @@ def read_pairs(
             ids = [v for v, k in zip(ids, keep, strict=True) if k]
     source = np.ascontiguousarray(numeric[:, coords[:d]])
     target = np.ascontiguousarray(numeric[:, coords[d:]])
+    check_magnitude(path, np.hstack([source, target]), "pair")
     info = InputInfo(path=path, format=fmt, points=int(source.shape[0]), sha256=digest.hexdigest())
     return PairSet(source, target, weights, ids, dropped, info)

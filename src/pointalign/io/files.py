@@ -104,5 +104,20 @@ def read_bytes(path: str) -> tuple[bytes, Digest]:
     return data, Digest(data)
 
 
+# Beyond this magnitude a coordinate's square overflows float64 in any sum of squares: no unit system
+# of any survey gets near it (the observable universe is 1e27 m), so such a value is damage, not data.
+COORDINATE_LIMIT = 1e150
+
+
+def check_magnitude(path: str, values, what: str) -> None:  # type: ignore[no-untyped-def]
+    """InputError naming ``path`` when a finite value of ``values`` is beyond ``COORDINATE_LIMIT``."""
+    import numpy as np
+
+    big = np.abs(values) > COORDINATE_LIMIT
+    if big.any():
+        row = int(np.flatnonzero(big.any(axis=1) if big.ndim == 2 else big)[0])
+        raise InputError(f"{path}: {what} {row + 1} has a coordinate beyond ±{COORDINATE_LIMIT:g}: damaged data")
+
+
 def extension(path: str) -> str:
     return os.path.splitext(path)[1].lower().lstrip(".")

@@ -36,6 +36,12 @@ def check_las_header(path: str, data: bytes, kind: str) -> tuple[int, int]:
     points = legacy
     if (major, minor) >= (1, 4) and len(data) >= 255:
         points = struct.unpack_from("<Q", data, 247)[0] or legacy
+        evlr_start, evlrs = struct.unpack_from("<QI", data, 235)
+        if evlrs and (evlr_start > len(data) or evlrs * 60 > len(data) - evlr_start):
+            raise InputError(
+                f"{path}: {kind} header: {evlrs} extended VLRs at byte {evlr_start} cannot fit in "
+                f"the {len(data)}-byte file"
+            )
     if not header_size <= offset <= len(data):
         raise InputError(f"{path}: {kind} header: point data offset {offset} is outside the {len(data)}-byte file")
     if vlrs * 54 > offset - header_size:
@@ -75,7 +81,9 @@ def _check_chunk_table(path: str, data: bytes, offset: int, kind: str) -> None:
 
 def _limit(address_space: int):  # type: ignore[no-untyped-def]
     def apply() -> None:
-        resource.setrlimit(resource.RLIMIT_AS, (address_space, address_space))
+        _, hard = resource.getrlimit(resource.RLIMIT_AS)
+        limit = address_space if hard == resource.RLIM_INFINITY else min(address_space, hard)
+        resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
 
     return apply
 

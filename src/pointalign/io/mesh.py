@@ -88,6 +88,8 @@ def read_mesh(path: str, data: bytes, digest: str, extension: str) -> Cloud:
         raise
     except Exception as exc:  # trimesh raises many types for damaged files
         raise InputError(f"{path}: cannot read the {extension.upper()} mesh ({type(exc).__name__}: {exc})") from None
+    if any(np.asarray(g.vertices).size % 3 for g in geometries):
+        raise InputError(f"{path}: the {extension.upper()} file's vertices are not triples of coordinates")
     if not geometries or sum(len(g.vertices) for g in geometries) == 0:
         raise InputError(f"{path}: the {extension.upper()} file holds no vertices")
     vertices = np.vstack([np.asarray(g.vertices, dtype=np.float64).reshape(-1, 3) for g in geometries])

@@ -176,6 +176,9 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         icp_info = None
         warnings: tuple[str, ...] = ()
         if data["pairing"] in ("features", "nearest"):
+            if x.shape[1] != y.shape[1]:  # name the files: which one is not what the user thinks
+                a, b = data["inputs"]
+                raise InputError(f"the clouds' dimensions differ: {a.path} is {x.shape[1]}-D, {b.path} {y.shape[1]}-D")
             registered = _register_clouds(x, y, data["pairing"], opts, diagonal, init)
             transform, residuals, inliers, threshold, conditioning, ransac_info, icp_info, detail, warnings = registered
             data["detail"] = detail
