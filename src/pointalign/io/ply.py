@@ -126,6 +126,8 @@ def _check_layout(path: str, elements: list[_Element], body_bytes: int, ascii: b
                         f"{path}: PLY face property {p.name!r} holds {_NAMES[p.dtype]} values; "
                         "vertex indices must be integers"
                     )
+        if element.count and not element.properties:
+            raise InputError(f"{path}: PLY element {element.name!r} has {element.count} records and no properties")
         smallest = 2 if ascii else sum(np.dtype(p.count_dtype or p.dtype).itemsize for p in element.properties)
         if element.count and element.count * max(smallest, 1) - (1 if ascii else 0) > body_bytes:
             held = (body_bytes + 1) // 2 if ascii else body_bytes // smallest
