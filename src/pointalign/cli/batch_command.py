@@ -20,6 +20,7 @@ Examples:
   pointalign batch scans.jsonl --jobs 4 --report batch.html --max-rmse 0.002
   pointalign batch scans.csv --scheduler tcp://10.0.0.5:8786 --results results.jsonl
   pointalign batch scans.csv --skip-existing              # resume: rows whose outputs exist are skipped
+  pointalign batch scans.csv --jobs 2 --row-timeout 600   # a row past 10 minutes is stopped and recorded
 
 \b
 A manifest row (CSV header or JSON Lines keys): source, target (or pairs), optional output,
