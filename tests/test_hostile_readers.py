@@ -292,3 +292,39 @@ def test_off_with_a_negative_vertex_count_exit_2(cli, tmp_path):
     _refused(cli, path, "OFF")
 
 
+
+
+# -- 7: memory bombs, under an address-space limit ------------------------------------------------------------
+
+
+def _bombs(tmp_path):
+    wide = tmp_path / "wide.csv"
+    wide.write_bytes(b",".join([b"1"] * 5_000_000) + b"\n")  # 10 MB, one line of 5M cells
+    faces = tmp_path / "faces.ply"
+    header = b"element vertex 3\n" + XYZ + b"element face 10000000\nproperty list uchar int vertex_indices\n"
+    faces.write_bytes(_ply("binary_little_endian", header, np.eye(3, dtype="<f4").tobytes() + b"\0" * 10_000_000))
+    rows = tmp_path / "rows.ply"
+    rows.write_bytes(_ply("ascii", b"element vertex 100000000000\n" + XYZ, b"0 0 0\n" * 1000))
+    bomb = tmp_path / "bomb.pcd"
+    bomb.write_bytes(_lzf_bomb(1000, 40_000_000))
+    return [wide, faces, rows, bomb]
+
+
+def test_small_files_cost_no_more_than_a_bounded_address_space(tmp_path):
+    import resource
+    import subprocess
+    import sys
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
+
+    for path in _bombs(tmp_path):
+        done = subprocess.run(
+            [sys.executable, "-m", "pointalign", "info", str(path)],
+            capture_output=True,
+            text=True,
+            preexec_fn=limit,
+            timeout=300,
+        )
+        assert done.returncode == 2, (path.name, done.stderr)
+        assert str(path) in done.stderr and "Traceback" not in done.stderr
