@@ -326,10 +326,12 @@ def read_ply(path: str, data: bytes, digest: str) -> Cloud:
     points = np.column_stack([np.asarray(vertices[a], dtype=np.float64) for a in ("x", "y", "z")])
     if faces is not None and faces.size == 0:
         faces = None
-    if faces is not None and faces.min() < 0:
-        raise InputError(f"{path}: a face names vertex {int(faces.min())}; vertex numbers start at 0")
-    if faces is not None and faces.max() >= points.shape[0]:
-        raise InputError(f"{path}: a face names vertex {int(faces.max())}, but the file has {points.shape[0]} vertices")
+    if faces is not None:
+        lowest, highest = int(faces.min()), int(faces.max())
+        if lowest < 0:
+            raise InputError(f"{path}: a face names vertex {lowest}; vertex numbers start at 0")
+        if highest >= points.shape[0]:
+            raise InputError(f"{path}: a face names vertex {highest}, but the file has {points.shape[0]} vertices")
     attributes = {
         p.name: np.ascontiguousarray(vertices[p.name]).astype(np.dtype(p.dtype).newbyteorder("="))
         for p in vertex_el.properties
