@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import struct
 
@@ -328,3 +329,34 @@ def test_small_files_cost_no_more_than_a_bounded_address_space(tmp_path):
         )
         assert done.returncode == 2, (path.name, done.stderr)
         assert str(path) in done.stderr and "Traceback" not in done.stderr
+
+
+def _shifted_laz(tmp_path) -> bytes:
+    data = _las(tmp_path, "good.laz")
+    start = struct.unpack_from("<I", data, 96)[0]
+    return data[:start] + data[start : start + 12] + data[start:]  # the chunk table offset now points astray
+
+
+def test_laz_decoder_abort_in_its_child_is_an_input_error(tmp_path):
+    """Past the header checks (called directly here), lazrs aborts on this file: the child dies, not we."""
+    from pointalign.errors import InputError
+    from pointalign.io.las_guard import decompress_laz
+
+    with pytest.raises(InputError, match="damaged"):
+        decompress_laz("bad.laz", _shifted_laz(tmp_path), 5000 * 30)
+
+
+def test_batch_survives_a_damaged_laz_row(cli, tmp_path):
+    bad = tmp_path / "bad.laz"
+    bad.write_bytes(_shifted_laz(tmp_path))
+    rows = tmp_path / "m.jsonl"
+    laz_row = {"name": "laz", "source": str(bad), "target": str(SAMPLE_DATA / "scan_b.ply")}
+    pairs_row = {"name": "pairs", "pairs": str(SAMPLE_DATA / "control_points_3d.csv")}
+    rows.write_text(json.dumps(laz_row) + "\n" + json.dumps(pairs_row) + "\n")
+    results, junit = tmp_path / "r.jsonl", tmp_path / "j.xml"
+    run = cli("batch", rows, "--results", results, "--junit", junit)
+    assert run.code == 2, run.err
+    records = {r["name"]: r for r in map(json.loads, results.read_text().splitlines())}
+    assert records["laz"]["status"] == "error" and str(bad) in records["laz"]["error"]["message"]
+    assert records["pairs"]["status"] == "ok"
+    assert junit.exists()
