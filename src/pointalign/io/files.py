@@ -104,9 +104,10 @@ def read_bytes(path: str) -> tuple[bytes, Digest]:
     return data, Digest(data)
 
 
-# Beyond this magnitude a coordinate's square overflows float64 in any sum of squares: no unit system
-# of any survey gets near it (the observable universe is 1e27 m), so such a value is damage, not data.
-COORDINATE_LIMIT = 1e150
+# Beyond this magnitude a coordinate's cube (a RANSAC ball's volume, a box's) or a sum of squares over many
+# points comes near float64's 1.8e308: no unit system gets near it (the observable universe is 1e27 m,
+# 1e30 mm), so such a value is damage, not data.
+COORDINATE_LIMIT = 1e50
 
 
 def check_magnitude(path: str, values, what: str) -> None:  # type: ignore[no-untyped-def]

@@ -179,7 +179,13 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             if x.shape[1] != y.shape[1]:  # name the files: which one is not what the user thinks
                 a, b = data["inputs"]
                 raise InputError(f"the clouds' dimensions differ: {a.path} is {x.shape[1]}-D, {b.path} {y.shape[1]}-D")
-            registered = _register_clouds(x, y, data["pairing"], opts, diagonal, init)
+            from .register import SpanError
+
+            try:
+                registered = _register_clouds(x, y, data["pairing"], opts, diagonal, init)
+            except SpanError as exc:
+                a, b = data["inputs"]
+                raise InputError(f"{a.path}, {b.path}: {exc}") from None
             transform, residuals, inliers, threshold, conditioning, ransac_info, icp_info, detail, warnings = registered
             data["detail"] = detail
         else:

@@ -43,6 +43,10 @@ class Distance:
         """``resolve``, refused (InputError) when the distance is beyond any scale of the data: more than
         1e12 diagonals (its powers overflow) or less than 1e-12 of one (a voxel grid past int64)."""
         value = self.resolve(diagonal)
+        if self.percent and not value > 0:
+            from ..errors import DegenerateError
+
+            raise DegenerateError(f"{what} {self}: the target's points all coincide (bounding-box diagonal 0)")
         if diagonal > 0 and not DISTANCE_RANGE[0] <= value / diagonal <= DISTANCE_RANGE[1]:
             raise InputError(
                 f"{what} {self}: {value:.3g} is out of scale with the data (bounding-box diagonal {diagonal:.6g})"

@@ -13,11 +13,15 @@ from ..core.nearest import nearest_distances
 from ..core.ransac import RansacResult
 from ..core.sampling import bounding_diagonal
 from ..core.transform import Transform
-from ..errors import DegenerateError, NotConvergedError
+from ..errors import DegenerateError, InputError, NotConvergedError
 from .global_registration import MIN_FEATURE_POINTS, global_registration
-from .options import AlignOptions
+from .options import DISTANCE_RANGE, AlignOptions
 from .refine import coarse_icp, fine_icp, icp_plan
 from .voxels import Grids, automatic_voxel
+
+
+class SpanError(InputError):
+    """The clouds reach further than a voxel grid can index: a stray point, usually a damaged file."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +73,12 @@ def register(
     diagonal = bounding_diagonal(target)
     if options.voxel is not None:
         voxel = options.voxel.resolve_within(diagonal, "--voxel")
+    span = float(max(np.ptp(source, axis=0).max(), np.ptp(target, axis=0).max()))
+    if span > DISTANCE_RANGE[1] * min(voxel, spacing):
+        raise SpanError(
+            f"the clouds span {span:.6g}, more than {DISTANCE_RANGE[1]:g} voxels of {min(voxel, spacing):.6g}: "
+            "a stray point far from the others (a damaged file?)"
+        )
     detail: dict[str, Any] = {"voxel": voxel, "spacing": spacing}
     grids = Grids(source, target, spacing)
     # The features' verification runs coarse ICP even under --no-icp: the plan serves both.
