@@ -321,3 +321,14 @@ def test_a_newline_in_a_file_name_is_shown_not_collapsed(cli, tmp_path):
     assert "two\\nlines.csv" in run.err
 
 
+
+
+def test_a_nul_byte_in_a_manifest_path_is_that_rows_error(cli, tmp_path):
+    manifest = tmp_path / "m.csv"
+    manifest.write_text(f"name,pairs,transform_out\nbad,{PAIRS}\0,T\0.txt\ngood,{PAIRS},T.txt\n")
+    results = tmp_path / "r.jsonl"
+    run = cli("batch", manifest, "--results", results)
+    assert run.code == 2, run.err
+    records = {r["name"]: r for r in map(json.loads, results.read_text().splitlines())}
+    assert records["bad"]["error"]["kind"] == "bad_input" and "NUL" in records["bad"]["error"]["message"]
+    assert records["good"]["status"] == "ok"

@@ -17,7 +17,7 @@ SEED = 0
 PER_BASE = 4
 NAMES = sorted(KINDS)
 # Cases that found defects once (seed, number): they stay in the quick set.
-FOUND = [(0, 5), (0, 109), (0, 560), (1, 124), (1, 677), (23, 6092), (23, 6645), (23, 7911)]
+FOUND = [(0, 5), (0, 109), (0, 560), (1, 124), (1, 677), (23, 6092), (23, 6645), (23, 7911), (31, 2383)]
 
 
 @pytest.fixture(scope="module")

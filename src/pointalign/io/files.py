@@ -66,10 +66,17 @@ def special_kind(mode: int) -> str | None:
     return next((name for test, name in _KINDS if test(mode)), "special file")
 
 
+def check_name(path: str) -> None:
+    """A file name holds no NUL byte (the operating system cannot take one)."""
+    if "\0" in path:
+        raise InputError(f"{path!r}: a file name cannot hold a NUL byte")
+
+
 def open_regular(path: str):  # type: ignore[no-untyped-def]
     """``path`` opened for reading bytes, refused unless it is a regular file (after symlinks): a device,
     a FIFO or a socket would be read without bound, or block for ever. The check is made on the opened
     descriptor (O_NONBLOCK, so that a FIFO without a writer does not block the open)."""
+    check_name(path)
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     except FileNotFoundError:

@@ -8,7 +8,7 @@ import tempfile
 from collections.abc import Iterable, Mapping
 
 from ..errors import InputError, OutputExistsError
-from .files import special_kind
+from .files import check_name, special_kind
 
 
 def check_outputs(
@@ -22,7 +22,10 @@ def check_outputs(
     ``make_folders`` creates missing folders (as ``mkdir -p``): a batch manifest names outputs like
     ``out/T1.txt`` for many rows; a single ``align`` does not, as ``cp`` does not."""
     seen: set[str] = set()
-    read = {os.path.realpath(p) for p in inputs if p}
+    inputs = [p for p in inputs if p]
+    for name in (*inputs, *(p for p in paths if p)):
+        check_name(name)
+    read = {os.path.realpath(p) for p in inputs}
     for path in paths:
         if path is None:
             continue

@@ -174,7 +174,7 @@ def check_distinct_outputs(manifest: str, rows: list[Row], others: list[str | No
         except InputError:
             continue
         for key in OUTPUT_FIELDS:
-            if key in paths:
+            if key in paths and "\0" not in paths[key]:  # a NUL byte: the row fails on its own
                 real = os.path.realpath(paths[key])
                 if real in owners:
                     raise InputError(
