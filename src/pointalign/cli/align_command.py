@@ -176,7 +176,7 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         "--json" if session.json else None,
     )
     set_stdin_format(opts["stdio_format"])
-    check_outputs(outputs, opts["overwrite"], stdout=True)
+    check_outputs(outputs, opts["overwrite"], stdout=True, inputs=[*files, opts["init_transform"], opts["expect"]])
     options = AlignOptions(
         model=opts["model"],
         method=opts["method"],

@@ -75,7 +75,7 @@ def apply_command(
 
     check_stdio([transform, input_path], {"-o/--output": output}, None)
     set_stdin_format(stdio_format)
-    check_outputs([output], overwrite, stdout=True)
+    check_outputs([output], overwrite, stdout=True, inputs=[transform, input_path])
     output_name = named(output, stdio_format, input_path)
     payload, unwritten, notes = apply_transform(
         transform, input_path, output_name, inverse, nan, precision, covariance
@@ -155,7 +155,7 @@ def check_command(
         "--json" if as_json else None,
     )
     set_stdin_format(stdio_format)
-    check_outputs([residuals_out, report], overwrite, stdout=True)
+    check_outputs([residuals_out, report], overwrite, stdout=True, inputs=[source, target, transform])
     limits = GateLimits(max_rmse, max_p95, min_inlier_ratio)
     result = check(source, target, transform, inlier_distance, limits, nan, source_viewpoint, target_viewpoint)
     document = result.to_dict()

@@ -20,6 +20,7 @@ Examples:
   pointalign batch scans.jsonl --jobs 4 --report batch.html --max-rmse 0.002
   pointalign batch scans.csv --scheduler tcp://10.0.0.5:8786 --results results.jsonl
   pointalign batch scans.csv --skip-existing              # resume: rows whose outputs exist are skipped
+  pointalign batch scans.csv --jobs 2 --row-timeout 600   # a row past 10 minutes is stopped and recorded
 
 \b
 A manifest row (CSV header or JSON Lines keys): source, target (or pairs), optional output,
@@ -28,21 +29,18 @@ voxel, icp_method, max_rmse, expect, max_rotation_error, ...). Paths are relativ
 """
 
 
-def _local(rows: list[Any], arguments: tuple[Any, ...], jobs: int) -> Iterator[tuple[int, dict[str, Any]]]:
+def _local(
+    rows: list[Any], arguments: tuple[Any, ...], jobs: int, row_timeout: float | None = None
+) -> Iterator[tuple[int, dict[str, Any]]]:
     from ..pipeline.batch import run_row
 
-    if jobs <= 1:
-        for i, row in enumerate(rows):
-            yield i, run_row(row, *arguments)
-        return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    if jobs > 1 or row_timeout is not None:  # worker processes: one that dies or hangs costs only its row
+        from ..pipeline.batch_workers import run_in_workers
 
-    # spawn, not fork: a forked BLAS or OpenMP runtime can deadlock in the child
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(run_row, row, *arguments): i for i, row in enumerate(rows)}
-        for future in as_completed(futures):
-            yield futures[future], future.result()
+        yield from run_in_workers(rows, arguments, jobs, row_timeout)
+        return
+    for i, row in enumerate(rows):
+        yield i, run_row(row, *arguments)
 
 
 def _dask(rows: list[Any], arguments: tuple[Any, ...], address: str) -> Iterator[tuple[int, dict[str, Any]]]:
@@ -75,6 +73,7 @@ def _summary(records: list[dict[str, Any]], quiet: bool) -> None:
     if quiet:
         return
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     console = Console(stderr=True, highlight=False, width=None if sys.stderr.isatty() else 120)
@@ -93,12 +92,12 @@ def _summary(records: list[dict[str, Any]], quiet: bool) -> None:
             message = gate_summary(tuple(Gate(**g) for g in doc.get("gates", [])))
         table.add_row(
             str(record["row"]),
-            record["name"],
+            escape(record["name"]),  # user text, not markup
             f"[{colours[record['status']]}]{record['status']}[/]",
             f"{residuals['rmse']:.4g}" if residuals.get("rmse") is not None else "",
             f"{inliers['ratio']:.1%}" if "ratio" in inliers else "",
             f"{transform['rotation_angle_deg']:.3f}" if "rotation_angle_deg" in transform else "",
-            message[:300],
+            escape(message[:300]),
         )
     from .console import print_renderables
 
@@ -139,6 +138,12 @@ def _run(
 @click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True, help="Local worker processes.")
 @click.option("--scheduler", metavar="ADDRESS", help="Run on a Dask distributed cluster (e.g. tcp://host:8786).")
 @click.option("--skip-existing", is_flag=True, help="Skip rows whose declared outputs all exist (resume a batch).")
+@click.option(
+    "--row-timeout",
+    type=click.FloatRange(min=0.0, min_open=True, max=1e9),
+    metavar="S",
+    help="Stop a row that runs longer than S seconds (its record says so, exit code 1); rows run in worker processes.",
+)
 @gate_options
 @overwrite_option
 @verbosity_options
@@ -152,6 +157,7 @@ def batch_command(
     jobs: int,
     scheduler: str | None,
     skip_existing: bool,
+    row_timeout: float | None,
     max_rmse,
     max_p95,
     min_inlier_ratio,
@@ -169,8 +175,11 @@ def batch_command(
         raise click.UsageError("--jobs runs local processes and --scheduler a Dask cluster: choose one")
     if manifest == "-":  # its rows' relative paths need a folder to be relative to
         raise click.UsageError("MANIFEST '-' (standard input) is not supported: name the manifest file")
-    check_outputs([results, junit, report], overwrite, stdout=True)  # one of them may be standard output
+    check_outputs([results, junit, report], overwrite, stdout=True, inputs=[manifest])  # one may be standard output
     rows = read_manifest(manifest)
+    from ..pipeline.batch import check_distinct_outputs
+
+    check_distinct_outputs(manifest, rows, [results, junit, report])
     defaults = {
         k: v
         for k, v in {"max_rmse": max_rmse, "max_p95": max_p95, "min_inlier_ratio": min_inlier_ratio}.items()
@@ -180,7 +189,7 @@ def batch_command(
     if scheduler:
         records = _run(_dask, rows, quiet, arguments, scheduler)
     else:
-        records = _run(_local, rows, quiet, arguments, jobs)
+        records = _run(_local, rows, quiet, arguments, jobs, row_timeout)
     payloads: dict[str, bytes] = {}
     if results:
         lines = [json.dumps({"row": r["row"], "name": r["name"], **r["result"]}) for r in records]

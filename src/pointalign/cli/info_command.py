@@ -36,15 +36,16 @@ def info_command(
     if as_json:
         click.echo(json.dumps(description, indent=2))
         return
+    from rich.markup import escape
     from rich.table import Table
 
-    table = Table(show_header=False, box=None, padding=(0, 2), title=file, title_justify="left")
+    table = Table(show_header=False, box=None, padding=(0, 2), title=escape(file), title_justify="left")
     table.add_column(style="bold cyan")
     table.add_column()
     for key, value in description.items():
         if key == "path":
             continue
-        table.add_row(key.replace("_", " "), _text(value))
+        table.add_row(key.replace("_", " "), escape(_text(value)))
     from .console import print_renderables
 
     print_renderables(table, err=False)

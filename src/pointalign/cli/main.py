@@ -77,7 +77,9 @@ def _report(exc: BaseException, session: Session, args: list[str]) -> int:
         click.echo(exc.format_message(), err=True)
         return EXIT_USAGE
     message = exc.format_message() if isinstance(exc, click.ClickException) else str(exc)
-    message = " ".join(message.split())  # one line, whatever the exception carried
+    from ..errors import one_line
+
+    message = one_line(message)  # one line, whatever the exception carried
     if code == EXIT_INTERNAL:
         message = f"internal error ({type(exc).__name__}: {message}); please report it" + (
             "" if session.verbose else " (run with -v for the traceback)"
@@ -100,10 +102,12 @@ def main(args: list[str] | None = None) -> None:
     """Console entry point: run the command, turn every outcome into an exit code."""
     argv = list(sys.argv[1:] if args is None else args)
     session = Session()
+    from ..errors import Terminated, raise_terminated
     from . import commands  # noqa: F401  (registers the commands on the group)
 
     _reset_io_state()
 
+    previous = _on_sigterm(raise_terminated)
     try:
         code = cli.main(argv, prog_name="pointalign", standalone_mode=False, obj=session)
         code = code if isinstance(code, int) else EXIT_OK
@@ -118,10 +122,15 @@ def main(args: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         click.echo("pointalign: interrupted", err=True)
         code = 130
+    except Terminated:  # SIGTERM (timeout, CI cancellation, docker stop): cleaned up as for Ctrl-C
+        click.echo("pointalign: terminated", err=True)
+        code = 143
     except BrokenPipeError:
         code = EXIT_OK
     except Exception as exc:  # the boundary: nothing escapes as a bare traceback
         code = _report(exc, session, argv)
+    finally:
+        _on_sigterm(previous)
     _reset_io_state()  # a caller in the same process (a test, a notebook) starts from the defaults
     sys.exit(code)
 
@@ -134,3 +143,16 @@ def _reset_io_state() -> None:
     e57 = sys.modules.get("pointalign.io.e57")  # not imported yet: nothing to reset (and --help stays fast)
     if e57 is not None:
         e57.set_e57_options()
+
+
+def _on_sigterm(handler):  # type: ignore[no-untyped-def]
+    """Install ``handler`` for SIGTERM (in the main thread; elsewhere nothing) and return the one it replaced."""
+    import signal
+    import threading
+
+    if handler is _NOT_INSTALLED or threading.current_thread() is not threading.main_thread():
+        return _NOT_INSTALLED
+    return signal.signal(signal.SIGTERM, signal.SIG_DFL if handler is None else handler)
+
+
+_NOT_INSTALLED = object()

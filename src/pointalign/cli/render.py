@@ -30,7 +30,7 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
     )
     table.add_column(style="bold cyan", no_wrap=True)
     table.add_column()
-    inputs = ", ".join(f"{i.path} ({i.points} {i.format})" for i in result.inputs)
+    inputs = escape(", ".join(f"{i.path} ({i.points} {i.format})" for i in result.inputs))  # paths are not markup
     table.add_row("inputs", inputs)
     pairing = result.pairing
     detail = result.pairing_detail
@@ -95,7 +95,7 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
     if result.verification is not None:
         table.add_row("verification", verification_text(document["verification"]))
     for warning in result.warnings:
-        table.add_row("[yellow]warning[/]", warning)
+        table.add_row("[yellow]warning[/]", escape(warning))
     c = result.conditioning
     condition = f"ratio {c.ratio:.3g}"
     if verbose:
@@ -104,7 +104,7 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
     table.add_row("conditioning", condition)
     for gate in result.gates:
         verdict = "[green]passed[/]" if gate.passed else "[bold red]FAILED[/]"
-        reason = f" ({gate.reason})" if gate.reason else ""
+        reason = escape(f" ({gate.reason})") if gate.reason else ""
         table.add_row(f"gate {gate.name}", f"{_number(gate.value)} (limit {_number(gate.limit)}) {verdict}{reason}")
     timing = result.timing
     table.add_row(
@@ -153,7 +153,7 @@ def print_check_summary(document: dict[str, Any]) -> None:
     table = Table(title="pointalign check", show_header=False, title_justify="left", box=None, padding=(0, 2))
     table.add_column(style="bold cyan", no_wrap=True)
     table.add_column()
-    table.add_row("inputs", ", ".join(f"{i['path']} ({i['points']} {i['format']})" for i in document["inputs"]))
+    table.add_row("inputs", escape(", ".join(f"{i['path']} ({i['points']} {i['format']})" for i in document["inputs"])))
     t = document["transform"]
     table.add_row(
         "transform",
@@ -181,7 +181,7 @@ def print_check_summary(document: dict[str, Any]) -> None:
         table.add_row("verification", verification_text(document["verification"]))
     for gate in document["gates"]:
         verdict = "[green]passed[/]" if gate["passed"] else "[bold red]FAILED[/]"
-        reason = f" ({gate['reason']})" if gate.get("reason") else ""
+        reason = escape(f" ({gate['reason']})") if gate.get("reason") else ""
         table.add_row(
             f"gate {gate['name']}", f"{_number(gate['value'])} (limit {_number(gate['limit'])}) {verdict}{reason}"
         )

@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import InputError
 from .cloud import Cloud
 from .columns import NAN_POLICIES
-from .files import extension, read_bytes
+from .files import check_magnitude, extension, read_bytes
 from .las import las_bytes, las_unwritten, read_las
 from .mesh import MESH_EXTENSIONS, mesh_bytes, mesh_unwritten, read_mesh
 from .pcd import pcd_bytes, pcd_holds, read_pcd
@@ -63,6 +63,7 @@ def read_cloud(path: str, nan: str = "error") -> Cloud:
 
 def _finite(cloud: Cloud, nan: str) -> Cloud:
     finite = np.isfinite(cloud.points).all(axis=1)
+    check_magnitude(cloud.info.path, np.where(np.isfinite(cloud.points), cloud.points, 0.0), "point")
     if finite.all():
         return cloud
     if nan == "drop":
@@ -98,7 +99,10 @@ def cloud_bytes(path: str, cloud: Cloud) -> bytes:
     if ext == "npy":
         return npy_cloud_bytes(cloud)
     if ext in MESH_EXTENSIONS:
-        return mesh_bytes(cloud, ext)
+        try:
+            return mesh_bytes(cloud, ext)
+        except InputError as exc:  # name the output the problem is about
+            raise exc if str(exc).startswith(path) else InputError(f"{path}: {exc}") from None
     if ext in ("las", "laz"):
         return las_bytes(cloud, ext)
     if ext == "e57":

@@ -79,7 +79,8 @@ def _estimate_pairs(x: np.ndarray, y: np.ndarray, w: np.ndarray | None, opts: Al
         return fitted.transform, np.ones(x.shape[0], dtype=bool), fitted.conditioning, None, None
     if opts.threshold is None:
         raise InputError("--ransac needs --threshold (a distance such as 0.05, or 1% of the target's size)")
-    threshold = opts.threshold.resolve(diagonal)
+    scale = diagonal if np.isfinite(diagonal) else bounding_diagonal(y)
+    threshold = opts.threshold.resolve_within(scale, "--threshold")
     robust = ransac(
         x,
         y,
@@ -125,7 +126,7 @@ def _register_clouds(
             "or matched points"
         )
     conditioning = _cloud_conditioning(x, y, opts.model)
-    threshold = opts.threshold.resolve(diagonal) if opts.threshold is not None else None
+    threshold = opts.threshold.resolve_within(diagonal, "--threshold") if opts.threshold is not None else None
     reg = register(x, y, pairing, opts, init=init, threshold=threshold)
     ransac_info = RansacInfo.from_result(reg.ransac, opts.max_iterations) if reg.ransac is not None else None
     method = opts.icp_method_for(x.shape[1])
@@ -205,8 +206,17 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         verification = None
         warnings: tuple[str, ...] = ()
         if data["pairing"] in _REGISTRATIONS:
+            if x.shape[1] != y.shape[1]:  # name the files: which one is not what the user thinks
+                a, b = data["inputs"]
+                raise InputError(f"the clouds' dimensions differ: {a.path} is {x.shape[1]}-D, {b.path} {y.shape[1]}-D")
+            from .register import SpanError
+
             viewed = _with_viewpoints(opts, data["inputs"])
-            registered = _register_clouds(x, y, data["pairing"], viewed, diagonal, init)
+            try:
+                registered = _register_clouds(x, y, data["pairing"], viewed, diagonal, init)
+            except SpanError as exc:
+                a, b = data["inputs"]
+                raise InputError(f"{a.path}, {b.path}: {exc}") from None
             transform, residuals, inliers, threshold, conditioning, ransac_info, icp_info, detail, warnings = (
                 registered[:9]
             )
