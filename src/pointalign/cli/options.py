@@ -63,7 +63,7 @@ expect_options = stack(
     click.option("--max-translation-error", type=DISTANCE, help="Gate with --expect: most translation off (D or P%)."),
 )
 def _html_path(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
-    if value is not None and not value.lower().endswith((".html", ".htm")):
+    if value is not None and value != "-" and not value.lower().endswith((".html", ".htm")):  # "-": stdout
         raise click.BadParameter(f"{value!r}: a report is an HTML page, name it *.html", ctx, param)
     return value
 
