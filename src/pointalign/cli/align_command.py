@@ -19,6 +19,7 @@ from .options import (
     report_option,
     verbosity_options,
 )
+from .trajectory_command import TRAJECTORY_EXAMPLES, is_trajectory_call, run_trajectory, trajectory_options
 
 ALIGN_EXAMPLES = """
 \b
@@ -39,16 +40,16 @@ Examples:
 
 @cli.command(
     "align",
-    epilog=ALIGN_EXAMPLES,
+    epilog=ALIGN_EXAMPLES + TRAJECTORY_EXAMPLES,
     short_help="Estimate the transform from matched pairs or two point files.",
 )
 @click.argument("files", nargs=-1, required=True, metavar="PAIRS | SOURCE TARGET")
 @click.option(
     "--model",
-    type=click.Choice(["rigid", "similarity", "translation"]),
+    type=click.Choice(["rigid", "similarity", "translation", "none"]),
     default="rigid",
     show_default=True,
-    help="rigid: R, t. similarity: s, R, t (Umeyama 1991). translation: t only.",
+    help="rigid: R, t. similarity: s, R, t (Umeyama 1991). translation: t only. none: trajectories as they are.",
 )
 @click.option(
     "--method",
@@ -104,6 +105,7 @@ Examples:
     "-t", "--transform-out", type=click.Path(dir_okay=False), help="Write the transform: .txt, .npy or .json."
 )
 @click.option("--residuals-out", type=click.Path(dir_okay=False), help="Write index, residual, inlier per pair (CSV).")
+@trajectory_options
 @json_option
 @overwrite_option
 @verbosity_options
@@ -120,6 +122,9 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     session.json, session.verbose, session.quiet = opts["as_json"], opts["verbose"], opts["quiet"]
     if len(files) > 2:
         raise click.UsageError(f"align takes PAIRS or SOURCE TARGET, got {len(files)} files")
+    if is_trajectory_call(files, opts):
+        run_trajectory(session, files, opts)
+        return
     if len(files) == 1 and opts["threshold"] is not None and not opts["ransac"]:
         raise click.UsageError("--threshold is the RANSAC inlier distance: add --ransac")
     if len(files) == 2 and opts["threshold"] is not None:
