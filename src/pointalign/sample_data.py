@@ -141,4 +141,7 @@ def write_sample_data(folder: str) -> list[str]:
         with open(path, "wb") as handle:
             handle.write(contents[name])
         written.append(path)
+    from .sample_trajectories import write_sample_trajectories
+
+    written += write_sample_trajectories(folder)
     return written

@@ -79,14 +79,15 @@ trajectory_options = stack(
 
 
 def is_trajectory_call(files: tuple[str, ...], opts: dict[str, Any]) -> bool:
-    """True when the two files are trajectories (``--format``, or both sniffed as such)."""
+    """True when the two files are trajectories (``--format``, or either is sniffed as one)."""
     given = [k for k in _TRAJECTORY_KEYS if opts.get(k) not in (None, False)]
     if len(files) == 2 and opts.get("format") is not None:
         return True
     if len(files) == 2:
         from ..io.trajectories import sniff_trajectory
 
-        if sniff_trajectory(files[0]) is not None and sniff_trajectory(files[1]) is not None:
+        # one trajectory is enough: the reader then says precisely what is wrong with the other file
+        if sniff_trajectory(files[0]) is not None or sniff_trajectory(files[1]) is not None:
             return True
     if given:
         names = ", ".join("--" + k.replace("_", "-") for k in given)

@@ -170,7 +170,8 @@ def sniff_text(text: str) -> str | None:
     if len(widths) != 1:
         return None
     table = np.array(rows)
-    if not np.all(np.isfinite(table)):
+    table = table[np.isfinite(table).all(axis=1)]  # a NaN row is the reader's to report
+    if table.shape[0] == 0:
         return None
     width = widths.pop()
     comma = "," in sample[0][1]
@@ -317,6 +318,23 @@ def _resolve_columns(path: str, columns: tuple[str, ...], names: list[str], fmt:
             )
         picked.append(lowered.index(key.lower()))
     return picked
+
+
+def header_names(path: str) -> list[str]:
+    """The cells of the first non-empty line (a leading # removed), lower-cased; [] when unreadable."""
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(65536).decode("utf-8-sig", errors="replace")
+    except OSError:
+        return []
+    first = next((line.strip() for line in head.splitlines() if line.strip()), "")
+    return [c.strip().lower() for c in re.split(r"[,;\t]|\s+", first.lstrip("#").strip()) if c.strip()]
+
+
+def columns_apply(path: str, columns: tuple[str, ...]) -> bool:
+    """Whether ``--columns`` names columns of this file's header (numbers always apply)."""
+    names = header_names(path)
+    return all(c.strip().isdigit() or c.strip().lower() in names for c in columns)
 
 
 def read_trajectory(

@@ -166,6 +166,10 @@ def run_row(
 
     record: dict[str, Any] = {"row": row.index, "name": row.name}
     try:
+        from .trajectory_batch import is_trajectory_row, run_trajectory_row
+
+        if is_trajectory_row(row.values, base):  # an estimate and its ground truth (TUM, KITTI, EuRoC)
+            return {**record, **run_trajectory_row(row.values, base, defaults, overwrite, skip_existing)}
         paths, options = row_options(row, base, defaults)
         outputs = [paths[k] for k in OUTPUT_FIELDS if k in paths]
         if skip_existing and outputs and all(os.path.exists(p) for p in outputs):

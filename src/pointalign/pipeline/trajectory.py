@@ -31,7 +31,15 @@ from ..core.trajectory_metrics import (
 )
 from ..core.transform import Transform
 from ..errors import DegenerateError, InputError
-from ..io.trajectories import FORMATS, Trajectory, quaternion_multiply, read_trajectory, rotation_quaternion
+from ..io.trajectories import (
+    FORMATS,
+    Trajectory,
+    columns_apply,
+    quaternion_multiply,
+    read_trajectory,
+    rotation_quaternion,
+    sniff_trajectory,
+)
 from ..io.transforms import read_transform
 from .gates import GateLimits, evaluate_gates
 from .options import Distance
@@ -183,9 +191,16 @@ class TrajectoryResult:
         return document
 
 
+def _read_one(path: str, opts: TrajectoryOptions, other: str | None) -> Trajectory:
+    """--columns applies to each file whose header has those columns; the other file (a ground truth in
+    its usual layout, say) is read as its own format. The estimate always takes them (and says what is missing)."""
+    if opts.columns and other is not None and not columns_apply(path, opts.columns):
+        return read_trajectory(path, sniff_trajectory(path) or opts.format, None, opts.nan)
+    return read_trajectory(path, opts.format, opts.columns, opts.nan)
+
+
 def _read_pair(estimate_path: str, groundtruth_path: str, opts: TrajectoryOptions) -> tuple[Trajectory, Trajectory]:
-    est = read_trajectory(estimate_path, opts.format, opts.columns, opts.nan)
-    ref = read_trajectory(groundtruth_path, opts.format, opts.columns, opts.nan)
+    est, ref = _read_one(estimate_path, opts, None), _read_one(groundtruth_path, opts, estimate_path)
     if (est.timestamps is None) != (ref.timestamps is None):
         kitti, other = (est, ref) if est.timestamps is None else (ref, est)
         raise InputError(
