@@ -237,3 +237,29 @@ def test_whole_process_exit_codes():
     assert run.code == 3 and run.out.count("\n") == 4
     run = run_process("align", EST, GT, "--t-offset", "100")
     assert run.code == 1 and "no poses matched" in run.err
+
+
+def test_yaw_model_for_vio(cli, tmp_path):
+    """4-DoF alignment (gravity known): the rotation is about --up only; a tilted estimate is not levelled."""
+    t, p, q = ground_truth(300)
+    angle = np.deg2rad(70.0)
+    yaw = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    rng = np.random.default_rng(5)
+    level = p @ yaw.T + [1.0, 2.0, 0.3] + rng.normal(0, 0.003, p.shape)
+    q_yaw = np.array([np.cos(angle / 2), 0, 0, np.sin(angle / 2)])
+    from pointalign.io.trajectories import quaternion_multiply
+
+    est_q = quaternion_multiply(q_yaw[None, :], q)
+    gt_path = write_tum(tmp_path / "g.txt", t, p, q)
+    est_path = write_tum(tmp_path / "e.txt", t, level, est_q)
+    doc = _doc(cli("align", est_path, gt_path, "--model", "yaw", "--json", "-q"))
+    assert doc["model"] == "yaw" and np.allclose(np.abs(doc["transform"]["rotation_axis"]), [0, 0, 1])
+    assert doc["transform"]["rotation_angle_deg"] == pytest.approx(70.0, abs=0.05)
+    assert doc["trajectory"]["ape"]["rmse"] < 0.01
+    # the same estimate tilted by 5 degrees: rigid removes the tilt, yaw cannot
+    tilt = np.deg2rad(5.0)
+    r_tilt = np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]])
+    tilted = write_tum(tmp_path / "tilted.txt", t, level @ r_tilt.T, est_q)
+    rigid = _doc(cli("align", tilted, gt_path, "--json", "-q"))["trajectory"]["ape"]["rmse"]
+    yawed = _doc(cli("align", tilted, gt_path, "--model", "yaw", "--json", "-q"))["trajectory"]["ape"]["rmse"]
+    assert rigid < 0.01 < 0.05 < yawed

@@ -21,6 +21,7 @@ Trajectories (TUM, KITTI, EuRoC; the estimate first, mapped onto the ground trut
   pointalign align mono.txt gt.txt --model similarity --rpe-delta 1 --rpe-unit m
   pointalign align est.csv data.csv --format euroc --t-offset 0.02 -o aligned.csv --residuals-out ape.csv
   pointalign align 00_orb.txt 00_gt.txt --format kitti --ape-part rotation --report kitti.html
+  pointalign align vio.txt gt.txt --model yaw --up z          # VIO: gravity known, 4 DoF (yaw, x, y, z)
 """
 
 _TRAJECTORY_KEYS = (
@@ -124,6 +125,7 @@ def trajectory_options_from(opts: dict[str, Any]) -> Any:
         "columns": columns,
         "nan": opts.get("nan", "error"),
         "model": opts.get("model", "rigid"),
+        "up": opts.get("up") or "z",
         "align_first": opts.get("align_first"),
         "align_origin": bool(opts.get("align_origin")),
         "max_rmse": opts.get("max_rmse"),

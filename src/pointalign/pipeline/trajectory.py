@@ -45,8 +45,17 @@ from .gates import GateLimits, evaluate_gates
 from .options import Distance
 from .result import AlignResult, Gate
 
-TRAJECTORY_MODELS = ("rigid", "similarity", "translation", "none")
-_MIN_POSES = {"rigid": 3, "similarity": 3, "translation": 1, "none": 1, "origin": 1}
+TRAJECTORY_MODELS = ("rigid", "similarity", "translation", "yaw", "yaw-similarity", "planar", "none")
+_MIN_POSES = {
+    "rigid": 3,
+    "similarity": 3,
+    "translation": 1,
+    "yaw": 2,
+    "yaw-similarity": 2,
+    "planar": 2,
+    "none": 1,
+    "origin": 1,
+}
 
 
 @dataclass(frozen=True)
@@ -57,6 +66,7 @@ class TrajectoryOptions:
     columns: tuple[str, ...] | None = None  # header names or 1-based numbers, in the layout's order
     nan: str = "error"
     model: str = "rigid"
+    up: str = "z"  # the vertical axis of yaw, yaw-similarity, planar (VIO: gravity is observable)
     t_max_diff: float = 0.01  # seconds, evo's default
     t_offset: float = 0.0  # seconds added to the estimate's stamps
     align_first: int | None = None  # fit on the first N matched poses (evo's --n_to_align)
@@ -78,6 +88,8 @@ class TrajectoryOptions:
             raise InputError(
                 f"--model {self.model} does not apply to trajectories: use one of {', '.join(TRAJECTORY_MODELS)}"
             )
+        if self.up not in ("x", "y", "z"):
+            raise InputError(f"--up must be x, y or z, got {self.up!r}")
         if not (self.t_max_diff >= 0 and np.isfinite(self.t_max_diff)):
             raise InputError(f"--t-max-diff must be a number >= 0 (seconds), got {self.t_max_diff}")
         if not np.isfinite(self.t_offset):
@@ -252,7 +264,7 @@ def _fit(
         r_p, r_q = est.rotations[second[0]], ref.rotations[first[0]]
         rotation = r_q @ r_p.T
         return Transform(rotation, y[0] - rotation @ x[0], 1.0), conditioning, 1
-    fitted = estimate(x[:used], y[:used], model=model)
+    fitted = estimate(x[:used], y[:used], model=model, up=opts.up)
     return fitted.transform, fitted.conditioning, used
 
 
