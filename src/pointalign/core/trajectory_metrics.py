@@ -123,8 +123,9 @@ def relative_poses(
     rot_a: FloatArray, pos_a: FloatArray, rot_b: FloatArray, pos_b: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """A_i⁻¹ B_i for SE(3) poses given as rotations (N, 3, 3) and positions (N, 3): (rotations, translations)."""
-    rotation = np.einsum("nji,njk->nik", rot_a, rot_b)
-    translation = np.einsum("nji,nj->ni", rot_a, pos_b - pos_a)
+    a_t = np.transpose(rot_a, (0, 2, 1))
+    rotation = a_t @ rot_b
+    translation = (a_t @ (pos_b - pos_a)[:, :, None])[:, :, 0]
     return rotation, translation
 
 
@@ -169,8 +170,20 @@ def rpe_errors(
     part: str = "translation",
 ) -> FloatArray:
     """Per-pair RPE of ``part`` (evo's RPE.process_data): E = (Q_i⁻¹ Q_j)⁻¹ (P_i⁻¹ P_j)."""
+    return rpe_part_errors(ref_rot, ref_pos, est_rot, est_pos, pairs, (part,))[part]
+
+
+def rpe_part_errors(
+    ref_rot: FloatArray,
+    ref_pos: FloatArray,
+    est_rot: FloatArray,
+    est_pos: FloatArray,
+    pairs: np.ndarray,
+    parts: tuple[str, ...] = ("translation", "rotation"),
+) -> dict[str, FloatArray]:
+    """Per-pair RPE of several parts from one computation of the relative error poses."""
     i, j = pairs[:, 0], pairs[:, 1]
     q_rot, q_pos = relative_poses(ref_rot[i], ref_pos[i], ref_rot[j], ref_pos[j])
     p_rot, p_pos = relative_poses(est_rot[i], est_pos[i], est_rot[j], est_pos[j])
     rotation, translation = relative_poses(q_rot, q_pos, p_rot, p_pos)
-    return _error_of_part(rotation, translation, part)
+    return {part: _error_of_part(rotation, translation, part) for part in parts}

@@ -215,13 +215,13 @@ def _split(line: str, delimiter: str | None, most: int = -1) -> list[str]:
     return [c.strip() for c in line.split(delimiter, most)]
 
 
-def _fast_table(rows: list[tuple[int, str]], delimiter: str | None, width: int | None) -> np.ndarray | None:
+def _fast_table(rows: list[str], delimiter: str | None, width: int | None) -> np.ndarray | None:
     """numpy's C parser on the data lines, or None when they are not a complete table of numbers
     (the careful path then names the line and column of the problem)."""
     import io
     import warnings
 
-    joined = "\n".join(line for _, line in rows)
+    joined = "\n".join(rows)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -236,14 +236,14 @@ def _fast_table(rows: list[tuple[int, str]], delimiter: str | None, width: int |
 def _careful_table(
     path: str,
     fmt: str,
-    rows: list[tuple[int, str]],
+    rows: list[str],
     numbers: np.ndarray,
     delimiter: str | None,
     expected: int | None,
     names: tuple[str, ...],
 ) -> np.ndarray:
     """The table, cell by cell: the first wrong row count or cell is an InputError naming line and column."""
-    split = [_split(line, delimiter) for _, line in rows]
+    split = [_split(line, delimiter) for line in rows]
     counts = np.fromiter((len(c) for c in split), dtype=np.int64, count=len(split))
     width = len(LAYOUTS[fmt])
     want = expected if expected is not None else (width if fmt != "euroc" else int(counts[0]))
@@ -276,23 +276,33 @@ def _bad_cell(path: str, line: int, cells: list[str], names: tuple[str, ...] | N
     return InputError(f"{path}: line {line}: cannot read the row")
 
 
-def _header_and_rows(text: str, fmt: str, header_expected: bool) -> tuple[str | None, int, list[tuple[int, str]]]:
-    """(header line, its line number, data lines). The header is the first non-empty line when the format
-    has one (EuRoC, or any layout read with --columns); other lines starting with # are comments."""
+def _header_and_rows(text: str, header_expected: bool) -> tuple[str | None, int, np.ndarray, list[str]]:
+    """(header, its line number, data line numbers, data lines). The header is the first non-empty line when
+    the format has one (EuRoC, or any layout read with --columns); other lines starting with # are comments."""
+    lines = text.splitlines()
     header: str | None = None
     header_line = 0
-    rows: list[tuple[int, str]] = []
-    for number, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if not line:
+    dropped: list[int] = []
+    if header_expected:
+        h = next((i for i, line in enumerate(lines) if line.strip()), None)
+        if h is not None:
+            header, header_line = lines[h].strip().lstrip("#").strip(), h + 1
+            dropped.append(h)
+    # only lines that are empty or start with a blank or # need a closer look: one cheap pass finds them
+    for i in [i for i, line in enumerate(lines) if not line or line[0] in "# \t"]:
+        if i + 1 == header_line:
             continue
-        if header is None and not rows and header_expected:
-            header, header_line = line.lstrip("#").strip(), number
-            continue
-        if line.startswith("#"):
-            continue
-        rows.append((number, line))
-    return header, header_line, rows
+        stripped = lines[i].strip()
+        if not stripped or stripped.startswith("#"):
+            dropped.append(i)
+        else:
+            lines[i] = stripped
+    if not dropped:
+        return header, header_line, np.arange(1, len(lines) + 1, dtype=np.int64), lines
+    keep = np.ones(len(lines), dtype=bool)
+    keep[dropped] = False
+    index = np.flatnonzero(keep)
+    return header, header_line, index + 1, [lines[i] for i in index.tolist()]
 
 
 def _resolve_columns(path: str, columns: tuple[str, ...], names: list[str], fmt: str, line: int) -> list[int]:
@@ -358,9 +368,9 @@ def read_trajectory(
             )
     if fmt not in FORMATS:
         raise InputError(f"unknown trajectory format {fmt!r}: expected one of {', '.join(FORMATS)}")
-    first = next((line.strip() for line in text.splitlines() if line.strip()), "")
+    first = next((line.strip() for line in text[:65536].splitlines() if line.strip()), "")
     has_header = columns is not None or (fmt == "euroc" and first.startswith("#"))
-    header, header_line, rows = _header_and_rows(text, fmt, has_header)
+    header, header_line, numbers, rows = _header_and_rows(text, has_header)
     if not rows:
         raise InputError(f"{path}: no poses (the file has no data lines)")
     delimiter = "," if fmt == "euroc" else None
@@ -376,7 +386,6 @@ def read_trajectory(
     else:
         picked = list(range(width))
         expected = len(names) if names else None
-    numbers = np.fromiter((n for n, _ in rows), dtype=np.int64, count=len(rows))
     label_names = tuple(names) if names else layout
     table = _fast_table(rows, delimiter, expected if expected is not None else (None if fmt == "euroc" else width))
     if table is None:
@@ -389,7 +398,7 @@ def read_trajectory(
     if not finite.all():
         if nan != "drop":
             k = int(np.flatnonzero(~finite)[0])
-            raise _bad_cell(path, int(numbers[k]), _split(rows[k][1], delimiter), label_names)
+            raise _bad_cell(path, int(numbers[k]), _split(rows[k], delimiter), label_names)
         keep = np.flatnonzero(finite)
         dropped = int(finite.size - keep.size)
         table, core, numbers = table[keep], core[keep], numbers[keep]
@@ -414,10 +423,12 @@ def read_trajectory(
             dropped=dropped,
         )
     stamps_col = picked[0]
-    if stamps_col == 0:
-        stamp_text = tuple(_split(line, delimiter, 1)[0] for _, line in rows)
+    if stamps_col == 0 and delimiter is None:
+        stamp_text = tuple([line.split(None, 1)[0] for line in rows])
+    elif stamps_col == 0:
+        stamp_text = tuple([line.split(delimiter, 1)[0].strip() for line in rows])
     else:
-        stamp_text = tuple(_split(line, delimiter)[stamps_col] for _, line in rows)
+        stamp_text = tuple(_split(line, delimiter)[stamps_col] for line in rows)
     stamps = core[:, 0] / 1e9 if fmt == "euroc" else core[:, 0].copy()
     positions = np.ascontiguousarray(core[:, 1:4])
     quaternions = core[:, [7, 4, 5, 6]] if fmt == "tum" else core[:, 4:8]

@@ -26,8 +26,8 @@ from ..core.trajectory_metrics import (
     ErrorStats,
     ape_errors,
     error_stats,
-    rpe_errors,
     rpe_pairs,
+    rpe_part_errors,
 )
 from ..core.transform import Transform
 from ..errors import DegenerateError, InputError
@@ -293,7 +293,7 @@ def align_trajectories(
         transform, conditioning, used = _fit(x, y, est, ref, first, second, opts)
         rotation, scale, translation = transform.rotation, transform.scale, transform.translation
         moved_all = scale * est.positions @ rotation.T + translation
-        rotated_all = np.einsum("ij,njk->nik", rotation, est.rotations)
+        rotated_all = rotation @ est.rotations  # R·R_i for every pose
         quaternions = None
         if est.quaternions is not None:
             q_align = rotation_quaternion(rotation)
@@ -305,8 +305,8 @@ def align_trajectories(
         ape = distances if opts.ape_part == "translation" else ape_errors(q_rot, q_pos, r, p, opts.ape_part)
         ape_rotation = ape if opts.ape_part == "rotation" else ape_errors(q_rot, q_pos, r, p, "rotation")
         pairs = rpe_pairs(p, opts.rpe_delta, opts.rpe_unit)
-        rpe_t = error_stats(rpe_errors(q_rot, q_pos, r, p, pairs, "translation"))
-        rpe_r = error_stats(rpe_errors(q_rot, q_pos, r, p, pairs, "rotation"))
+        rpe = rpe_part_errors(q_rot, q_pos, r, p, pairs)
+        rpe_t, rpe_r = error_stats(rpe["translation"]), error_stats(rpe["rotation"])
         ape_stats = error_stats(ape)
     estimated = time.perf_counter()
     diagonal = bounding_diagonal(y)
