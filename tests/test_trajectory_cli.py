@@ -263,3 +263,20 @@ def test_yaw_model_for_vio(cli, tmp_path):
     rigid = _doc(cli("align", tilted, gt_path, "--json", "-q"))["trajectory"]["ape"]["rmse"]
     yawed = _doc(cli("align", tilted, gt_path, "--model", "yaw", "--json", "-q"))["trajectory"]["ape"]["rmse"]
     assert rigid < 0.01 < 0.05 < yawed
+
+
+def test_library_call_and_light_imports():
+    import pointalign
+
+    result = pointalign.align_trajectories(str(EST), str(GT), model="similarity")
+    assert result.to_dict()["trajectory"]["association"]["matched"] == 270
+    code = (
+        "import sys; from pointalign.cli.main import main\n"
+        f"try:\n main(['align', {str(EST)!r}, {str(GT)!r}, '-q'])\nexcept SystemExit: pass\n"
+        "print(sorted(m for m in ('open3d', 'trimesh', 'scipy.spatial', 'polars') if m in sys.modules))"
+    )
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.stdout.strip().splitlines()[-1] == "[]", done.stdout + done.stderr

@@ -23,6 +23,9 @@ _EXPORTS = {
     "DegenerateError": ("pointalign.errors", "DegenerateError"),
     "NoConsensusError": ("pointalign.errors", "NoConsensusError"),
     "NotConvergedError": ("pointalign.errors", "NotConvergedError"),
+    "align_trajectories": ("pointalign.pipeline.trajectory", "align_trajectories"),
+    "TrajectoryOptions": ("pointalign.pipeline.trajectory", "TrajectoryOptions"),
+    "read_trajectory": ("pointalign.io.trajectories", "read_trajectory"),
 }
 
 __all__ = [
@@ -33,12 +36,15 @@ __all__ = [
     "NoConsensusError",
     "NotConvergedError",
     "PointAlignError",
+    "TrajectoryOptions",
     "Transform",
     "__version__",
     "align",
+    "align_trajectories",
     "estimate",
     "fit",
     "ransac",
+    "read_trajectory",
     "read_transform",
 ]
 
@@ -47,10 +53,12 @@ if TYPE_CHECKING:
     from .core.ransac import ransac
     from .core.transform import Transform
     from .errors import DegenerateError, InputError, NoConsensusError, NotConvergedError, PointAlignError
+    from .io.trajectories import read_trajectory
     from .io.transforms import read_transform
     from .pipeline.align import align
     from .pipeline.options import AlignOptions
     from .pipeline.result import AlignResult
+    from .pipeline.trajectory import TrajectoryOptions, align_trajectories
 
 
 def __getattr__(name: str) -> Any:
