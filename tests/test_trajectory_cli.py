@@ -280,3 +280,13 @@ def test_library_call_and_light_imports():
 
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.stdout.strip().splitlines()[-1] == "[]", done.stdout + done.stderr
+
+
+def test_info_describes_a_trajectory(cli):
+    run = cli("info", EST, "--json")
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    assert (doc["kind"], doc["format"], doc["poses"]) == ("trajectory", "tum", 270)
+    assert doc["time"]["rate_hz"] == pytest.approx(27.0, rel=0.01) and doc["time"]["sorted"] is True
+    pairs = json.loads(cli("info", SAMPLE_DATA / "control_points_3d.csv", "--json").out)
+    assert pairs["kind"] == "pairs"

@@ -33,6 +33,11 @@ def _attributes(cloud: Any) -> list[dict[str, Any]]:
 
 def describe(path: str, nan: str = "error") -> dict[str, Any]:
     """A dictionary for ``info``: a correspondence file when it has pair columns, else a cloud."""
+    from .trajectory_info import describe_trajectory
+
+    trajectory = describe_trajectory(path, nan)  # TUM, KITTI, EuRoC: poses, not points
+    if trajectory is not None:
+        return trajectory
     pairs_error: InputError | None = None
     if extension(path) in ("csv", "txt", "tsv", "npy"):
         try:
