@@ -290,3 +290,14 @@ def test_info_describes_a_trajectory(cli):
     assert doc["time"]["rate_hz"] == pytest.approx(27.0, rel=0.01) and doc["time"]["sorted"] is True
     pairs = json.loads(cli("info", SAMPLE_DATA / "control_points_3d.csv", "--json").out)
     assert pairs["kind"] == "pairs"
+
+
+def test_rpe_over_no_pairs_is_null_and_fails_its_gate(cli):
+    run = cli("align", EST, GT, "--rpe-delta", "1000", "--max-rpe", "0.1", "--json")
+    assert run.code == 3
+    doc = json.loads(run.out)
+    rpe = doc["trajectory"]["rpe"]
+    assert rpe["pairs"] == 0 and rpe["translation"]["rmse"] is None and rpe["rotation"]["max"] is None
+    gate = doc["gates"][0]
+    assert gate["name"] == "max_rpe" and gate["value"] is None and "over no poses" in gate["reason"]
+    assert "gives no pose pairs" in run.err and "NaN" not in run.out

@@ -273,7 +273,7 @@ def _gate(name: str, limit: Distance | None, value: float | None, diagonal: floa
         return None
     resolved = limit.resolve(diagonal)
     if value is None:
-        return Gate(name, resolved, float("nan"), False, "the statistic is over no poses")
+        return Gate(name, resolved, None, False, "the statistic is over no poses")  # type: ignore[arg-type]
     return Gate(name, resolved, value, value <= resolved)
 
 
