@@ -380,6 +380,7 @@ def read_trajectory(
     names: list[str] = _split(header, delimiter) if header is not None else []
     layout = LAYOUTS[fmt]
     width = len(layout)
+    expected: int | None
     if columns is not None:
         picked = _resolve_columns(path, columns, names, fmt, header_line)
         expected = len(names)
@@ -438,7 +439,8 @@ def read_trajectory(
     if zero.size:
         k = int(zero[0])
         raise InputError(f"{path}: line {numbers[k]}: the quaternion has zero length, not an orientation")
-    extra, extra_names = None, ()
+    extra: np.ndarray | None = None
+    extra_names: tuple[str, ...] = ()
     if fmt == "euroc" and columns is None and table.shape[1] > width:
         extra = np.ascontiguousarray(table[:, width:])
         extra_names = tuple(names[width:]) if names else tuple(f"column {k + 1}" for k in range(width, table.shape[1]))
