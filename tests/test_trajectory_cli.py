@@ -116,6 +116,8 @@ def test_options_that_do_not_apply(cli, pair):
     assert run.code == 2 and "--align-origin" in run.err
     run = cli("align", est, gt, "--ape-part", "rotation", "--max-rmse", "1%")
     assert run.code == 2 and "a percentage is of a length" in run.err
+    run = cli("align", est, gt, "--model", "none", "--align-first", "10")
+    assert run.code == 2 and "fits nothing" in run.err
     run = cli("align", est, gt, "--rpe-delta", "1.5")
     assert run.code == 2 and "whole number of frames" in run.err
 

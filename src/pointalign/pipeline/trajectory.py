@@ -98,6 +98,8 @@ class TrajectoryOptions:
             raise InputError(f"--align-first must be at least 1, got {self.align_first}")
         if self.align_origin and self.model not in ("rigid", "none"):
             raise InputError(f"--align-origin makes the first poses equal (no fit): it excludes --model {self.model}")
+        if self.model == "none" and self.align_first is not None and not self.align_origin:
+            raise InputError("--align-first N chooses the poses a model is fitted on: --model none fits nothing")
         if self.align_origin and self.align_first is not None:
             raise InputError("--align-origin uses the first pose only: it excludes --align-first")
         if self.ape_part not in APE_PARTS:
