@@ -303,3 +303,11 @@ def test_rpe_over_no_pairs_is_null_and_fails_its_gate(cli):
     gate = doc["gates"][0]
     assert gate["name"] == "max_rpe" and gate["value"] is None and "over no poses" in gate["reason"]
     assert "gives no pose pairs" in run.err and "NaN" not in run.out
+
+
+def test_sample_trajectories_are_generated():
+    from pointalign.sample_trajectories import FILES, trajectory_pair
+
+    groundtruth, estimate = trajectory_pair()
+    assert (SAMPLE_DATA / FILES[0]).read_bytes() == groundtruth
+    assert (SAMPLE_DATA / FILES[1]).read_bytes() == estimate
