@@ -209,7 +209,9 @@ def test_report_has_views_and_error_over_time(cli, tmp_path):
     report = tmp_path / "traj.html"
     assert cli("align", EST, GT, "--report", report, "-q").code == 0
     page = report.read_text()
-    assert page.count("<svg") >= 4 and "Top view" in page and "APE over time" in page and "RPE over time" in page
+    assert (
+        page.count("<svg") >= 4 and "Top view" in page and "Error over time" in page and "RPE translation, 0–" in page
+    )
     assert "http" not in page.split("</style>")[1].split("<pre>")[0]  # self-contained
 
 

@@ -16,6 +16,16 @@ def _stat_rows(name: str, block: dict[str, Any]) -> tuple[str, str]:
     return name, f"{cells} {escape(block.get('unit') or '')} (over {block['count']})"
 
 
+def _alignment(block: dict[str, Any]) -> str:
+    if block["model"] == "none":
+        return "none (the estimate as it is)"
+    if block["model"] == "origin":
+        return "origin: the first estimated pose made equal to the first ground-truth pose"
+    return f"{block['model']}, fitted on {block['poses_used']} matched poses" + (
+        f" (the first {block['align_first']})" if block["align_first"] else ""
+    )
+
+
 def trajectory_report(document: dict[str, Any], result: Any, title: str) -> str:
     """One self-contained page: what was matched, the top (x, y) views, the errors along the trajectory."""
     block = document["trajectory"]
@@ -29,7 +39,7 @@ def trajectory_report(document: dict[str, Any], result: Any, title: str) -> str:
             f"{a['method']}: {a['matched']} matched, {a['dropped_estimate']} estimate and "
             f"{a['dropped_groundtruth']} ground-truth poses dropped, {a['duplicates']} duplicates",
         ),
-        ("alignment", escape(json.dumps(block["alignment"]))),
+        ("alignment", escape(_alignment(block["alignment"]))),
         _stat_rows(f"APE {block['ape']['part']}", block["ape"]),
         _stat_rows(f"RPE translation (Δ {block['rpe']['delta']} {block['rpe']['unit']})", block["rpe"]["translation"]),
         _stat_rows(f"RPE rotation (Δ {block['rpe']['delta']} {block['rpe']['unit']})", block["rpe"]["rotation"]),
@@ -44,23 +54,21 @@ def trajectory_report(document: dict[str, Any], result: Any, title: str) -> str:
     parts.append(
         scatter([(ref.positions, _TARGET, "ground truth"), (after, _MOVED, "aligned estimate")], (0, 1), "after")
     )
-    parts.append("</div><h2>Error over time</h2><div class='views'>")
+    parts.append("</div><h2>Error over time (APE per matched pose, RPE per pose pair)</h2><div class='views'>")
     if ref.timestamps is not None and first.size:
         t = ref.timestamps[first]
-        span = f"{t[0] - t[0]:.1f}–{t[-1] - t[0]:.1f} s"
+        span = f"0–{t[-1] - t[0]:.1f} s"
     else:
         span = f"poses 0–{max(first.size - 1, 0)}"
     unit = block["ape"]["unit"]
-    parts.append(
-        line_chart([(result.ape.tolist(), "#e45756", f"APE {block['ape']['part']} {unit}")], f"APE over time ({span})")
-    )
+    parts.append(line_chart([(result.ape.tolist(), "#e45756", unit)], f"APE {block['ape']['part']}, {span}"))
     if result.rpe_pairs.shape[0]:
         from ..core.trajectory_metrics import rpe_errors
 
         p, r = result.aligned_positions[second], result.aligned_rotations[second]
         q_pos, q_rot = ref.positions[first], ref.rotations[first]
         values = rpe_errors(q_rot, q_pos, r, p, result.rpe_pairs, "translation")
-        parts.append(line_chart([(values.tolist(), "#4c78a8", "RPE translation m")], f"RPE over time ({span})"))
+        parts.append(line_chart([(values.tolist(), "#4c78a8", "m")], f"RPE translation, {span}"))
     parts.append("</div>")
     parts.append("<h2>Result document</h2><pre>" + escape(json.dumps(document, indent=2)[:200_000]) + "</pre>")
     return _html(title, "".join(parts))
