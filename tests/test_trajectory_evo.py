@@ -7,6 +7,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from tests.conftest import REALDATA, needs_realdata
 from tests.trajectory_data import estimate_from, ground_truth, write_euroc, write_kitti, write_tum
@@ -286,3 +288,38 @@ def test_one_to_one_where_evo_pairs_twice():
     assert long_ == [1, 2, 2, 4]  # evo: ground-truth pose 2 used twice
     ours = associate_by_time(gt, est, 0.01, 0.0)
     assert ours.first.tolist() == [1, 2, 4] and ours.second.tolist() == [0, 1, 3] and ours.duplicates == 1
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    n_gt=st.integers(1, 60),
+    n_est=st.integers(1, 60),
+    rate=st.floats(5.0, 200.0),
+    jitter=st.floats(0.0, 0.02),
+    offset=st.floats(-0.05, 0.05),
+    max_diff=st.sampled_from([0.0, 0.005, 0.01, 0.03]),
+    seed=st.integers(0, 10_000),
+    shuffle=st.booleans(),
+)
+def test_association_is_evos_minus_its_duplicates(n_gt, n_est, rate, jitter, offset, max_diff, seed, shuffle):
+    """Random stamp sets: the pairs are evo's, except that a pose evo uses twice is kept once (the nearer)."""
+    from pointalign.core.association import associate_by_time
+
+    rng = np.random.default_rng(seed)
+    gt = 100.0 + np.sort(rng.uniform(0, n_gt / rate, n_gt))
+    est = 100.0 + np.sort(rng.uniform(0, n_est / rate, n_est)) + rng.uniform(-jitter, jitter, n_est)
+    if shuffle:
+        est = est[rng.permutation(n_est)]
+    ours = associate_by_time(gt, est, max_diff, offset)
+    second_longer = n_est > n_gt
+    short, long_ = (gt, est) if second_longer else (est, gt)
+    i_short, i_long = sync.matching_time_indices(short, long_, max_diff, offset if second_longer else -offset)
+    evo_pairs = (
+        list(zip(i_long, i_short, strict=True)) if not second_longer else list(zip(i_short, i_long, strict=True))
+    )
+    ours_pairs = list(zip(ours.first.tolist(), ours.second.tolist(), strict=True))
+    assert set(ours_pairs) <= set(evo_pairs)
+    assert len(evo_pairs) - len(ours_pairs) == ours.duplicates
+    used = [p[1] if second_longer else p[0] for p in evo_pairs]
+    if len(set(used)) == len(used):  # evo's pairs one-to-one: ours are exactly evo's, in evo's order
+        assert ours_pairs == evo_pairs
