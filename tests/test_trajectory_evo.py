@@ -7,17 +7,16 @@ import json
 
 import numpy as np
 import pytest
+from evo.core import metrics as evo_metrics  # evo is in the test extra: a missing evo fails, never skips
+from evo.core import sync
+from evo.main_ape import ape as evo_ape
+from evo.main_rpe import rpe as evo_rpe
+from evo.tools import file_interface
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.conftest import REALDATA, needs_realdata
 from tests.trajectory_data import estimate_from, ground_truth, write_euroc, write_kitti, write_tum
-
-evo_metrics = pytest.importorskip("evo.core.metrics")
-from evo.core import sync  # noqa: E402
-from evo.main_ape import ape as evo_ape  # noqa: E402
-from evo.main_rpe import rpe as evo_rpe  # noqa: E402
-from evo.tools import file_interface  # noqa: E402
 
 TRAJ = REALDATA / "trajectories"
 STATS = ("rmse", "mean", "median", "std", "min", "max", "sse")
