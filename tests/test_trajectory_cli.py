@@ -313,3 +313,18 @@ def test_sample_trajectories_are_generated():
     groundtruth, estimate = trajectory_pair()
     assert (SAMPLE_DATA / FILES[0]).read_bytes() == groundtruth
     assert (SAMPLE_DATA / FILES[1]).read_bytes() == estimate
+
+
+def test_expect_gates_on_the_alignment(cli, tmp_path):
+    # the sample estimate is the ground truth turned 40° about z and shifted by (0.5, -0.2, -1)
+    angle = np.deg2rad(40.0)
+    r = np.array([[np.cos(angle), -np.sin(angle), 0.0], [np.sin(angle), np.cos(angle), 0.0], [0.0, 0.0, 1.0]])
+    truth = np.eye(4)
+    truth[:3, :3] = r.T
+    truth[:3, 3] = -r.T @ np.array([0.5, -0.2, -1.0])
+    expect = tmp_path / "truth.txt"
+    np.savetxt(expect, truth)
+    run = cli("align", EST, GT, "--expect", expect, "--max-rotation-error", "0.5", "--max-translation-error", "0.05")
+    assert run.code == 0, run.err
+    run = cli("align", EST, GT, "--expect", expect, "--max-rotation-error", "0.01", "-q")
+    assert run.code == 3 and "max_rotation_error" in run.err
