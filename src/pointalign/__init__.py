@@ -10,11 +10,11 @@ from typing import TYPE_CHECKING, Any
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "fit": ("pointalign.core.closed_form", "fit"),
+    "fit": ("pointalign.library", "fit"),
     "estimate": ("pointalign.core.closed_form", "estimate"),
-    "ransac": ("pointalign.core.ransac", "ransac"),
+    "ransac": ("pointalign.library", "ransac"),
     "Transform": ("pointalign.core.transform", "Transform"),
-    "align": ("pointalign.pipeline.align", "align"),
+    "align": ("pointalign.library", "align"),
     "AlignOptions": ("pointalign.pipeline.options", "AlignOptions"),
     "AlignResult": ("pointalign.pipeline.result", "AlignResult"),
     "read_transform": ("pointalign.io.transforms", "read_transform"),
@@ -26,6 +26,8 @@ _EXPORTS = {
     "align_trajectories": ("pointalign.pipeline.trajectory", "align_trajectories"),
     "TrajectoryOptions": ("pointalign.pipeline.trajectory", "TrajectoryOptions"),
     "read_trajectory": ("pointalign.io.trajectories", "read_trajectory"),
+    "RowsDoNotCorrespondError": ("pointalign.errors", "RowsDoNotCorrespondError"),
+    "InternalError": ("pointalign.errors", "InternalError"),
 }
 
 __all__ = [
@@ -33,9 +35,11 @@ __all__ = [
     "AlignResult",
     "DegenerateError",
     "InputError",
+    "InternalError",
     "NoConsensusError",
     "NotConvergedError",
     "PointAlignError",
+    "RowsDoNotCorrespondError",
     "TrajectoryOptions",
     "Transform",
     "__version__",
@@ -49,13 +53,20 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from .core.closed_form import estimate, fit
-    from .core.ransac import ransac
+    from .core.closed_form import estimate
     from .core.transform import Transform
-    from .errors import DegenerateError, InputError, NoConsensusError, NotConvergedError, PointAlignError
+    from .errors import (
+        DegenerateError,
+        InputError,
+        InternalError,
+        NoConsensusError,
+        NotConvergedError,
+        PointAlignError,
+        RowsDoNotCorrespondError,
+    )
     from .io.trajectories import read_trajectory
     from .io.transforms import read_transform
-    from .pipeline.align import align
+    from .library import align, fit, ransac
     from .pipeline.options import AlignOptions
     from .pipeline.result import AlignResult
     from .pipeline.trajectory import TrajectoryOptions, align_trajectories

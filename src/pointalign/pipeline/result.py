@@ -107,6 +107,7 @@ class AlignResult:
     target_points: Any = None
     warnings: tuple[str, ...] = ()
     up: str | None = None  # the vertical axis of a constrained model (yaw, yaw-similarity, planar)
+    pairing_rule: str | None = None  # which rule of --pairing chose the pairing (pipeline.pairing.PAIRING_RULES)
 
     @property
     def dimension(self) -> int:
@@ -120,6 +121,16 @@ class AlignResult:
     def inlier_count(self) -> int:
         return int(np.count_nonzero(self.inlier_mask))
 
+    def __repr__(self) -> str:
+        """One line a Python user can read (the arrays are in the fields and in ``to_dict()``)."""
+        rmse = self.stats.rmse
+        shown = "None" if rmse is None else f"{rmse:.6g}"
+        return (
+            f"AlignResult(status={self.status!r}, model={self.model!r}, dimension={self.dimension}, "
+            f"pairing={self.pairing!r}, rotation_deg={self.transform.rotation_angle_deg:.6g}, rmse={shown}, "
+            f"inliers={self.inlier_count}/{int(self.inlier_mask.shape[0])})"
+        )
+
     def to_dict(self) -> dict[str, Any]:
         t = self.transform
         total = int(self.inlier_mask.shape[0])
@@ -130,6 +141,7 @@ class AlignResult:
             "model": self.model,
             "dimension": self.dimension,
             "pairing": self.pairing,
+            "pairing_rule": self.pairing_rule,
             "transform": transform_block(t),
             "residuals": self.stats.to_dict(),
             "inliers": {
