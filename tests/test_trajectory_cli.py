@@ -209,10 +209,11 @@ def test_report_has_views_and_error_over_time(cli, tmp_path):
     report = tmp_path / "traj.html"
     assert cli("align", EST, GT, "--report", report, "-q").code == 0
     page = report.read_text()
+    assert page.count("<svg") >= 4 and "Top view" in page and "Error over time" in page
     assert (
-        page.count("<svg") >= 4 and "Top view" in page and "Error over time" in page and "RPE translation, 0–" in page
+        "APE per matched pose" in page and "RPE per pose pair" in page and "time since the first matched pose" in page
     )
-    assert "http" not in page.split("</style>")[1].split("<pre>")[0]  # self-contained
+    assert 'src="http' not in page and 'href="http' not in page and "<script src" not in page  # self-contained
 
 
 def test_batch_rows_with_trajectories(cli, tmp_path):

@@ -24,8 +24,8 @@ Trajectories (TUM, KITTI, EuRoC; the estimate first, mapped onto the ground trut
   pointalign align vio.txt gt.txt --model yaw --up z          # VIO: gravity known, 4 DoF (yaw, x, y, z)
 """
 
+TRAJECTORY_FORMATS = ("tum", "kitti", "euroc")  # values of align's --format (the stdio option) for trajectories
 _TRAJECTORY_KEYS = (
-    "format",
     "t_max_diff",
     "t_offset",
     "align_first",
@@ -37,12 +37,6 @@ _TRAJECTORY_KEYS = (
 )
 
 trajectory_options = stack(
-    click.option(
-        "--format",
-        "format",
-        type=click.Choice(["tum", "kitti", "euroc"]),
-        help="Trajectories: the files' format (default: sniffed from the content).",
-    ),
     click.option(
         "--t-max-diff",
         type=click.FloatRange(min=0.0),
@@ -82,7 +76,10 @@ trajectory_options = stack(
 def is_trajectory_call(files: tuple[str, ...], opts: dict[str, Any]) -> bool:
     """True when the two files are trajectories (``--format``, or either is sniffed as one)."""
     given = [k for k in _TRAJECTORY_KEYS if opts.get(k) not in (None, False)]
-    if len(files) == 2 and opts.get("format") is not None:
+    fmt = opts.get("stdio_format")
+    if fmt is not None and str(fmt).lower() in TRAJECTORY_FORMATS:
+        if len(files) != 2:
+            raise click.UsageError(f"--format {fmt}: a trajectory format takes ESTIMATE GROUNDTRUTH (two files)")
         return True
     if len(files) == 2:
         from ..io.trajectories import sniff_trajectory
@@ -120,8 +117,11 @@ def trajectory_options_from(opts: dict[str, Any]) -> Any:
     from ..pipeline.trajectory import TrajectoryOptions
 
     columns = tuple(c for c in opts["columns"].split(",") if c.strip()) if opts.get("columns") else None
+    fmt = opts.get("stdio_format")
+    if fmt is not None and str(fmt).lower() not in TRAJECTORY_FORMATS:
+        raise click.UsageError(f"--format {fmt}: trajectories are tum, kitti or euroc")
     settings: dict[str, Any] = {
-        "format": opts.get("format"),
+        "format": None if fmt is None else str(fmt).lower(),
         "columns": columns,
         "nan": opts.get("nan", "error"),
         "model": opts.get("model", "rigid"),

@@ -21,10 +21,12 @@ from ..io.clouds import read_cloud
 from ..io.correspondences import read_pairs
 from ..io.files import InputInfo
 from ..io.transforms import read_transform_noted
+from ..progress import report
 from .gates import GateLimits, evaluate_gates
 from .options import AlignOptions, Distance
 from .pairing import index_misfit, pair_points, pairing_rule, require_rows_correspond
 from .result import AlignResult, IcpInfo, RansacInfo
+from .survey import global_test_gate, pair_weights, survey_fit
 
 
 def _is_path(value: Any) -> bool:
@@ -52,6 +54,7 @@ def _pairs_from_file_or_array(source: Any, options: AlignOptions) -> dict[str, A
             "ids": pairs.ids,
             "inputs": (pairs.info,),
             "dropped": pairs.dropped,
+            "sigmas": pairs.sigmas,
         }
     array = np.asarray(source, dtype=np.float64)
     if array.ndim != 2 or array.shape[1] % 2:
@@ -154,10 +157,14 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
     notes = tuple(note for note in (init_note, expect_note) if note)
     with threadpool_limits(limits=1, user_api="blas"):
         if target is None:
+            report("reading", str(source) if _is_path(source) else "pairs")
             data = _pairs_from_file_or_array(source, opts)
             data.update(pairing="pairs", detail={}, cloud=None, rule="pairs_file")
         else:
-            src, dst = _as_cloud(source, "source", opts.nan), _as_cloud(target, "target", opts.nan)
+            report("reading", str(source) if _is_path(source) else "source")
+            src = _as_cloud(source, "source", opts.nan)
+            report("reading", str(target) if _is_path(target) else "target")
+            dst = _as_cloud(target, "target", opts.nan)
             choice = pairing_rule(opts.pairing, src, dst)
             pairing = choice.pairing
             data = {
@@ -174,7 +181,20 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             else:
                 data.update(source=src.points, target=dst.points, ids=None, detail={})
         read_done = time.perf_counter()
+        report("estimating", data["pairing"])
         x, y, w = data["source"], data["target"], data["weights"]
+        survey = None
+        if data["pairing"] in ("features", "nearest") and (opts.sigma is not None or opts.require_global_test):
+            raise InputError(
+                f"--sigma and --require-global-test test matched pairs; --pairing {data['pairing']} registers clouds "
+                "without pairs (give matched points: an id column, or --pairing index)"
+            )
+        if opts.robust is not None and data["pairing"] in ("features", "nearest"):
+            raise InputError("--robust snooping tests matched pairs; clouds registered without pairs have none")
+        if data["pairing"] not in ("features", "nearest"):
+            w, sigma_unit = pair_weights(w, data.get("sigmas"), opts.sigma, data["inputs"][0].path)
+            if opts.require_global_test and sigma_unit is None:
+                raise InputError("--require-global-test needs the a-priori sigma: --sigma S or a sigma column")
         diagonal = bounding_diagonal(y) if _uses_percent(opts) or data["pairing"] in ("features", "nearest") else np.nan
         icp_info = None
         warnings: tuple[str, ...] = ()
@@ -184,13 +204,15 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             data["detail"] = detail
         else:
             transform, inliers, conditioning, threshold, ransac_info = _estimate_pairs(x, y, w, opts, diagonal)
+            transform, inliers, survey = survey_fit(transform, x, y, w, inliers, opts, sigma_unit)
+            warnings = survey.warnings
             residuals = pair_residuals(transform, x, y)
         stats = residual_stats(residuals[inliers])
         if data["pairing"] == "index" and not opts.ransac:
             if data["rule"] == "tables_equal_counts":
                 require_rows_correspond(stats.rmse, src, dst)
             else:
-                warnings = _index_pairing_warning(stats.rmse, y)
+                warnings = warnings + _index_pairing_warning(stats.rmse, y)
     estimated = time.perf_counter()
     limits = GateLimits(
         opts.max_rmse,
@@ -205,6 +227,8 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             f"{opts.expect}: a {limits.expect.dimension}-D transform, the data are {transform.dimension}-D"
         )
     gates = evaluate_gates(limits, stats, inliers, diagonal, transform)
+    if opts.require_global_test and survey is not None:
+        gates = (*gates, global_test_gate(survey))
     timing = {"read": read_done - started, "estimate": estimated - read_done, "total": time.perf_counter() - started}
     return AlignResult(
         transform=transform,
@@ -230,6 +254,8 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         warnings=(*notes, *warnings),
         up=opts.up if opts.model in ("yaw", "yaw-similarity", "planar") else None,
         pairing_rule=data["rule"],
+        survey=survey,
+        helmert_convention=opts.helmert_convention,
     )
 
 

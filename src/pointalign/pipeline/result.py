@@ -65,11 +65,15 @@ class IcpInfo:
     fitness: float
     rmse: float
     history: tuple[tuple[int, float, float, float], ...]  # (iteration, max_distance, fitness, rmse)
+    levels: tuple[int, ...] = ()  # iterations per level (coarse, fine) when ICP ran coarse to fine
 
     @classmethod
     def from_result(cls, result: Any, method: str) -> IcpInfo:
         steps = tuple((s.iteration, s.max_distance, s.fitness, s.rmse) for s in result.history)
-        return cls(method, result.iterations, result.converged, result.max_distance, result.fitness, result.rmse, steps)
+        levels = tuple(getattr(result, "levels", ()))
+        return cls(
+            method, result.iterations, result.converged, result.max_distance, result.fitness, result.rmse, steps, levels
+        )
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -80,6 +84,10 @@ class IcpInfo:
             "fitness": self.fitness,
             "rmse": self.rmse,
             "history": [{"iteration": i, "max_distance": d, "fitness": f, "rmse": r} for i, d, f, r in self.history],
+            "levels": [
+                {"level": name, "iterations": n}
+                for name, n in zip(("coarse", "fine") if len(self.levels) == 2 else (), self.levels, strict=False)
+            ],
         }
 
 
@@ -108,6 +116,8 @@ class AlignResult:
     warnings: tuple[str, ...] = ()
     up: str | None = None  # the vertical axis of a constrained model (yaw, yaw-similarity, planar)
     pairing_rule: str | None = None  # which rule of --pairing chose the pairing (pipeline.pairing.PAIRING_RULES)
+    survey: Any = None  # pipeline.survey.Survey for correspondence fits: the uncertainty block
+    helmert_convention: str = "position_vector"
 
     @property
     def dimension(self) -> int:
@@ -165,6 +175,15 @@ class AlignResult:
             document["warnings"] = list(self.warnings)
         if self.up is not None:
             document["up"] = self.up
+        document["uncertainty"] = None
+        if self.survey is not None:
+            from .survey import uncertainty_block
+
+            document["uncertainty"] = uncertainty_block(self.survey, self.ids, self.inlier_mask)
+        if self.dimension == 3:
+            from .survey import helmert_block
+
+            document["helmert"] = helmert_block(t, self.survey, self.helmert_convention)
         return document
 
 

@@ -6,8 +6,10 @@ import json
 from html import escape
 from typing import Any
 
-from .page import _MOVED, _SOURCE, _TARGET, _html, _numbers, _rows
-from .svg import line_chart, scatter
+import numpy as np
+
+from .charts import Layer, Series, line_chart, scatter
+from .page import _MOVED, _SOURCE, _TARGET, _html, _matrix, _numbers, _rows
 
 
 def _stat_rows(name: str, block: dict[str, Any]) -> tuple[str, str]:
@@ -31,44 +33,64 @@ def trajectory_report(document: dict[str, Any], result: Any, title: str) -> str:
     block = document["trajectory"]
     a = block["association"]
     est, ref = result.estimate, result.groundtruth
-    parts = [f"<h1>{escape(title)}</h1>"]
+    status = str(document.get("status"))
+    parts = [f"<h1>{escape(title)} <span class='status {escape(status)}'>{escape(status)}</span></h1>"]
+    rpe = block["rpe"]
     rows = [
         ("formats", f"estimate {escape(est.format)} · ground truth {escape(ref.format)}"),
         (
             "association",
-            f"{a['method']}: {a['matched']} matched, {a['dropped_estimate']} estimate and "
+            f"{escape(a['method'])}: {a['matched']} matched, {a['dropped_estimate']} estimate and "
             f"{a['dropped_groundtruth']} ground-truth poses dropped, {a['duplicates']} duplicates",
         ),
         ("alignment", escape(_alignment(block["alignment"]))),
         _stat_rows(f"APE {block['ape']['part']}", block["ape"]),
-        _stat_rows(f"RPE translation (Δ {block['rpe']['delta']} {block['rpe']['unit']})", block["rpe"]["translation"]),
-        _stat_rows(f"RPE rotation (Δ {block['rpe']['delta']} {block['rpe']['unit']})", block["rpe"]["rotation"]),
+        _stat_rows(f"RPE translation (Δ {rpe['delta']} {rpe['unit']})", rpe["translation"]),
+        _stat_rows(f"RPE rotation (Δ {rpe['delta']} {rpe['unit']})", rpe["rotation"]),
     ]
     parts.append("<h2>Trajectory</h2>" + _rows(rows))
-    parts.append("<h2>Alignment</h2>" + _numbers(document))
+    parts.append("<h2>Alignment</h2>" + _rows(_numbers(document)))
+    t = document.get("transform") or {}
+    parts.append(_matrix(t.get("matrix", []), "matrix, estimate → ground truth (row-major, full precision)"))
     first, second = result.association.first, result.association.second
-    before = est.positions
-    after = result.aligned_positions
     parts.append("<h2>Top view (x, y)</h2><div class='views'>")
-    parts.append(scatter([(ref.positions, _TARGET, "ground truth"), (before, _SOURCE, "estimate")], (0, 1), "before"))
-    parts.append(
-        scatter([(ref.positions, _TARGET, "ground truth"), (after, _MOVED, "aligned estimate")], (0, 1), "after")
-    )
-    parts.append("</div><h2>Error over time (APE per matched pose, RPE per pose pair)</h2><div class='views'>")
+    truth = Layer(ref.positions, _TARGET, "ground truth")
+    parts.append(scatter([truth, Layer(est.positions, _SOURCE, "estimate")], (0, 1), "before alignment"))
+    parts.append(scatter([truth, Layer(result.aligned_positions, _MOVED, "aligned estimate")], (0, 1), "after"))
+    parts.append("</div><h2>Error over time</h2><div class='views'>")
     if ref.timestamps is not None and first.size:
-        t = ref.timestamps[first]
-        span = f"0–{t[-1] - t[0]:.1f} s"
+        when = ref.timestamps[first] - ref.timestamps[first[0]]
+        x_label = "time since the first matched pose (s)"
     else:
-        span = f"poses 0–{max(first.size - 1, 0)}"
-    unit = block["ape"]["unit"]
-    parts.append(line_chart([(result.ape.tolist(), "#e45756", unit)], f"APE {block['ape']['part']}, {span}"))
+        when = np.arange(first.size, dtype=float)
+        x_label = "pose (KITTI line)"
+    unit = block["ape"]["unit"] or "—"
+    parts.append(
+        line_chart(
+            [Series(when.tolist(), result.ape.tolist(), "#e45756", f"APE {block['ape']['part']}")],
+            "APE per matched pose",
+            x_label,
+            unit,
+        )
+    )
     if result.rpe_pairs.shape[0]:
-        from ..core.trajectory_metrics import rpe_errors
+        from ..core.trajectory_metrics import rpe_part_errors
 
         p, r = result.aligned_positions[second], result.aligned_rotations[second]
-        q_pos, q_rot = ref.positions[first], ref.rotations[first]
-        values = rpe_errors(q_rot, q_pos, r, p, result.rpe_pairs, "translation")
-        parts.append(line_chart([(values.tolist(), "#4c78a8", "m")], f"RPE translation, {span}"))
+        errors = rpe_part_errors(ref.rotations[first], ref.positions[first], r, p, result.rpe_pairs)
+        x = when[result.rpe_pairs[:, 1]].tolist()
+        parts.append(
+            line_chart(
+                [
+                    Series(x, errors["translation"].tolist(), "#4c78a8", "RPE translation (m)"),
+                    Series(x, errors["rotation"].tolist(), "#f58518", "RPE rotation (deg)", axis="right"),
+                ],
+                f"RPE per pose pair (Δ {rpe['delta']} {rpe['unit']})",
+                x_label,
+                "m",
+                right_label="deg",
+            )
+        )
     parts.append("</div>")
     parts.append("<h2>Result document</h2><pre>" + escape(json.dumps(document, indent=2)[:200_000]) + "</pre>")
     return _html(title, "".join(parts))
