@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
-from rich.console import Console
 from rich.table import Table
 
 
@@ -20,7 +18,6 @@ def _stats(block: dict[str, Any], unit: str) -> str:
 
 
 def print_trajectory_summary(result: Any, document: dict[str, Any], verbose: int = 0) -> None:
-    console = Console(stderr=True, highlight=False, width=None if sys.stderr.isatty() else 120)
     block = document["trajectory"]
     table = Table(
         title="pointalign: estimate → ground truth", show_header=False, title_justify="left", box=None, padding=(0, 2)
@@ -77,4 +74,6 @@ def print_trajectory_summary(result: Any, document: dict[str, Any], verbose: int
     table.add_row(
         "time", f"read {timing['read']:.3f} s, estimate {timing['estimate']:.3f} s, total {timing['total']:.3f} s"
     )
-    console.print(table)
+    from .console import print_renderables  # one line per row off a terminal, as the other summaries
+
+    print_renderables(table)
