@@ -128,6 +128,11 @@ cloud_options = stack(
         type=click.Path(dir_okay=False),
         help="Clouds: starting transform (.txt, .npy, .json) for --pairing nearest.",
     ),
+    click.option(
+        "--phase-cell",
+        type=DISTANCE,
+        help="Clouds, --pairing phase: the finest raster's cell (default: the larger cloud's diameter / 128).",
+    ),
 )
 precision_option = click.option(
     "--precision",

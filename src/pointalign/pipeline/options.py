@@ -10,7 +10,7 @@ import numpy as np
 from .. import defaults
 from ..errors import InputError
 
-PAIRINGS = ("auto", "index", "id", "features", "nearest")
+PAIRINGS = ("auto", "index", "id", "features", "nearest", "phase")
 _DISTANCE = re.compile(r"^\s*([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*(%?)\s*$")
 
 
@@ -78,6 +78,8 @@ class AlignOptions:
     expect: str | None = None  # path of the expected transform
     max_rotation_error: float | None = None  # degrees
     max_translation_error: Distance | None = None
+    # phase correlation (--pairing phase): the finest raster's cell
+    phase_cell: Distance | None = None
     # constrained models (yaw, yaw-similarity, planar): the vertical axis
     up: str = defaults.UP
     # survey: uncertainty, the global test, data snooping, Helmert output
@@ -128,7 +130,7 @@ class AlignOptions:
             raise InputError(
                 f"--helmert-convention must be position_vector or coordinate_frame, got {self.helmert_convention!r}"
             )
-        if self.robust is not None and self.pairing in ("features", "nearest"):
+        if self.robust is not None and self.pairing in ("features", "nearest", "phase"):
             raise InputError("--robust snooping tests matched pairs; clouds registered without pairs have none")
 
     def icp_method_for(self, dimension: int) -> str:

@@ -56,22 +56,29 @@ def is_table_of_points(cloud: Cloud) -> bool:
     return fmt == "array" or (fmt in TABLE_FORMATS and bool(cloud.extras.get("named_columns")))
 
 
-def pairing_rule(requested: str, source: Cloud, target: Cloud) -> PairingChoice:
+def pairing_rule(requested: str, source: Cloud, target: Cloud, model: str = "rigid") -> PairingChoice:
     """The contract's ``auto``: id when both files carry ids; index for two tables of points with equal
-    counts; else features (cloud formats whatever their counts, and tables of different lengths)."""
+    counts; else a registration without correspondences (cloud formats whatever their counts, and tables
+    of different lengths): ``global_pairing``."""
     if requested != "auto":
         return PairingChoice(requested, "requested")
     if "id" in source.attributes and "id" in target.attributes:
         return PairingChoice("id", "id_columns")
     if not (is_table_of_points(source) and is_table_of_points(target)):
-        return PairingChoice("features", "cloud_format")
+        return PairingChoice(global_pairing(source.dimension, model), "cloud_format")
     if source.count == target.count:
         return PairingChoice("index", "tables_equal_counts")
-    return PairingChoice("features", "counts_differ")
+    return PairingChoice(global_pairing(source.dimension, model), "counts_differ")
 
 
-def choose_pairing(requested: str, source: Cloud, target: Cloud) -> str:
-    return pairing_rule(requested, source, target).pairing
+def global_pairing(dimension: int, model: str) -> str:
+    """Phase correlation for 2-D scans (FPFH is 3-D only) and for gravity-aligned 3-D clouds
+    (``--model yaw``: yaw and a translation are what it estimates); features otherwise."""
+    return "phase" if dimension == 2 or model == "yaw" else "features"
+
+
+def choose_pairing(requested: str, source: Cloud, target: Cloud, model: str = "rigid") -> str:
+    return pairing_rule(requested, source, target, model).pairing
 
 
 def index_misfit(rmse: float | None, target: np.ndarray) -> float | None:
