@@ -23,6 +23,9 @@ _EXPORTS = {
     "DegenerateError": ("pointalign.errors", "DegenerateError"),
     "NoConsensusError": ("pointalign.errors", "NoConsensusError"),
     "NotConvergedError": ("pointalign.errors", "NotConvergedError"),
+    "align_trajectories": ("pointalign.pipeline.trajectory", "align_trajectories"),
+    "TrajectoryOptions": ("pointalign.pipeline.trajectory", "TrajectoryOptions"),
+    "read_trajectory": ("pointalign.io.trajectories", "read_trajectory"),
     "RowsDoNotCorrespondError": ("pointalign.errors", "RowsDoNotCorrespondError"),
     "UnverifiedError": ("pointalign.errors", "UnverifiedError"),
     "InternalError": ("pointalign.errors", "InternalError"),
@@ -38,13 +41,16 @@ __all__ = [
     "NotConvergedError",
     "PointAlignError",
     "RowsDoNotCorrespondError",
+    "TrajectoryOptions",
     "Transform",
     "UnverifiedError",
     "__version__",
     "align",
+    "align_trajectories",
     "estimate",
     "fit",
     "ransac",
+    "read_trajectory",
     "read_transform",
 ]
 
@@ -61,10 +67,12 @@ if TYPE_CHECKING:
         RowsDoNotCorrespondError,
         UnverifiedError,
     )
+    from .io.trajectories import read_trajectory
     from .io.transforms import read_transform
     from .library import align, fit, ransac
     from .pipeline.options import AlignOptions
     from .pipeline.result import AlignResult
+    from .pipeline.trajectory import TrajectoryOptions, align_trajectories
 
 
 def __getattr__(name: str) -> Any:

@@ -25,6 +25,7 @@ from .options import (
     verification_options,
 )
 from .stdio_options import check_stdio, format_option, named, set_stdin_format
+from .trajectory_command import TRAJECTORY_EXAMPLES, is_trajectory_call, run_trajectory, trajectory_options
 
 ALIGN_EXAMPLES = """
 \b
@@ -49,17 +50,18 @@ Examples:
 
 @cli.command(
     "align",
-    epilog=ALIGN_EXAMPLES,
+    epilog=ALIGN_EXAMPLES + TRAJECTORY_EXAMPLES,
     short_help="Estimate the transform from matched pairs or two point files.",
 )
 @click.argument("files", nargs=-1, required=True, metavar="PAIRS | SOURCE TARGET")
 @click.option(
     "--model",
-    type=click.Choice(["rigid", "similarity", "translation", "yaw", "yaw-similarity", "planar"]),
+    type=click.Choice(["rigid", "similarity", "translation", "yaw", "yaw-similarity", "planar", "none"]),
     default=defaults.MODEL,
     show_default=True,
     help="rigid: R, t. similarity: s, R, t (Umeyama 1991). translation: t only. yaw: rotation about --up and "
-    "a 3-D translation (4 DoF). yaw-similarity: plus scale (5 DoF). planar: horizontal x, y and yaw (3 DoF).",
+    "a 3-D translation (4 DoF). yaw-similarity: plus scale (5 DoF). planar: horizontal x, y and yaw (3 DoF). "
+    "none: trajectories as they are.",
 )
 @click.option(
     "--up",
@@ -131,6 +133,7 @@ Examples:
     help="Write the transform: .txt, .npy, .json, .proj (a PROJ Helmert step) or .pdal.json (PDAL).",
 )
 @click.option("--residuals-out", type=click.Path(dir_okay=False), help="Write index, residual, inlier per pair (CSV).")
+@trajectory_options
 @format_option
 @e57_options
 @json_option
@@ -150,6 +153,9 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     session.json, session.verbose, session.quiet = opts["as_json"], opts["verbose"], opts["quiet"]
     if len(files) > 2:
         raise click.UsageError(f"align takes PAIRS or SOURCE TARGET, got {len(files)} files")
+    if is_trajectory_call(files, opts):
+        run_trajectory(session, files, opts)
+        return
     if len(files) == 1 and opts["threshold"] is not None and not opts["ransac"]:
         raise click.UsageError("--threshold is the RANSAC inlier distance: add --ransac")
     if len(files) == 2 and opts["threshold"] is not None:

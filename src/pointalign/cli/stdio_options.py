@@ -20,7 +20,8 @@ format_option = click.option(
     metavar="EXT",
     help="Format of '-': ply, pcd, las, laz, e57, npy, csv, xyz, pts, txt, obj, stl... Standard input in a format "
     "with a signature (PLY, PCD, LAS, E57, NPY, GLB, OFF) is recognised whatever this says; other input is read "
-    "as this text format (default: delimited text). An output '-' is written in this format, else the input's.",
+    "as this text format (default: delimited text). An output '-' is written in this format, else the input's. "
+    "Two trajectory files: tum, kitti or euroc (default: sniffed).",
 )
 
 
