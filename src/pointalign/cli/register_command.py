@@ -1,0 +1,266 @@
+"""``pointalign register``: many scans into one frame (pairwise edges, a pose graph, one merged cloud)."""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+import click
+
+from .main import Session, cli
+from .options import DISTANCE, json_option, nan_option, overwrite_option, report_option, verbosity_options
+
+REGISTER_EXAMPLES = """
+\b
+Examples:
+  pointalign register scans/*.ply -o merged.ply --poses-out poses/ --report r.html
+  pointalign register a.ply b.ply c.ply --reference b --poses-out poses.json --json
+  pointalign register sweep/*.ply --pairs sequential --window 2 --jobs 2
+  pointalign register scans.csv --refine -o merged.las --voxel 0.005   # manifest: path,pose,fixed
+
+\b
+Each pose T_reference_scan maps the scan into the reference scan's frame (the first, or --reference).
+A manifest (.csv with a header, or .jsonl) lists path, optional name, pose (an initial pose file) and
+fixed (true: hold that pose). Exit codes as for align: 1 when a scan is reached by no verified edge
+(unless --allow-disconnected), 2 for bad input.
+"""
+
+
+def _is_manifest(paths: tuple[str, ...]) -> bool:
+    return len(paths) == 1 and paths[0].lower().endswith((".csv", ".jsonl", ".ndjson"))
+
+
+def _reference(scans: list[Any], name: str | None) -> int:
+    from ..errors import InputError
+
+    if name is None:
+        return 0
+    for scan in scans:
+        if name in (scan.name, scan.cloud.info.path) or os.path.realpath(name) == os.path.realpath(
+            scan.cloud.info.path
+        ):
+            return int(scan.index)
+    raise InputError(f"--reference {name}: no such scan (scans: {', '.join(s.name for s in scans)})")
+
+
+def _init_poses(path: str, scans: list[Any]) -> list[Any]:
+    """Initial poses from a folder of <name>.txt files or a register result document (poses.json)."""
+    from dataclasses import replace
+
+    from ..core.transform import Transform
+    from ..errors import InputError
+    from ..io.transforms import read_transform
+
+    poses = {}
+    if os.path.isdir(path):
+        for scan in scans:
+            file = os.path.join(path, _file_name(scan.name))
+            if not os.path.exists(file):
+                raise InputError(f"--init-poses {path}: no {os.path.basename(file)} for scan {scan.name}")
+            poses[scan.index] = read_transform(file)
+    else:
+        try:
+            with open(path, encoding="utf-8") as handle:
+                document = json.load(handle)
+            given = {s["name"]: s["pose"] for s in document["scans"]}
+        except FileNotFoundError:
+            raise InputError(f"--init-poses {path}: no such file or folder") from None
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise InputError(f"--init-poses {path}: not a register result document with scans[].pose ({exc})") from None
+        for scan in scans:
+            if given.get(scan.name) is None:
+                raise InputError(f"--init-poses {path}: no pose for scan {scan.name}")
+            poses[scan.index] = Transform.from_matrix(given[scan.name])
+    return [replace(s, init=poses[s.index]) for s in scans]
+
+
+def _file_name(name: str) -> str:
+    return name.replace(os.sep, "_").replace("/", "_") + ".txt"
+
+
+def _progress(quiet: bool, total: int) -> Any:
+    done = [0]
+
+    def report(outcome: Any, source: Any, target: Any) -> None:
+        done[0] += 1
+        if quiet:
+            return
+        if outcome.edge is not None:
+            what = f"edge, fitness {outcome.edge.fitness:.3f}, rmse {outcome.edge.rmse:.3g}"
+        else:
+            what = f"skipped ({outcome.kind})"
+        click.echo(f"[{done[0]}/{total}] {source.name} -> {target.name}: {what} ({outcome.seconds:.1f} s)", err=True)
+
+    return report
+
+
+def _summary(document: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(stderr=True, highlight=False, width=120)
+    table = Table(title=f"pointalign register · reference {document['reference']}", title_justify="left")
+    for column in ("scan", "points", "pose", "rotation °", "translation"):
+        table.add_column(column)
+    for scan in document["scans"]:
+        pose = scan["pose"]
+        if pose is None:
+            table.add_row(scan["name"], str(scan["points"]), "[red]not connected[/]", "", "")
+            continue
+        import numpy as np
+
+        from ..core.transform import Transform
+
+        t = Transform.from_matrix(np.array(pose))
+        table.add_row(
+            scan["name"],
+            str(scan["points"]),
+            "fixed" if scan["fixed"] else "ok",
+            f"{t.rotation_angle_deg:.3f}",
+            f"{float(np.linalg.norm(t.translation)):.4g}",
+        )
+    console.print(table)
+    graph = document["graph"]
+    residual = graph["residual_displacement"]
+    console.print(
+        f"{document['pairs']['candidates']} pairs ({document['pairs']['rule']}): {graph['edges_kept']} edges kept, "
+        f"{graph['edges_pruned']} pruned, {len(document['skipped'])} skipped"
+        + (f"; residual displacement mean {residual['mean']:.3g}, max {residual['max']:.3g}" if residual else "")
+    )
+
+
+@cli.command("register", epilog=REGISTER_EXAMPLES, short_help="Many scans into one frame (pose graph, merged cloud).")
+@click.argument("scans", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("--reference", help="The scan whose frame the poses are in (name or path; default: the first).")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the merged cloud (with a scan index).")
+@click.option(
+    "--poses-out", type=click.Path(), help="A folder (one T_reference_scan .txt per scan) or a .json document."
+)
+@report_option
+@json_option
+@click.option(
+    "--pairs",
+    "pair_mode",
+    type=click.Choice(["auto", "all", "sequential"]),
+    default="auto",
+    show_default=True,
+    help="Candidate pairs: every pair up to --max-pairs then nearest by shape (auto), every pair, or each scan "
+    "with the next --window scans.",
+)
+@click.option(
+    "--window", type=click.IntRange(min=1), default=3, show_default=True, help="Neighbours per scan (sequential, auto)."
+)
+@click.option(
+    "--max-pairs", type=click.IntRange(min=1), default=45, show_default=True, help="auto: all pairs up to this many."
+)
+@click.option(
+    "--pairs-file", type=click.Path(dir_okay=False), help="The candidate pairs: 'source target' (names) a line."
+)
+@click.option(
+    "--init-poses",
+    type=click.Path(),
+    help="Initial poses (a folder of <scan>.txt, or a poses .json): pairs that overlap.",
+)
+@click.option(
+    "--min-overlap",
+    type=click.FloatRange(0.0, 1.0),
+    default=0.25,
+    show_default=True,
+    help="An edge's least ICP fitness.",
+)
+@click.option("--refine", is_flag=True, help="A last ICP of each scan against the merged others.")
+@click.option(
+    "--allow-disconnected", is_flag=True, help="List scans no edge reaches (without a pose) instead of failing."
+)
+@click.option("--voxel", type=DISTANCE, help="Thin the merged cloud to one point per cell of this size (D or P%).")
+@click.option("--feature-voxel", type=DISTANCE, help="Pairwise registration voxel (default: from each pair's data).")
+@click.option("--fpfh", type=click.Choice(["numpy", "open3d"]), default="numpy", show_default=True, help="FPFH engine.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="RANSAC seed.")
+@click.option(
+    "--jobs", type=click.IntRange(min=1), default=1, show_default=True, help="Local worker processes for the edges."
+)
+@click.option("--scheduler", metavar="ADDRESS", help="Register the edges on a Dask cluster (tcp://host:8786).")
+@nan_option
+@overwrite_option
+@verbosity_options
+@click.pass_obj
+def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
+    """Register SCAN... (two or more clouds, or one .csv/.jsonl manifest) into one frame."""
+    session.json, session.verbose, session.quiet = o["as_json"], o["verbose"], o["quiet"]
+    from ..core.sampling import bounding_diagonal
+    from ..errors import InputError
+    from ..io.clouds import cloud_bytes
+    from ..io.output import check_outputs, write_outputs
+    from ..io.transforms import format_matrix
+    from ..pipeline.options import AlignOptions
+    from ..pipeline.parallel import dask_runner, local_runner
+    from ..pipeline.register_many import merged_cloud, register_many, require_connected, to_document
+    from ..pipeline.scan_set import candidate_pairs, read_pairs_file, read_scan_manifest, read_scans
+
+    if o["scheduler"] and o["jobs"] > 1:
+        raise click.UsageError("--jobs runs local processes and --scheduler a Dask cluster: choose one")
+    poses_out = o["poses_out"]
+    poses_json = poses_out is not None and poses_out.lower().endswith(".json")
+    check_outputs([o["output"], o["report"], poses_out if poses_json else None], o["overwrite"])
+    if poses_out is not None and not poses_json and os.path.exists(poses_out) and not os.path.isdir(poses_out):
+        raise InputError(f"--poses-out {poses_out}: exists and is not a folder (name a folder or a .json file)")
+    loaded = read_scan_manifest(scans[0], o["nan"]) if _is_manifest(scans) else read_scans(list(scans), o["nan"])
+    if o["init_poses"]:
+        loaded = _init_poses(o["init_poses"], loaded)
+    reference = _reference(loaded, o["reference"])
+    if o["pairs_file"]:
+        pairs, rule = read_pairs_file(o["pairs_file"], loaded), f"from {o['pairs_file']}"
+    else:
+        pairs, rule = candidate_pairs(loaded, o["pair_mode"], o["window"], o["max_pairs"])
+    files: list[str] = []
+    if poses_out is not None and not poses_json:
+        files = [os.path.join(poses_out, _file_name(s.name)) for s in loaded]
+        if os.path.isdir(poses_out):
+            check_outputs(files, o["overwrite"])
+    options = AlignOptions(pairing="features", voxel=o["feature_voxel"], fpfh=o["fpfh"], seed=o["seed"])
+    runner = dask_runner(o["scheduler"]) if o["scheduler"] else local_runner(o["jobs"])
+    result = register_many(
+        loaded,
+        pairs,
+        rule,
+        options,
+        reference=reference,
+        min_overlap=o["min_overlap"],
+        refine=o["refine"],
+        runner=runner,
+        progress=_progress(o["quiet"], len(pairs)),
+    )
+    require_connected(result, o["allow_disconnected"])
+    document = to_document(result)
+    payloads: dict[str, bytes] = {}
+    merged = None
+    if o["output"] or o["report"]:
+        merged = merged_cloud(result, None)
+    if o["output"]:
+        thin = None
+        if o["voxel"] is not None:
+            thin = o["voxel"].resolve(bounding_diagonal(merged.points))  # type: ignore[union-attr]
+        payloads[o["output"]] = cloud_bytes(o["output"], merged_cloud(result, thin) if thin else merged)  # type: ignore[arg-type]
+    if poses_json:
+        payloads[poses_out] = (json.dumps(document, indent=2) + "\n").encode()
+    elif poses_out is not None:
+        os.makedirs(poses_out, exist_ok=True)
+        for scan, file in zip(loaded, files, strict=True):
+            if scan.index in result.poses:
+                payloads[file] = format_matrix(result.poses[scan.index]).encode()
+    if o["report"]:
+        from ..report.many import register_report
+
+        payloads[o["report"]] = register_report(document, merged).encode()  # type: ignore[arg-type]
+    write_outputs(payloads, o["overwrite"])
+    if o["as_json"]:
+        click.echo(json.dumps(document, indent=2))
+    if not o["quiet"]:
+        _summary(document)
+    if not o["as_json"] and not poses_out and not o["output"]:
+        for scan in document["scans"]:  # machine output: each scan's pose, as `align` prints its matrix
+            if scan["pose"] is not None:
+                click.echo(f"# {scan['name']}")
+                click.echo(format_matrix(result.poses[scan["index"]]), nl=False)
+    return 0

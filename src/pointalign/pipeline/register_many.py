@@ -1,0 +1,390 @@
+"""The ``register`` use case: many scans into one frame. Candidate pairs, each registered by the two-cloud
+pipeline (``align`` with feature pairing) into an edge, a pose graph over the edges, optional refinement.
+
+``register_edge`` is a plain function of plain values, so an edge gives the same bytes whether it runs in
+this process, in a pool of processes or on a Dask worker; the edges are used in the order of the pairs.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError, NoConsensusError, PointAlignError
+from ..io.cloud import Cloud
+from .options import AlignOptions
+from .pose_graph import Edge, Graph, solve
+from .scan_set import Scan
+
+SCHEMA = "pointalign.register/1"
+DEFAULT_MIN_OVERLAP = 0.25  # an edge's ICP fitness (source points within the ICP distance) below this: no edge
+Runner = Callable[[Callable[[Any], Any], list[Any]], Iterator[tuple[int, Any]]]
+
+
+class DisconnectedError(NoConsensusError):
+    """Some scans are reached by no verified edge (exit 1 unless --allow-disconnected)."""
+
+    kind = "disconnected"
+
+
+@dataclass(frozen=True)
+class EdgeJob:
+    source: int
+    target: int
+    source_points: np.ndarray
+    target_points: np.ndarray
+    names: tuple[str, str]
+    options: AlignOptions
+    min_overlap: float
+
+
+@dataclass(frozen=True)
+class EdgeOutcome:
+    source: int
+    target: int
+    edge: Edge | None
+    skipped: str | None  # why the pair is no edge
+    kind: str | None  # the error kind, or "low_overlap" / "unverified"
+    seconds: float
+
+
+def information_matrix(source: np.ndarray, target: np.ndarray, transform: np.ndarray, distance: float) -> np.ndarray:
+    """The 6x6 information of a registration from its correspondences, as Open3D's
+    ``get_information_matrix_from_point_clouds``: for every source point (moved) with a target point within
+    ``distance``, G^T G with G = [-[p]x | I] at the target point p (rotation first, then translation)."""
+    from scipy.spatial import cKDTree
+
+    moved = source @ transform[:3, :3].T + transform[:3, 3]
+    found, index = cKDTree(target).query(moved, k=1, distance_upper_bound=distance)
+    p = target[index[np.isfinite(found)]]
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    zero, one = np.zeros_like(x), np.ones_like(x)
+    rows = np.stack(
+        [
+            np.stack([zero, z, -y, one, zero, zero], axis=1),
+            np.stack([-z, zero, x, zero, one, zero], axis=1),
+            np.stack([y, -x, zero, zero, zero, one], axis=1),
+        ],
+        axis=1,
+    ).reshape(-1, 6)
+    return rows.T @ rows
+
+
+def register_edge(job: EdgeJob) -> EdgeOutcome:
+    """Register one pair; an exit-1 failure of the two-cloud pipeline (degenerate, no consensus, ambiguous,
+    unverified) or too little overlap is a skipped pair with its reason, never an exception."""
+    from .align import align
+
+    started = time.perf_counter()
+
+    def skipped(reason: str, kind: str) -> EdgeOutcome:
+        return EdgeOutcome(job.source, job.target, None, reason, kind, time.perf_counter() - started)
+
+    try:
+        result = align(job.source_points, job.target_points, job.options)
+    except InputError:
+        raise
+    except PointAlignError as exc:  # an alignment that failed (exit 1 of align): no edge
+        return skipped(" ".join(str(exc).split()), exc.kind)
+    document = result.to_dict()
+    verdict = (document.get("verification") or {}).get("verdict")
+    if verdict not in (None, "confident"):
+        reasons = "; ".join((document.get("verification") or {}).get("reasons", []))
+        return skipped(f"unverified registration ({verdict}): {reasons}", "unverified")
+    icp = result.icp
+    if icp is None:
+        return skipped("no ICP result", "no_icp")
+    if not icp.fitness >= job.min_overlap:
+        return skipped(
+            f"overlap {icp.fitness:.3f} (ICP fitness) below --min-overlap {job.min_overlap:g}", "low_overlap"
+        )
+    matrix = result.transform.matrix
+    source = job.source_points
+    edge = Edge(
+        source=job.source,
+        target=job.target,
+        transform=matrix,
+        information=information_matrix(source, job.target_points, matrix, icp.max_distance),
+        fitness=icp.fitness,
+        rmse=icp.rmse,
+        max_distance=icp.max_distance,
+        source_mean=source.mean(axis=0),
+        source_covariance=np.cov(source.T, bias=True),
+    )
+    return EdgeOutcome(job.source, job.target, edge, None, None, time.perf_counter() - started)
+
+
+def serial_runner(function: Callable[[Any], Any], items: list[Any]) -> Iterator[tuple[int, Any]]:
+    for i, item in enumerate(items):
+        yield i, function(item)
+
+
+@dataclass(frozen=True)
+class ManyResult:
+    scans: list[Scan]
+    reference: int
+    pair_rule: str
+    outcomes: list[EdgeOutcome]  # in the order of the candidate pairs
+    edges: list[Edge]  # the outcomes' edges, in that order (plus priors of fixed scans at the end)
+    graph: Graph
+    refined: dict[int, dict[str, Any]] = field(default_factory=dict)
+    timing: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def poses(self) -> dict[int, np.ndarray]:
+        return self.graph.poses
+
+    @property
+    def disconnected(self) -> list[Scan]:
+        return [s for s in self.scans if s.index not in self.graph.poses]
+
+
+def _prior_edges(scans: list[Scan], reference: int, edges: list[Edge]) -> list[Edge]:
+    """A fixed scan is tied to the reference by its given relative pose, with an information a million
+    times the largest edge's: the optimisation holds it (its deviation is reported as a residual)."""
+    fixed = [s for s in scans if s.fixed and s.index != reference]
+    if not fixed:
+        return []
+    scale = max([float(np.trace(e.information)) for e in edges] + [1.0]) * 1e6
+    base = scans[reference].init
+    assert base is not None
+    out = []
+    for scan in fixed:
+        assert scan.init is not None
+        relative = np.linalg.inv(base.matrix) @ scan.init.matrix
+        points = scan.cloud.points
+        out.append(
+            Edge(
+                scan.index,
+                reference,
+                relative,
+                np.eye(6) * scale / 6.0,
+                1.0,
+                0.0,
+                max([e.max_distance for e in edges] + [1e-9]),
+                points.mean(axis=0),
+                np.cov(points.T, bias=True),
+            )
+        )
+    return out
+
+
+def register_many(
+    scans: list[Scan],
+    pairs: list[tuple[int, int]],
+    pair_rule: str,
+    options: AlignOptions,
+    *,
+    reference: int = 0,
+    min_overlap: float = DEFAULT_MIN_OVERLAP,
+    refine: bool = False,
+    runner: Runner = serial_runner,
+    progress: Callable[[EdgeOutcome, Scan, Scan], None] | None = None,
+) -> ManyResult:
+    """Register every candidate pair, solve the pose graph, optionally refine each scan on the others."""
+    started = time.perf_counter()
+    options = replace(options, pairing="features")
+    jobs = [
+        EdgeJob(
+            s,
+            t,
+            scans[s].cloud.points,
+            scans[t].cloud.points,
+            (scans[s].name, scans[t].name),
+            options,
+            min_overlap,
+        )
+        for s, t in pairs
+    ]
+    outcomes: list[EdgeOutcome | None] = [None] * len(jobs)
+    for i, outcome in runner(register_edge, jobs):
+        outcomes[i] = outcome
+        if progress is not None:
+            progress(outcome, scans[outcome.source], scans[outcome.target])
+    done = [o for o in outcomes if o is not None]
+    edges_done = time.perf_counter()
+    edges = [o.edge for o in done if o.edge is not None]
+    edges += _prior_edges(scans, reference, edges)
+    graph = solve(len(scans), edges, reference)
+    refined: dict[int, dict[str, Any]] = {}
+    if refine:
+        graph, refined = _refine(scans, graph, options, reference)
+    finished = time.perf_counter()
+    timing = {"edges": edges_done - started, "graph": finished - edges_done, "total": finished - started}
+    return ManyResult(scans, reference, pair_rule, done, edges, graph, refined, timing)
+
+
+def _refine(
+    scans: list[Scan], graph: Graph, options: AlignOptions, reference: int
+) -> tuple[Graph, dict[int, dict[str, Any]]]:
+    """ICP of each posed scan (but the reference and fixed ones) against the union of the others at the
+    graph's poses; every scan against the same graph, so the order does not matter."""
+    from ..core.transform import Transform
+    from .register import register
+
+    moved = {i: scans[i].cloud.points @ pose[:3, :3].T + pose[:3, 3] for i, pose in graph.poses.items()}
+    poses = dict(graph.poses)
+    detail: dict[int, dict[str, Any]] = {}
+    for i in sorted(graph.poses):
+        if i == reference or scans[i].fixed:
+            continue
+        rest = np.vstack([moved[k] for k in sorted(moved) if k != i])
+        found = register(
+            scans[i].cloud.points,
+            rest,
+            "nearest",
+            replace(options, pairing="nearest"),
+            init=Transform.from_matrix(graph.poses[i]),
+        )
+        before = np.linalg.inv(graph.poses[i]) @ found.transform.matrix
+        poses[i] = found.transform.matrix
+        icp = found.icp
+        detail[i] = {
+            "fitness": icp.fitness if icp else None,
+            "rmse": icp.rmse if icp else None,
+            "moved_deg": float(Transform.from_matrix(before).rotation_angle_deg),
+            "moved_translation": float(np.linalg.norm(before[:3, 3])),
+        }
+    return replace(graph, poses=poses), detail
+
+
+def require_connected(result: ManyResult, allow: bool) -> None:
+    missing = result.disconnected
+    if missing and not allow:
+        names = ", ".join(s.name for s in missing)
+        raise DisconnectedError(
+            f"{len(missing)} of {len(result.scans)} scans are reached by no verified edge from "
+            f"{result.scans[result.reference].name}: {names} (see the skipped pairs; --allow-disconnected "
+            "lists them without a pose)"
+        )
+
+
+def merged_cloud(result: ManyResult, voxel: float | None) -> Cloud:
+    """Every posed scan in the reference frame, one cloud: the attributes all scans share (same kind and
+    width), normals turned, and a ``scan`` index; thinned to one point (the first) per ``voxel`` cell."""
+    from ..core.sampling import voxel_downsample
+
+    posed = [s for s in result.scans if s.index in result.poses]
+    shared: dict[str, tuple[str, tuple[int, ...]]] = {}
+    first = posed[0].cloud.attributes
+    for name, values in first.items():
+        if name == "scan":
+            continue
+        if all(
+            name in s.cloud.attributes
+            and s.cloud.attributes[name].dtype == values.dtype
+            and s.cloud.attributes[name].shape[1:] == values.shape[1:]
+            for s in posed
+        ):
+            shared[name] = (values.dtype.str, values.shape[1:])
+    pieces = []
+    for scan in posed:
+        pose = result.poses[scan.index]
+        cloud = replace(scan.cloud, attributes={k: scan.cloud.attributes[k] for k in shared}, faces=None)
+        pieces.append(cloud.moved(cloud.points @ pose[:3, :3].T + pose[:3, 3], pose[:3, :3]))
+    points = np.vstack([p.points for p in pieces])
+    attributes = {name: np.concatenate([p.attributes[name] for p in pieces]) for name in shared}
+    attributes["scan"] = np.concatenate(
+        [np.full(p.count, s.index, dtype=np.int32) for p, s in zip(pieces, posed, strict=True)]
+    )
+    if voxel is not None:
+        _, cell = voxel_downsample(points, voxel)
+        keep = np.sort(np.unique(cell, return_index=True)[1])
+        points = points[keep]
+        attributes = {k: v[keep] for k, v in attributes.items()}
+    dtype = np.result_type(*[s.cloud.coordinate_dtype for s in posed])
+    return Cloud(points, attributes, coordinate_dtype=dtype)
+
+
+def _matrix(m: np.ndarray) -> list[list[float]]:
+    return [[float(v) for v in row] for row in m]
+
+
+def _stats(values: Iterable[float]) -> dict[str, float] | None:
+    array = np.array(list(values), dtype=np.float64)
+    if array.size == 0:
+        return None
+    return {"count": int(array.size), "mean": float(array.mean()), "max": float(array.max())}
+
+
+def to_document(result: ManyResult, status: str = "ok") -> dict[str, Any]:
+    """The result document (schema pointalign.register/1), docs/register.md describes every key."""
+    from .. import __version__
+
+    graph = result.graph
+    edge_index = {id(e): k for k, e in enumerate(result.edges)}
+    scans = []
+    for s in result.scans:
+        pose = graph.poses.get(s.index)
+        scans.append(
+            {
+                "index": s.index,
+                "name": s.name,
+                "path": s.cloud.info.path,
+                "points": s.cloud.count,
+                "sha256": s.cloud.info.sha256,
+                "fixed": s.fixed,
+                "connected": pose is not None,
+                "pose": _matrix(pose) if pose is not None else None,
+                "refine": result.refined.get(s.index),
+            }
+        )
+    edges = []
+    for k, e in enumerate(result.edges):
+        prior = k >= sum(1 for o in result.outcomes if o.edge is not None)
+        edges.append(
+            {
+                "source": result.scans[e.source].name,
+                "target": result.scans[e.target].name,
+                "kind": "prior" if prior else ("tree" if k in graph.tree else "loop"),
+                "matrix": _matrix(e.transform),
+                "information": _matrix(e.information),
+                "fitness": None if prior else e.fitness,
+                "rmse": None if prior else e.rmse,
+                "icp_distance": None if prior else e.max_distance,
+                "pruned": k in graph.pruned,
+                "pruned_reason": graph.pruned.get(k),
+                "residual": {
+                    "displacement": graph.displacement.get(k),
+                    "rotation_deg": graph.rotation_deg.get(k),
+                    "translation": graph.translation.get(k),
+                },
+            }
+        )
+    del edge_index
+    skipped = [
+        {
+            "source": result.scans[o.source].name,
+            "target": result.scans[o.target].name,
+            "kind": o.kind,
+            "reason": o.skipped,
+        }
+        for o in result.outcomes
+        if o.edge is None
+    ]
+    kept = [k for k in range(len(result.edges)) if k not in graph.pruned and k in graph.displacement]
+    return {
+        "schema": SCHEMA,
+        "version": __version__,
+        "status": status,
+        "reference": result.scans[result.reference].name,
+        "pairs": {"rule": result.pair_rule, "candidates": len(result.outcomes), "edges": len(result.edges)},
+        "scans": scans,
+        "edges": edges,
+        "skipped": skipped,
+        "disconnected": [s.name for s in result.disconnected],
+        "graph": {
+            "nodes": len(graph.poses),
+            "edges_kept": len(kept),
+            "edges_pruned": len(graph.pruned),
+            "tree_edges": len(graph.tree),
+            "residual_displacement": _stats(graph.displacement[k] for k in kept),
+            "residual_rotation_deg": _stats(graph.rotation_deg[k] for k in kept),
+            "residual_translation": _stats(graph.translation[k] for k in kept),
+        },
+        "timing_s": dict(result.timing),
+    }
