@@ -193,3 +193,45 @@ def test_a_loop_closure_that_disagrees_is_pruned_and_reported():
 def _turn(degrees: float) -> np.ndarray:
     a = np.radians(degrees)
     return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+
+
+def test_dask_scheduler_gives_the_same_document(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    from tests.conftest import run_process
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        dask = run_process("register", *THREE[:2], "--scheduler", cluster.scheduler_address, "--json", "-q")
+    local = run_process("register", *THREE[:2], "--json", "-q")
+    assert dask.code == local.code == 0, dask.err
+    strip = lambda text: {k: v for k, v in json.loads(text).items() if k != "timing_s"}  # noqa: E731
+    assert strip(dask.out) == strip(local.out)
+    refused = run_process("register", *THREE[:2], "--scheduler", "tcp://127.0.0.1:1", "-q")
+    assert refused.code == 2 and "cannot reach the Dask scheduler" in refused.err
+
+
+def test_sequential_sweep_with_initial_poses_and_refine(cli, tmp_path):
+    poses = tmp_path / "init"
+    poses.mkdir()
+    for k in (0, 1, 4):
+        (poses / f"scan_{k}.txt").write_text(format_matrix(_truth(f"scan_{k}").matrix))
+    run = cli("register", *THREE, "--pairs", "sequential", "--window", "1", "--init-poses", poses, "--refine", "--json")
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    assert doc["pairs"]["rule"].startswith("sequential, window 1; 1 loop-closure pairs")
+    assert doc["pairs"]["candidates"] == 3
+    assert doc["scans"][0]["refine"] is None and doc["scans"][1]["refine"]["moved_deg"] < 0.5
+    for scan in doc["scans"]:
+        found, truth = Transform.from_matrix(scan["pose"]), _truth(scan["name"])
+        assert rotation_difference_deg(found, truth) < 0.5
+        assert np.linalg.norm(found.translation - truth.translation) < 0.002
+
+
+def test_pairs_file_and_all_pairs(cli, tmp_path):
+    (tmp_path / "pairs.txt").write_text("# source target\nscan_1 scan_0\nscan_4, scan_0\n")
+    run = cli("register", *THREE, "--pairs-file", tmp_path / "pairs.txt", "--json", "-q")
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    assert [(e["source"], e["target"]) for e in doc["edges"]] == [("scan_1", "scan_0"), ("scan_4", "scan_0")]
+    assert doc["pairs"]["rule"].startswith("from ")
+    every = json.loads(cli("register", *THREE, "--pairs", "all", "--json", "-q").out)
+    assert every["pairs"] == {"rule": "all pairs", "candidates": 3, "edges": 3}

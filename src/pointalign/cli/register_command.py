@@ -194,7 +194,7 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
     from ..io.output import check_outputs, write_outputs
     from ..io.transforms import format_matrix
     from ..pipeline.options import AlignOptions
-    from ..pipeline.parallel import dask_runner, local_runner
+    from ..pipeline.parallel import DaskRunner, LocalRunner
     from ..pipeline.register_many import merged_cloud, register_many, require_connected, to_document
     from ..pipeline.scan_set import candidate_pairs, read_pairs_file, read_scan_manifest, read_scans
 
@@ -219,18 +219,22 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
         if os.path.isdir(poses_out):
             check_outputs(files, o["overwrite"])
     options = AlignOptions(pairing="features", voxel=o["feature_voxel"], fpfh=o["fpfh"], seed=o["seed"])
-    runner = dask_runner(o["scheduler"]) if o["scheduler"] else local_runner(o["jobs"])
-    result = register_many(
-        loaded,
-        pairs,
-        rule,
-        options,
-        reference=reference,
-        min_overlap=o["min_overlap"],
-        refine=o["refine"],
-        runner=runner,
-        progress=_progress(o["quiet"], len(pairs)),
-    )
+    runner = DaskRunner(o["scheduler"]) if o["scheduler"] else LocalRunner(o["jobs"])
+    try:
+        result = register_many(
+            loaded,
+            pairs,
+            rule,
+            options,
+            reference=reference,
+            min_overlap=o["min_overlap"],
+            refine=o["refine"],
+            runner=runner,
+            progress=_progress(o["quiet"], len(pairs)),
+            adaptive=o["pair_mode"] == "auto" and not o["pairs_file"],
+        )
+    finally:
+        runner.close()
     require_connected(result, o["allow_disconnected"])
     document = to_document(result)
     payloads: dict[str, bytes] = {}

@@ -21,7 +21,19 @@ from .pose_graph import Edge, Graph, solve
 from .scan_set import Scan
 
 SCHEMA = "pointalign.register/1"
-DEFAULT_MIN_OVERLAP = 0.25  # an edge's ICP fitness (source points within the ICP distance) below this: no edge
+ROUND = 6  # adaptive pair selection: edges registered between two looks at the poses found so far
+# Predicted overlap: the source points within 1.5 ICP distances of the target under the poses found so
+# far. It over-estimates the ICP fitness a registration would reach (the bunny's right pairs: by 0.01-0.05),
+# so a pair predicted below PREDICTED_SHARE of --min-overlap would fail it; the margin is for the poses'
+# own error.
+PREDICTION_DISTANCES = 1.5
+PREDICTED_SHARE = 0.8
+_PREDICTION_POINTS = 4000
+DEFAULT_MIN_OVERLAP = 0.25
+# Residuals of surfaces that coincide sit near the scanner's noise; of surfaces that only touch, they spread
+# over the whole correspondence distance d (uniformly: rmse d/sqrt(3) = 0.58 d). An edge's rmse above this
+# fraction of its final ICP distance is no edge (on the bunny: right pairs 0.22-0.42, wrong ones 0.53-0.57).
+SPREAD = 0.5  # an edge's ICP fitness (source points within the ICP distance) below this: no edge
 Runner = Callable[[Callable[[Any], Any], list[Any]], Iterator[tuple[int, Any]]]
 
 
@@ -102,6 +114,12 @@ def register_edge(job: EdgeJob) -> EdgeOutcome:
         return skipped(
             f"overlap {icp.fitness:.3f} (ICP fitness) below --min-overlap {job.min_overlap:g}", "low_overlap"
         )
+    if icp.rmse > SPREAD * icp.max_distance:
+        return skipped(
+            f"residuals spread over the whole ICP distance (rmse {icp.rmse:.4g} is {icp.rmse / icp.max_distance:.2f} "
+            f"of {icp.max_distance:.4g}, above {SPREAD:g}): the surfaces do not coincide",
+            "residual_spread",
+        )
     matrix = result.transform.matrix
     source = job.source_points
     edge = Edge(
@@ -116,6 +134,51 @@ def register_edge(job: EdgeJob) -> EdgeOutcome:
         source_covariance=np.cov(source.T, bias=True),
     )
     return EdgeOutcome(job.source, job.target, edge, None, None, time.perf_counter() - started)
+
+
+def _drop_predicted(
+    scans: list[Scan],
+    jobs: list[EdgeJob],
+    batch: list[int],
+    found: list[EdgeOutcome],
+    outcomes: list[EdgeOutcome | None],
+) -> list[int]:
+    """The batch without the pairs whose scans the edges found so far connect and whose predicted overlap
+    under those poses is below ``PREDICTED_SHARE`` of --min-overlap; those get a skipped outcome saying so."""
+    from scipy.spatial import cKDTree
+
+    from .pose_graph import spanning_tree, tree_poses
+
+    edges = [o.edge for o in found if o.edge is not None]
+    if not edges:
+        return batch
+    distance = PREDICTION_DISTANCES * float(np.median([e.max_distance for e in edges]))
+    kept = []
+    for i in batch:
+        job = jobs[i]
+        tree = spanning_tree(len(scans), edges, job.target, set(range(len(edges))))
+        poses = tree_poses(edges, tree, job.target)  # T_target_scan along the most reliable edges
+        if job.source not in poses:
+            kept.append(i)
+            continue
+        source = job.source_points[:: max(1, job.source_points.shape[0] // _PREDICTION_POINTS)]
+        pose = poses[job.source]
+        moved = source @ pose[:3, :3].T + pose[:3, 3]
+        near, _ = cKDTree(job.target_points).query(moved, k=1, distance_upper_bound=distance)
+        overlap = float(np.isfinite(near).mean())
+        if overlap >= PREDICTED_SHARE * job.min_overlap:
+            kept.append(i)
+            continue
+        outcomes[i] = EdgeOutcome(
+            job.source,
+            job.target,
+            None,
+            f"not registered: the poses found so far put {overlap:.1%} of it within {distance:.4g} of the target "
+            f"(below {PREDICTED_SHARE:g} of --min-overlap {job.min_overlap:g})",
+            "no_predicted_overlap",
+            0.0,
+        )
+    return kept
 
 
 def serial_runner(function: Callable[[Any], Any], items: list[Any]) -> Iterator[tuple[int, Any]]:
@@ -184,8 +247,10 @@ def register_many(
     refine: bool = False,
     runner: Runner = serial_runner,
     progress: Callable[[EdgeOutcome, Scan, Scan], None] | None = None,
+    adaptive: bool = False,
 ) -> ManyResult:
-    """Register every candidate pair, solve the pose graph, optionally refine each scan on the others."""
+    """Register every candidate pair (``adaptive``: but those the poses found so far show apart), solve
+    the pose graph, optionally refine each scan on the others."""
     started = time.perf_counter()
     options = replace(options, pairing="features")
     jobs = [
@@ -201,10 +266,21 @@ def register_many(
         for s, t in pairs
     ]
     outcomes: list[EdgeOutcome | None] = [None] * len(jobs)
-    for i, outcome in runner(register_edge, jobs):
-        outcomes[i] = outcome
-        if progress is not None:
-            progress(outcome, scans[outcome.source], scans[outcome.target])
+    # Adaptive (auto): rounds of a fixed size (not the worker count: the same rounds whatever the
+    # parallelism); before each round, a pair whose scans the edges so far already connect is dropped
+    # when the poses found so far show that they do not overlap.
+    size = ROUND if adaptive else max(1, len(jobs))
+    for start in range(0, len(jobs), size):
+        batch = list(range(start, min(len(jobs), start + size)))
+        if adaptive and start:
+            batch = _drop_predicted(scans, jobs, batch, [o for o in outcomes if o is not None], outcomes)
+            for i in range(start, min(len(jobs), start + size)):
+                if i not in batch and progress is not None:
+                    progress(outcomes[i], scans[jobs[i].source], scans[jobs[i].target])  # type: ignore[arg-type]
+        for k, outcome in runner(register_edge, [jobs[i] for i in batch]):
+            outcomes[batch[k]] = outcome
+            if progress is not None:
+                progress(outcome, scans[outcome.source], scans[outcome.target])
     done = [o for o in outcomes if o is not None]
     edges_done = time.perf_counter()
     edges = [o.edge for o in done if o.edge is not None]

@@ -164,20 +164,27 @@ def candidate_pairs(scans: list[Scan], mode: str, window: int, budget: int) -> t
     if mode == "sequential":
         pairs = [(j, i) for i in range(n) for j in range(i + 1, min(n, i + 1 + window))]
         rule = f"sequential, window {window}"
-    elif mode == "all" or len(every) <= budget:
-        pairs = every
-        rule = "all pairs" if mode == "all" else f"auto: all {len(every)} pairs (budget {budget})"
+    elif mode == "all":
+        pairs, rule = every, "all pairs"
     else:
         scale = max(float(np.linalg.norm(s.cloud.points.max(axis=0) - s.cloud.points.min(axis=0))) for s in scans)
         descriptors = np.array([shape_descriptor(s.cloud.points, scale) for s in scans])
         distance = np.abs(descriptors[:, None, :] - descriptors[None, :, :]).sum(axis=2)
-        chosen: set[tuple[int, int]] = set()
-        for i in range(n):
-            order = sorted((float(distance[i, j]), j) for j in range(n) if j != i)
-            for _, j in order[:window]:
-                chosen.add((max(i, j), min(i, j)))
-        pairs = [p for p in every if p in chosen]
-        rule = f"auto: {len(every)} pairs exceed the budget {budget}: each scan's {window} nearest by D2 shape"
+        if len(every) <= budget:
+            pairs = every
+            rule = f"auto: all {len(every)} pairs (budget {budget})"
+        else:
+            chosen: set[tuple[int, int]] = set()
+            for i in range(n):
+                order = sorted((float(distance[i, j]), j) for j in range(n) if j != i)
+                for _, j in order[:window]:
+                    chosen.add((max(i, j), min(i, j)))
+            pairs = [p for p in every if p in chosen]
+            rule = f"auto: {len(every)} pairs exceed the budget {budget}: each scan's {window} nearest by D2 shape"
+        # Most similar first, so that the first edges connect the set and the poses they give can rule
+        # out the pairs that do not overlap.
+        pairs.sort(key=lambda p: (float(distance[p]), p))
+        rule += ", most similar first; pairs the poses found so far show apart are not registered"
     if all(s.init is not None for s in scans) and mode == "sequential":  # loop closures the poses suggest
         extra = [p for p in every if p not in pairs and _overlapping(scans[p[0]], scans[p[1]])]
         rule += f"; {len(extra)} loop-closure pairs that overlap under the initial poses"

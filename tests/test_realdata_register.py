@@ -1,0 +1,138 @@
+"""``pointalign register`` on real scan sets (../shared/realdata; skipped when it is absent), from the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.io.clouds import cloud_bytes, read_cloud
+from pointalign.io.transforms import format_matrix
+from tests.conftest import REALDATA, needs_realdata
+
+pytestmark = [needs_realdata(), pytest.mark.realdata]
+
+BUNNY = REALDATA / "stanford_bunny_scans"
+DRAGON = REALDATA / "dragon_stand"
+# Unordered: not the order of bun.conf, nor sorted by angle.
+TEN = ["top3", "bun180", "chin", "bun000", "ear_back", "bun270", "bun045", "top2", "bun315", "bun090"]
+
+
+def _bunny_truth() -> dict[str, np.ndarray]:
+    poses = next(iter(json.loads((BUNNY / "bun_conf_as_matrices.json").read_text()).values()))
+    return {name[:-4]: np.array(m) for name, m in poses.items()}
+
+
+def _dragon_truth() -> dict[str, np.ndarray]:
+    """dragonStandRight.conf with the bunny's convention: p_world = R(q)^T p_scan + t, q = (qx, qy, qz, qw)."""
+    from scipy.spatial.transform import Rotation
+
+    poses = {}
+    for line in (DRAGON / "dragonStandRight.conf").read_text().splitlines():
+        fields = line.split()
+        if fields and fields[0] == "bmesh":
+            pose = np.eye(4)
+            pose[:3, :3] = Rotation.from_quat([float(v) for v in fields[5:9]]).as_matrix().T
+            pose[:3, 3] = [float(v) for v in fields[2:5]]
+            poses[fields[1][:-4]] = pose
+    return poses
+
+
+def _errors(doc: dict, truth: dict[str, np.ndarray]) -> dict[str, tuple[float, float]]:
+    """Each scan's (degrees, metres) from its true pose relative to the reference."""
+    reference = truth[doc["reference"]]
+    out = {}
+    for scan in doc["scans"]:
+        expected = Transform.from_matrix(np.linalg.inv(reference) @ truth[scan["name"]])
+        found = Transform.from_matrix(scan["pose"])
+        out[scan["name"]] = (
+            rotation_difference_deg(found, expected),
+            float(np.linalg.norm(found.translation - expected.translation)),
+        )
+    return out
+
+
+def _check_merged(cli, merged_path, folder, count):
+    """Every scan of the merged cloud lies on the others: `pointalign check` of it against the rest."""
+    merged = read_cloud(str(merged_path))
+    index = merged.attributes["scan"]
+    assert sorted(set(index.tolist())) == list(range(count))
+    for k in range(count):
+        (folder / "one.ply").write_bytes(cloud_bytes("one.ply", merged.select(index == k)))
+        (folder / "rest.ply").write_bytes(cloud_bytes("rest.ply", merged.select(index != k)))
+        run = cli(
+            "check", folder / "one.ply", folder / "rest.ply", "--inlier-distance", "0.001",
+            "--min-inlier-ratio", "0.3", "--max-rmse", "0.0006", "--json", "-q",
+        )  # fmt: skip
+        assert run.code == 0, (k, run.err)
+
+
+def test_four_bunny_scans_within_1_degree_and_2_mm(cli, tmp_path):
+    scans = [BUNNY / f"{n}.ply" for n in ("chin", "bun315", "bun000", "bun045")]
+    run = cli("register", *scans, "--reference", "bun000", "-o", tmp_path / "m.ply", "--json", "-q")
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    for name, (degrees, metres) in _errors(doc, _bunny_truth()).items():
+        assert degrees < 1.0 and metres < 0.002, name
+    _check_merged(cli, tmp_path / "m.ply", tmp_path, 4)
+
+
+@pytest.mark.slow
+def test_ten_bunny_scans_unordered_within_1_degree_and_2_mm(cli, tmp_path):
+    scans = [BUNNY / f"{n}.ply" for n in TEN]
+    run = cli("register", *scans, "--reference", "bun000", "-o", tmp_path / "m.ply", "--json", "-q")
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    assert doc["disconnected"] == []
+    for name, (degrees, metres) in _errors(doc, _bunny_truth()).items():
+        assert degrees < 1.0 and metres < 0.002, name
+    _check_merged(cli, tmp_path / "m.ply", tmp_path, 10)
+
+
+@pytest.mark.slow
+def test_five_dragon_scans_within_1_degree_and_2_mm(cli):
+    """The middle scan is the reference: dragonStandRight.conf is itself 0.1-0.17 degrees and 0.4-0.9 mm
+    per neighbouring pair from where ICP started at it settles, so the chain 0 -> 96 (four pairs) differs
+    from it by 2.1 mm whatever the registration (docs/register.md)."""
+    scans = sorted(DRAGON.glob("dragonStandRight_*.ply"))
+    run = cli("register", *scans, "--reference", "dragonStandRight_48", "--json", "-q")
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    assert len(doc["scans"]) == 5 and doc["disconnected"] == []
+    for name, (degrees, metres) in _errors(doc, _dragon_truth()).items():
+        assert degrees < 1.0 and metres < 0.002, name
+
+
+@pytest.mark.slow
+def test_a_scan_of_another_object_is_left_unconnected(cli):
+    bunny = [BUNNY / f"{n}.ply" for n in ("bun000", "bun045", "bun315")]
+    stranger = DRAGON / "dragonStandRight_0.ply"
+    failed = cli("register", *bunny, stranger, "-q")
+    assert failed.code == 1 and "dragonStandRight_0" in failed.err
+    run = cli("register", *bunny, stranger, "--allow-disconnected", "--json", "-q")
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    assert doc["disconnected"] == ["dragonStandRight_0"]
+    assert {s["source"] for s in doc["skipped"]} == {"dragonStandRight_0"}
+    alone = json.loads(cli("register", *bunny, "--json", "-q").out)
+    assert [s["pose"] for s in doc["scans"][:3]] == [s["pose"] for s in alone["scans"]]
+
+
+@pytest.mark.slow
+def test_sequential_sweep_with_a_wrong_initial_pose_is_corrected(cli, tmp_path):
+    truth = _dragon_truth()
+    scans = sorted(DRAGON.glob("dragonStandRight_*.ply"), key=lambda p: int(p.stem.split("_")[1]))
+    poses = tmp_path / "init"
+    poses.mkdir()
+    wrong = Transform(np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]), np.array([0.05, 0.0, 0.02]))
+    for path in scans:
+        pose = truth[path.stem] if path.stem != "dragonStandRight_72" else wrong.matrix @ truth[path.stem]
+        (poses / f"{path.stem}.txt").write_text(format_matrix(pose))
+    run = cli(
+        "register", *scans, "--pairs", "sequential", "--window", "1", "--init-poses", poses,
+        "--reference", "dragonStandRight_48", "--json", "-q",
+    )  # fmt: skip
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    for name, (degrees, metres) in _errors(doc, truth).items():
+        assert degrees < 1.0 and metres < 0.002, name
