@@ -195,7 +195,8 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
     from ..io.transforms import format_matrix
     from ..pipeline.options import AlignOptions
     from ..pipeline.parallel import DaskRunner, LocalRunner
-    from ..pipeline.register_many import merged_cloud, register_many, require_connected, to_document
+    from ..pipeline.register_many import register_many, require_connected
+    from ..pipeline.register_outputs import merged_cloud, to_document
     from ..pipeline.scan_set import candidate_pairs, read_pairs_file, read_scan_manifest, read_scans
 
     if o["scheduler"] and o["jobs"] > 1:
