@@ -235,3 +235,18 @@ def test_pairs_file_and_all_pairs(cli, tmp_path):
     assert doc["pairs"]["rule"].startswith("from ")
     every = json.loads(cli("register", *THREE, "--pairs", "all", "--json", "-q").out)
     assert every["pairs"] == {"rule": "all pairs", "candidates": 3, "edges": 3}
+
+
+def test_jsonl_manifest_names_and_a_previous_run_as_initial_poses(cli, tmp_path):
+    rows = [{"path": str(THREE[0]), "name": "left"}, {"scan": str(THREE[1]), "name": "right"}]
+    (tmp_path / "scans.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    first = cli("register", tmp_path / "scans.jsonl", "--poses-out", tmp_path / "poses.json", "-q")
+    assert first.code == 0, first.err
+    doc = json.loads((tmp_path / "poses.json").read_text())
+    assert [s["name"] for s in doc["scans"]] == ["left", "right"]
+    again = cli("register", tmp_path / "scans.jsonl", "--init-poses", tmp_path / "poses.json", "--json", "-q")
+    assert again.code == 0, again.err
+    assert json.loads(again.out)["scans"][1]["pose"] == doc["scans"][1]["pose"]
+    (tmp_path / "other.json").write_text('{"scans": [{"name": "left", "pose": null}]}')
+    bad = cli("register", tmp_path / "scans.jsonl", "--init-poses", tmp_path / "other.json")
+    assert bad.code == 2 and "no pose for scan left" in bad.err
