@@ -234,7 +234,7 @@ def test_pairs_file_and_all_pairs(cli, tmp_path):
     assert [(e["source"], e["target"]) for e in doc["edges"]] == [("scan_1", "scan_0"), ("scan_4", "scan_0")]
     assert doc["pairs"]["rule"].startswith("from ")
     every = json.loads(cli("register", *THREE, "--pairs", "all", "--json", "-q").out)
-    assert every["pairs"] == {"rule": "all pairs", "candidates": 3, "edges": 3}
+    assert every["pairs"] == {"rule": "all pairs", "candidates": 3, "suggested_by_poses": 0, "edges": 3}
 
 
 def test_jsonl_manifest_names_and_a_previous_run_as_initial_poses(cli, tmp_path):
@@ -250,3 +250,16 @@ def test_jsonl_manifest_names_and_a_previous_run_as_initial_poses(cli, tmp_path)
     (tmp_path / "other.json").write_text('{"scans": [{"name": "left", "pose": null}]}')
     bad = cli("register", tmp_path / "scans.jsonl", "--init-poses", tmp_path / "other.json")
     assert bad.code == 2 and "no pose for scan left" in bad.err
+
+
+def test_past_the_budget_nearest_by_shape_then_pairs_the_poses_suggest(cli):
+    scans = sorted(SCANS.glob("scan_*.ply"))
+    run = cli("register", *scans, "--max-pairs", "4", "--window", "1", "--json", "-q")
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    assert "exceed the budget 4" in doc["pairs"]["rule"] and doc["pairs"]["candidates"] < 10
+    assert doc["pairs"]["suggested_by_poses"] >= 1
+    for scan in doc["scans"]:
+        found, truth = Transform.from_matrix(scan["pose"]), _truth(scan["name"])
+        assert rotation_difference_deg(found, truth) < 0.5
+        assert np.linalg.norm(found.translation - truth.translation) < 0.002

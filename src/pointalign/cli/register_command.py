@@ -90,7 +90,8 @@ def _progress(quiet: bool, total: int) -> Any:
             what = f"edge, fitness {outcome.edge.fitness:.3f}, rmse {outcome.edge.rmse:.3g}"
         else:
             what = f"skipped ({outcome.kind})"
-        click.echo(f"[{done[0]}/{total}] {source.name} -> {target.name}: {what} ({outcome.seconds:.1f} s)", err=True)
+        count = f"{done[0]}/{total}" if done[0] <= total else f"{done[0]}, a loop closure the poses suggest"
+        click.echo(f"[{count}] {source.name} -> {target.name}: {what} ({outcome.seconds:.1f} s)", err=True)
 
     return report
 
@@ -211,9 +212,9 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
         loaded = _init_poses(o["init_poses"], loaded)
     reference = _reference(loaded, o["reference"])
     if o["pairs_file"]:
-        pairs, rule = read_pairs_file(o["pairs_file"], loaded), f"from {o['pairs_file']}"
+        pairs, rule, more = read_pairs_file(o["pairs_file"], loaded), f"from {o['pairs_file']}", []
     else:
-        pairs, rule = candidate_pairs(loaded, o["pair_mode"], o["window"], o["max_pairs"])
+        pairs, rule, more = candidate_pairs(loaded, o["pair_mode"], o["window"], o["max_pairs"])
     files: list[str] = []
     if poses_out is not None and not poses_json:
         files = [os.path.join(poses_out, _file_name(s.name)) for s in loaded]
@@ -233,6 +234,7 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
             runner=runner,
             progress=_progress(o["quiet"], len(pairs)),
             adaptive=o["pair_mode"] == "auto" and not o["pairs_file"],
+            more=more,
         )
     finally:
         runner.close()

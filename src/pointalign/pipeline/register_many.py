@@ -135,44 +135,47 @@ def register_edge(job: EdgeJob) -> EdgeOutcome:
     return EdgeOutcome(job.source, job.target, edge, None, None, time.perf_counter() - started)
 
 
-def _drop_predicted(
-    scans: list[Scan],
-    jobs: list[EdgeJob],
-    batch: list[int],
-    found: list[EdgeOutcome],
-    outcomes: list[EdgeOutcome | None],
-) -> list[int]:
-    """The batch without the pairs whose scans the edges found so far connect and whose predicted overlap
-    under those poses is below ``PREDICTED_SHARE`` of --min-overlap; those get a skipped outcome saying so."""
+def _predicted_overlap(count: int, job: EdgeJob, edges: list[Edge]) -> float | None:
+    """The share of the pair's source points within ``PREDICTION_DISTANCES`` ICP distances of its target
+    under the poses the edges found so far give (along their most reliable spanning tree); None when
+    those edges do not connect the two scans."""
     from scipy.spatial import cKDTree
 
     from .pose_graph import spanning_tree, tree_poses
 
-    edges = [o.edge for o in found if o.edge is not None]
     if not edges:
-        return batch
+        return None
     distance = PREDICTION_DISTANCES * float(np.median([e.max_distance for e in edges]))
+    tree = spanning_tree(count, edges, job.target, set(range(len(edges))))
+    poses = tree_poses(edges, tree, job.target)  # T_target_scan
+    if job.source not in poses:
+        return None
+    source = job.source_points[:: max(1, job.source_points.shape[0] // _PREDICTION_POINTS)]
+    pose = poses[job.source]
+    near, _ = cKDTree(job.target_points).query(
+        source @ pose[:3, :3].T + pose[:3, 3], k=1, distance_upper_bound=distance
+    )
+    return float(np.isfinite(near).mean())
+
+
+def _drop_predicted(
+    scans: list[Scan], jobs: list[EdgeJob], batch: list[int], outcomes: list[EdgeOutcome | None]
+) -> list[int]:
+    """The batch without the pairs whose scans the edges found so far connect and whose predicted overlap
+    under those poses is below ``PREDICTED_SHARE`` of --min-overlap; those get a skipped outcome saying so."""
+    edges = [o.edge for o in outcomes if o is not None and o.edge is not None]
     kept = []
     for i in batch:
         job = jobs[i]
-        tree = spanning_tree(len(scans), edges, job.target, set(range(len(edges))))
-        poses = tree_poses(edges, tree, job.target)  # T_target_scan along the most reliable edges
-        if job.source not in poses:
-            kept.append(i)
-            continue
-        source = job.source_points[:: max(1, job.source_points.shape[0] // _PREDICTION_POINTS)]
-        pose = poses[job.source]
-        moved = source @ pose[:3, :3].T + pose[:3, 3]
-        near, _ = cKDTree(job.target_points).query(moved, k=1, distance_upper_bound=distance)
-        overlap = float(np.isfinite(near).mean())
-        if overlap >= PREDICTED_SHARE * job.min_overlap:
+        overlap = _predicted_overlap(len(scans), job, edges)
+        if overlap is None or overlap >= PREDICTED_SHARE * job.min_overlap:
             kept.append(i)
             continue
         outcomes[i] = EdgeOutcome(
             job.source,
             job.target,
             None,
-            f"not registered: the poses found so far put {overlap:.1%} of it within {distance:.4g} of the target "
+            f"not registered: the poses found so far put {overlap:.1%} of it near the target "
             f"(below {PREDICTED_SHARE:g} of --min-overlap {job.min_overlap:g})",
             "no_predicted_overlap",
             0.0,
@@ -195,6 +198,7 @@ class ManyResult:
     graph: Graph
     refined: dict[int, dict[str, Any]] = field(default_factory=dict)
     timing: dict[str, float] = field(default_factory=dict)
+    planned: int = 0  # outcomes of the candidate pairs; those after them are pairs the poses suggested
 
     @property
     def poses(self) -> dict[int, np.ndarray]:
@@ -247,9 +251,11 @@ def register_many(
     runner: Runner = serial_runner,
     progress: Callable[[EdgeOutcome, Scan, Scan], None] | None = None,
     adaptive: bool = False,
+    more: list[tuple[int, int]] | None = None,
 ) -> ManyResult:
-    """Register every candidate pair (``adaptive``: but those the poses found so far show apart), solve
-    the pose graph, optionally refine each scan on the others."""
+    """Register every candidate pair (``adaptive``: but those the poses found so far show apart), then
+    those of ``more`` that these poses show overlapping by at least ``min_overlap``; solve the pose graph,
+    optionally refine each scan on the others."""
     started = time.perf_counter()
     options = replace(options, pairing="features")
     jobs = [
@@ -272,7 +278,7 @@ def register_many(
     for start in range(0, len(jobs), size):
         batch = list(range(start, min(len(jobs), start + size)))
         if adaptive and start:
-            batch = _drop_predicted(scans, jobs, batch, [o for o in outcomes if o is not None], outcomes)
+            batch = _drop_predicted(scans, jobs, batch, outcomes)
             for i in range(start, min(len(jobs), start + size)):
                 if i not in batch and progress is not None:
                     progress(outcomes[i], scans[jobs[i].source], scans[jobs[i].target])  # type: ignore[arg-type]
@@ -280,6 +286,22 @@ def register_many(
             outcomes[batch[k]] = outcome
             if progress is not None:
                 progress(outcome, scans[outcome.source], scans[outcome.target])
+    if more:  # past the budget: the pairs the poses found so far show overlapping (loop closures)
+        extra = [EdgeJob(s, t, scans[s].cloud.points, scans[t].cloud.points, (scans[s].name, scans[t].name),
+                         options, min_overlap) for s, t in more]  # fmt: skip
+        found = [o.edge for o in outcomes if o is not None and o.edge is not None]
+        predicted = [_predicted_overlap(len(scans), job, found) for job in extra]
+        chosen = sorted(
+            (i for i, v in enumerate(predicted) if v is not None and v >= min_overlap), key=lambda i: (-predicted[i], i)
+        )
+        for start in range(0, len(chosen), ROUND):
+            batch = chosen[start : start + ROUND]
+            results: list[EdgeOutcome | None] = [None] * len(batch)
+            for k, outcome in runner(register_edge, [extra[i] for i in batch]):
+                results[k] = outcome
+                if progress is not None:
+                    progress(outcome, scans[outcome.source], scans[outcome.target])
+            outcomes.extend(results)  # in the chosen order, whatever order they finished in
     done = [o for o in outcomes if o is not None]
     edges_done = time.perf_counter()
     edges = [o.edge for o in done if o.edge is not None]
@@ -290,7 +312,7 @@ def register_many(
         graph, refined = _refine(scans, graph, options, reference)
     finished = time.perf_counter()
     timing = {"edges": edges_done - started, "graph": finished - edges_done, "total": finished - started}
-    return ManyResult(scans, reference, pair_rule, done, edges, graph, refined, timing)
+    return ManyResult(scans, reference, pair_rule, done, edges, graph, refined, timing, len(jobs))
 
 
 def _refine(

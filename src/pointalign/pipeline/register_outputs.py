@@ -120,7 +120,12 @@ def to_document(result: ManyResult, status: str = "ok") -> dict[str, Any]:
         "version": __version__,
         "status": status,
         "reference": result.scans[result.reference].name,
-        "pairs": {"rule": result.pair_rule, "candidates": len(result.outcomes), "edges": len(result.edges)},
+        "pairs": {
+            "rule": result.pair_rule,
+            "candidates": result.planned,
+            "suggested_by_poses": len(result.outcomes) - result.planned,
+            "edges": len(result.edges),
+        },
         "scans": scans,
         "edges": edges,
         "skipped": skipped,

@@ -148,8 +148,11 @@ def shape_descriptor(points: np.ndarray, scale: float) -> np.ndarray:
     return histogram / max(histogram.sum(), 1.0)
 
 
-def candidate_pairs(scans: list[Scan], mode: str, window: int, budget: int) -> tuple[list[tuple[int, int]], str]:
-    """(pairs (source, target), how they were chosen).
+def candidate_pairs(
+    scans: list[Scan], mode: str, window: int, budget: int
+) -> tuple[list[tuple[int, int]], str, list[tuple[int, int]]]:
+    """(pairs (source, target), how they were chosen, the other pairs ``auto`` may still register when the
+    poses from the first pairs show them overlapping).
 
     ``all``: every pair. ``sequential``: each scan with the next ``window`` scans. ``auto``: every pair
     while there are at most ``budget``; past that, each scan with its ``window`` nearest neighbours by the
@@ -160,6 +163,7 @@ def candidate_pairs(scans: list[Scan], mode: str, window: int, budget: int) -> t
     if mode not in PAIR_MODES:
         raise InputError(f"--pairs must be one of {', '.join(PAIR_MODES)}, got {mode!r}")
     n = len(scans)
+    more: list[tuple[int, int]] = []
     every = [(j, i) for i, j in combinations(range(n), 2)]  # the later scan onto the earlier
     if mode == "sequential":
         pairs = [(j, i) for i in range(n) for j in range(i + 1, min(n, i + 1 + window))]
@@ -181,6 +185,8 @@ def candidate_pairs(scans: list[Scan], mode: str, window: int, budget: int) -> t
                     chosen.add((max(i, j), min(i, j)))
             pairs = [p for p in every if p in chosen]
             rule = f"auto: {len(every)} pairs exceed the budget {budget}: each scan's {window} nearest by D2 shape"
+            rule += ", then the pairs the poses found show overlapping"
+            more = [p for p in every if p not in chosen]
         # Most similar first, so that the first edges connect the set and the poses they give can rule
         # out the pairs that do not overlap.
         pairs.sort(key=lambda p: (float(distance[p]), p))
@@ -193,4 +199,5 @@ def candidate_pairs(scans: list[Scan], mode: str, window: int, budget: int) -> t
         kept = [p for p in pairs if _overlapping(scans[p[0]], scans[p[1]])]
         rule += f"; {len(pairs) - len(kept)} of {len(pairs)} dropped: no overlap under the initial poses"
         pairs = kept
-    return pairs, rule
+        more = [p for p in more if _overlapping(scans[p[0]], scans[p[1]])]
+    return pairs, rule, more
