@@ -76,8 +76,10 @@ def _graph_svg(doc: dict[str, Any], width: int = 520, height: int = 420) -> str:
             f"{escape(s['name'])}</text>"
         )
     body.append(
-        f'<text x="8" y="{height - 8}" font-size="11" fill="#555">thick: spanning tree · colour: residual, green 0 → '
-        f"red at the pruning limit · dashed: pruned · white node: not connected</text>"
+        f'<text x="8" y="{height - 22}" font-size="11" fill="#555">colour: residual displacement, green 0 to red '
+        "at the pruning limit (2 ICP distances)</text>"
+        f'<text x="8" y="{height - 8}" font-size="11" fill="#555">thick: spanning tree · dashed: pruned · '
+        "white node: not connected</text>"
     )
     return _frame(width, height, "".join(body), "pose graph")
 
