@@ -5,6 +5,7 @@ import bench_apply
 import bench_arun_table1
 import bench_clouds
 import bench_fit
+import bench_multiway
 import bench_ransac
 import bench_read
 
@@ -16,3 +17,4 @@ if __name__ == "__main__":
     bench_read.main()
     bench_ransac.main()
     bench_clouds.main()
+    bench_multiway.main()
