@@ -233,7 +233,7 @@ def test_pairs_file_and_all_pairs(cli, tmp_path):
     doc = json.loads(run.out)
     assert [(e["source"], e["target"]) for e in doc["edges"]] == [("scan_1", "scan_0"), ("scan_4", "scan_0")]
     assert doc["pairs"]["rule"].startswith("from ")
-    every = json.loads(cli("register", *THREE, "--pairs", "all", "--json", "-q").out)
+    every = json.loads(cli("register", *THREE, "--pairs", "all", "--max-iterations", "20000", "--json", "-q").out)
     assert every["pairs"] == {"rule": "all pairs", "candidates": 3, "suggested_by_poses": 0, "edges": 3}
 
 

@@ -179,6 +179,10 @@ def _summary(document: dict[str, Any]) -> None:
 @click.option("--fpfh", type=click.Choice(["numpy", "open3d"]), default="numpy", show_default=True, help="FPFH engine.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="RANSAC seed.")
 @click.option(
+    "--max-iterations", type=click.IntRange(min=1), default=100_000, show_default=True,
+    help="RANSAC samples per pair (as align); fewer make pairs that do not overlap fail sooner.",
+)  # fmt: skip
+@click.option(
     "--jobs", type=click.IntRange(min=1), default=1, show_default=True, help="Local worker processes for the edges."
 )
 @click.option("--scheduler", metavar="ADDRESS", help="Register the edges on a Dask cluster (tcp://host:8786).")
@@ -220,7 +224,9 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
         files = [os.path.join(poses_out, _file_name(s.name)) for s in loaded]
         if os.path.isdir(poses_out):
             check_outputs(files, o["overwrite"])
-    options = AlignOptions(pairing="features", voxel=o["feature_voxel"], fpfh=o["fpfh"], seed=o["seed"])
+    options = AlignOptions(
+        pairing="features", voxel=o["feature_voxel"], fpfh=o["fpfh"], seed=o["seed"], max_iterations=o["max_iterations"]
+    )
     runner = DaskRunner(o["scheduler"]) if o["scheduler"] else LocalRunner(o["jobs"])
     try:
         result = register_many(
