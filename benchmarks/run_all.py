@@ -5,9 +5,13 @@ import bench_apply
 import bench_arun_table1
 import bench_clouds
 import bench_fit
+import bench_multiway
+import bench_phase
 import bench_ransac
 import bench_read
+import bench_registration
 import bench_scale
+import bench_trajectory
 
 if __name__ == "__main__":
     bench_arun_table1.main()
@@ -17,4 +21,8 @@ if __name__ == "__main__":
     bench_read.main()
     bench_ransac.main()
     bench_clouds.main()
+    bench_registration.main()
+    bench_phase.main()
+    bench_trajectory.main()
     bench_scale.main()
+    bench_multiway.main()
