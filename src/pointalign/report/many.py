@@ -10,7 +10,8 @@ from typing import Any
 import numpy as np
 
 from ..io.cloud import Cloud
-from .page import _html, _number
+from .page import _html
+from .page import short as _number
 from .svg import _frame, scatter
 
 _PALETTE = (
