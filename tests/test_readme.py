@@ -1,14 +1,16 @@
-"""The README's `pointalign` commands that use the bundled sample data run as shown, in order (later
-examples read what earlier ones wrote, as a reader following along would)."""
+"""Every command of the README runs as written, in order, in a temporary copy of the sample data (later
+examples read what earlier ones wrote, as a reader following along would). A command's expected exit code
+is the one its comment names (`# exit 3`), else 0."""
 
+import os
 import re
-import shlex
+import shutil
+import subprocess
+import sys
 
-from tests.conftest import REPO, run_process
+from tests.conftest import REPO
 
-# The scans unmoved do not overlap: check says so with exit 3 (an unverified transform), never ok.
-EXPECTED_EXIT = {"--min-inlier-ratio 0.95": 3, "check sample_data/scan_a.ply sample_data/scan_b.ply --report": 3}
-OUTPUT_OPTIONS = ("-t", "--transform-out", "--residuals-out", "--out", "-o", "--output", "--report")
+EXPECTED = re.compile(r"#.*\bexit (\d+)")
 
 
 def _commands() -> list[str]:
@@ -16,27 +18,31 @@ def _commands() -> list[str]:
     commands = []
     for block in re.findall(r"```sh\n(.*?)```", text, flags=re.S):
         for line in block.splitlines():
-            line = line.split(" #")[0].strip()
-            if line.startswith("pointalign ") and "sample_data/" in line:
+            line = line.strip()
+            if "pointalign" in line and not line.startswith("make "):
                 commands.append(line)
     return commands
 
 
 def test_readme_commands_run_in_order(tmp_path):
     commands = _commands()
-    assert len(commands) >= 20
+    assert len(commands) >= 40
+    shutil.copytree(REPO / "sample_data", tmp_path / "sample_data")
+    shim = tmp_path / "bin"
+    shim.mkdir()
+    (shim / "pointalign").write_text(f'#!/bin/sh\nexec "{sys.executable}" -m pointalign "$@"\n')
+    (shim / "pointalign").chmod(0o755)
+    env = dict(os.environ, PATH=f"{shim}{os.pathsep}{os.environ['PATH']}")
     failures = []
     for command in commands:
-        args = shlex.split(command)[1:]
-        for i, arg in enumerate(args):
-            if arg.startswith("sample_data/"):
-                args[i] = str(REPO / arg)
-            elif i > 0 and args[i - 1] in OUTPUT_OPTIONS:
-                (tmp_path / arg).unlink(missing_ok=True)  # each example writes its own outputs afresh
-        run = run_process(*args, cwd=tmp_path)
-        expected = next((code for key, code in EXPECTED_EXIT.items() if key in command), 0)
-        if run.code != expected:
-            failures.append(f"{command}\n  -> exit {run.code}: {run.err.strip().splitlines()[-1:]}")
+        found = EXPECTED.search(command)
+        expected = int(found.group(1)) if found else 0
+        run = subprocess.run(
+            ["bash", "-c", "set -o pipefail; " + command], cwd=tmp_path, env=env, capture_output=True, text=True,
+            timeout=600,
+        )
+        if run.returncode != expected:
+            failures.append(f"{command}\n  -> exit {run.returncode}, expected {expected}: {run.stderr.strip()[-300:]}")
     assert not failures, "\n".join(failures)
 
 
@@ -44,3 +50,10 @@ def test_readme_starts_with_the_two_commands():
     text = (REPO / "README.md").read_text()
     first_block = re.search(r"```sh\n(.*?)```", text, flags=re.S).group(1)
     assert first_block.splitlines()[0].startswith("make demo") and first_block.splitlines()[1].startswith("make test")
+
+
+def test_readme_links_resolve():
+    text = (REPO / "README.md").read_text()
+    for target in re.findall(r"\]\(([^)#]+)\)", text):
+        if not target.startswith("http"):
+            assert (REPO / target).exists(), target
