@@ -239,10 +239,10 @@ def write_sample_data(folder: str) -> list[str]:
     contents.update(_phase_samples())
     # the README's batch example: outputs into the repository's out/ folder (paths are relative to the manifest)
     contents["manifest.csv"] = (
-        "name,source,target,pairs,transform_out,max_rmse,ransac,threshold\n"
-        "control points,,,control_points_3d.csv,../out/T_control.txt,0.02,true,0.05\n"
-        "sample scans,scan_a.ply,scan_b.ply,,../out/T_scans.txt,0.002,,\n"
-    ).encode()
+        b"name,source,target,pairs,transform_out,max_rmse,ransac,threshold\n"
+        b"control points,,,control_points_3d.csv,../out/T_control.txt,0.02,true,0.05\n"
+        b"sample scans,scan_a.ply,scan_b.ply,,../out/T_scans.txt,0.002,,\n"
+    )
     written = []
     for name in FILES:
         path = os.path.join(folder, name)
