@@ -58,7 +58,8 @@ def _error(matrix: np.ndarray | None, truth: Transform) -> str:
 
 
 def lidar(repeat: int) -> list[tuple[str, str]]:
-    from pointalign.io.clouds import read_cloud
+    from pointalign.io.cloud import Cloud
+    from pointalign.io.clouds import cloud_bytes, read_cloud
 
     rows = []
     with tempfile.TemporaryDirectory() as folder:
@@ -68,8 +69,8 @@ def lidar(repeat: int) -> list[tuple[str, str]]:
             reference = Transform.from_matrix(np.loadtxt(base / "T_target_source.txt"))
             for turn in TURNS:
                 moved = _yaw(turn)
-                path = Path(folder) / f"{name}_{turn:g}.pcd"
-                _write_pcd(path, moved.apply(points))
+                path = Path(folder) / f"{name}_{turn:g}.ply"  # a PLY that Open3D reads too
+                path.write_bytes(cloud_bytes(str(path), Cloud(moved.apply(points))))
                 truth = reference.compose(moved.inverse())
                 target = str(base / target_name)
                 phase_time, phase = _run([str(path), target, "--pairing", "phase", "--model", "yaw"], repeat)
@@ -89,14 +90,6 @@ def _matrix(document: dict | None) -> np.ndarray | None:
     if not document or document.get("status") not in ("ok", "gate_failed"):
         return None
     return np.asarray(document["transform"]["matrix"])
-
-
-def _write_pcd(path: Path, points: np.ndarray) -> None:
-    header = (
-        "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\n"
-        f"WIDTH {points.shape[0]}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {points.shape[0]}\nDATA binary\n"
-    )
-    path.write_bytes(header.encode() + np.ascontiguousarray(points, dtype="<f8").tobytes())
 
 
 def _open3d_icp_2d(source: np.ndarray, target: np.ndarray, distance: float) -> np.ndarray:

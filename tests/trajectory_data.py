@@ -6,20 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
+from pointalign.sample_trajectories import _quaternions
 
-def _quat_from_yaw_pitch_roll(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
-    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
-    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
-    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
-    return np.stack(
-        [
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ],
-        axis=1,
-    )  # w, x, y, z
+_quat_from_yaw_pitch_roll = _quaternions  # the sample generator's (w, x, y, z) from yaw, pitch, roll
 
 
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
