@@ -173,7 +173,7 @@ def point_table(survey: Survey, inliers: np.ndarray) -> dict[str, Any]:
 
 
 # The document lists at most this many points (worst first); --residuals-out always has every pair.
-DOCUMENT_POINTS = 10_000
+DOCUMENT_POINTS = 1_000  # a control network has tens to hundreds; a million pairs would cost 0.3 s to list
 
 
 def worst_first(table: dict[str, Any], limit: int = DOCUMENT_POINTS) -> np.ndarray:
