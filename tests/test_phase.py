@@ -115,6 +115,15 @@ def test_images_rotated_and_shifted(cli, tmp_path, angle, shift):
     assert document["dimension"] == 2 and document["pairing"] == "phase"
 
 
+def test_the_image_summary_names_the_pulse_not_an_overlap(cli, tmp_path):
+    image = sample_image(np.random.default_rng(11))
+    moved, _ = moved_image(image, 33.0, (12.3, -7.6))
+    run = cli("align", _save_png(tmp_path / "a.png", image), _save_png(tmp_path / "b.png", moved))
+    assert run.code == 0
+    assert "phase correlation" in run.err and "chance reaches" in run.err and "no overlap" not in run.err
+    assert json.loads(cli("align", tmp_path / "a.png", tmp_path / "b.png", "--json").out)["residuals"]["rmse"] is None
+
+
 def test_a_small_picture_inside_a_larger_frame(cli, tmp_path):
     image = np.zeros((256, 256))
     image[64:192, 64:192] = sample_image(np.random.default_rng(3), 128)

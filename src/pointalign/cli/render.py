@@ -63,7 +63,14 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
         table.add_row("scale", f"{t.scale:.9g}")
     s = result.stats
     what = "inlier points" if result.icp is not None or result.pairing == "features" else "pairs"
-    if s.count == 0:
+    if result.method == "phase":  # two images: correlated whole, there are no points to measure
+        detail = result.pairing_detail
+        table.add_row(
+            "phase correlation",
+            f"pulse {detail['phase_peak']:.4f} (chance reaches {detail['phase_chance_peak']:.4f}); "
+            "images have no points, so no residual statistics",
+        )
+    elif s.count == 0:
         table.add_row("residuals", "no overlap: no inlier points, so no residual statistics")
     else:
         table.add_row(
