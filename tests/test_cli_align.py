@@ -341,3 +341,15 @@ def test_whole_process_exit_codes(pairs3d, tmp_path):
 def test_unwritable_output_is_bad_input_not_a_bug(cli, pairs3d):
     run = cli("align", pairs3d[0], "-t", "/proc/pointalign_T.txt", "-q")  # a folder no one can create files in
     assert run.code == 2 and "cannot write" in run.err and "/proc/pointalign_T.txt" in run.err
+
+
+def test_pairs_of_one_or_four_dimensions_are_refused(cli, tmp_path):
+    """An .npy of shape (N, 2) or (N, 8) has an even column count but makes 1-D or 4-D pairs (fuzz seed 53:
+    a mutated header turned the sample's (40, 6) into (40, 2), and the uncertainty of a 1-D fit was exit 70)."""
+    import numpy as np
+
+    for columns, d in ((2, 1), (8, 4)):
+        path = tmp_path / f"pairs{columns}.npy"
+        np.save(path, np.random.default_rng(0).normal(size=(40, columns)))
+        run = cli("align", path)
+        assert run.code == 2 and f"make {d}-D pairs" in run.err and str(path) in run.err

@@ -122,6 +122,8 @@ def read_pairs(
     if weights_column is not None:
         weight_index = resolve_column(table, weights_column, "weight")
     d = len(coords) // 2
+    if d not in (2, 3):  # --columns or an .npy can name any even count: only 2-D and 3-D pairs are fitted
+        raise InputError(f"{path}: {len(coords)} coordinate columns make {d}-D pairs; pairs are 2-D or 3-D")
     sigma_index = None if table.names is None else find_named(lower_names(table) or [], ["sigma"])
     used = coords + ([weight_index] if weight_index is not None else [])
     used += [sigma_index] if sigma_index is not None else []
