@@ -26,8 +26,15 @@ LIDAR = REPO.parent / "shared" / "realdata" / "small_gicp"
 def open3d_pipeline(source: Path, target: Path, voxel: float = 0.005) -> np.ndarray:
     import open3d as o3d
 
+    return open3d_tutorial(o3d.io.read_point_cloud(str(source)), o3d.io.read_point_cloud(str(target)), voxel)
+
+
+def open3d_tutorial(a, b, voxel: float) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """Open3D's global registration tutorial on two Open3D clouds: voxel grid, FPFH, RANSAC on the feature
+    matches, point-to-plane ICP on the full clouds (normals of the target within 2 voxels)."""
+    import open3d as o3d
+
     reg = o3d.pipelines.registration
-    a, b = o3d.io.read_point_cloud(str(source)), o3d.io.read_point_cloud(str(target))
 
     def prepare(cloud):  # type: ignore[no-untyped-def]
         down = cloud.voxel_down_sample(voxel)

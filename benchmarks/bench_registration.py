@@ -28,17 +28,9 @@ from common import REPO, pointalign_command
 sys.path.insert(0, str(REPO))
 from pointalign.core.transform import Transform, rotation_difference_deg
 from tests import negative_controls as nc
+from tests.test_realdata_clouds import BUNNY_PAIRS
 
 REALDATA = REPO.parent / "shared" / "realdata"
-BUNNY_PAIRS = [
-    ("bun045", "bun000"),
-    ("bun090", "bun045"),
-    ("bun090", "bun000"),
-    ("bun315", "bun270"),
-    ("bun000", "bun315"),
-    ("bun180", "bun090"),
-    ("chin", "bun000"),
-]
 WRONG_DEG, WRONG_EXTENT = 5.0, 0.05  # the issue's "confident wrong": beyond either
 
 
@@ -110,41 +102,16 @@ def _points(path: Path) -> np.ndarray:
 
 
 def open3d_pipeline(source: np.ndarray, target: np.ndarray, voxel: float) -> np.ndarray:
-    """Open3D's global registration tutorial (RANSAC on FPFH, then point-to-plane ICP), at ``voxel``."""
+    """Open3D's global registration tutorial (bench_clouds.open3d_tutorial) on two arrays, at ``voxel``."""
     import open3d as o3d
-
-    reg = o3d.pipelines.registration
+    from bench_clouds import open3d_tutorial
 
     def cloud(points: np.ndarray):  # type: ignore[no-untyped-def]
         made = o3d.geometry.PointCloud()
         made.points = o3d.utility.Vector3dVector(points)
         return made
 
-    def prepare(points: np.ndarray):  # type: ignore[no-untyped-def]
-        down = cloud(points).voxel_down_sample(voxel)
-        down.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel, max_nn=30))
-        return down, reg.compute_fpfh_feature(down, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel, max_nn=100))
-
-    (a_down, a_fpfh), (b_down, b_fpfh) = prepare(source), prepare(target)
-    distance = 1.5 * voxel
-    coarse = reg.registration_ransac_based_on_feature_matching(
-        a_down,
-        b_down,
-        a_fpfh,
-        b_fpfh,
-        True,
-        distance,
-        reg.TransformationEstimationPointToPoint(False),
-        3,
-        [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(distance)],
-        reg.RANSACConvergenceCriteria(100000, 0.999),
-    )
-    full_target = cloud(target)
-    full_target.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel, max_nn=30))
-    fine = reg.registration_icp(
-        cloud(source), full_target, 0.4 * voxel, coarse.transformation, reg.TransformationEstimationPointToPlane()
-    )
-    return np.asarray(fine.transformation)
+    return open3d_tutorial(cloud(source), cloud(target), voxel)
 
 
 def errors(found: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
