@@ -51,7 +51,7 @@ def _features(grids: Grids, cloud: str, voxel: float, engine: str) -> tuple[np.n
     return down, fpfh(down, normals, 5.0 * voxel, 100, found=grids.neighbourhood(cloud, voxel))
 
 
-def _same_pose(a: Transform, b: Transform, voxel: float) -> bool:
+def same_pose(a: Transform, b: Transform, voxel: float) -> bool:
     """In the centred frames a translation difference is how far the cloud's middle moves."""
     close = np.linalg.norm(a.translation - b.translation) < _SAME_POSE_VOXELS * voxel
     return bool(close and rotation_difference_deg(a, b) < _SAME_POSE_DEG)
@@ -159,13 +159,13 @@ def _choose(
     a cylinder)."""
     tried: list[tuple[tuple[str, int, RansacResult], IcpResult]] = []
     for hypothesis in hypotheses:
-        if not any(_same_pose(hypothesis[2].transform, h[2].transform, plan.voxel) for h, _ in tried):
+        if not any(same_pose(hypothesis[2].transform, h[2].transform, plan.voxel) for h, _ in tried):
             tried.append((hypothesis, coarse_icp(grids, hypothesis[2].transform, plan, options)))
     tried.sort(key=lambda t: -t[1].fitness)  # stable: equal fitness keeps the order of the search
     (best, best_icp), rivals = tried[0], tried[1:]
     rival: tuple[float | None, float | None] = (None, None)
     for _, other in rivals:
-        if not _same_pose(other.transform, best_icp.transform, plan.voxel):
+        if not same_pose(other.transform, best_icp.transform, plan.voxel):
             ratio = other.fitness / best_icp.fitness if best_icp.fitness > 0 else 1.0
             if rival[0] is None or ratio > rival[0]:
                 rival = (ratio, rotation_difference_deg(other.transform, best_icp.transform))
@@ -185,11 +185,11 @@ def _alternatives(
     found = []
     for k in range(1, min(len(tried), 1 + _ALTERNATIVES)):
         (_, _, result), icp_result = tried[k]
-        if any(_same_pose(icp_result.transform, t[1].transform, voxel) for t in tried[:k]):
+        if any(same_pose(icp_result.transform, t[1].transform, voxel) for t in tried[:k]):
             continue  # coarse ICP took it to a pose already tried
         ratio, apart = 0.0, None
         for _, other in tried[k + 1 :]:
-            if not _same_pose(other.transform, icp_result.transform, voxel) and icp_result.fitness > 0:
+            if not same_pose(other.transform, icp_result.transform, voxel) and icp_result.fitness > 0:
                 if other.fitness / icp_result.fitness > ratio:
                     ratio = other.fitness / icp_result.fitness
                     apart = rotation_difference_deg(other.transform, icp_result.transform)
@@ -273,18 +273,18 @@ def graph_fallback(
     known = [p.transform for p in found.poses]
     for _, _, result in _graph_hypotheses(source_down, target_down, source_features, target_features, tau, options):
         refined = coarse_icp(grids, result.transform, plan, options)
-        if any(_same_pose(refined.transform, k, plan.voxel) for k in known):
+        if any(same_pose(refined.transform, k, plan.voxel) for k in known):
             continue
         known.append(refined.transform)
         candidates.append((result, refined))
     candidates.sort(key=lambda c: -c[1].fitness)
-    standing = [p for p in found.poses if not any(_same_pose(p.transform, r, plan.voxel) for r in refuted)]
+    standing = [p for p in found.poses if not any(same_pose(p.transform, r, plan.voxel) for r in refuted)]
     standing += [c[1] for c in candidates]
     out = []
     for result, refined in candidates:
         ratio, apart = 0.0, None
         for other in standing:
-            if other is refined or refined.fitness <= 0 or _same_pose(other.transform, refined.transform, plan.voxel):
+            if other is refined or refined.fitness <= 0 or same_pose(other.transform, refined.transform, plan.voxel):
                 continue
             if other.fitness / refined.fitness > ratio:
                 ratio = other.fitness / refined.fitness

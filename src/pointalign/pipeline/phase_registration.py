@@ -16,6 +16,7 @@ from ..core.icp import IcpResult
 from ..core.phase import rasterise, rotation_2d, search_rotation
 from ..core.transform import Transform, rotation_difference_deg
 from ..errors import DegenerateError, InputError, NoConsensusError
+from .global_registration import same_pose
 from .options import AlignOptions
 from .refine import IcpPlan, coarse_icp
 from .voxels import Grids
@@ -27,8 +28,6 @@ _MIN_OCCUPIED = 16  # fewer occupied cells than this carry no shape to correlate
 _TRIED = 8  # distinct hypotheses refined by ICP
 _SHARP_SAMPLE = 20_000  # source points that judge a refined hypothesis
 _AMBIGUOUS = 0.95  # a distinct pose fitting this well relative to the best: the data do not decide
-_SAME_POSE_DEG = 5.0
-_SAME_POSE_VOXELS = 2.0
 # The normalised cross-power spectrum of unrelated rasters has random phases: the values of its inverse
 # transform have a standard deviation of 1/sqrt(cells), and the highest of a few hundred correlations of
 # 10^4-10^5 cells stays below about 6 of those. A pulse under CHANCE_PULSE / sqrt(cells) is chance.
@@ -162,11 +161,6 @@ def phase_hypotheses(
     return hypotheses, detail
 
 
-def _same_pose(a: Transform, b: Transform, voxel: float) -> bool:
-    close = np.linalg.norm(a.translation - b.translation) < _SAME_POSE_VOXELS * voxel
-    return bool(close and rotation_difference_deg(a, b) < _SAME_POSE_DEG)
-
-
 def _sharp_fitness(grids: Grids, transform: Transform, distance: float, target_tree: Any) -> float:
     """The share of (a strided sample of) the full source within ``distance`` of the full target: at
     the final ICP distance, where a pose flipped along a corridor loses its doors and recesses, which
@@ -195,13 +189,13 @@ def phase_registration(
     for start in hypotheses:
         if len(tried) == _TRIED:
             break
-        if not any(_same_pose(start, earlier, plan.voxel) for earlier, _, _ in tried):
+        if not any(same_pose(start, earlier, plan.voxel) for earlier, _, _ in tried):
             coarse = coarse_icp(grids, start, plan, options)
             tried.append((start, coarse, _sharp_fitness(grids, coarse.transform, plan.final_distance, target_tree)))
     tried.sort(key=lambda t: -t[2])  # stable: equal fitness keeps the order of the pulses
     (start, best, best_fit), rivals = tried[0], tried[1:]
     for _, rival, rival_fit in rivals:
-        if rival_fit >= _AMBIGUOUS * best_fit and not _same_pose(rival.transform, best.transform, plan.voxel):
+        if rival_fit >= _AMBIGUOUS * best_fit and not same_pose(rival.transform, best.transform, plan.voxel):
             apart = rotation_difference_deg(rival.transform, best.transform)
             raise DegenerateError(
                 f"ambiguous registration: phase correlation found two poses {apart:.0f} degrees apart that fit about "
