@@ -234,7 +234,11 @@ def test_pairs_file_and_all_pairs(cli, tmp_path):
     assert [(e["source"], e["target"]) for e in doc["edges"]] == [("scan_1", "scan_0"), ("scan_4", "scan_0")]
     assert doc["pairs"]["rule"].startswith("from ")
     every = json.loads(cli("register", *THREE, "--pairs", "all", "--max-iterations", "20000", "--json", "-q").out)
+    voxel = every["pairs"].pop("voxel")  # the reference's automatic voxel (as `align scan_k scan_0`)
     assert every["pairs"] == {"rule": "all pairs", "candidates": 3, "suggested_by_poses": 0, "edges": 3}
+    from pointalign.pipeline.scan_features import scan_geometry
+
+    assert voxel == scan_geometry(read_cloud(str(THREE[0])).points)[0]
 
 
 def test_jsonl_manifest_names_and_a_previous_run_as_initial_poses(cli, tmp_path):
@@ -246,7 +250,9 @@ def test_jsonl_manifest_names_and_a_previous_run_as_initial_poses(cli, tmp_path)
     assert [s["name"] for s in doc["scans"]] == ["left", "right"]
     again = cli("register", tmp_path / "scans.jsonl", "--init-poses", tmp_path / "poses.json", "--json", "-q")
     assert again.code == 0, again.err
-    assert json.loads(again.out)["scans"][1]["pose"] == doc["scans"][1]["pose"]
+    redone = json.loads(again.out)  # ICP from the previous poses: the same edge, to rounding
+    assert np.allclose(redone["scans"][1]["pose"], doc["scans"][1]["pose"], rtol=0, atol=1e-9)
+    assert [e["start"] for e in redone["edges"]] == ["init"] and doc["edges"][0]["start"] == "features"
     (tmp_path / "other.json").write_text('{"scans": [{"name": "left", "pose": null}]}')
     bad = cli("register", tmp_path / "scans.jsonl", "--init-poses", tmp_path / "other.json")
     assert bad.code == 2 and "no pose for scan left" in bad.err

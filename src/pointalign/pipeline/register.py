@@ -57,12 +57,14 @@ def register(
     *,
     init: Transform | None = None,
     threshold: float | None = None,
+    prepared: Any = None,
 ) -> Registration:
     """``pairing`` 'features' (global registration, then ICP), 'phase' (phase correlation, then ICP) or
     'nearest' (ICP from ``init``, else identity).
 
     ``options`` supplies the model, the RANSAC budget and the ICP settings; ``threshold`` (absolute) is
-    the feature-match inlier distance, by default 1.5 voxels.
+    the feature-match inlier distance, by default 1.5 voxels. ``prepared`` (pipeline/scan_features.py's
+    PreparedPair, from ``register``): each cloud's local frame, spacing and grids, computed once per scan.
     """
     if pairing == "features" and min(source.shape[0], target.shape[0]) < MIN_FEATURE_POINTS:
         raise DegenerateError(
@@ -73,14 +75,17 @@ def register(
     # Work in local frames, each cloud shifted by a point near its centroid: UTM or ECEF coordinates
     # (1e6-1e7) would otherwise make the point-to-plane step (rotations about the origin) meaningless.
     report("preparing", "k-d tree, point spacing, voxel grids")
-    source_origin, target_origin = _reference(source), _reference(target)
-    source, target = source - source_origin, target - target_origin
+    if prepared is None:
+        source_origin, target_origin = _reference(source), _reference(target)
+        source, target = source - source_origin, target - target_origin
+    else:
+        (source_origin, target_origin), (source, target) = prepared.origins, prepared.local
     to_local = Transform(np.eye(source.shape[1]), -target_origin)
     from_local = Transform(np.eye(source.shape[1]), source_origin)
     if init is not None:
         init = to_local.compose(init.compose(from_local))
-    target_tree = NearestTree(target)  # one tree of the full target: spacing, fine ICP, final residuals
-    voxel, spacing = automatic_voxel(target, target_tree)
+    target_tree = NearestTree(target) if prepared is None else prepared.target_tree()  # spacing, fine ICP, residuals
+    voxel, spacing = automatic_voxel(target, target_tree) if prepared is None else prepared.target_geometry
     auto_voxel = voxel
     diagonal = bounding_diagonal(target)
     if options.voxel is not None:
@@ -93,6 +98,8 @@ def register(
         )
     detail: dict[str, Any] = {"voxel": voxel, "spacing": spacing}
     grids = Grids(source, target, spacing, features=pairing == "features" and options.fpfh == "numpy")
+    if prepared is not None:
+        grids = prepared.grids()
     # The features' verification runs coarse ICP even under --no-icp: the plan serves both.
     plan = icp_plan(options, grids, voxel, diagonal) if options.icp or pairing in ("features", "phase") else None
     robust = coarse = None

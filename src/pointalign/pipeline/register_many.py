@@ -51,6 +51,9 @@ class EdgeJob:
     names: tuple[str, str]
     options: AlignOptions
     min_overlap: float
+    source_scan: Any = None  # pipeline/scan_features.py's ScanFeatures: computed once per scan
+    target_scan: Any = None
+    init: np.ndarray | None = None  # the source's pose in the target's frame from the initial poses
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,7 @@ class EdgeOutcome:
     skipped: str | None  # why the pair is no edge
     kind: str | None  # the error kind, or "low_overlap" / "unverified"
     seconds: float
+    start: str = "features"  # how the edge was found: "features", or "init" (ICP from the initial poses)
 
 
 def information_matrix(source: np.ndarray, target: np.ndarray, transform: np.ndarray, distance: float) -> np.ndarray:
@@ -87,24 +91,38 @@ def information_matrix(source: np.ndarray, target: np.ndarray, transform: np.nda
 
 def register_edge(job: EdgeJob) -> EdgeOutcome:
     """Register one pair; an exit-1 failure of the two-cloud pipeline (degenerate, no consensus, ambiguous,
-    unverified) or too little overlap is a skipped pair with its reason, never an exception."""
-    from .align import align
-
+    unverified) or too little overlap is a skipped pair with its reason, never an exception. With initial
+    poses, ICP from them first (``--pairing nearest --init``, verified the same way); a pair they do not
+    register goes through the features, so a wrong initial pose does not make a wrong edge."""
     started = time.perf_counter()
+    if job.init is not None:
+        outcome = _register_edge(job, job.init, started)
+        if outcome.edge is not None:
+            return replace(outcome, start="init")
+        found = _register_edge(job, None, started)
+        if found.edge is None:
+            found = replace(found, skipped=f"{found.skipped} (and from the initial poses: {outcome.skipped})")
+        return found
+    return _register_edge(job, None, started)
+
+
+def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float) -> EdgeOutcome:
+    from .register_pair import pair_registration
 
     def skipped(reason: str, kind: str) -> EdgeOutcome:
         return EdgeOutcome(job.source, job.target, None, reason, kind, time.perf_counter() - started)
 
     try:
-        result = align(job.source_points, job.target_points, job.options)
+        result = pair_registration(
+            job.source_scan, job.target_scan, job.source_points, job.target_points, job.options, init
+        )
     except InputError:
         raise
     except PointAlignError as exc:  # an alignment that failed (exit 1 of align): no edge
         return skipped(" ".join(str(exc).split()), exc.kind)
-    document = result.to_dict()
-    verdict = (document.get("verification") or {}).get("verdict")
+    verdict = result.verification.verdict if result.verification is not None else None
     if verdict not in (None, "confident"):
-        reasons = "; ".join((document.get("verification") or {}).get("reasons", []))
+        reasons = "; ".join(result.verification.reasons)  # type: ignore[union-attr]
         return skipped(f"unverified registration ({verdict}): {reasons}", "unverified")
     icp = result.icp
     if icp is None:
@@ -199,6 +217,7 @@ class ManyResult:
     refined: dict[int, dict[str, Any]] = field(default_factory=dict)
     timing: dict[str, float] = field(default_factory=dict)
     planned: int = 0  # outcomes of the candidate pairs; those after them are pairs the poses suggested
+    voxel: float | None = None  # the pairs' registration voxel (pipeline/scan_features.py)
 
     @property
     def poses(self) -> dict[int, np.ndarray]:
@@ -256,20 +275,26 @@ def register_many(
     """Register every candidate pair (``adaptive``: but those the poses found so far show apart), then
     those of ``more`` that these poses show overlapping by at least ``min_overlap``; solve the pose graph,
     optionally refine each scan on the others."""
+    from .register_pair import order_by_shared_features, pair_options, prepare_scans
+
     started = time.perf_counter()
-    options = replace(options, pairing="features")
-    jobs = [
-        EdgeJob(
-            s,
-            t,
-            scans[s].cloud.points,
-            scans[t].cloud.points,
-            (scans[s].name, scans[t].name),
-            options,
-            min_overlap,
-        )
-        for s, t in pairs
-    ]
+    # Each scan's frame, grid, normals and features once, at one voxel for every pair.
+    prepared, voxel = prepare_scans([s.cloud.points for s in scans], reference, options, runner)
+    features_done = time.perf_counter()
+    if adaptive:  # the pairs most likely to overlap first: their edges' poses rule out the others
+        pairs = order_by_shared_features(pairs, prepared)
+        pair_rule += "; registered most shared FPFH features (mutual matches) first"
+
+    def job(s: int, t: int) -> EdgeJob:
+        init = None
+        if scans[s].init is not None and scans[t].init is not None:  # the source in the target's frame
+            init = np.linalg.inv(scans[t].init.matrix) @ scans[s].init.matrix  # type: ignore[union-attr]
+        points = scans[s].cloud.points, scans[t].cloud.points
+        names = scans[s].name, scans[t].name
+        pair = pair_options(options, voxel, prepared[t])
+        return EdgeJob(s, t, *points, names, pair, min_overlap, prepared[s], prepared[t], init)
+
+    jobs = [job(s, t) for s, t in pairs]
     outcomes: list[EdgeOutcome | None] = [None] * len(jobs)
     # Adaptive (auto): rounds of a fixed size (not the worker count: the same rounds whatever the
     # parallelism); before each round, a pair whose scans the edges so far already connect is dropped
@@ -287,8 +312,7 @@ def register_many(
             if progress is not None:
                 progress(outcome, scans[outcome.source], scans[outcome.target])
     if more:  # past the budget: the pairs the poses found so far show overlapping (loop closures)
-        extra = [EdgeJob(s, t, scans[s].cloud.points, scans[t].cloud.points, (scans[s].name, scans[t].name),
-                         options, min_overlap) for s, t in more]  # fmt: skip
+        extra = [job(s, t) for s, t in more]
         found = [o.edge for o in outcomes if o is not None and o.edge is not None]
         predicted = [_predicted_overlap(len(scans), job, found) for job in extra]
         chosen = sorted(
@@ -312,7 +336,8 @@ def register_many(
         graph, refined = _refine(scans, graph, options, reference)
     finished = time.perf_counter()
     timing = {"edges": edges_done - started, "graph": finished - edges_done, "total": finished - started}
-    return ManyResult(scans, reference, pair_rule, done, edges, graph, refined, timing, len(jobs))
+    timing["features"] = features_done - started  # part of "edges": every scan's grid, normals and FPFH
+    return ManyResult(scans, reference, pair_rule, done, edges, graph, refined, timing, len(jobs), voxel)
 
 
 def _refine(

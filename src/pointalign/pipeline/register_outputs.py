@@ -83,6 +83,7 @@ def to_document(result: ManyResult, status: str = "ok") -> dict[str, Any]:
         )
     edges = []
     measured = sum(1 for o in result.outcomes if o.edge is not None)  # the priors of fixed scans follow
+    starts = [o.start for o in result.outcomes if o.edge is not None]
     for k, e in enumerate(result.edges):
         prior = k >= measured
         edges.append(
@@ -95,6 +96,7 @@ def to_document(result: ManyResult, status: str = "ok") -> dict[str, Any]:
                 "fitness": None if prior else e.fitness,
                 "rmse": None if prior else e.rmse,
                 "icp_distance": None if prior else e.max_distance,
+                "start": None if prior else starts[k],
                 "pruned": k in graph.pruned,
                 "pruned_reason": graph.pruned.get(k),
                 "residual": {
@@ -125,6 +127,7 @@ def to_document(result: ManyResult, status: str = "ok") -> dict[str, Any]:
             "candidates": result.planned,
             "suggested_by_poses": len(result.outcomes) - result.planned,
             "edges": len(result.edges),
+            "voxel": result.voxel,
         },
         "scans": scans,
         "edges": edges,
