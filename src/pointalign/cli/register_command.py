@@ -79,23 +79,6 @@ def _file_name(name: str) -> str:
     return name.replace(os.sep, "_").replace("/", "_") + ".txt"
 
 
-def _progress(quiet: bool, total: int) -> Any:
-    done = [0]
-
-    def report(outcome: Any, source: Any, target: Any) -> None:
-        done[0] += 1
-        if quiet:
-            return
-        if outcome.edge is not None:
-            what = f"edge, fitness {outcome.edge.fitness:.3f}, rmse {outcome.edge.rmse:.3g}"
-        else:
-            what = f"skipped ({outcome.kind})"
-        count = f"{done[0]}/{total}" if done[0] <= total else f"{done[0]}, a loop closure the poses suggest"
-        click.echo(f"[{count}] {source.name} -> {target.name}: {what} ({outcome.seconds:.1f} s)", err=True)
-
-    return report
-
-
 def _summary(document: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -227,21 +210,24 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
     options = AlignOptions(
         pairing="features", voxel=o["feature_voxel"], fpfh=o["fpfh"], seed=o["seed"], max_iterations=o["max_iterations"]
     )
+    from .register_progress import edge_progress
+
     runner = DaskRunner(o["scheduler"]) if o["scheduler"] else LocalRunner(o["jobs"])
     try:
-        result = register_many(
-            loaded,
-            pairs,
-            rule,
-            options,
-            reference=reference,
-            min_overlap=o["min_overlap"],
-            refine=o["refine"],
-            runner=runner,
-            progress=_progress(o["quiet"], len(pairs)),
-            adaptive=o["pair_mode"] == "auto" and not o["pairs_file"],
-            more=more,
-        )
+        with edge_progress(o["quiet"], len(pairs), runner, not o["scheduler"] and o["jobs"] == 1) as (shown, run):
+            result = register_many(
+                loaded,
+                pairs,
+                rule,
+                options,
+                reference=reference,
+                min_overlap=o["min_overlap"],
+                refine=o["refine"],
+                runner=run,
+                progress=shown,
+                adaptive=o["pair_mode"] == "auto" and not o["pairs_file"],
+                more=more,
+            )
     finally:
         runner.close()
     require_connected(result, o["allow_disconnected"])
