@@ -269,3 +269,24 @@ def test_past_the_budget_nearest_by_shape_then_pairs_the_poses_suggest(cli):
         found, truth = Transform.from_matrix(scan["pose"]), _truth(scan["name"])
         assert rotation_difference_deg(found, truth) < 0.5
         assert np.linalg.norm(found.translation - truth.translation) < 0.002
+
+
+def test_initial_poses_start_each_pair_and_a_wrong_one_is_found_by_features(cli, tmp_path):
+    """ICP from the initial poses first; the pairs of a scan whose initial pose is 90 degrees off fail
+    that ICP's verification and are registered by the features instead (edges[].start says which)."""
+    poses = tmp_path / "init"
+    poses.mkdir()
+    for k in (0, 1, 4):
+        pose = _truth(f"scan_{k}").matrix
+        if k == 4:
+            pose = pose @ np.block([[_turn(90.0), np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]])
+        (poses / f"scan_{k}.txt").write_text(format_matrix(pose))
+    run = cli("register", *THREE, "--pairs", "all", "--init-poses", poses, "--json", "-q")
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    starts = {(e["source"], e["target"]): e["start"] for e in doc["edges"]}
+    assert starts == {("scan_1", "scan_0"): "init", ("scan_4", "scan_0"): "features", ("scan_4", "scan_1"): "features"}
+    for scan in doc["scans"]:
+        found, truth = Transform.from_matrix(scan["pose"]), _truth(scan["name"])
+        assert rotation_difference_deg(found, truth) < 0.5
+        assert np.linalg.norm(found.translation - truth.translation) < 0.002
