@@ -3,14 +3,16 @@ multiway-registration tutorial pipeline (pairwise point-to-plane ICP coarse then
 information matrices, odometry + loop-closure pose graph, global_optimization with its line process), in
 the same run and with the same voxel; and, because the tutorial's ICP from the identity cannot turn the
 scans of an unordered set, the same pipeline started from Open3D's own FPFH + RANSAC global registration
-(its global-registration tutorial). Prints the time and the largest pose error of each against bun.conf.
+(its global-registration tutorial). Prints the time (wall, and CPU: the machines are shared) and the
+largest pose error of each against bun.conf, and the ratios of pointalign's times to each.
 
-    python benchmarks/bench_multiway.py            # about 4 minutes on a busy 2-core machine
+    python benchmarks/bench_multiway.py            # about 1-2 minutes on a busy 2-core machine
 """
 
 from __future__ import annotations
 
 import json
+import resource
 import subprocess
 import sys
 import tempfile
@@ -104,6 +106,12 @@ def open3d_multiway(voxel: float, global_start: bool) -> dict[str, np.ndarray]:
     return {name: np.asarray(graph.nodes[k].pose) for k, name in enumerate(ORDER)}
 
 
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of the finished child processes."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def main() -> None:
     if not SCANS.is_dir():
         print("../shared/realdata is absent: nothing to measure")
@@ -115,26 +123,36 @@ def main() -> None:
     rows = []
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "poses.json"
-        began = time.perf_counter()
+        began, cpu_began = time.perf_counter(), _children_cpu()
         scans = [str(SCANS / f"{n}.ply") for n in ORDER]
         command = [*pointalign_command(), "register", *scans, "--poses-out", str(out), "-q"]
         subprocess.run(command, check=True, env={"PYTHONPATH": str(REPO / "src"), "PATH": "/usr/bin:/bin"})
-        seconds = time.perf_counter() - began
+        seconds, cpu = time.perf_counter() - began, _children_cpu() - cpu_began
         doc = json.loads(out.read_text())
         poses = {s["name"]: np.array(s["pose"]) for s in doc["scans"] if s["pose"] is not None}
     ours = worst_error(poses)
     rows.append(
-        ("pointalign register (whole process)", f"{seconds:7.1f} s   worst {ours[0]:.3f} deg, {ours[1]:.3f} mm")
+        (
+            "pointalign register (whole process)",
+            f"{seconds:7.1f} s ({cpu:.1f} s CPU)   worst {ours[0]:.3f} deg, {ours[1]:.3f} mm",
+        )
     )
     for global_start, name in (
         (False, "Open3D multiway tutorial (ICP from identity)"),
         (True, "Open3D tutorial + FPFH RANSAC"),
     ):
-        began = time.perf_counter()
+        began, cpu_began = time.perf_counter(), time.process_time()
         theirs = worst_error(open3d_multiway(voxel, global_start))
-        seconds_o3d = time.perf_counter() - began
-        rows.append((name, f"{seconds_o3d:7.1f} s   worst {theirs[0]:.3f} deg, {theirs[1]:.3f} mm"))
-        rows.append((f"  time ratio pointalign / {name.split(' (')[0]}", f"{seconds / seconds_o3d:.2f}"))
+        seconds_o3d, cpu_o3d = time.perf_counter() - began, time.process_time() - cpu_began
+        rows.append(
+            (name, f"{seconds_o3d:7.1f} s ({cpu_o3d:.1f} s CPU)   worst {theirs[0]:.3f} deg, {theirs[1]:.3f} mm")
+        )
+        rows.append(
+            (
+                f"  time ratio pointalign / {name.split(' (')[0]}",
+                f"{seconds / seconds_o3d:.2f} wall, {cpu / cpu_o3d:.2f} CPU",
+            )
+        )
     report(f"ten bunny scans, voxel {voxel * 1000:.2f} mm (pointalign's automatic voxel of bun000)", rows)
 
 

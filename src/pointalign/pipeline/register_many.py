@@ -297,16 +297,18 @@ def register_many(
     jobs = [job(s, t) for s, t in pairs]
     outcomes: list[EdgeOutcome | None] = [None] * len(jobs)
     # Adaptive (auto): rounds of a fixed size (not the worker count: the same rounds whatever the
-    # parallelism); before each round, a pair whose scans the edges so far already connect is dropped
-    # when the poses found so far show that they do not overlap.
-    size = ROUND if adaptive else max(1, len(jobs))
-    for start in range(0, len(jobs), size):
-        batch = list(range(start, min(len(jobs), start + size)))
-        if adaptive and start:
-            batch = _drop_predicted(scans, jobs, batch, outcomes)
-            for i in range(start, min(len(jobs), start + size)):
-                if i not in batch and progress is not None:
-                    progress(outcomes[i], scans[jobs[i].source], scans[jobs[i].target])  # type: ignore[arg-type]
+    # parallelism), chosen from the edges of the rounds before (pipeline/register_schedule.py); a pair
+    # whose scans the edges so far already connect is dropped when their poses show it does not overlap.
+    from .register_schedule import adaptive_rounds
+
+    def judge(i: int) -> bool:
+        kept = bool(_drop_predicted(scans, jobs, [i], outcomes))
+        if not kept and progress is not None:
+            progress(outcomes[i], scans[jobs[i].source], scans[jobs[i].target])  # type: ignore[arg-type]
+        return kept
+
+    rounds = adaptive_rounds(len(scans), jobs, outcomes, ROUND, judge) if adaptive else iter([list(range(len(jobs)))])
+    for batch in rounds:
         for k, outcome in runner(register_edge, [jobs[i] for i in batch]):
             outcomes[batch[k]] = outcome
             if progress is not None:

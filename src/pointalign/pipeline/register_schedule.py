@@ -1,0 +1,77 @@
+"""The order ``register --pairs auto`` registers its candidate pairs in: rounds, each chosen from the
+edges found so far, so that a pair the poses can judge is judged before it costs a registration.
+
+A pair that does not overlap is the most expensive kind (RANSAC spends its whole budget, then every
+distinct pose goes through fine ICP and the verification before the pair is refused); once the edges
+found so far connect its two scans, the poses they give tell whether it can overlap at all
+(register_many's predicted overlap), for nothing. So each round takes, in the pairs' order:
+- a pair whose scans the edges so far connect: registered unless the poses show it apart (then it is
+  skipped, kind ``no_predicted_overlap``);
+- a pair that would join two groups of scans not yet connected: registered, unless a pair taken earlier in
+  this round would already join them (Kruskal's rule on the round): that pair waits for the next round,
+  when either the round connected its scans (and the poses judge it) or it is still needed.
+Rounds have a fixed size, not the worker count, and depend only on the outcomes of the rounds before, so
+the pairs, the edges and every output are the same whatever ``--jobs`` or ``--scheduler``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from typing import Any
+
+
+class _Groups:
+    """Union-find over the scans: which scans the edges (found or assumed) connect."""
+
+    def __init__(self, count: int) -> None:
+        self.parent = list(range(count))
+
+    def root(self, i: int) -> int:
+        while self.parent[i] != i:
+            self.parent[i] = self.parent[self.parent[i]]
+            i = self.parent[i]
+        return i
+
+    def join(self, a: int, b: int) -> None:
+        self.parent[self.root(a)] = self.root(b)
+
+    def copy(self) -> _Groups:
+        other = _Groups(0)
+        other.parent = list(self.parent)
+        return other
+
+
+def adaptive_rounds(
+    count: int,
+    jobs: list[Any],
+    outcomes: list[Any],
+    size: int,
+    judge: Callable[[int], bool],
+) -> Iterator[list[int]]:
+    """Yield rounds of at most ``size`` job indices to register; the caller puts each round's outcomes in
+    ``outcomes`` (by job index) before asking for the next. ``judge(i)``: is job ``i``, whose scans the
+    edges so far connect, still worth registering (False: it has been given its skipped outcome)."""
+    pending = list(range(len(jobs)))
+    while pending:
+        found = _Groups(count)
+        for outcome in outcomes:
+            if outcome is not None and outcome.edge is not None:
+                found.join(outcome.source, outcome.target)
+        assumed = found.copy()
+        batch: list[int] = []
+        later: list[int] = []
+        for i in pending:
+            source, target = jobs[i].source, jobs[i].target
+            if len(batch) == size:
+                later.append(i)
+            elif found.root(source) == found.root(target):
+                if judge(i):
+                    batch.append(i)
+            elif assumed.root(source) == assumed.root(target):
+                later.append(i)  # a pair of this round may connect them: judged by the poses next round
+            else:
+                assumed.join(source, target)
+                batch.append(i)
+        pending = later
+        if batch:
+            yield batch
