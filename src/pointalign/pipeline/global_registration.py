@@ -63,7 +63,9 @@ def same_pose(a: Transform, b: Transform, voxel: float) -> bool:
 MatchSet = tuple[str, np.ndarray, np.ndarray]  # (name, source indices, target indices)
 
 
-def _match_sets(source_features: np.ndarray, target_features: np.ndarray, options: AlignOptions) -> list[MatchSet]:
+def _match_sets(
+    source_features: np.ndarray, target_features: np.ndarray, options: AlignOptions, known: Any = None
+) -> list[MatchSet]:
     """The descriptor matches RANSAC searches, by ``--matching``.
 
     ``auto``: the mutual matches, then every source point's nearest match. Mutual matches are fewer and
@@ -72,7 +74,7 @@ def _match_sets(source_features: np.ndarray, target_features: np.ndarray, option
     """
     if options.matching == "ratio":
         return [("ratio", *ratio_matches(source_features, target_features, options.match_ratio))]
-    forward, mutual = descriptor_matches(source_features, target_features)
+    forward, mutual = known if known is not None else descriptor_matches(source_features, target_features)
     every = np.arange(forward.size)
     mutual_set = ("mutual", every[mutual], forward[mutual])
     nearest_set = ("nearest", every, forward)
@@ -237,7 +239,8 @@ def global_registration(
             f"{MIN_FEATURE_POINTS}): use a smaller --voxel, or leave it out for the automatic one"
         )
     tau = threshold if threshold is not None else 1.5 * voxel
-    sets = _match_sets(source_features, target_features, options)
+    known = grids.known_matches(source_features, target_features) if hasattr(grids, "known_matches") else None
+    sets = _match_sets(source_features, target_features, options, known)  # known: register's, of its pair order
     hypotheses, failures = _hypotheses(source_down, target_down, sets, tau, options)
     if not hypotheses:
         raise NoConsensusError(f"global registration on feature matches failed: {failures[-1]}")

@@ -54,6 +54,7 @@ class EdgeJob:
     source_scan: Any = None  # pipeline/scan_features.py's ScanFeatures: computed once per scan
     target_scan: Any = None
     init: np.ndarray | None = None  # the source's pose in the target's frame from the initial poses
+    matches: Any = None  # the scans' FPFH descriptor matches, when the pair order computed them
 
 
 @dataclass(frozen=True)
@@ -114,7 +115,7 @@ def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float) -> Edg
 
     try:
         result = pair_registration(
-            job.source_scan, job.target_scan, job.source_points, job.target_points, job.options, init
+            job.source_scan, job.target_scan, job.source_points, job.target_points, job.options, init, job.matches
         )
     except InputError:
         raise
@@ -281,8 +282,9 @@ def register_many(
     # Each scan's frame, grid, normals and features once, at one voxel for every pair.
     prepared, voxel = prepare_scans([s.cloud.points for s in scans], reference, options, runner)
     features_done = time.perf_counter()
+    matches: dict[tuple[int, int], Any] = {}
     if adaptive:  # the pairs most likely to overlap first: their edges' poses rule out the others
-        pairs = order_by_shared_features(pairs, prepared)
+        pairs, matches = order_by_shared_features(pairs, prepared)
         pair_rule += "; registered most shared FPFH features (mutual matches) first"
 
     def job(s: int, t: int) -> EdgeJob:
@@ -292,7 +294,7 @@ def register_many(
         points = scans[s].cloud.points, scans[t].cloud.points
         names = scans[s].name, scans[t].name
         pair = pair_options(options, voxel, prepared[t])
-        return EdgeJob(s, t, *points, names, pair, min_overlap, prepared[s], prepared[t], init)
+        return EdgeJob(s, t, *points, names, pair, min_overlap, prepared[s], prepared[t], init, matches.get((s, t)))
 
     jobs = [job(s, t) for s, t in pairs]
     outcomes: list[EdgeOutcome | None] = [None] * len(jobs)

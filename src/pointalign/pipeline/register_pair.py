@@ -62,6 +62,7 @@ def pair_registration(
     target_points: np.ndarray,
     options: AlignOptions,
     init: np.ndarray | None = None,
+    matches: Any = None,
 ) -> Registration:
     """The two-cloud pipeline on one pair: ``features`` (FPFH matches, RANSAC, the verification of each
     distinct pose, coarse-to-fine ICP), or with ``init`` (the source's pose in the target's frame) ICP
@@ -81,25 +82,29 @@ def pair_registration(
             pairing,
             replace(options, pairing=pairing),
             init=start,
-            prepared=PreparedPair(source, target),
+            prepared=PreparedPair(source, target, matches),
         )
 
 
-def shared_features(source: ScanFeatures, target: ScanFeatures) -> float | None:
+def shared_features(source: ScanFeatures, target: ScanFeatures) -> tuple[float, Any] | None:
     """The share of the smaller grid's cells whose FPFH descriptors are mutual nearest matches between the
     two scans: a pose-free sign of overlap from the features each scan already has (on the ten bunny scans
-    its rank correlation with the true overlap is 0.62; the D2 shape distance's is 0.06). None without
-    features."""
+    its rank correlation with the true overlap is 0.62; the D2 shape distance's is 0.06); and the matches
+    (the pair's registration searches the same ones). None without features."""
     from ..core.features import descriptor_matches
 
     if source.fpfh is None or target.fpfh is None or source.engine != target.engine:
         return None
-    _, mutual = descriptor_matches(source.fpfh, target.fpfh)
-    return float(mutual.sum()) / min(source.fpfh.shape[0], target.fpfh.shape[0])
+    matches = descriptor_matches(source.fpfh, target.fpfh)
+    return float(matches[1].sum()) / min(source.fpfh.shape[0], target.fpfh.shape[0]), matches
 
 
-def order_by_shared_features(pairs: list[tuple[int, int]], scans: list[ScanFeatures]) -> list[tuple[int, int]]:
-    """The pairs, most shared features first (ties and pairs without features keep their order, last)."""
-    shares = [shared_features(scans[s], scans[t]) for s, t in pairs]
-    order = sorted(range(len(pairs)), key=lambda k: (shares[k] is None, -(shares[k] or 0.0), k))
-    return [pairs[k] for k in order]
+def order_by_shared_features(
+    pairs: list[tuple[int, int]], scans: list[ScanFeatures]
+) -> tuple[list[tuple[int, int]], dict[tuple[int, int], Any]]:
+    """The pairs, most shared features first (ties and pairs without features keep their order, last),
+    and each pair's descriptor matches."""
+    found = [shared_features(scans[s], scans[t]) for s, t in pairs]
+    order = sorted(range(len(pairs)), key=lambda k: (found[k] is None, -(found[k] or (0.0,))[0], k))
+    matches = {pairs[k]: f[1] for k, f in enumerate(found) if f is not None}
+    return [pairs[k] for k in order], matches

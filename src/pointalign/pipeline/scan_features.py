@@ -74,9 +74,10 @@ def prepare_scan(
 class _PreparedGrids(Grids):
     """The pair's grids: at the set's voxel, each cloud's grid, normals and FPFH come from its scan."""
 
-    def __init__(self, source: ScanFeatures, target: ScanFeatures) -> None:
+    def __init__(self, source: ScanFeatures, target: ScanFeatures, matches: Any = None) -> None:
         super().__init__(source.local, target.local, target.spacing, features=target.engine == "numpy")
         self.scans = {"source": source, "target": target}
+        self.matches = matches
 
     def _scan(self, cloud: str, voxel: float) -> ScanFeatures | None:
         scan = self.scans[cloud]
@@ -99,6 +100,12 @@ class _PreparedGrids(Grids):
             return None
         return scan.down, scan.fpfh
 
+    def known_matches(self, source_features: np.ndarray, target_features: np.ndarray) -> Any:
+        """(forward, mutual) descriptor matches of the two scans' own FPFH, when register has them."""
+        if source_features is self.scans["source"].fpfh and target_features is self.scans["target"].fpfh:
+            return self.matches
+        return None
+
 
 @dataclass(frozen=True)
 class PreparedPair:
@@ -106,6 +113,7 @@ class PreparedPair:
 
     source: ScanFeatures
     target: ScanFeatures
+    matches: Any = None  # core.features.descriptor_matches of their FPFH, when already computed
 
     @property
     def origins(self) -> tuple[np.ndarray, np.ndarray]:
@@ -125,4 +133,4 @@ class PreparedPair:
         return NearestTree(self.target.local)
 
     def grids(self) -> Grids:
-        return _PreparedGrids(self.source, self.target)
+        return _PreparedGrids(self.source, self.target, self.matches)
