@@ -144,7 +144,7 @@ def _summary(document: dict[str, Any]) -> None:
 @click.option(
     "--init-poses",
     type=click.Path(),
-    help="Initial poses (a folder of <scan>.txt, or a poses .json): pairs that overlap.",
+    help="Initial poses (a folder of <scan>.txt, or a poses .json): the pairs that overlap, each pair's ICP start.",
 )
 @click.option(
     "--min-overlap",
@@ -158,7 +158,9 @@ def _summary(document: dict[str, Any]) -> None:
     "--allow-disconnected", is_flag=True, help="List scans no edge reaches (without a pose) instead of failing."
 )
 @click.option("--voxel", type=DISTANCE, help="Thin the merged cloud to one point per cell of this size (D or P%).")
-@click.option("--feature-voxel", type=DISTANCE, help="Pairwise registration voxel (default: from each pair's data).")
+@click.option(
+    "--feature-voxel", type=DISTANCE, help="Pairwise registration voxel, D or P% (default: the reference's automatic)."
+)
 @click.option("--fpfh", type=click.Choice(["numpy", "open3d"]), default="numpy", show_default=True, help="FPFH engine.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="RANSAC seed.")
 @click.option(
