@@ -285,7 +285,7 @@ def register_many(
     matches: dict[tuple[int, int], Any] = {}
     if adaptive:  # the pairs most likely to overlap first: their edges' poses rule out the others
         pairs, matches = order_by_shared_features(pairs, prepared)
-        pair_rule += "; registered most shared FPFH features (mutual matches) first"
+        pair_rule += "; registered in the order of their shared FPFH features (mutual matches), most first"
 
     def job(s: int, t: int) -> EdgeJob:
         init = None
