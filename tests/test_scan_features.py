@@ -1,0 +1,36 @@
+"""Each scan's features computed once (pipeline/scan_features.py): a pair registered on them is the pair
+``align`` registers, to the byte."""
+
+import numpy as np
+
+from pointalign.io.clouds import read_cloud
+from pointalign.pipeline.align import align
+from pointalign.pipeline.options import AlignOptions
+from pointalign.pipeline.register_many import EdgeJob, register_edge, serial_runner
+from pointalign.pipeline.register_pair import pair_options, prepare_scans
+from pointalign.pipeline.scan_features import pair_voxel, prepare_scan
+from tests.conftest import SAMPLE_DATA
+
+SCANS = SAMPLE_DATA / "scans"
+
+
+def test_a_pair_on_prepared_scans_is_the_pair_align_registers():
+    source, target = (read_cloud(str(SCANS / f"scan_{k}.ply")).points for k in (1, 0))
+    options = AlignOptions(pairing="features", max_iterations=100_000)
+    prepared, voxel = prepare_scans([source, target], 1, options, serial_runner)  # the target's own voxel
+    job = EdgeJob(0, 1, source, target, ("a", "b"), pair_options(options, voxel, prepared[1]), 0.25, *prepared)
+    edge = register_edge(job).edge
+    alone = align(source, target, options)
+    assert edge is not None and alone.verification.confident
+    assert np.array_equal(edge.transform, alone.transform.matrix)
+    assert (edge.fitness, edge.rmse, edge.max_distance) == (alone.icp.fitness, alone.icp.rmse, alone.icp.max_distance)
+
+
+def test_a_scan_sparser_than_the_set_voxel_is_a_target_at_its_own_voxel():
+    points = read_cloud(str(SCANS / "scan_0.ply")).points
+    coarse = prepare_scan(points, 1e-5, "numpy")  # a voxel finer than the scan's spacing: no features at it
+    assert coarse.normals is None and coarse.fpfh is None and coarse.spacing > 1e-5
+    assert pair_voxel(1e-5, coarse) == coarse.auto_voxel
+    fine = prepare_scan(points, coarse.auto_voxel, "numpy")
+    assert fine.fpfh is not None and fine.fpfh.shape == (fine.down.shape[0], 33)
+    assert pair_voxel(coarse.auto_voxel, fine) == coarse.auto_voxel
