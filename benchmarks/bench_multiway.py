@@ -6,7 +6,7 @@ scans of an unordered set, the same pipeline started from Open3D's own FPFH + RA
 (its global-registration tutorial). Prints the time (wall, and CPU: the machines are shared) and the
 largest pose error of each against bun.conf, and the ratios of pointalign's times to each.
 
-    python benchmarks/bench_multiway.py            # about 1-2 minutes on a busy 2-core machine
+    python benchmarks/bench_multiway.py            # about 3 minutes on a busy 2-core machine
 """
 
 from __future__ import annotations
