@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .sampling import extent
 from .transform import FloatArray
 
-_BLOCK = 1 << 21  # query points answered at once: bounds the (block, k) result arrays
+_BLOCK = 1 << 20  # query points answered at once: bounds the (block, k) gathers and result arrays
+_CHUNK = 1 << 20  # points given Morton codes at once
 _ORDERED = 4096  # from this many points (data or queries) on, they are put in Z-order first
 _SERIAL = 100_000  # fewer (query, neighbour) answers than this run on one thread: a team of threads costs more
 # (15k bounded k=1 queries, an ICP step: 0.9 s of CPU on one thread, 2.1 s on two on a busy machine, where the
@@ -33,24 +35,40 @@ _SPREAD = {  # dimension: (bits per coordinate, the (shift, mask) steps that spr
 }  # fmt: skip
 
 
-def z_order(points: FloatArray, stable: bool = True) -> np.ndarray | None:
+def z_order(points: FloatArray) -> np.ndarray | None:
     """A permutation that puts 2-D or 3-D points in Z-order (near points near each other in memory), or
     None for other dimensions and few points. A k-d tree walks its data and its queries by locality: in
-    scan or random order, a million queries on a million points take 3.5-6x the CPU (cache misses)."""
+    scan or random order, a million queries on a million points take 3.5-6x the CPU (cache misses).
+
+    Each point's key is its Morton code above its own index, in one 64-bit word: the keys are distinct, so
+    any sort gives the one order (points of one code in index order, as a stable sort of the codes would),
+    and numpy's vectorised sort of plain integers takes a tenth of an argsort's time (10M points: 0.1 s
+    against 1.5 s). The code keeps as many bits per coordinate as the index leaves (21 up to 2M points in
+    3-D, 13 at 10M: cells of a 100 m scene 1.2 cm wide, far below a tree leaf)."""
     n, d = points.shape
     if d not in _SPREAD or n < _ORDERED:
         return None
-    bits, steps = _SPREAD[d]
-    low = points.min(axis=0)
-    span = float((points.max(axis=0) - low).max())
+    index_bits = (n - 1).bit_length()
+    most, steps = _SPREAD[d]
+    bits = min(most, (64 - index_bits) // d)
+    low, high = extent(points)
+    span = float((high - low).max())
     scale = (2.0**bits - 1.0) / span if span > 0 else 0.0
-    code = np.zeros(n, dtype=np.uint64)
-    for axis in range(d):
-        x = ((points[:, axis] - low[axis]) * scale).astype(np.uint64)
-        for shift, mask in steps:
-            x = (x | (x << np.uint64(shift))) & np.uint64(mask)
-        code |= x << np.uint64(axis)
-    return np.argsort(code, kind="stable" if stable else "quicksort")
+    keys = np.empty(n, dtype=np.uint64)
+    for start in range(0, n, _CHUNK):  # chunks: the temporaries stay small (and in cache)
+        block = points[start : start + _CHUNK]
+        code = np.zeros(block.shape[0], dtype=np.uint64)
+        for axis in range(d):
+            x = ((block[:, axis] - low[axis]) * scale).astype(np.uint64)
+            for shift, mask in steps:
+                x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+            code |= x << np.uint64(axis)
+        code <<= np.uint64(index_bits)
+        code |= np.arange(start, start + block.shape[0], dtype=np.uint64)
+        keys[start : start + block.shape[0]] = code
+    keys.sort()
+    keys &= np.uint64((1 << index_bits) - 1)
+    return keys.astype(np.int32 if n < 2**31 else np.intp)
 
 
 class _Threads:
@@ -84,53 +102,63 @@ class NearestTree:
     """A k-d tree over ``points`` (N, d). Queries return (distances, indices) with the indices as intp;
     a query with no point within the bound gets distance ``inf`` and index N (scipy's convention)."""
 
-    def __init__(self, points: FloatArray) -> None:
+    def __init__(self, points: FloatArray, coherent: bool = False) -> None:
+        """``coherent``: the points are already in an order where near points sit near each other in
+        memory (say a rigid motion of Z-ordered points); the tree takes them as they are."""
         from pykdtree.kdtree import KDTree  # a compiled extension: imported when a tree is made
 
         self.data = np.ascontiguousarray(points, dtype=np.float64)
         self.n = int(self.data.shape[0])
         # The tree holds the points in Z-order; ``_original`` maps its indices back to the caller's.
-        self._original = z_order(self.data)
+        self._original = None if coherent else z_order(self.data)
         ordered = self.data if self._original is None else self.data[self._original]
         self._tree = KDTree(ordered) if self.n else None
 
-    def _query(self, queries: FloatArray, k: int, bound: float | None) -> tuple[FloatArray, np.ndarray]:
+    def _query(
+        self, queries: FloatArray, k: int, bound: float | None, coherent: bool = False, indices_too: bool = True
+    ) -> tuple[FloatArray, np.ndarray | None]:
         q = np.ascontiguousarray(queries, dtype=np.float64)
         m = q.shape[0]
         distances = np.full((m, k), np.inf)
-        indices = np.full((m, k), self.n, dtype=np.intp)
+        indices = np.full((m, k), self.n, dtype=np.intp) if indices_too else None
         if self._tree is None or m == 0 or k == 0:
             return distances, indices
         upper = None if bound is None or not np.isfinite(bound) else float(bound)
         _team(m * k)
-        # each query is answered on its own: the order changes the speed, not the answers (so any sort will do:
-        # quicksort takes half the time of the stable sort the tree's data need for a fixed tie order)
-        order = z_order(q, stable=False)
-        if order is not None:
-            q = q[order]
+        # each query is answered on its own: the order changes the speed, not the answers
+        order = None if coherent else z_order(q)
         for start in range(0, m, _BLOCK):
-            d, i = self._tree.query(q[start : start + _BLOCK], k=k, distance_upper_bound=upper)
-            stop = start + d.shape[0]
-            distances[start:stop] = d.reshape(-1, k)
-            found = np.isfinite(distances[start:stop])
+            rows = slice(start, min(m, start + _BLOCK)) if order is None else order[start : start + _BLOCK]
+            d, i = self._tree.query(q[rows], k=k, distance_upper_bound=upper)
+            d = d.reshape(-1, k)
+            distances[rows] = d
+            if indices is None:
+                continue
+            found = np.isfinite(d)
             i = i.reshape(-1, k).astype(np.intp)
             if self._original is not None:
                 i = self._original[np.where(found, i, 0)]
-            indices[start:stop] = np.where(found, i, self.n)
-        if order is not None:
-            distances[order], indices[order] = distances.copy(), indices.copy()
+            indices[rows] = np.where(found, i, self.n)
         return distances, indices
 
     def nearest(self, queries: FloatArray, bound: float | None = None) -> tuple[FloatArray, np.ndarray]:
         """Each query's nearest point: (distances (M,), indices (M,)); only points nearer than ``bound``
         count (``None``: no bound)."""
         distances, indices = self._query(queries, 1, bound)
+        assert indices is not None
         return distances[:, 0], indices[:, 0]
+
+    def distances(self, queries: FloatArray, bound: float | None = None, coherent: bool = False) -> FloatArray:
+        """Each query's distance to its nearest point nearer than ``bound`` (else ``inf``), without the
+        indices; ``coherent``: the queries are already in a local order (they are not sorted again)."""
+        return self._query(queries, 1, bound, coherent, indices_too=False)[0][:, 0]
 
     def neighbourhoods(self, queries: FloatArray, k: int, radius: float | None) -> tuple[FloatArray, np.ndarray]:
         """Hybrid search: each query's (at most) ``k`` nearest points nearer than ``radius``, nearest
         first, as (M, min(k, N)) arrays."""
-        return self._query(queries, min(k, self.n), radius)
+        distances, indices = self._query(queries, min(k, self.n), radius)
+        assert indices is not None
+        return distances, indices
 
 
 def nearest_distances(tree: NearestTree, queries: FloatArray, near: float, exact: bool = True) -> FloatArray:
@@ -140,8 +168,8 @@ def nearest_distances(tree: NearestTree, queries: FloatArray, near: float, exact
     ``exact`` the rest (the part of a scan outside the overlap) are answered by an unbounded pass on the
     same tree; without it they stay ``inf``: the statistics only use the points within ``near``.
     """
-    distances, _ = tree.nearest(queries, near * (1.0 + 1e-9))  # a hair past: a point at exactly ``near`` is found
+    distances = tree.distances(queries, near * (1.0 + 1e-9))  # a hair past: a point at exactly ``near`` is found
     far = ~np.isfinite(distances)
     if exact and far.any():
-        distances[far] = tree.nearest(queries[far])[0]
+        distances[far] = tree.distances(queries[far])
     return distances

@@ -29,8 +29,8 @@ def residual_sharpness(residuals: FloatArray, distance: float) -> float | None:
     whole ball (points uniform in a ball of radius d have a median distance of 0.79 d, uniform near a
     plane 0.5 d). None when there are no inliers.
     """
-    inside = residuals[residuals <= distance]
-    return float(np.median(inside)) / distance if inside.size else None
+    inside = residuals[residuals <= distance]  # a copy: the median may reorder it in place
+    return float(np.median(inside, overwrite_input=True)) / distance if inside.size else None
 
 
 def normal_agreement(source_normals: FloatArray, target_normals: FloatArray) -> float | None:

@@ -323,7 +323,9 @@ def read_ply(path: str, data: bytes, digest: str) -> Cloud:
     assert vertices is not None
     if vertex_el.count == 0:
         raise InputError(f"{path}: the PLY file has no vertices")
-    points = np.column_stack([np.asarray(vertices[a], dtype=np.float64) for a in ("x", "y", "z")])
+    points = np.empty((vertex_el.count, 3))  # each column converted into place: no float64 temporaries
+    for k, axis in enumerate(("x", "y", "z")):
+        points[:, k] = vertices[axis]
     if faces is not None and faces.size == 0:
         faces = None
     if faces is not None:

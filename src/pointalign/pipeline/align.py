@@ -101,8 +101,8 @@ def _cloud_conditioning(source: np.ndarray, target: np.ndarray, model: str) -> C
     """Conditioning of the clouds themselves (there are no pairs): equal-size strided samples. A cloud on
     a line, or one point repeated, is refused: no registration can fix the rotation about that line."""
     n = min(source.shape[0], target.shape[0])
-    a = source[np.linspace(0, source.shape[0] - 1, n).astype(int)]
-    b = target[np.linspace(0, target.shape[0] - 1, n).astype(int)]
+    a = source[np.linspace(0, source.shape[0] - 1, n).astype(int)] if source.shape[0] > n else source
+    b = target[np.linspace(0, target.shape[0] - 1, n).astype(int)] if target.shape[0] > n else target
     moments = weighted_moments(a, b, None)
     conditioning = measure(moments)
     require_well_posed(model, moments, conditioning)

@@ -8,9 +8,9 @@ from typing import Any
 import numpy as np
 
 from ..core.icp import IcpResult
-from ..core.nearest import NearestTree, nearest_distances
+from ..core.nearest import NearestTree
 from ..core.ransac import RansacResult
-from ..core.sampling import bounding_diagonal
+from ..core.sampling import bounding_diagonal, extent
 from ..core.transform import Transform
 from ..errors import DegenerateError, InputError, NotConvergedError, UnverifiedError
 from ..progress import report
@@ -18,6 +18,7 @@ from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_
 from .options import DISTANCE_RANGE, AlignOptions
 from .phase_registration import phase_registration
 from .refine import coarse_icp, fine_icp, icp_plan
+from .residual_pass import MovedSource
 from .verification import (
     Evidence,
     Verification,
@@ -85,7 +86,7 @@ def register(
     diagonal = bounding_diagonal(target)
     if options.voxel is not None:
         voxel = options.voxel.resolve_within(diagonal, "--voxel")
-    span = float(max(np.ptp(source, axis=0).max(), np.ptp(target, axis=0).max()))
+    span = float(max((high - low).max() for low, high in (extent(source), extent(target))))
     if span > DISTANCE_RANGE[1] * min(voxel, spacing):
         raise SpanError(
             f"the clouds span {span:.6g}, more than {DISTANCE_RANGE[1]:g} voxels of {min(voxel, spacing):.6g}: "
@@ -126,11 +127,12 @@ def register(
             warnings.append(message)
     inlier_distance = refined.max_distance if refined is not None else (threshold or 1.5 * voxel)
     report("residuals", "each source point to its nearest target point")
-    distances = nearest_distances(target_tree, transform.apply(source), inlier_distance, options.exact_residuals)
+    moving = MovedSource(source)  # the source in Z-order once: residuals, then the moved source's tree
+    distances = moving.distances(target_tree, transform, inlier_distance, options.exact_residuals)
     in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
     origins = (source_origin, target_origin)
     verification = _verify(
-        source, target, transform, target_tree, distances, inlier_distance, voxel, options, found, origins
+        source, target, transform, target_tree, distances, inlier_distance, voxel, options, found, origins, moving
     )
     tie = verification.signals["unique_optimum"].passed is False  # a rival as good: the others are no answer
     if not verification.confident and not tie and found is not None and options.icp and plan is not None:
@@ -138,7 +140,7 @@ def register(
         # graph's, go through the same ICP and verification (a wrong pose of a low-overlap pair can fit
         # better than the right one; the signals tell them apart).
         refuted = [found.coarse.transform]
-        tries = _Tries(source, target, grids, plan, options, target_tree, voxel, found, origins)
+        tries = _Tries(source, target, grids, plan, options, target_tree, voxel, found, origins, moving)
         chosen = tries.first_confident(found.alternatives, refuted)
         if chosen is None:
             chosen = tries.first_confident(graph_fallback(found, grids, plan, options, refuted), refuted)
@@ -167,16 +169,17 @@ def register(
 class _Tries:
     """Fine ICP and verification of the fallback poses, in order, until one is confident."""
 
-    def __init__(self, source, target, grids, plan, options, tree, voxel, found, origins) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, source, target, grids, plan, options, tree, voxel, found, origins, moving) -> None:  # type: ignore[no-untyped-def]
         self.source, self.target, self.grids, self.plan, self.options = source, target, grids, plan, options
         self.tree, self.voxel, self.found, self.origins = tree, voxel, found, origins
+        self.moving = moving
         self.rank = 1
 
     def first_confident(self, poses: Any, refuted: list[Transform]) -> tuple[Any, ...] | None:
         for alternative, coarse, rival, apart in poses:
             self.rank += 1
             candidate = fine_icp(self.grids, coarse, self.plan, self.options, self.tree)
-            near = nearest_distances(self.tree, candidate.transform.apply(self.source), candidate.max_distance)
+            near = self.moving.distances(self.tree, candidate.transform, candidate.max_distance)
             evidence_of = replace(
                 self.found,
                 detail={"rival_ratio": rival, "rival_degrees": apart},
@@ -193,6 +196,7 @@ class _Tries:
                 self.options,
                 evidence_of,
                 self.origins,
+                self.moving,
             )
             if checked.confident:
                 return alternative, candidate, near, checked, self.rank
@@ -211,6 +215,7 @@ def _verify(
     options: AlignOptions,
     found: Any,
     origins: tuple[np.ndarray, np.ndarray],
+    moving: MovedSource | None = None,
 ) -> Verification:
     """The verification of a pose (local frames), with the evidence of the feature search ``found``."""
     rival = consensus = None
@@ -228,7 +233,10 @@ def _verify(
         source_viewpoint=None if views[0] is None or views[0].shape[0] != source.shape[1] else views[0] - origins[0],
         target_viewpoint=None if views[1] is None or views[1].shape[0] != target.shape[1] else views[1] - origins[1],
     )
-    return verify(source, target, transform, target_tree, inlier_distance, voxel, evidence, distances)
+    checked = verify(source, target, transform, target_tree, inlier_distance, voxel, evidence, distances, moving)
+    if moving is not None:
+        moving.release()  # the moved source and its tree: 10M points take 300 MB
+    return checked
 
 
 def _reference(points: np.ndarray) -> np.ndarray:

@@ -104,12 +104,14 @@ def verify(
     voxel: float,
     evidence: Evidence | None = None,
     source_distances: np.ndarray | None = None,
+    moving: Any = None,
 ) -> Verification:
     """Signals on ``transform`` (source into target frame) between ``source`` and ``target``.
 
     ``target_tree`` is the core.nearest.NearestTree of ``target``; ``distance``
     the inlier distance; ``voxel`` the registration's voxel (the normals' scale); ``source_distances``
-    each source point's nearest-target distance when the caller has them.
+    each source point's nearest-target distance when the caller has them; ``moving`` the source's
+    ``residual_pass.MovedSource`` when the caller has one (its moved points and their tree, made once).
     """
     import time
 
@@ -118,15 +120,22 @@ def verify(
     started = time.perf_counter()
     evidence = evidence or Evidence()
     signals: dict[str, Signal] = {}
-    moved_all = transform.apply(source)
+    moved_all = transform.apply(source) if moving is None else None
+
+    def moved_rows(index: np.ndarray) -> np.ndarray:
+        return moved_all[index] if moved_all is not None else moving.rows(transform, index)
+
     # 1. Overlap both ways.
     if source_distances is None:
-        sample = _strided(moved_all)
+        sample = moved_rows(np.arange(0, source.shape[0], max(1, -(-source.shape[0] // _SAMPLE))))
         source_distances = target_tree.nearest(sample, distance)[0]
     forward = overlap(source_distances, distance) or 0.0  # no points measured: no overlap shown
     target_sample = _strided(target)
-    moved_tree = NearestTree(moved_all)
+    moved_tree = NearestTree(moved_all) if moved_all is not None else moving.tree(transform)
     backward_distances = moved_tree.nearest(target_sample, distance)[0]
+    del moved_tree
+    if moving is not None:
+        moving.forget_tree()  # 10M points: 110 MB of tree the rest does not need
     backward = overlap(backward_distances, distance) or 0.0
     signals["overlap_source"] = _threshold_signal(
         forward,
@@ -154,7 +163,7 @@ def verify(
     )
     # 3. Normals of the overlapping pairs, and 4. the basin's curvature along its flattest direction.
     probe_index = np.arange(0, source.shape[0], max(1, -(-source.shape[0] // _SAMPLE)))
-    probe = moved_all[probe_index]
+    probe = moved_rows(probe_index)
     found, index = target_tree.nearest(probe, distance)
     pair = np.isfinite(found)
     agreement = curvature = None
@@ -201,6 +210,8 @@ def verify(
     else:
         signals["unique_optimum"] = Signal(None, MAX_RIVAL, None)
     # 6. Free space, where the scanners' positions are known.
+    if moved_all is None and (evidence.source_viewpoint is not None or evidence.target_viewpoint is not None):
+        moved_all = transform.apply(source)  # the scanners' positions are known: their rays need the moved source
     signals["free_space"] = _free_space(moved_all, target, transform, evidence, distance)
     # 7. Significance of the feature consensus against chance.
     if evidence.consensus is not None:
@@ -227,13 +238,16 @@ def verify(
 
 
 def _free_space(
-    moved: np.ndarray, target: np.ndarray, transform: Transform, evidence: Evidence, distance: float
+    moved: np.ndarray | None, target: np.ndarray, transform: Transform, evidence: Evidence, distance: float
 ) -> Signal:
-    """Each scan, seen from the other's scanner: the share of its points in front of that scanner's surface."""
+    """Each scan, seen from the other's scanner: the share of its points in front of that scanner's surface
+    (``moved``, the moved source, is needed only when a scanner's position is known)."""
     shares = []
     if evidence.target_viewpoint is not None:
+        assert moved is not None
         shares.append(_in_front(_strided(moved), target, evidence.target_viewpoint, distance))
     if evidence.source_viewpoint is not None:
+        assert moved is not None
         viewpoint = transform.apply(evidence.source_viewpoint[None, :])[0]
         shares.append(_in_front(_strided(target), moved, viewpoint, distance))
     measured = [s for s in shares if s is not None]

@@ -1,0 +1,97 @@
+"""The source moved by a pose, its residuals against the target's tree, and its own tree, for one pose
+after another (the registration's answer, then any fallback pose the verification tries).
+
+The source is put in Z-order once; each pose moves it in that order (a rigid motion keeps near points
+near), so the residual pass queries the target's tree in a cache-friendly order without sorting 10M
+queries again, and the verification's tree of the moved source is built on points already in order
+(a k-d tree of 10M points in random order takes 3x as long to build). Every answer is each point's own
+exact distance: the order changes the speed, never the numbers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.nearest import NearestTree, z_order
+from ..core.transform import Transform
+
+_CHUNK = 1 << 20  # points moved at once: the temporaries stay a few MB
+
+
+class MovedSource:
+    """``source`` (N, d) in the registration's local frame, moved by one pose at a time."""
+
+    def __init__(self, source: np.ndarray) -> None:
+        self.source = source
+        self.n = int(source.shape[0])
+        self._order: np.ndarray | None = None
+        self._ordered = False
+        self._pose: Transform | None = None
+        self._moved: np.ndarray | None = None
+        self._tree: NearestTree | None = None
+        self._rank: np.ndarray | None = None
+
+    def order(self) -> np.ndarray | None:
+        """The source's Z-order (None: the points stay as they are, too few to sort)."""
+        if not self._ordered:
+            self._order, self._ordered = z_order(self.source), True
+        return self._order
+
+    def moved(self, pose: Transform) -> np.ndarray:
+        """The source points moved by ``pose``, in Z-order."""
+        if self._pose is not pose:
+            self._tree = None
+            order = self.order()
+            moved = self._moved if self._moved is not None else np.empty_like(self.source, dtype=np.float64)
+            for start in range(0, self.n, _CHUNK):
+                stop = min(self.n, start + _CHUNK)
+                rows = self.source[start:stop] if order is None else self.source[order[start:stop]]
+                moved[start:stop] = pose.apply(rows)
+            self._pose, self._moved = pose, moved
+        assert self._moved is not None
+        return self._moved
+
+    def distances(self, tree: NearestTree, pose: Transform, near: float, exact: bool = True) -> np.ndarray:
+        """Each source point's distance to the nearest target point (``tree``), in the source's order.
+
+        One bounded pass answers the points within ``near`` (the search stops at the bound); with
+        ``exact`` the rest (the part of a scan outside the overlap) are answered by an unbounded pass on the
+        same tree; without it they stay ``inf``: the statistics only use the points within ``near``."""
+        moved, order = self.moved(pose), self.order()
+        bound = near * (1.0 + 1e-9)  # a hair past: a point at exactly ``near`` is found
+        if order is None:
+            distances = tree.distances(moved, bound, coherent=True)
+        else:  # block by block, each block's answers put straight in the caller's order
+            distances = np.empty(self.n)
+            for start in range(0, self.n, _CHUNK):
+                stop = min(self.n, start + _CHUNK)
+                distances[order[start:stop]] = tree.distances(moved[start:stop], bound, coherent=True)
+        far = np.flatnonzero(~np.isfinite(distances))
+        if exact and far.size:
+            distances[far] = tree.distances(self.rows(pose, far))
+        return distances
+
+    def tree(self, pose: Transform) -> NearestTree:
+        """A k-d tree of the source moved by ``pose`` (its points already in order)."""
+        moved = self.moved(pose)
+        if self._tree is None:
+            self._tree = NearestTree(moved, coherent=True)
+        return self._tree
+
+    def rows(self, pose: Transform, index: np.ndarray) -> np.ndarray:
+        """The moved points of the source points ``index`` (the caller's numbering)."""
+        moved, order = self.moved(pose), self.order()
+        if order is None:
+            return moved[index]
+        if self._rank is None:
+            self._rank = np.empty(self.n, dtype=order.dtype)
+            self._rank[order] = np.arange(self.n, dtype=order.dtype)
+        return moved[self._rank[index]]
+
+    def forget_tree(self) -> None:
+        """Drop the moved source's tree (the moved points stay)."""
+        self._tree = None
+
+    def release(self) -> None:
+        """Drop the moved points and their tree (the Z-order stays)."""
+        self._pose = self._moved = self._tree = None
