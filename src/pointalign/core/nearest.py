@@ -14,7 +14,7 @@ from .sampling import extent
 from .transform import FloatArray
 
 _BLOCK = 1 << 20  # query points answered at once: bounds the (block, k) gathers and result arrays
-_CHUNK = 1 << 20  # points given Morton codes at once
+_CHUNK = 1 << 18  # points given Morton codes at once
 _ORDERED = 4096  # from this many points (data or queries) on, they are put in Z-order first
 _SERIAL = 100_000  # fewer (query, neighbour) answers than this run on one thread: a team of threads costs more
 # (15k bounded k=1 queries, an ICP step: 0.9 s of CPU on one thread, 2.1 s on two on a busy machine, where the
@@ -102,9 +102,11 @@ class NearestTree:
     """A k-d tree over ``points`` (N, d). Queries return (distances, indices) with the indices as intp;
     a query with no point within the bound gets distance ``inf`` and index N (scipy's convention)."""
 
-    def __init__(self, points: FloatArray, coherent: bool = False) -> None:
+    def __init__(self, points: FloatArray, coherent: bool = False, leafsize: int = 16) -> None:
         """``coherent``: the points are already in an order where near points sit near each other in
-        memory (say a rigid motion of Z-ordered points); the tree takes them as they are."""
+        memory (say a rigid motion of Z-ordered points); the tree takes them as they are. ``leafsize``:
+        points per leaf (pykdtree's default 16; larger leaves make a smaller tree, quicker to build, for
+        few queries)."""
         from pykdtree.kdtree import KDTree  # a compiled extension: imported when a tree is made
 
         self.data = np.ascontiguousarray(points, dtype=np.float64)
@@ -112,7 +114,7 @@ class NearestTree:
         # The tree holds the points in Z-order; ``_original`` maps its indices back to the caller's.
         self._original = None if coherent else z_order(self.data)
         ordered = self.data if self._original is None else self.data[self._original]
-        self._tree = KDTree(ordered) if self.n else None
+        self._tree = KDTree(ordered, leafsize=leafsize) if self.n else None
 
     def _query(
         self, queries: FloatArray, k: int, bound: float | None, coherent: bool = False, indices_too: bool = True

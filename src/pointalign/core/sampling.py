@@ -13,7 +13,7 @@ _DENSE_CELLS = 1 << 24  # a grid of at most this many cells (or _DENSE_PER_POINT
 _DENSE_PER_POINT = 4
 
 
-_CHUNK = 1 << 20  # points whose cells are computed at once: temporaries of a few MB, reused, not 10M-point arrays
+_CHUNK = 1 << 18  # points whose cells are computed at once: temporaries of a few MB, reused, not 10M-point arrays
 
 
 def extent(points: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -80,6 +80,8 @@ def register(
     from_local = Transform(np.eye(source.shape[1]), source_origin)
     if init is not None:
         init = to_local.compose(init.compose(from_local))
+    # the source's Z-order for the residual pass, sorted on a second thread while the target's tree is built
+    moving = MovedSource(source, early=True)
     target_tree = NearestTree(target)  # one tree of the full target: spacing, fine ICP, final residuals
     voxel, spacing = automatic_voxel(target, target_tree)
     auto_voxel = voxel
@@ -127,7 +129,6 @@ def register(
             warnings.append(message)
     inlier_distance = refined.max_distance if refined is not None else (threshold or 1.5 * voxel)
     report("residuals", "each source point to its nearest target point")
-    moving = MovedSource(source)  # the source in Z-order once: residuals, then the moved source's tree
     distances = moving.distances(target_tree, transform, inlier_distance, options.exact_residuals)
     in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
     origins = (source_origin, target_origin)
