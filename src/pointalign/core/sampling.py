@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from .moments import rowwise
 from .transform import FloatArray
 
 _SPACING_SAMPLE = 20_000
@@ -32,7 +33,7 @@ def _cells(points: FloatArray, origin: FloatArray, voxel: float) -> np.ndarray:
     """Each point's integer cell, ``floor((p - origin) / voxel)``, computed in chunks (the same numbers)."""
     cells = np.empty(points.shape, dtype=np.int64)
     for start in range(0, points.shape[0], _CHUNK):
-        block = points[start : start + _CHUNK] - origin
+        block = rowwise(np.subtract, points[start : start + _CHUNK], origin)
         block /= voxel
         cells[start : start + _CHUNK] = np.floor(block, out=block)
     return cells

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..core.icp import IcpResult
+from ..core.moments import rowwise
 from ..core.nearest import NearestTree
 from ..core.ransac import RansacResult
 from ..core.sampling import bounding_diagonal, extent
@@ -75,7 +76,7 @@ def register(
     # (1e6-1e7) would otherwise make the point-to-plane step (rotations about the origin) meaningless.
     report("preparing", "k-d tree, point spacing, voxel grids")
     source_origin, target_origin = _reference(source), _reference(target)
-    source, target = source - source_origin, target - target_origin
+    source, target = rowwise(np.subtract, source, source_origin), rowwise(np.subtract, target, target_origin)
     to_local = Transform(np.eye(source.shape[1]), -target_origin)
     from_local = Transform(np.eye(source.shape[1]), source_origin)
     if init is not None:

@@ -14,6 +14,7 @@ import threading
 
 import numpy as np
 
+from ..core.moments import rowwise
 from ..core.nearest import NearestTree, z_order
 from ..core.transform import Transform
 
@@ -80,7 +81,7 @@ class MovedSource:
                     rows = moved[start:stop]
                 else:
                     rows = self.source[start:stop] if order is None else self.source[order[start:stop]]
-                moved[start:stop] = pose.apply(rows)
+                _apply(pose, rows, moved[start:stop])
             self._pose, self._moved = pose, moved
         assert self._moved is not None
         return self._moved
@@ -134,6 +135,13 @@ class MovedSource:
         """Drop the moved points and their tree (the Z-order stays)."""
         self._wait()
         self._pose = self._moved = self._tree = None
+
+
+def _apply(pose: Transform, points: np.ndarray, out: np.ndarray) -> None:
+    """``out[:] = pose.apply(points)``, the same numbers (the same product, then the same additions), with
+    the translation added over long rows (``rowwise``) instead of a 3-long broadcast."""
+    np.matmul(np.asarray(points, dtype=np.float64), (pose.scale * pose.rotation).T, out=out)
+    rowwise(np.add, out, pose.translation, out=out)
 
 
 def release_free_memory() -> None:
