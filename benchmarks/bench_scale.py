@@ -7,7 +7,9 @@ Each peer runs as a whole process (start-up, reading, every stage, writing), one
 - ``pointalign align S T --pairing nearest --init INIT`` (ICP alone) against small_gicp's GICP from the same
   start (its own voxel grid at the same voxel, its defaults otherwise).
 Wall time, CPU time (user + system of the process), peak resident memory, and the error against the known
-pose (degrees, metres). ``python benchmarks/bench_scale.py [--sizes 100000,1000000] [--repeat 3]``.
+pose (degrees, metres). ``python benchmarks/bench_scale.py [--sizes 100000,1000000] [--repeat 3]``;
+``--sizes 10000000`` runs the 10M pair once. Open3D's pipeline runs up to ``--open3d-up-to`` points per cloud
+(default 3M): at 10M it took 112 s of CPU (issue #12), and it is skipped with a note.
 """
 
 from __future__ import annotations
@@ -135,11 +137,16 @@ def _median(samples: list[tuple[float, ...]]) -> tuple[float, ...]:
 
 
 def _run(args: list[str], repeat: int, env: dict[str, str]) -> tuple[float, float, float, Transform]:
+    return _run_with_output(args, repeat)[0]
+
+
+def _run_with_output(args: list[str], repeat: int) -> tuple[tuple[float, float, float, Transform], str]:
+    """The medians of ``repeat`` runs and the last run's standard output."""
     samples, out = [], ""
     for _ in range(repeat):
         wall, cpu, peak, out = measure(args)
         samples.append((wall, cpu, peak))
-    return (*_median(samples), _matrix(out))  # type: ignore[return-value]
+    return (*_median(samples), _matrix(out)), out  # type: ignore[return-value]
 
 
 def row(name: str, measured: tuple[float, float, float, Transform], truth: Transform, base: tuple | None) -> tuple:
@@ -148,17 +155,22 @@ def row(name: str, measured: tuple[float, float, float, Transform], truth: Trans
     return (name, f"wall {wall:6.2f} s  CPU {cpu:6.2f} s  peak {peak:6.0f} MB  {error(found, truth)}{ratio}")
 
 
-def compare(source: Path, target: Path, truth: Transform, label: str, repeat: int, folder: Path) -> list[tuple]:
+def compare(
+    source: Path, target: Path, truth: Transform, label: str, repeat: int, folder: Path, open3d: bool = True
+) -> list[tuple]:
     python = [sys.executable]
     env = dict(os.environ)
     # --pairing features said: two clouds of equal counts are otherwise paired by index (a known defect)
     command = [*python, "-m", "pointalign", "align", str(source), str(target), "--pairing", "features", "--json", "-q"]
-    ours = _run(command, repeat, env)
-    document = measure(command)[3]
+    ours, document = _run_with_output(command, repeat)
     voxel = json.loads(document)["pairing_detail"]["voxel"]
     rows = [row(f"{label}: pointalign align (features + ICP), voxel {voxel:.3g}", ours, truth, None)]
-    theirs = _run([*python, "-c", OPEN3D, str(source), str(target), str(voxel)], repeat, env)
-    rows.append(row(f"{label}: Open3D pipeline, same voxel", theirs, truth, ours[:3]))
+    if open3d:
+        theirs = _run([*python, "-c", OPEN3D, str(source), str(target), str(voxel)], repeat, env)
+        rows.append(row(f"{label}: Open3D pipeline, same voxel", theirs, truth, ours[:3]))
+    else:
+        skipped = "skipped (--open3d-up-to): at 10M it took 112 s of CPU (issue #12)"
+        rows.append((f"{label}: Open3D pipeline, same voxel", skipped))
     init = folder / "init.txt"
     np.savetxt(init, NUDGE.compose(truth).matrix)
     nearest = _run(
@@ -195,14 +207,15 @@ def real_pairs(repeat: int) -> list[tuple]:
     return rows
 
 
-def main(sizes: tuple[int, ...] = SIZES[:3], repeat: int = 3) -> None:
-    report(f"real pairs, whole processes, medians of {repeat}", real_pairs(repeat))
+def main(sizes: tuple[int, ...] = SIZES[:3], repeat: int = 3, open3d_up_to: int = SIZES[2], pairs: bool = True) -> None:
+    if pairs:
+        report(f"real pairs, whole processes, medians of {repeat}", real_pairs(repeat))
     for count in sizes:
         with tempfile.TemporaryDirectory() as name:
             folder = Path(name)
             source, target, truth = densified_pair(folder, count)
             runs = 1 if count >= 3_000_000 else repeat
-            rows = compare(source, target, truth, f"{count / 1e6:g}M", runs, folder)
+            rows = compare(source, target, truth, f"{count / 1e6:g}M", runs, folder, count <= open3d_up_to)
         report(f"{count:,} points per cloud, whole processes, median of {runs}", rows)
 
 
@@ -210,5 +223,7 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default=",".join(str(s) for s in SIZES[:3]))
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--open3d-up-to", type=int, default=SIZES[2], help="largest clouds Open3D runs on")
+    parser.add_argument("--no-pairs", action="store_true", help="skip the bunny and LiDAR pairs")
     parsed = parser.parse_args()
-    main(tuple(int(s) for s in parsed.sizes.split(",") if s), parsed.repeat)
+    main(tuple(int(s) for s in parsed.sizes.split(",") if s), parsed.repeat, parsed.open3d_up_to, not parsed.no_pairs)
