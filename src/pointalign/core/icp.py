@@ -18,7 +18,7 @@ from .transform import FloatArray, Transform
 
 _ROTATION_TOL = 1e-7  # radians per step
 _TRANSLATION_TOL = 1e-7  # relative to max_distance per step
-_SHRINK = 0.6  # factor applied to the correspondence distance each time the estimate settles
+SHRINK = 0.6  # factor applied to the correspondence distance each time the estimate settles
 _COARSE_RMSE = 1e-4  # relative rmse change that settles a level above the final distance
 _CYCLE = 8  # an rmse seen again within this many steps means the iteration cycles: settled
 
@@ -119,7 +119,7 @@ def icp(
     """Refine ``init`` so that ``source`` lies on ``target``.
 
     The correspondence distance starts at ``max_distance``; each time the estimate settles it shrinks
-    by ``_SHRINK``, down to ``final_distance`` (default: no shrinking).
+    by ``SHRINK``, down to ``final_distance`` (default: no shrinking).
     Converged when a step moves the estimate by less than 1e-7 (radians, and relative to the
     distance) and the rmse changes by less than ``relative_rmse``.
     """
@@ -175,7 +175,7 @@ def icp(
             if final_level:
                 converged = True
                 break
-            distance = max(floor, distance * _SHRINK)  # settled at this distance: tighten it
+            distance = max(floor, distance * SHRINK)  # settled at this distance: tighten it
             recent.clear()
     moved = transform.apply(source)
     found, _ = tree.nearest(moved, distance)

@@ -1,14 +1,16 @@
-"""ICP after the global step, coarse to fine: on the voxel grids, then on the full clouds."""
+"""ICP after the global step, coarse to fine: on the voxel grids, then on (a sample of) the full source against
+the full target or, when that is much denser than the fine level can use, a finer grid of it (fine_target)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.icp import IcpResult, icp
+from ..core.icp import SHRINK, IcpResult, icp
 from ..core.nearest import NearestTree
 from ..core.transform import Transform
+from .fine_target import FineTarget, fine_target
 from .options import AlignOptions
 from .voxels import Grids
 
@@ -25,6 +27,7 @@ class IcpPlan:
     first_distance: float
     final_distance: float
     coarse_normals: np.ndarray | None  # normals of the target grid, for point-to-plane
+    fine: dict[str, FineTarget] = field(default_factory=dict, compare=False, repr=False)  # made once, on first use
 
 
 def icp_plan(options: AlignOptions, grids: Grids, voxel: float, diagonal: float) -> IcpPlan:
@@ -59,22 +62,24 @@ def coarse_icp(grids: Grids, start: Transform, plan: IcpPlan, options: AlignOpti
 def fine_icp(
     grids: Grids, coarse: IcpResult, plan: IcpPlan, options: AlignOptions, target_tree: NearestTree
 ) -> IcpResult:
-    """ICP of (a strided sample of) the full source on the full target, from the coarse result; the
-    result carries both levels' iterations and history."""
-    source, target = grids.clouds["source"], grids.clouds["target"]
+    """ICP of (a strided sample of) the full source on the fine target (the full target, or its finer grid),
+    from the coarse result; the result carries both levels' iterations and history."""
+    source = grids.clouds["source"]
     fine_source = source[:: max(1, -(-source.shape[0] // _FINE_POINTS))]
-    # Each full-resolution target point takes the normal of its voxel: surfaces turn slowly over a voxel,
-    # and a second normal estimate on the full cloud would cost more than the whole fine level.
-    target_cell = grids.get("target", plan.voxel)[1]
-    fine_normals = _VoxelNormals(plan.coarse_normals, target_cell) if plan.coarse_normals is not None else None
+    target = _fine_target(grids, plan, target_tree)
+    # The coarse level settled at its last distance on the grids: the fine one starts a step tighter (on the
+    # 1M-point LiDAR pair, the full clouds at the same distance first pulled the estimate from 8 mm to 11 cm
+    # off, then back, in 12 extra steps).
+    widest = max(plan.voxel, plan.final_distance)
+    first = max(plan.final_distance, SHRINK * widest) if coarse.converged else widest
     fine = icp(
         fine_source,
-        target,
+        target.points,
         coarse.transform,
-        max(plan.voxel, plan.final_distance),
+        first,
         method=plan.method,
-        target_normals=fine_normals,
-        target_tree=target_tree,
+        target_normals=target.normals,
+        target_tree=target.tree,
         model=plan.model,
         up=options.up,
         iterations=options.icp_iterations,
@@ -97,12 +102,11 @@ def fine_icp(
     )
 
 
-class _VoxelNormals:
-    """Each full-resolution target point's normal is its voxel's, looked up for the matched points only:
-    gathering them for every target point would cost time and memory in proportion to the target."""
-
-    def __init__(self, normals: np.ndarray, cell: np.ndarray) -> None:
-        self.normals, self.cell = normals, cell
-
-    def __getitem__(self, index: np.ndarray) -> np.ndarray:
-        return self.normals[self.cell[index]]
+def _fine_target(grids: Grids, plan: IcpPlan, target_tree: NearestTree) -> FineTarget:
+    """The fine level's target (pipeline.fine_target), made once per plan."""
+    if "target" not in plan.fine:
+        cell = grids.get("target", plan.voxel)[1]
+        plan.fine["target"] = fine_target(
+            grids.clouds["target"], target_tree, cell, plan.coarse_normals, plan.final_distance
+        )
+    return plan.fine["target"]
