@@ -5,7 +5,7 @@ Each peer runs as a whole process (start-up, reading, every stage, writing), one
 - ``pointalign align S T`` (features, then ICP) against Open3D's tutorial pipeline (voxel grid, normals, FPFH,
   RANSAC on feature matches, point-to-plane ICP on the full clouds) at pointalign's own voxel;
 - ``pointalign align S T --pairing nearest --init INIT`` (ICP alone) against small_gicp's GICP from the same
-  start (its own voxel grid at the same voxel, its defaults otherwise).
+  start (its own voxel grid at the same voxel, its defaults otherwise); ``--nearest-only`` runs just these two.
 Wall time, CPU time (user + system of the process), peak resident memory, and the error against the known
 pose (degrees, metres). ``python benchmarks/bench_scale.py [--sizes 100000,1000000] [--repeat 3]``.
 """
@@ -134,23 +134,28 @@ def _median(samples: list[tuple[float, ...]]) -> tuple[float, ...]:
     return tuple(float(np.median([s[i] for s in samples])) for i in range(len(samples[0])))
 
 
-def _run(args: list[str], repeat: int, env: dict[str, str]) -> tuple[float, float, float, Transform]:
+def _run(args: list[str], repeat: int, env: dict[str, str]) -> tuple[float, float, float, Transform, str]:
+    """(median wall, median CPU, median peak, the last run's transform, the last run's standard output)."""
     samples, out = [], ""
     for _ in range(repeat):
         wall, cpu, peak, out = measure(args)
         samples.append((wall, cpu, peak))
-    return (*_median(samples), _matrix(out))  # type: ignore[return-value]
+    return (*_median(samples), _matrix(out), out)  # type: ignore[return-value]
 
 
-def row(name: str, measured: tuple[float, float, float, Transform], truth: Transform, base: tuple | None) -> tuple:
-    wall, cpu, peak, found = measured
+def row(name: str, measured: tuple, truth: Transform, base: tuple | None) -> tuple:
+    wall, cpu, peak, found = measured[:4]
     ratio = f"  CPU {cpu / base[1]:4.2f}x, wall {wall / base[0]:4.2f}x of pointalign" if base else ""
     return (name, f"wall {wall:6.2f} s  CPU {cpu:6.2f} s  peak {peak:6.0f} MB  {error(found, truth)}{ratio}")
 
 
-def compare(source: Path, target: Path, truth: Transform, label: str, repeat: int, folder: Path) -> list[tuple]:
+def compare(
+    source: Path, target: Path, truth: Transform, label: str, repeat: int, folder: Path, nearest_only: bool = False
+) -> list[tuple]:
     python = [sys.executable]
     env = dict(os.environ)
+    if nearest_only:
+        return compare_nearest(source, target, truth, label, repeat, folder, env)
     # --pairing features said: two clouds of equal counts are otherwise paired by index (a known defect)
     command = [*python, "-m", "pointalign", "align", str(source), str(target), "--pairing", "features", "--json", "-q"]
     ours = _run(command, repeat, env)
@@ -159,13 +164,31 @@ def compare(source: Path, target: Path, truth: Transform, label: str, repeat: in
     rows = [row(f"{label}: pointalign align (features + ICP), voxel {voxel:.3g}", ours, truth, None)]
     theirs = _run([*python, "-c", OPEN3D, str(source), str(target), str(voxel)], repeat, env)
     rows.append(row(f"{label}: Open3D pipeline, same voxel", theirs, truth, ours[:3]))
+    return rows + compare_nearest(source, target, truth, label, repeat, folder, env, voxel)
+
+
+def compare_nearest(
+    source: Path,
+    target: Path,
+    truth: Transform,
+    label: str,
+    repeat: int,
+    folder: Path,
+    env: dict[str, str],
+    voxel: float | None = None,
+) -> list[tuple]:
+    """``--pairing nearest --init`` against small_gicp's GICP from the same start, at pointalign's voxel."""
+    python = [sys.executable]
+    rows = []
     init = folder / "init.txt"
     np.savetxt(init, NUDGE.compose(truth).matrix)
     nearest = _run(
         [*python, "-m", "pointalign", "align", str(source), str(target), "--pairing", "nearest", "--init", str(init),
          "--json", "-q"], repeat, env,
     )  # fmt: skip
-    rows.append(row(f"{label}: pointalign --pairing nearest (ICP alone)", nearest, truth, None))
+    if voxel is None:  # the voxel pointalign chose (the same for ICP alone as with features)
+        voxel = json.loads(nearest[4])["pairing_detail"]["voxel"]
+    rows.append(row(f"{label}: pointalign --pairing nearest (ICP alone)", nearest[:4], truth, None))
     gicp = _run([*python, "-c", SMALL_GICP, str(source), str(target), str(init), str(voxel)], repeat, env)
     rows.append(row(f"{label}: small_gicp GICP, same start and voxel", gicp, truth, nearest[:3]))
     return rows
@@ -195,14 +218,15 @@ def real_pairs(repeat: int) -> list[tuple]:
     return rows
 
 
-def main(sizes: tuple[int, ...] = SIZES[:3], repeat: int = 3) -> None:
-    report(f"real pairs, whole processes, medians of {repeat}", real_pairs(repeat))
+def main(sizes: tuple[int, ...] = SIZES[:3], repeat: int = 3, nearest_only: bool = False) -> None:
+    if not nearest_only:
+        report(f"real pairs, whole processes, medians of {repeat}", real_pairs(repeat))
     for count in sizes:
         with tempfile.TemporaryDirectory() as name:
             folder = Path(name)
             source, target, truth = densified_pair(folder, count)
             runs = 1 if count >= 3_000_000 else repeat
-            rows = compare(source, target, truth, f"{count / 1e6:g}M", runs, folder)
+            rows = compare(source, target, truth, f"{count / 1e6:g}M", runs, folder, nearest_only)
         report(f"{count:,} points per cloud, whole processes, median of {runs}", rows)
 
 
@@ -210,5 +234,6 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default=",".join(str(s) for s in SIZES[:3]))
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--nearest-only", action="store_true", help="only --pairing nearest against small_gicp")
     parsed = parser.parse_args()
-    main(tuple(int(s) for s in parsed.sizes.split(",") if s), parsed.repeat)
+    main(tuple(int(s) for s in parsed.sizes.split(",") if s), parsed.repeat, parsed.nearest_only)

@@ -66,7 +66,7 @@ def fine_icp(
     from the coarse result; the result carries both levels' iterations and history."""
     source = grids.clouds["source"]
     fine_source = source[:: max(1, -(-source.shape[0] // _FINE_POINTS))]
-    target = _fine_target(grids, plan, target_tree)
+    target = planned_fine_target(grids, plan, target_tree)
     # The coarse level settled at its last distance on the grids: the fine one starts a step tighter (on the
     # 1M-point LiDAR pair, the full clouds at the same distance first pulled the estimate from 8 mm to 11 cm
     # off, then back, in 12 extra steps).
@@ -102,7 +102,7 @@ def fine_icp(
     )
 
 
-def _fine_target(grids: Grids, plan: IcpPlan, target_tree: NearestTree) -> FineTarget:
+def planned_fine_target(grids: Grids, plan: IcpPlan, target_tree: NearestTree) -> FineTarget:
     """The fine level's target (pipeline.fine_target), made once per plan."""
     if "target" not in plan.fine:
         cell = grids.get("target", plan.voxel)[1]
