@@ -35,14 +35,14 @@ def fine_target(
 ) -> FineTarget:
     """The fine level's target for a final correspondence distance ``final_distance``.
 
-    Centroids a sixth of that distance apart are as fine as the level can resolve (each lies within a twelfth
-    of the distance of its points' surface patch, and averages their noise). A grid is used only when it
-    merges at least ``MIN_MERGED`` points per cell: for scans as sparse as that (the bunny, the LiDAR pairs)
-    the full cloud is kept. A densified or very dense cloud (1M-10M points) gets a grid of at most about
-    ``SAMPLE / MIN_MERGED`` cells, so that each fine step costs the same whatever the target's size
-    (15k bounded queries: 17.5 ms on 1M points, 8 ms on the 138k-cell grid). Each centroid takes the normal of the
+    Cells a sixth of that distance wide are as fine as the level can resolve: a centroid stands for its points to
+    a small fraction of the distance, and averages their noise. A grid is used only when it merges at least
+    ``MIN_MERGED`` points per cell: scans as sparse as that (the bunny, the LiDAR pairs) keep the full cloud. A
+    densified or very dense cloud (1M-10M points) gets a grid of at most ``SAMPLE / MIN_MERGED`` cells, so that a
+    fine step costs the same whatever the target's size (15k queries and the step: 14 ms of CPU against the grid of
+    a 1M- or a 3M-point target, 24 and 34 ms against the full targets). Each centroid takes the normal of the
     lowest-numbered coarse voxel among its points' (deterministic; its points lie within one or two coarse
-    voxels, whose normals the fine level already used for each full-resolution point)."""
+    voxels, whose normals the fine level used for each full-resolution point before)."""
     n = target.shape[0]
     voxel = final_distance * FINE_CELL
     stride = max(1, -(-n // SAMPLE))
