@@ -115,6 +115,7 @@ def icp(
     trim: float = 0.9,
     final_distance: float | None = None,
     relative_rmse: float = 1e-6,
+    reciprocal: bool = False,
 ) -> IcpResult:
     """Refine ``init`` so that ``source`` lies on ``target``.
 
@@ -122,6 +123,8 @@ def icp(
     by ``_SHRINK``, down to ``final_distance`` (default: no shrinking).
     Converged when a step moves the estimate by less than 1e-7 (radians, and relative to the
     distance) and the rmse changes by less than ``relative_rmse``.
+    ``reciprocal``: only mutually nearest pairs (as the similarity models always do): a source point past
+    the edge of the target's surface pairs with the edge, whose nearest source point is another one.
     """
     if method == "plane" and target_normals is None:
         raise ValueError("point-to-plane ICP needs target normals")
@@ -137,7 +140,7 @@ def icp(
         moved = transform.apply(source)
         found, index = tree.nearest(moved, distance)
         inlier = np.isfinite(found)
-        if model in ("similarity", "yaw-similarity"):
+        if reciprocal or model in ("similarity", "yaw-similarity"):
             # Reciprocal pairs only: with one-way nearest neighbours, source points past the overlap
             # pull inwards and the scale shrinks step after step towards zero.
             back = NearestTree(moved).nearest(target[index[inlier]])[1]

@@ -5,6 +5,7 @@ line process, Choi, Zhou & Koltun 2015), and edges that disagree with the rest a
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -26,6 +27,7 @@ class Edge:
     max_distance: float  # ICP's final correspondence distance
     source_mean: np.ndarray  # moments of the source scan (its own frame), for the residual displacement
     source_covariance: np.ndarray
+    last_icp: dict[str, Any] | None = None  # what the edge's last ICP (pipeline/edge_icp.py) moved
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError, NoConsensusError, PointAlignError
+from .edge_icp import polish_edge
 from .options import AlignOptions
 from .pose_graph import Edge, Graph, solve
+from .register_refine import refine_poses
 from .scan_set import Scan
 
 SCHEMA = "pointalign.register/1"
@@ -132,6 +134,7 @@ def register_edge(job: EdgeJob) -> EdgeOutcome:
         source_mean=source.mean(axis=0),
         source_covariance=np.cov(source.T, bias=True),
     )
+    edge = polish_edge(edge, source, job.target_points)  # mutually nearest pairs: no pull from the edges
     return EdgeOutcome(job.source, job.target, edge, None, None, time.perf_counter() - started)
 
 
@@ -309,44 +312,10 @@ def register_many(
     graph = solve(len(scans), edges, reference)
     refined: dict[int, dict[str, Any]] = {}
     if refine:
-        graph, refined = _refine(scans, graph, options, reference)
+        graph, refined = refine_poses(scans, graph, edges, reference)
     finished = time.perf_counter()
     timing = {"edges": edges_done - started, "graph": finished - edges_done, "total": finished - started}
     return ManyResult(scans, reference, pair_rule, done, edges, graph, refined, timing, len(jobs))
-
-
-def _refine(
-    scans: list[Scan], graph: Graph, options: AlignOptions, reference: int
-) -> tuple[Graph, dict[int, dict[str, Any]]]:
-    """ICP of each posed scan (but the reference and fixed ones) against the union of the others at the
-    graph's poses; every scan against the same graph, so the order does not matter."""
-    from ..core.transform import Transform
-    from .register import register
-
-    moved = {i: scans[i].cloud.points @ pose[:3, :3].T + pose[:3, 3] for i, pose in graph.poses.items()}
-    poses = dict(graph.poses)
-    detail: dict[int, dict[str, Any]] = {}
-    for i in sorted(graph.poses):
-        if i == reference or scans[i].fixed:
-            continue
-        rest = np.vstack([moved[k] for k in sorted(moved) if k != i])
-        found = register(
-            scans[i].cloud.points,
-            rest,
-            "nearest",
-            replace(options, pairing="nearest"),
-            init=Transform.from_matrix(graph.poses[i]),
-        )
-        before = np.linalg.inv(graph.poses[i]) @ found.transform.matrix
-        poses[i] = found.transform.matrix
-        icp = found.icp
-        detail[i] = {
-            "fitness": icp.fitness if icp else None,
-            "rmse": icp.rmse if icp else None,
-            "moved_deg": float(Transform.from_matrix(before).rotation_angle_deg),
-            "moved_translation": float(np.linalg.norm(before[:3, 3])),
-        }
-    return replace(graph, poses=poses), detail
 
 
 def require_connected(result: ManyResult, allow: bool) -> None:

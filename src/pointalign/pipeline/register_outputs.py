@@ -97,6 +97,7 @@ def to_document(result: ManyResult, status: str = "ok") -> dict[str, Any]:
                 "icp_distance": None if prior else e.max_distance,
                 "pruned": k in graph.pruned,
                 "pruned_reason": graph.pruned.get(k),
+                "last_icp": e.last_icp,
                 "residual": {
                     "displacement": graph.displacement.get(k),
                     "rotation_deg": graph.rotation_deg.get(k),
