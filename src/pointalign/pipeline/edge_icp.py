@@ -80,7 +80,7 @@ def edge_icp(
     transform: np.ndarray,
     distance: float,
     *,
-    iterations: int = 50,
+    iterations: int = 100,
     weighting: str = "tukey",
 ) -> EdgeIcp:
     """Point-to-plane ICP of ``source`` on ``target`` from ``transform`` at the correspondence

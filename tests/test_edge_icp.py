@@ -1,0 +1,51 @@
+"""The last ICP of a register edge (pipeline/edge_icp.py): mutually nearest pairs, so that the source
+points past the edge of a partial overlap do not pull the pose."""
+
+import numpy as np
+
+from pointalign.core.icp import icp
+from pointalign.core.nearest import NearestTree
+from pointalign.core.transform import Transform
+from pointalign.pipeline.edge_icp import _LazyNormals, edge_icp
+
+
+def _surface(rng, n, low, high):
+    """Two samplings of one curved surface z(x, y) never share a point; 1 mm noise on a 1-unit patch."""
+    x, y = rng.uniform(low, high, n), rng.uniform(-0.5, 0.5, n)
+    z = 0.3 * x**2 + 0.2 * np.sin(3 * y) + 0.1 * x * y
+    return np.column_stack([x, y, z]) + rng.normal(0, 0.001, (n, 3))
+
+
+def _error(matrix):
+    angle = np.degrees(np.arccos(np.clip((np.trace(matrix[:3, :3]) - 1) / 2, -1, 1)))
+    return angle, float(np.linalg.norm(matrix[:3, 3]))
+
+
+def test_a_partial_overlap_is_not_pulled_by_the_pairs_past_its_edge():
+    rng = np.random.default_rng(1)
+    source, target = _surface(rng, 20_000, -1.0, 0.3), _surface(rng, 20_000, -0.3, 1.0)  # share x in [-0.3, 0.3]
+    distance = 0.03  # about four point spacings
+    tree = NearestTree(target)
+    normals = _LazyNormals(target, tree, distance)
+    plain = icp(
+        source, target, Transform.identity(3), distance, method="plane", target_normals=normals, target_tree=tree
+    )
+    plain_degrees, plain_shift = _error(plain.transform.matrix)
+    found = edge_icp(source, target, np.eye(4), distance)
+    degrees, shift = _error(found.transform)
+    # Every nearest pair: the points past x = -0.3 pair with the target's edge and slide the source along x.
+    assert plain_degrees > 0.15 and plain_shift > 0.15 * distance
+    assert found.converged and degrees < 0.1 and shift < 0.1 * distance
+    assert 0.4 < found.fitness < 0.6 and found.rmse < 0.3 * distance  # the source shares 46 % of its x range
+    assert np.isclose(found.moved_deg, degrees) and np.isclose(found.moved_translation, shift)
+
+
+def test_edge_icp_works_in_the_clouds_own_frames_far_from_the_origin():
+    rng = np.random.default_rng(2)
+    source = _surface(rng, 8000, -0.5, 0.5)
+    turn = Transform.from_matrix(np.array([[0.0, -1, 0, 4e5], [1, 0, 0, 6e6], [0, 0, 1, 30.0], [0, 0, 0, 1]]))
+    target = turn.apply(_surface(rng, 8000, -0.5, 0.5))
+    start = Transform(turn.rotation, turn.translation + np.array([0.004, -0.003, 0.002])).matrix  # 5 mm off
+    found = edge_icp(source, target, start, 0.03)
+    degrees, _ = _error(np.linalg.inv(turn.matrix) @ found.transform)
+    assert degrees < 0.05 and np.linalg.norm(found.transform[:3, 3] - turn.translation) < 0.002
