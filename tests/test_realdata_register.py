@@ -14,6 +14,27 @@ pytestmark = [needs_realdata(), pytest.mark.realdata]
 
 BUNNY = REALDATA / "stanford_bunny_scans"
 DRAGON = REALDATA / "dragon_stand"
+# docs/register.md's tables: each scan's error (degrees, mm) from its true pose relative to the reference,
+# with default settings; the tests allow 0.03 degrees and 0.1 mm above them.
+DRAGON_TABLE = {
+    "dragonStandRight_0": (0.0, 0.0),
+    "dragonStandRight_24": (0.083, 0.349),
+    "dragonStandRight_48": (0.081, 0.667),
+    "dragonStandRight_72": (0.202, 1.389),
+    "dragonStandRight_96": (0.326, 1.843),
+}
+BUNNY_TABLE = {
+    "bun000": (0.0, 0.0),
+    "bun045": (0.096, 0.074),
+    "bun090": (0.194, 0.154),
+    "bun180": (0.375, 0.476),
+    "bun270": (0.139, 0.396),
+    "bun315": (0.032, 0.107),
+    "chin": (0.085, 0.222),
+    "ear_back": (0.393, 0.609),
+    "top2": (0.317, 0.742),
+    "top3": (0.179, 0.222),
+}
 # Unordered: not the order of bun.conf, nor sorted by angle.
 TEN = ["top3", "bun180", "chin", "bun000", "ear_back", "bun270", "bun045", "top2", "bun315", "bun090"]
 
@@ -84,23 +105,31 @@ def test_ten_bunny_scans_unordered_within_1_degree_and_2_mm(cli, tmp_path):
     assert run.code == 0, run.err
     doc = json.loads(run.out)
     assert doc["disconnected"] == []
-    for name, (degrees, metres) in _errors(doc, _bunny_truth()).items():
+    errors = _errors(doc, _bunny_truth())
+    assert set(errors) == set(BUNNY_TABLE)
+    for name, (degrees, metres) in errors.items():
         assert degrees < 1.0 and metres < 0.002, name
+        table_degrees, table_mm = BUNNY_TABLE[name]
+        assert degrees <= table_degrees + 0.03 and metres * 1000 <= table_mm + 0.1, (name, degrees, metres)
     _check_merged(cli, tmp_path / "m.ply", tmp_path, 10)
 
 
 @pytest.mark.slow
 def test_five_dragon_scans_within_1_degree_and_2_mm(cli):
-    """The middle scan is the reference: dragonStandRight.conf is itself 0.1-0.17 degrees and 0.4-0.9 mm
-    per neighbouring pair from where ICP started at it settles, so the chain 0 -> 96 (four pairs) differs
-    from it by 2.1 mm whatever the registration (docs/register.md)."""
-    scans = sorted(DRAGON.glob("dragonStandRight_*.ply"))
-    run = cli("register", *scans, "--reference", "dragonStandRight_48", "--json", "-q")
+    """Defaults, the first scan (dragonStandRight_0) the reference; every scan within its row of the table
+    in docs/register.md (the .conf is itself an alignment: ICP started at it moves each neighbouring pair
+    0.08-0.14 degrees, so the far end carries about 0.3 degrees whatever the registration)."""
+    scans = sorted(DRAGON.glob("dragonStandRight_*.ply"), key=lambda p: int(p.stem.split("_")[1]))
+    run = cli("register", *scans, "--json", "-q")
     assert run.code == 0, run.err
     doc = json.loads(run.out)
-    assert len(doc["scans"]) == 5 and doc["disconnected"] == []
-    for name, (degrees, metres) in _errors(doc, _dragon_truth()).items():
+    assert doc["reference"] == "dragonStandRight_0" and doc["disconnected"] == []
+    errors = _errors(doc, _dragon_truth())
+    assert set(errors) == set(DRAGON_TABLE)
+    for name, (degrees, metres) in errors.items():
         assert degrees < 1.0 and metres < 0.002, name
+        table_degrees, table_mm = DRAGON_TABLE[name]
+        assert degrees <= table_degrees + 0.03 and metres * 1000 <= table_mm + 0.1, (name, degrees, metres)
 
 
 @pytest.mark.slow
@@ -128,11 +157,10 @@ def test_sequential_sweep_with_a_wrong_initial_pose_is_corrected(cli, tmp_path):
     for path in scans:
         pose = truth[path.stem] if path.stem != "dragonStandRight_72" else wrong.matrix @ truth[path.stem]
         (poses / f"{path.stem}.txt").write_text(format_matrix(pose))
-    run = cli(
-        "register", *scans, "--pairs", "sequential", "--window", "1", "--init-poses", poses,
-        "--reference", "dragonStandRight_48", "--json", "-q",
-    )  # fmt: skip
+    run = cli("register", *scans, "--pairs", "sequential", "--window", "1", "--init-poses", poses, "--json", "-q")
     assert run.code == 0, run.err
     doc = json.loads(run.out)
+    assert doc["reference"] == "dragonStandRight_0"
+    assert doc["pairs"]["rule"].startswith("sequential, window 1; ")
     for name, (degrees, metres) in _errors(doc, truth).items():
         assert degrees < 1.0 and metres < 0.002, name
