@@ -1,15 +1,15 @@
 """The last ICP of a ``register`` edge: point-to-plane on the full clouds, mutually nearest pairs only.
 
-Why: where two scans overlap only in part, the source points past the edge of the target's surface pair
-with the points of that edge, up to the correspondence distance away, and pull the pose sideways
-(Turk & Levoy 1994, section 4.2, and Rusinkiewicz & Levoy 2001, section 3.4: pairs on a mesh boundary
-bias the transform when the overlap is incomplete). The two-cloud pipeline keeps those pairs; on a pair
-that shares 30 % of its surface they moved it by 0.3-0.4 degrees (the dragon scans 72 -> 0 and 96 -> 48,
-see docs/register.md), and the pose graph adds those errors up. Keeping only mutually nearest pairs drops
-them without telling the boundary apart (a range grid is not always there, and a LiDAR sweep has no
-clean one): a target point on the edge has its own nearest source point, and that is not the one past
-the edge. The pose then no longer depends on the correspondence distance (measured at 0.7, 1.0 and
-1.85 mm on the dragon: within 0.04 mm of each other, against 0.6 mm without).
+Why: where two scans overlap only in part, the source points past the edge of the target's surface pair with
+the points of that edge, up to the correspondence distance away, and pull the pose sideways (Turk & Levoy
+1994, and Rusinkiewicz & Levoy 2001, section 3.4, rejecting pairs: pairs on a mesh boundary bias the transform
+when the overlap is incomplete). The two-cloud pipeline keeps those pairs; the dragon's pairs 72 -> 0 and 96
+-> 48, which share 30 % of their surface, end 0.49 and 0.42 degrees from the .conf's pose with them and 0.27
+and 0.26 with mutual pairs (docs/register.md), and the pose graph adds them up. Keeping only mutually nearest
+pairs drops them without telling the boundary apart (a range grid is not always there, and a LiDAR sweep has
+no clean one): a target point on the edge has its own nearest source point, and that is not the one past the
+edge. The pose then no longer depends on the correspondence distance (on the dragon's far end, at 1.0 and 1.85
+mm: 0.04 mm apart; with every nearest pair, at 0.7-1.85 mm: 0.6 mm apart).
 """
 
 from __future__ import annotations
