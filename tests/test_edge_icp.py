@@ -2,6 +2,7 @@
 points past the edge of a partial overlap do not pull the pose."""
 
 import numpy as np
+import pytest
 
 from pointalign.core.icp import icp
 from pointalign.core.nearest import NearestTree
@@ -49,3 +50,21 @@ def test_edge_icp_works_in_the_clouds_own_frames_far_from_the_origin():
     found = edge_icp(source, target, start, 0.03)
     degrees, _ = _error(np.linalg.inv(turn.matrix) @ found.transform)
     assert degrees < 0.05 and np.linalg.norm(found.transform[:3, 3] - turn.translation) < 0.002
+
+
+def test_a_last_icp_that_leaves_the_verified_pose_is_not_kept(monkeypatch, rng):
+    from pointalign.pipeline import edge_icp as module
+    from pointalign.pipeline.pose_graph import Edge
+
+    source = rng.normal(size=(500, 3)) * 0.1
+    target = source + rng.normal(0, 0.001, source.shape)
+    edge = Edge(1, 0, np.eye(4), np.eye(6), 0.9, 0.001, 0.01, source.mean(axis=0), np.cov(source.T, bias=True))
+    near = module.polish_edge(edge, source, target)
+    assert near.last_icp["kept"] and near.last_icp["moved_points_rms"] < 0.01
+    far = np.eye(4)
+    far[:3, 3] = [0.05, 0.0, 0.0]  # five ICP distances away
+    found = module.EdgeIcp(far, True, 3, 0.0, 0.05, 0.5, 0.004)
+    monkeypatch.setattr(module, "edge_icp", lambda *args, **kwargs: found)
+    slid = module.polish_edge(edge, source, target)
+    assert not slid.last_icp["kept"] and slid.last_icp["moved_points_rms"] == pytest.approx(0.05)
+    assert np.array_equal(slid.transform, edge.transform) and np.array_equal(slid.information, edge.information)

@@ -37,7 +37,7 @@ class EdgeIcp:
     fitness: float  # source points (of the strided sample) within the distance of the target, at the end
     rmse: float  # of those points' distances
 
-    def summary(self) -> dict[str, float | int | bool]:
+    def summary(self) -> dict[str, float | int | bool]:  # edges[].last_icp of the result document
         return {
             "moved_deg": self.moved_deg,
             "moved_translation": self.moved_translation,
@@ -120,9 +120,17 @@ def edge_icp(
 
 def polish_edge(edge: Edge, source: np.ndarray, target: np.ndarray) -> Edge:
     """The edge with the pose of ``edge_icp`` from its own (at its final ICP distance) and the information
-    matrix at that pose; its fitness and rmse stay those of the pipeline that verified it."""
+    matrix at that pose; its fitness and rmse stay those of the pipeline that verified it. A last ICP that
+    moves the source's points by more than that distance (RMS) has left the pose that was verified (a surface
+    that lets it slide): the edge keeps its own pose, and ``last_icp.kept`` is false."""
+    from .pose_graph import _residual
     from .register_many import information_matrix
 
     found = edge_icp(source, target, edge.transform, edge.max_distance)
+    summary = found.summary()
+    moved = _residual(edge, {edge.target: np.eye(4), edge.source: found.transform})[0]
+    summary["moved_points_rms"] = moved
+    if not moved <= edge.max_distance:
+        return replace(edge, last_icp={**summary, "kept": False})
     information = information_matrix(source, target, found.transform, edge.max_distance)
-    return replace(edge, transform=found.transform, information=information, last_icp=found.summary())
+    return replace(edge, transform=found.transform, information=information, last_icp={**summary, "kept": True})
