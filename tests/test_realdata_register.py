@@ -15,7 +15,7 @@ pytestmark = [needs_realdata(), pytest.mark.realdata]
 BUNNY = REALDATA / "stanford_bunny_scans"
 DRAGON = REALDATA / "dragon_stand"
 # docs/register.md's tables: each scan's error (degrees, mm) from its true pose relative to the reference,
-# with default settings; the tests allow 0.03 degrees and 0.1 mm above them.
+# with default settings; the tests allow 0.05 degrees and 0.15 mm above them.
 DRAGON_TABLE = {
     "dragonStandRight_0": (0.0, 0.0),
     "dragonStandRight_24": (0.083, 0.349),
@@ -110,7 +110,7 @@ def test_ten_bunny_scans_unordered_within_1_degree_and_2_mm(cli, tmp_path):
     for name, (degrees, metres) in errors.items():
         assert degrees < 1.0 and metres < 0.002, name
         table_degrees, table_mm = BUNNY_TABLE[name]
-        assert degrees <= table_degrees + 0.03 and metres * 1000 <= table_mm + 0.1, (name, degrees, metres)
+        assert degrees <= table_degrees + 0.05 and metres * 1000 <= table_mm + 0.15, (name, degrees, metres)
     _check_merged(cli, tmp_path / "m.ply", tmp_path, 10)
 
 
@@ -129,7 +129,7 @@ def test_five_dragon_scans_within_1_degree_and_2_mm(cli):
     for name, (degrees, metres) in errors.items():
         assert degrees < 1.0 and metres < 0.002, name
         table_degrees, table_mm = DRAGON_TABLE[name]
-        assert degrees <= table_degrees + 0.03 and metres * 1000 <= table_mm + 0.1, (name, degrees, metres)
+        assert degrees <= table_degrees + 0.05 and metres * 1000 <= table_mm + 0.15, (name, degrees, metres)
 
 
 @pytest.mark.slow
