@@ -21,11 +21,9 @@ def _height(bumps: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return sum(h * np.exp(-((x - bx) ** 2 + (y - by) ** 2) / (2 * s * s)) for bx, by, s, h in bumps)
 
 
-@pytest.fixture(scope="module")
-def strip(tmp_path_factory):
+def _write_strip(folder, seed):
     """A, B and C (each a sampling of its own, in a frame of its own) and their true poses in the strip's."""
-    folder = tmp_path_factory.mktemp("strip")
-    rng = np.random.default_rng(5)
+    rng = np.random.default_rng(seed)
     bumps = np.column_stack(
         [
             rng.uniform(-0.2, 5.2, 120),
@@ -44,6 +42,11 @@ def strip(tmp_path_factory):
         poses[name] = Transform(turn, rng.uniform(-1, 1, 3))
         (folder / f"{name}.ply").write_bytes(cloud_bytes(f"{name}.ply", Cloud(poses[name].inverse().apply(points), {})))
     return folder, poses
+
+
+@pytest.fixture(scope="module")
+def strip(tmp_path_factory):
+    return _write_strip(tmp_path_factory.mktemp("strip"), seed=3)
 
 
 def test_a_loop_closure_on_a_repeated_structure_is_pruned_and_reported(cli, strip):
@@ -65,3 +68,14 @@ def test_a_loop_closure_on_a_repeated_structure_is_pruned_and_reported(cli, stri
         found = Transform.from_matrix(scan["pose"])
         assert rotation_difference_deg(found, expected) < 0.2, scan["name"]
         assert np.linalg.norm(found.translation - expected.translation) < 0.005, scan["name"]
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: a repeated structure's shifted fit (fitness 0.65) is verified "
+                   "when RANSAC never proposes the true pose (fitness 1.0); see docs/verification.md")
+def test_the_repeat_is_not_taken_for_the_whole_scan(cli, tmp_path):
+    # With seed 2, C (x in [3, 5]) is registered onto A shifted by the repeat's 2 units, confidently.
+    folder, truth = _write_strip(tmp_path, seed=2)
+    run = cli("align", folder / "C.ply", folder / "A.ply", "--json", "-q")
+    found = Transform.from_matrix(np.array(json.loads(run.out)["transform"]["matrix"]))
+    expected = truth["A"].inverse().compose(truth["C"])
+    assert run.code != 0 or np.linalg.norm(found.translation - expected.translation) < 0.05
