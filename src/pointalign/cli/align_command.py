@@ -24,6 +24,7 @@ from .options import (
     verbosity_options,
     verification_options,
 )
+from .outofcore_options import out_of_core_options
 from .stdio_options import check_stdio, format_option, named, set_stdin_format
 from .trajectory_command import TRAJECTORY_EXAMPLES, is_trajectory_call, run_trajectory, trajectory_options
 
@@ -114,6 +115,7 @@ Examples:
     "--seed", type=click.IntRange(min=0), default=defaults.SEED, show_default=True, help="RANSAC random seed."
 )
 @cloud_options
+@out_of_core_options
 @survey_options
 @verification_options
 @gate_options
@@ -224,6 +226,9 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         source_viewpoint=opts["source_viewpoint"],
         target_viewpoint=opts["target_viewpoint"],
         exact_residuals=bool(opts["residuals_out"] or opts["report"]),  # only these show the far points
+        out_of_core=opts["out_of_core"],
+        memory_budget=opts["memory_budget"],
+        chunk_points=opts["chunk_points"],
     )
     from .progress_line import progress_line
 

@@ -18,6 +18,7 @@ from .options import (
     report_option,
     verbosity_options,
 )
+from .outofcore_options import out_of_core_options
 from .stdio_options import check_stdio, format_option, named, set_stdin_format
 
 
@@ -52,6 +53,7 @@ from .stdio_options import check_stdio, format_option, named, set_stdin_format
     help="With a fitted result document (.json): add each moved point's standard deviations "
     "(sigma_x, sigma_y, sigma_z, sigma) propagated from the fit's covariance.",
 )
+@out_of_core_options
 @click.pass_obj
 def apply_command(
     session: Session,
@@ -66,6 +68,9 @@ def apply_command(
     verbose: int,
     quiet: bool,
     covariance: bool = False,
+    out_of_core: str = "auto",
+    memory_budget: int | None = None,
+    chunk_points: int = 1_000_000,
 ) -> None:
     """Write INPUT moved by TRANSFORM (.txt, .npy or a result .json) to OUTPUT, any cloud format."""
     session.verbose, session.quiet = verbose, quiet
@@ -78,7 +83,8 @@ def apply_command(
     check_outputs([output], overwrite, stdout=True, inputs=[transform, input_path])
     output_name = named(output, stdio_format, input_path)
     payload, unwritten, notes = apply_transform(
-        transform, input_path, output_name, inverse, nan, precision, covariance
+        transform, input_path, output_name, inverse, nan, precision, covariance,
+        (out_of_core, memory_budget, chunk_points),
     )
     write_outputs({output: payload}, overwrite)
     if not quiet:

@@ -36,7 +36,11 @@ def warn_unwritten(path: str, names: list[str]) -> None:
 
 def unwritten_source_attributes(path: str, result: AlignResult) -> list[str]:
     from ..io.clouds import unwritten_attributes
+    from ..pipeline.outofcore_write import stream_of, streamed_unwritten
 
+    stream = stream_of(result.source_cloud)
+    if stream is not None:  # read in chunks: the file's attributes, not the kept points'
+        return streamed_unwritten(path, stream)
     return unwritten_attributes(path, result.source_cloud) if result.source_cloud is not None else []
 
 
@@ -53,6 +57,13 @@ def moved_source(path: str, result: AlignResult, precision: str = "auto") -> tup
     cloud = result.source_cloud
     if cloud is None:
         raise InputError("-o/--output needs SOURCE TARGET clouds")
+    from ..pipeline.outofcore_write import moved_stream, stream_of
+
+    stream = stream_of(cloud)
+    if stream is not None:  # read in chunks: moved and written in chunks
+        chunk = result.pairing_detail["out_of_core"]["chunk_points"]
+        moved = moved_stream(stream, result.transform, path, precision, chunk)
+        return moved, moved.notes  # type: ignore[return-value]
     moved = move_cloud(cloud, result.transform, path, precision)
     return cloud_bytes(path, moved.cloud), moved.notes
 

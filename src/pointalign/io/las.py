@@ -55,7 +55,8 @@ def _header(laspy, cloud: Cloud):  # type: ignore[no-untyped-def]
 
 
 # Records laspy writes itself from the point format and the compression: forwarding them would duplicate them.
-_MANAGED_VLRS = ("ExtraBytesVlr", "LaszipVlr")
+# A COPC input's octree records (its info and hierarchy) describe its own LAZ chunks: never forwarded.
+_MANAGED_VLRS = ("ExtraBytesVlr", "LaszipVlr", "CopcInfoVlr", "CopcHierarchyVlr")
 # The coordinate system's records (LAS 1.4 R15, section 2.5): OGC WKT, GeoTIFF keys, doubles and ascii params.
 _CRS_RECORDS = (2111, 2112, 34735, 34736, 34737)
 

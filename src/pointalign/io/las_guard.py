@@ -17,6 +17,10 @@ _HEADER = struct.Struct("<4s20xBB68xHIIBHI20x3d3d")  # LAS 1.0-1.4 public header
 _DECODE = (
     "import io, sys, laspy\n"
     "las = laspy.read(io.BytesIO(sys.stdin.buffer.read()))\n"
+    "copc = ('CopcInfoVlr', 'CopcHierarchyVlr')\n"  # a COPC's octree records describe its LAZ chunks only
+    "las.header.vlrs = type(las.header.vlrs)(v for v in las.header.vlrs if type(v).__name__ not in copc)\n"
+    "if las.header.evlrs:\n"
+    "    las.header.evlrs = type(las.header.evlrs)(v for v in las.header.evlrs if type(v).__name__ not in copc)\n"
     "out = io.BytesIO()\n"
     "las.write(out, do_compress=False)\n"
     "sys.stdout.buffer.write(out.getvalue())\n"

@@ -87,7 +87,10 @@ def write_outputs(payloads: Mapping[str, bytes], overwrite: bool) -> None:
             fd, temporary = tempfile.mkstemp(prefix=".pointalign-", dir=folder)
             staged.append((temporary, path))
             with os.fdopen(fd, "wb") as handle:
-                handle.write(data)
+                if hasattr(data, "write_to"):  # a cloud written chunk by chunk (pipeline.outofcore_write)
+                    data.write_to(handle)
+                else:
+                    handle.write(data)
             os.chmod(temporary, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
         for temporary, path in staged:
             if overwrite:
@@ -108,6 +111,13 @@ def write_outputs(payloads: Mapping[str, bytes], overwrite: bool) -> None:
         raise
     if to_stdout is not None:  # last: every file is in place when the data reach the pipe
         from .stdio import write_stdout
+
+        if hasattr(to_stdout, "write_to"):  # a pipe cannot seek back to a header: encoded whole, then sent
+            import io
+
+            buffer = io.BytesIO()
+            to_stdout.write_to(buffer)
+            to_stdout = buffer.getvalue()
 
         write_stdout(to_stdout)
 

@@ -68,7 +68,10 @@ class _Element:
 _END_HEADER = re.compile(rb"(?m)^end_header[ \t]*\r?$")
 
 
-def _header(path: str, data: bytes) -> tuple[str, list[_Element], int]:
+def _header(path: str, data: bytes, size: int | None = None) -> tuple[str, list[_Element], int]:
+    """(format, elements, offset of the body); ``size`` is the whole file's when ``data`` is its first bytes
+    only (a memory-mapped read: io.streaming_binary)."""
+    size = len(data) if size is None else size
     if not data.startswith(b"ply"):
         raise InputError(f"{path}: not a PLY file (it does not start with 'ply')")
     found = _END_HEADER.search(data)  # a whole line: a comment may well mention end_header
@@ -99,7 +102,7 @@ def _header(path: str, data: bytes) -> tuple[str, list[_Element], int]:
             raise InputError(f"{path}: header line {number}: unexpected {line.strip()!r}")
     if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
         raise InputError(f"{path}: unknown PLY format {fmt!r}")
-    _check_layout(path, elements, len(data) - body, fmt == "ascii")
+    _check_layout(path, elements, size - body, fmt == "ascii")
     return fmt, elements, body
 
 

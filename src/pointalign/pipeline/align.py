@@ -161,6 +161,13 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
     notes = tuple(note for note in (init_note, expect_note) if note)
     if target is not None and is_image(source) and is_image(target):
         return _align_images(str(source), str(target), opts, started)
+    if target is not None:
+        from .outofcore import align_out_of_core, out_of_core_streams
+
+        streams = out_of_core_streams(source, target, opts)
+        if streams is not None:
+            with threadpool_limits(limits=1, user_api="blas"):
+                return align_out_of_core(*streams, opts)
     with threadpool_limits(limits=1, user_api="blas"):
         if target is None:
             report("reading", str(source) if _is_path(source) else "pairs")

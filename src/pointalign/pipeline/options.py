@@ -114,6 +114,11 @@ class AlignOptions:
     # clouds: the exact distance of every source point, also those beyond the inlier distance (an unbounded
     # search each); False leaves those residuals inf: the statistics only use the inliers
     exact_residuals: bool = True
+    # clouds larger than memory (pipeline/outofcore.py): auto, always or never; the memory budget in bytes
+    # (None: DEFAULT_MEMORY_BUDGET) that decides and bounds it; the points per chunk read
+    out_of_core: str = "auto"
+    memory_budget: int | None = None
+    chunk_points: int = 1_000_000
 
     def __post_init__(self) -> None:
         if self.pairing not in PAIRINGS:

@@ -1,0 +1,56 @@
+"""``--out-of-core``, ``--memory-budget`` and ``--chunk-points``: clouds larger than memory (docs/out_of_core.md)."""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+import click
+
+from .options import stack
+
+_SIZE = re.compile(r"^\s*([0-9]*\.?[0-9]+)\s*([kmgt]?)i?b?\s*$", re.IGNORECASE)
+_UNITS = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
+
+
+class ByteSize(click.ParamType):
+    """A number of bytes: ``4G``, ``500M``, ``2.5GB``, ``1048576`` (K, M, G, T are powers of 1024)."""
+
+    name = "size"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, int):
+            return value
+        match = _SIZE.match(str(value))
+        if not match:
+            self.fail(f"expected a size such as 4G, 500M or 1048576, got {value!r}", param, ctx)
+        size = int(float(match.group(1)) * _UNITS[match.group(2).lower()])
+        if size < 1:
+            self.fail(f"must be at least one byte, got {value!r}", param, ctx)
+        return size
+
+
+out_of_core_options = stack(
+    click.option(
+        "--out-of-core",
+        type=click.Choice(["auto", "always", "never"]),
+        default="auto",
+        show_default=True,
+        help="Clouds larger than memory: read LAS/LAZ/COPC, binary PLY and binary PCD in chunks, voxelised while "
+        "read (auto: when the in-memory estimate exceeds --memory-budget).",
+    ),
+    click.option(
+        "--memory-budget",
+        type=ByteSize(),
+        default=None,
+        help="Memory the clouds may take (4G by default): it decides --out-of-core auto and bounds the points "
+        "kept out of core (one per KB of budget per cloud).",
+    ),
+    click.option(
+        "--chunk-points",
+        type=click.IntRange(min=1),
+        default=1_000_000,
+        show_default=True,
+        help="Out of core: points read (and written) per chunk.",
+    ),
+)
