@@ -158,10 +158,13 @@ def _every_source_point(result: Any, source: CloudStream, target: np.ndarray, op
     origin = target[:: max(1, target.shape[0] // 1024)].mean(axis=0)
     tree = NearestTree(target - origin)
     transform, near = result.transform, result.inlier_threshold
-    parts = []
+    residuals = np.empty(source.count)  # filled chunk by chunk: no list of parts to concatenate (2x the memory)
+    filled = 0
     for points in source.points(options.chunk_points):
-        parts.append(nearest_distances(tree, transform.apply(points) - origin, near, options.exact_residuals))
-    residuals = np.concatenate(parts)
+        queries = transform.apply(points) - origin
+        residuals[filled : filled + points.shape[0]] = nearest_distances(tree, queries, near, options.exact_residuals)
+        filled += points.shape[0]
+    residuals = residuals[:filled]  # --nan drop: the points read
     inliers = residuals <= near
     stats = residual_stats(residuals[inliers])
     limits = GateLimits(
