@@ -51,6 +51,11 @@ def out_of_core_streams(source: Any, target: Any, options: AlignOptions) -> tupl
         return None
     if mode == "auto" and not (streamable(source) and streamable(target)):
         return None
+    if (
+        mode == "auto"
+        and _at_most_points(source) + _at_most_points(target) <= memory_budget(options) // IN_MEMORY_BYTES_PER_POINT
+    ):
+        return None  # small files: not even their headers are read twice
     try:
         streams = (open_stream(source, options.nan), open_stream(target, options.nan))
     except NotStreamable:
@@ -60,6 +65,20 @@ def out_of_core_streams(source: Any, target: Any, options: AlignOptions) -> tupl
     if mode == "auto" and sum(s.count for s in streams) * IN_MEMORY_BYTES_PER_POINT <= memory_budget(options):
         return None
     return streams
+
+
+def _at_most_points(path: str) -> int:
+    """An upper bound of a file's points from its size: every uncompressed point takes at least 12 bytes
+    (x, y, z as float32; a LAS record at least 20); a LAZ file's header is read for its count."""
+    import os
+
+    from ..io.files import extension
+
+    if extension(path) == "laz":
+        from ..io.streaming_las import open_las_stream
+
+        return open_las_stream(path).count
+    return os.path.getsize(path) // 12
 
 
 @dataclass(frozen=True)

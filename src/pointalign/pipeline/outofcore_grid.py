@@ -84,10 +84,13 @@ class StreamingGrid:
 
 def starting_voxel(first: np.ndarray, total: int, limit: int) -> float:
     """A cell fine enough that ``total`` points on a surface like ``first``'s (a first chunk) occupy more
-    than ``limit`` cells: the surface's density from the chunk's two widest extents, a quarter of it; the grid
-    doubles it from there. Never below 1e-9 of the chunk's extent (the key's range)."""
+    than ``limit`` cells, from which the grid doubles: the cell at which the chunk's bounding box (its two
+    widest extents) would hold ``limit`` cells of ``total / limit`` points each, divided by 32. A scan's
+    points fill only part of its box (and unevenly: LiDAR is densest near the scanner), so that estimate
+    is coarse by a factor of a few; each extra doubling from a finer start costs one pass over at most
+    twice ``limit`` cells. Never below 2**-19 of the chunk's extent (the cell key's range)."""
     extent = np.sort(np.ptp(first, axis=0))[::-1] if first.shape[0] > 1 else np.ones(3)
     area = max(float(extent[0] * extent[1]), float(extent[0]) ** 2 * 1e-6, 1e-300)
     density = first.shape[0] / area
-    voxel = 0.25 * float(np.sqrt(total / max(limit, 1) / density))
-    return max(voxel, float(extent[0]) * 1e-9, 1e-12)
+    voxel = float(np.sqrt(total / max(limit, 1) / density)) / 32.0
+    return max(voxel, float(extent[0]) * 2.0**-19, 1e-12)
