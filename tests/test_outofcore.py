@@ -245,3 +245,20 @@ def test_out_of_core_always_refuses_what_it_cannot_read_in_chunks(cli, tmp_path)
     source, target = _convert(tmp_path, "las")
     run = cli("align", source, target, "--out-of-core", "always", "-o", tmp_path / "moved.e57")
     assert run.code == 2 and "written as" in run.err
+
+
+def test_a_batch_row_out_of_core_writes_the_moved_source_in_chunks(cli, tmp_path):
+    source, target = _convert(tmp_path, "las")
+    manifest = tmp_path / "rows.csv"
+    manifest.write_text(
+        "source,target,output,transform_out,out_of_core,memory_budget,chunk_points\n"
+        f"{source.name},{target.name},moved.las,T.json,always,8388608,3000\n"
+    )
+    results = tmp_path / "results.jsonl"
+    run = cli("batch", manifest, "--results", results, "-q")
+    assert run.code == 0, run.err
+    document = json.loads(results.read_text().splitlines()[0])
+    assert document["pairing_detail"]["out_of_core"]["source"]["kept_as"] == "grid"
+    again = tmp_path / "again.las"
+    assert cli("apply", tmp_path / "T.json", source, "-o", again, "--out-of-core", "never").code == 0
+    assert (tmp_path / "moved.las").read_bytes() == again.read_bytes()

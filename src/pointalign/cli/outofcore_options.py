@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-import re
 from typing import Any
 
 import click
 
 from .options import stack
-
-_SIZE = re.compile(r"^\s*([0-9]*\.?[0-9]+)\s*([kmgt]?)i?b?\s*$", re.IGNORECASE)
-_UNITS = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
 
 
 class ByteSize(click.ParamType):
@@ -19,15 +15,13 @@ class ByteSize(click.ParamType):
     name = "size"
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
-        if isinstance(value, int):
-            return value
-        match = _SIZE.match(str(value))
-        if not match:
-            self.fail(f"expected a size such as 4G, 500M or 1048576, got {value!r}", param, ctx)
-        size = int(float(match.group(1)) * _UNITS[match.group(2).lower()])
-        if size < 1:
-            self.fail(f"must be at least one byte, got {value!r}", param, ctx)
-        return size
+        from ..errors import InputError
+        from ..pipeline.outofcore import parse_size
+
+        try:
+            return parse_size(value)
+        except InputError as exc:
+            self.fail(str(exc).split(": ", 1)[-1], param, ctx)
 
 
 out_of_core_options = stack(

@@ -232,9 +232,15 @@ def run_row(
             if cloud is None:
                 raise InputError(f"row {row.index} ({row.name}): output needs source and target clouds")
             from .moving import move_cloud
+            from .outofcore_write import moved_stream, stream_of
 
-            moved = move_cloud(cloud, result.transform, paths["output"]).cloud  # float64 when float32 cannot hold it
-            payloads[paths["output"]] = cloud_bytes(paths["output"], moved)
+            stream = stream_of(cloud)  # read out of core: moved and written chunk by chunk
+            if stream is not None:
+                chunk = options.chunk_points
+                payloads[paths["output"]] = moved_stream(stream, result.transform, paths["output"], "auto", chunk)  # type: ignore[assignment]
+            else:
+                moved = move_cloud(cloud, result.transform, paths["output"]).cloud  # float64 if float32 cannot hold it
+                payloads[paths["output"]] = cloud_bytes(paths["output"], moved)
         write_outputs(payloads, overwrite)
         status = result.status
         failed_gate = not all(g.passed for g in result.gates)

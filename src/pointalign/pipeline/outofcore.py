@@ -8,6 +8,7 @@ When: ``--out-of-core auto`` (default) goes out of core when the in-memory pipel
 
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass, replace
 from typing import Any
@@ -33,8 +34,29 @@ IN_MEMORY_BYTES_PER_POINT = 150
 KEPT_BYTES_PER_POINT = 1000
 
 
+_SIZE = re.compile(r"^\s*([0-9]*\.?[0-9]+)\s*([kmgt]?)i?b?\s*$", re.IGNORECASE)
+_UNITS = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
+
+
+def parse_size(value: int | str, what: str = "--memory-budget") -> int:
+    """A number of bytes from ``4G``, ``500M``, ``2.5GB`` or ``1048576`` (K, M, G, T: powers of 1024)."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        size = value
+    else:
+        match = _SIZE.match(str(value))
+        if not match:
+            raise InputError(f"{what}: expected a size such as 4G, 500M or 1048576, got {value!r}")
+        size = int(float(match.group(1)) * _UNITS[match.group(2).lower()])
+    if size < 1:
+        raise InputError(f"{what}: must be at least one byte, got {value!r}")
+    return size
+
+
 def memory_budget(options: AlignOptions) -> int:
-    return options.memory_budget if options.memory_budget is not None else DEFAULT_MEMORY_BUDGET
+    """The budget in bytes (a manifest row may give it as text, ``4G``)."""
+    if options.memory_budget is None:
+        return DEFAULT_MEMORY_BUDGET
+    return parse_size(options.memory_budget)
 
 
 def kept_points(options: AlignOptions) -> int:
