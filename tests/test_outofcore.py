@@ -262,3 +262,11 @@ def test_a_batch_row_out_of_core_writes_the_moved_source_in_chunks(cli, tmp_path
     again = tmp_path / "again.las"
     assert cli("apply", tmp_path / "T.json", source, "-o", again, "--out-of-core", "never").code == 0
     assert (tmp_path / "moved.las").read_bytes() == again.read_bytes()
+
+
+def test_the_summary_says_what_was_kept(cli, tmp_path):
+    source, target = _convert(tmp_path, "las")
+    run = cli("align", source, target, "--memory-budget", "8M", *ALWAYS)
+    assert run.code == 0, run.err
+    line = next(line for line in run.err.splitlines() if "out of core" in line)
+    assert "source" in line and "of 20232 (grid of" in line and "chunks of 3000" in line

@@ -22,6 +22,15 @@ def _matrix_text(rows: list[list[float]]) -> str:
     return "\n".join("    " + "  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True)) for row in cells)
 
 
+def _out_of_core(detail: dict[str, Any]) -> str:
+    parts = []
+    for side in ("source", "target"):
+        kept = detail[side]
+        how = {"all": "all", "grid": f"grid of {_number(kept['reading_voxel'] or 0.0)}", "copc_levels": "COPC levels"}
+        parts.append(f"{side} {kept['kept']} of {kept['points']} ({how.get(kept['kept_as'], kept['kept_as'])})")
+    return f"{'; '.join(parts)}; chunks of {detail['chunk_points']}; residuals against {detail['residuals_against']}"
+
+
 def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 0) -> None:
     # Not a terminal (a log, CI): rich would assume 80 columns and fold the matrix.
     t = result.transform
@@ -51,6 +60,8 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
         table.add_row("pairing rule", f"{result.pairing_rule}: {PAIRING_RULES[result.pairing_rule]}")
     if result.dropped_rows:
         table.add_row("dropped rows", f"{result.dropped_rows} (NaN/Inf or empty, --nan drop)")
+    if "out_of_core" in detail:  # pipeline.outofcore: what the registration held of each cloud
+        table.add_row("out of core", _out_of_core(detail["out_of_core"]))
     table.add_row("model", f"{result.model}, {result.dimension}-D, method {result.method}")
     head, table = table, _continued(table)  # the matrix goes between the two halves, unfolded
     axis = t.rotation_axis
