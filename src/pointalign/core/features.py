@@ -7,8 +7,6 @@ neighbours' weighted sum with a sorted ``np.add.reduceat``.
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 
 from .nearest import NearestTree
@@ -65,25 +63,46 @@ def estimate_normals(
     return normals
 
 
+def _dot(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Row-wise dot products of (3, P) arrays, as ``np.einsum("ij,ij->i")`` sums the (P, 3) ones: x and z
+    first, then y (the order its vectorised loop adds them in; the same bits)."""
+    return (a[0] * b[0] + a[2] * b[2]) + a[1] * b[1]
+
+
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Cross products of (3, P) arrays: the products and differences ``np.cross`` forms, in its order."""
+    out = np.empty_like(a)
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        np.multiply(a[j], b[k], out=out[i])
+        out[i] -= a[k] * b[j]
+    return out
+
+
+def _norm(a: FloatArray) -> FloatArray:
+    """Lengths of (3, P) columns, summed in order as ``np.linalg.norm(axis=1)`` sums (P, 3) rows."""
+    return np.sqrt((a[0] * a[0] + a[1] * a[1]) + a[2] * a[2])
+
+
 def _pair_features(p1, n1, p2, n2):  # type: ignore[no-untyped-def]
-    """Open3D's ComputePairFeatures, for arrays of pairs: (f1, f2, f3, f4) of shape (P,) each."""
+    """Open3D's ComputePairFeatures, for arrays of pairs given as (3, P) columns (x, y, z rows, each
+    contiguous: a third of the time of (P, 3) rows): (f1, f2, f3) of shape (P,) each."""
     dp = p2 - p1
-    f4 = np.linalg.norm(dp, axis=1)
+    f4 = _norm(dp)
     safe = np.where(f4 > 0, f4, 1.0)
-    angle1 = np.einsum("ij,ij->i", n1, dp) / safe
-    angle2 = np.einsum("ij,ij->i", n2, dp) / safe
+    angle1 = _dot(n1, dp) / safe
+    angle2 = _dot(n2, dp) / safe
     swap = np.arccos(np.clip(np.abs(angle1), 0, 1)) > np.arccos(np.clip(np.abs(angle2), 0, 1))
-    a = np.where(swap[:, None], n2, n1)
-    b = np.where(swap[:, None], n1, n2)
-    dp = np.where(swap[:, None], -dp, dp)
+    a = np.where(swap, n2, n1)
+    b = np.where(swap, n1, n2)
+    dp = np.where(swap, -dp, dp)
     f3 = np.where(swap, -angle2, angle1)
-    v = np.cross(dp, a)
-    v_norm = np.linalg.norm(v, axis=1)
+    v = _cross(dp, a)
+    v_norm = _norm(v)
     ok = (f4 > 0) & (v_norm > 0)
-    v = v / np.where(v_norm > 0, v_norm, 1.0)[:, None]
-    w = np.cross(a, v)
-    f2 = np.einsum("ij,ij->i", v, b)
-    f1 = np.arctan2(np.einsum("ij,ij->i", w, b), np.einsum("ij,ij->i", a, b))
+    v = v / np.where(v_norm > 0, v_norm, 1.0)
+    w = _cross(a, v)
+    f2 = _dot(v, b)
+    f1 = np.arctan2(_dot(w, b), _dot(a, b))
     zero = ~ok
     return np.where(zero, 0.0, f1), np.where(zero, 0.0, f2), np.where(zero, 0.0, f3)
 
@@ -107,39 +126,57 @@ def fpfh(
     cols = cols + 1
     neighbour = indices[rows, cols]
     spfh = np.zeros((n, 3 * BINS))
+    columns, normal_columns = points.T.copy(), normals.T.copy()  # (3, N): each coordinate contiguous
     step = max(1, _PAIRS_PER_BLOCK // max_nn)
     edges = np.searchsorted(rows, np.arange(0, n + step, step))  # rows are sorted: each block's pairs
     for start, lo, hi in zip(range(0, n, step), edges[:-1], edges[1:], strict=False):
         r, nb = rows[lo:hi], neighbour[lo:hi]
-        f1, f2, f3 = _pair_features(points[r], normals[r], points[nb], normals[nb])
+        f1, f2, f3 = _pair_features(
+            columns.take(r, axis=1), normal_columns.take(r, axis=1), columns.take(nb, axis=1),
+            normal_columns.take(nb, axis=1),
+        )  # fmt: skip
         increment = 100.0 / np.maximum(counts[r] - 1, 1)
         m = min(step, n - start)
         for block, values, (low, high) in ((0, f1, (-np.pi, np.pi)), (1, f2, (-1.0, 1.0)), (2, f3, (-1.0, 1.0))):
             flat = (r - start) * 3 * BINS + block * BINS + _bin(values, low, high)
             spfh[start : start + m] += np.bincount(flat, weights=increment, minlength=m * 3 * BINS).reshape(m, -1)
     # FPFH(p) = SPFH(p) + normalised sum of neighbours' SPFH weighted by 1 / squared distance.
-    squared = distances[rows, cols] ** 2
-    keep = squared > 0
-    rows, neighbour, weight = rows[keep], neighbour[keep], 1.0 / squared[keep]
-    order = np.lexsort((neighbour, rows))  # each point's neighbours by index, as a canonical sparse row holds them
-    rows, neighbour, weight = rows[order], neighbour[order], weight[order]
-    # The weighted sum over each point's neighbours, in index order: the same additions, in the same order,
-    # as the sparse (N x N) by (N x 33) product it replaces (scipy's csr_matvecs), so the same bits. Pass r
-    # adds every point's r-th neighbour: vectorised over the points, each temporary at most (N, 33).
-    weighted = np.zeros((n, 3 * BINS))
-    if rows.size:
-        starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
-        rank = np.arange(rows.size) - np.repeat(starts, np.diff(np.r_[starts, rows.size]))
-        by_rank = np.argsort(rank, kind="stable")
-        edges = np.searchsorted(rank[by_rank], np.arange(int(rank.max()) + 2))
-        for lo, hi in itertools.pairwise(edges):
-            pick = by_rank[lo:hi]
-            weighted[rows[pick]] += weight[pick, None] * spfh[neighbour[pick]]
+    weighted = _weighted_sum(spfh, distances, indices, present)
     sums = weighted.reshape(n, 3, BINS).sum(axis=2)
     scale = np.where(sums != 0, 100.0 / np.where(sums != 0, sums, 1.0), 0.0)
     feature = weighted * np.repeat(scale, BINS, axis=1) + spfh
     feature[counts <= 1] = 0.0
     return feature
+
+
+_ROWS_PER_BLOCK = 1 << 16  # points whose neighbours' weighted sum is formed at once: (block, k) temporaries
+
+
+def _weighted_sum(spfh: FloatArray, distances: FloatArray, indices: np.ndarray, present: np.ndarray) -> FloatArray:
+    """Each point's sum of its neighbours' SPFH (not itself, nor points at distance 0), weighted by
+    1 / squared distance, added in the neighbours' index order: the same additions, in the same order, as
+    the sparse (N x N) by (N x 33) product it replaces (scipy's csr_matvecs, a canonical row holding its
+    columns by index), so the same bits. Pass c adds every point's c-th neighbour by index (a zero row
+    and weight where a point has fewer): vectorised over the points, each temporary (block, 33)."""
+    n, width = spfh.shape
+    padded = np.vstack([spfh, np.zeros((1, width))])  # row N: the missing neighbours' zeros
+    weighted = np.zeros_like(spfh)
+    for start in range(0, n, _ROWS_PER_BLOCK):
+        block = slice(start, start + _ROWS_PER_BLOCK)
+        squared = distances[block, 1:] ** 2  # column 0: the point itself
+        keep = present[block, 1:] & (squared > 0)
+        neighbour = np.where(keep, indices[block, 1:], n)
+        order = np.argsort(neighbour, axis=1, kind="stable")  # by index; the missing (N) last
+        # transposed: pass c reads row c of each, contiguous
+        neighbour = np.take_along_axis(neighbour, order, axis=1).T.copy()
+        weight = np.take_along_axis(np.where(keep, 1.0 / np.where(keep, squared, 1.0), 0.0), order, axis=1).T.copy()
+        into = weighted[block]
+        term = np.empty_like(into)
+        for c in range(int(keep.sum(axis=1).max(initial=0))):
+            np.take(padded, neighbour[c], axis=0, out=term)
+            term *= weight[c][:, None]
+            into += term
+    return weighted
 
 
 def descriptor_matches(source_features: FloatArray, target_features: FloatArray) -> tuple[np.ndarray, np.ndarray]:
