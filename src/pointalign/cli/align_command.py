@@ -169,8 +169,10 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     if opts["init_transform"] and opts["pairing"] != "nearest":
         raise click.UsageError("--init is the starting transform of --pairing nearest")
 
+    from .blas_threads import single_blas_thread
+
+    single_blas_thread()  # before numpy loads
     from ..io.output import check_outputs, write_outputs
-    from ..io.transforms import matrix_bytes
     from ..pipeline.align import align
     from ..pipeline.options import AlignOptions
     from .outputs import moved_source, note, residuals_csv, unwritten_source_attributes, warn_unwritten
@@ -235,6 +237,8 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     if opts["transform_out"]:
         kind = opts["stdio_format"] if opts["stdio_format"] in ("txt", "npy", "json") else "txt"
         transform_name = named(opts["transform_out"], kind)
+        from ..io.transforms import matrix_bytes
+
         payloads[opts["transform_out"]] = matrix_bytes(transform_name, result.transform.matrix, document)
     if opts["residuals_out"]:
         payloads[opts["residuals_out"]] = residuals_csv(result)

@@ -2,19 +2,25 @@
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 import click
 
 from .options import stack
 
+_DEFAULTS = {"pose": "apply", "scan": None}  # io.e57.set_e57_options's defaults, which every run starts from
+
 
 def _set(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
-    from ..io.e57 import set_e57_options
-
-    state = ctx.meta.setdefault("pointalign.e57", {"pose": "apply", "scan": None})
+    state = ctx.meta.setdefault("pointalign.e57", dict(_DEFAULTS))
     state[param.name or ""] = value
-    set_e57_options(state["pose"], state["scan"])
+    # the defaults on a reader not yet imported need no call: it starts from them (and a run without E57
+    # files does not import it, nor tempfile)
+    if state != _DEFAULTS or "pointalign.io.e57" in sys.modules:
+        from ..io.e57 import set_e57_options
+
+        set_e57_options(state["pose"], state["scan"])
     return value
 
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import click
 
 from .. import __version__
+from .lazy_group import LazyGroup
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_GATE, EXIT_INTERNAL = 0, 1, 2, 3, 70
 
@@ -27,7 +28,7 @@ class GateFailed(Exception):
     """Raised by a command after writing its outputs, when a gate failed (exit 3)."""
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
 @click.version_option(__version__, "--version", prog_name="pointalign")
 @click.option("-v", "--verbose", count=True, help="More detail on stderr, for every command (as the command's -v).")
 @click.option("-q", "--quiet", is_flag=True, help="Nothing on stderr but errors, for every command.")
@@ -103,7 +104,7 @@ def main(args: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if args is None else args)
     session = Session()
     from ..errors import Terminated, raise_terminated
-    from . import commands  # noqa: F401  (registers the commands on the group)
+    # each command's module is imported when the command is looked up (lazy_group.py)
 
     _reset_io_state()
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from ..errors import InputError
-from ..io.residuals import per_point_csv
 from ..pipeline.result import AlignResult
 
 
@@ -17,6 +16,8 @@ def residuals_csv(result: AlignResult) -> bytes:
         return survey_csv(
             result.residuals, result.inlier_mask, result.ids, point_table(result.survey, result.inlier_mask)
         )
+    from ..io.residuals import per_point_csv  # here: only --residuals-out needs it
+
     return per_point_csv(result.residuals, result.inlier_mask, result.ids)
 
 

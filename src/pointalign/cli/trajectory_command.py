@@ -10,6 +10,7 @@ from typing import Any
 
 import click
 
+from ..io.trajectory_extensions import may_be_trajectory
 from .main import GateFailed, Session
 from .options import DISTANCE, stack
 
@@ -81,7 +82,7 @@ def is_trajectory_call(files: tuple[str, ...], opts: dict[str, Any]) -> bool:
         if len(files) != 2:
             raise click.UsageError(f"--format {fmt}: a trajectory format takes ESTIMATE GROUNDTRUTH (two files)")
         return True
-    if len(files) == 2:
+    if len(files) == 2 and any(may_be_trajectory(f) for f in files):  # a .ply or .las never is one
         from ..io.trajectories import sniff_trajectory
 
         # one trajectory is enough: the reader then says precisely what is wrong with the other file

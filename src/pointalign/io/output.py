@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import stat
-import tempfile
 from collections.abc import Iterable, Mapping
 
 from ..errors import InputError, OutputExistsError
@@ -84,6 +83,8 @@ def write_outputs(payloads: Mapping[str, bytes], overwrite: bool) -> None:
                 continue
             current = path
             folder = os.path.dirname(os.path.abspath(path))
+            import tempfile  # here: a run that writes no file does not import it (nor shutil, random)
+
             fd, temporary = tempfile.mkstemp(prefix=".pointalign-", dir=folder)
             staged.append((temporary, path))
             with os.fdopen(fd, "wb") as handle:

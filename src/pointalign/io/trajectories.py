@@ -21,6 +21,7 @@ import numpy as np
 
 from ..errors import InputError
 from .files import InputInfo, read_bytes
+from .trajectory_extensions import TRAJECTORY_EXTENSIONS as _TRAJECTORY_EXTENSIONS
 
 FORMATS = ("tum", "kitti", "euroc")
 LAYOUTS = {
@@ -29,7 +30,6 @@ LAYOUTS = {
     "kitti": tuple(f"r{i}{j}" if j < 3 else f"t{i}" for i in range(3) for j in range(4)),
 }
 EUROC_HEADER = "#timestamp [ns],p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],q_RS_w [],q_RS_x [],q_RS_y [],q_RS_z []"
-_TRAJECTORY_EXTENSIONS = {"", "txt", "csv", "tum", "kitti", "traj", "log", "pose", "poses"}
 _SNIFF_TOLERANCE = 1e-2  # a unit quaternion / orthonormal 3x3 as printed with a few digits
 _ROTATION_TOLERANCE = 1e-2  # KITTI rotation blocks further than this from orthonormal are refused
 

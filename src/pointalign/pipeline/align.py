@@ -18,10 +18,8 @@ from ..core.sampling import bounding_diagonal
 from ..errors import InputError
 from ..io.cloud import Cloud
 from ..io.clouds import read_cloud
-from ..io.correspondences import read_pairs
 from ..io.files import InputInfo
 from ..io.image import is_image, read_image
-from ..io.transforms import read_transform_noted
 from ..progress import report
 from .gates import GateLimits, evaluate_gates
 from .options import AlignOptions, Distance
@@ -47,6 +45,8 @@ def _as_cloud(value: Any, name: str, nan: str) -> Cloud:
 
 def _pairs_from_file_or_array(source: Any, options: AlignOptions) -> dict[str, Any]:
     if _is_path(source):
+        from ..io.correspondences import read_pairs
+
         pairs = read_pairs(str(source), options.columns, options.weights_column, options.nan)
         return {
             "source": pairs.source,
@@ -156,6 +156,8 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
     opts = options if options is not None else AlignOptions(**_coerce(kwargs))
     started = time.perf_counter()
     # Transforms named by options are read first: a wrong path fails before any work is done.
+    if opts.init or opts.expect:
+        from ..io.transforms import read_transform_noted
     init, init_note = read_transform_noted(opts.init) if opts.init else (None, None)
     expected, expect_note = read_transform_noted(opts.expect) if opts.expect else (None, None)
     notes = tuple(note for note in (init_note, expect_note) if note)

@@ -3,13 +3,13 @@ RANSAC on them from several starts, and the pose that ICP fits best."""
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..core.correspondence_graph import graph_hypotheses, top_k_candidates
 from ..core.features import descriptor_matches, fpfh, ratio_matches
 from ..core.icp import IcpResult
 from ..core.ransac import RansacResult, ransac
@@ -128,6 +128,8 @@ def _graph_hypotheses(
     matches, in RANSAC's result type, so that the same coarse ICP and verification judge them all."""
     if options.model != "rigid":
         return []
+    from ..core.correspondence_graph import graph_hypotheses, top_k_candidates  # the fallback's: rarely needed
+
     i, j, distance = top_k_candidates(source_features, target_features, _GRAPH_K)
     order = np.lexsort((np.arange(distance.size), distance))  # the closest descriptors first
     found, seeds = graph_hypotheses(source_down[i], target_down[j], tau, model=options.model, order=order)
@@ -197,6 +199,29 @@ def _alternatives(
     return tuple(found)
 
 
+def _side_by_side(first: Callable[[], Any], second: Callable[[], Any]) -> tuple[Any, Any]:
+    """(first(), second()): ``first`` on a thread of its own while ``second`` runs on this one; an exception
+    of either is raised here (``second``'s first). A bare thread: concurrent.futures costs its import (and
+    logging's) for one job."""
+    box: dict[str, Any] = {}
+
+    def run() -> None:
+        try:
+            box["value"] = first()
+        except BaseException as exc:  # handed to the caller's thread below
+            box["error"] = exc
+
+    thread = threading.Thread(target=run, name="pointalign-features", daemon=True)
+    thread.start()
+    try:
+        theirs = second()
+    finally:
+        thread.join()
+    if "error" in box:
+        raise box["error"]
+    return box["value"], theirs
+
+
 def global_registration(
     source: np.ndarray,
     grids: Grids,
@@ -223,10 +248,10 @@ def global_registration(
     # The two clouds' features are independent and numpy releases the GIL in most of the work: two
     # threads take 0.15 s where one takes 0.27 s on a bunny pair, with the same bytes.
     report("features", f"FPFH on voxel grids of {voxel:.4g}")
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        source_job = pool.submit(_features, grids, "source", source_voxel, options.fpfh)
-        target_down, target_features = _features(grids, "target", voxel, options.fpfh)
-        source_down, source_features = source_job.result()
+    (source_down, source_features), (target_down, target_features) = _side_by_side(
+        lambda: _features(grids, "source", source_voxel, options.fpfh),
+        lambda: _features(grids, "target", voxel, options.fpfh),
+    )
     cells = min(source_down.shape[0], target_down.shape[0])
     if cells < MIN_FEATURE_POINTS:
         raise DegenerateError(

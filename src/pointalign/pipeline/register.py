@@ -16,7 +16,6 @@ from ..errors import DegenerateError, InputError, NotConvergedError, UnverifiedE
 from ..progress import report
 from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback
 from .options import DISTANCE_RANGE, AlignOptions
-from .phase_registration import phase_registration
 from .refine import coarse_icp, fine_icp, icp_plan
 from .verification import (
     Evidence,
@@ -104,6 +103,8 @@ def register(
         start = robust.transform
     elif pairing == "phase" and plan is not None:
         cell = options.phase_cell.resolve(diagonal) if options.phase_cell is not None else None
+        from .phase_registration import phase_registration
+
         phased = phase_registration(grids, options, plan, cell, options.up, target_tree)
         coarse, start = phased.coarse, phased.start
         detail.update(phased.detail)

@@ -5,17 +5,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..core.constrained import axes
 from ..core.helmert import CONVENTIONS, parameter_std, parameters
-from ..core.snooping import LOW_REDUNDANCY, Removal, noncentrality, point_statistics, snoop
 from ..core.transform import Transform
-from ..core.uncertainty import Adjustment, GlobalTest, adjust, global_test
 from ..errors import InputError
 from .result import Gate
+
+if TYPE_CHECKING:  # imported where used: a result document of two clouds needs only the Helmert block
+    from ..core.snooping import Removal
+    from ..core.uncertainty import Adjustment, GlobalTest
 
 
 @dataclass(frozen=True)
@@ -65,6 +67,9 @@ def survey_fit(
 ) -> tuple[Transform, np.ndarray, Survey]:
     """Snooping (when asked) on the ``used`` pairs, then the adjustment of the final fit.
     Returns the (possibly refitted) transform, the final inlier mask and the Survey."""
+    from ..core.snooping import LOW_REDUNDANCY, snoop
+    from ..core.uncertainty import adjust, global_test
+
     model, up = options.model, options.up
     removed: tuple[Removal, ...] = ()
     critical = None
@@ -136,6 +141,8 @@ class Flags:
 
 def point_table(survey: Survey, inliers: np.ndarray) -> dict[str, Any]:
     """Per pair (arrays): residual components, horizontal and vertical parts, redundancy, w, MDB and flags."""
+    from ..core.snooping import LOW_REDUNDANCY, noncentrality, point_statistics
+
     adj = survey.adjustment
     v = adj.residuals
     n, d = v.shape
@@ -212,6 +219,8 @@ def point_rows(
 
 
 def uncertainty_block(survey: Survey, ids: list[str] | None, inliers: np.ndarray) -> dict[str, Any]:
+    from ..core.snooping import noncentrality
+
     adj = survey.adjustment
     cov = adj.covariance
     std = adj.std

@@ -1,0 +1,109 @@
+"""``align`` of two clouds imports only what it runs: the other commands, the readers and fits of other inputs,
+and the fallbacks are imported where they are used (as the no-scipy test of test_nearest.py checks scipy)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from pointalign.cli.lazy_group import COMMANDS
+
+from .conftest import REPO, SAMPLE_DATA
+
+# Imported by ``align`` of two clouds before (start-up CPU it did not need): now only where they are used.
+LAZY = (
+    "pointalign.cli.apply_check_commands",
+    "pointalign.cli.batch_command",
+    "pointalign.cli.demo_command",
+    "pointalign.cli.info_command",
+    "pointalign.cli.register_command",
+    "pointalign.core.correspondence_graph",  # the graph fallback, when every RANSAC pose is refuted
+    "pointalign.core.phase",
+    "pointalign.core.snooping",  # survey fits of matched pairs
+    "pointalign.core.uncertainty",
+    "pointalign.io.correspondences",  # a file of pairs
+    "pointalign.io.e57",  # an E57 input, or --e57-pose / --e57-scan given
+    "pointalign.io.residuals",  # --residuals-out
+    "pointalign.io.trajectories",  # a file whose extension a trajectory may have
+    "pointalign.io.transforms",  # --init, --expect, -t
+    "pointalign.pipeline.phase_registration",  # --pairing phase
+    "concurrent.futures",
+    "statistics",
+    "tempfile",  # a file written
+)
+
+_PROBE = """
+import os, sys
+from pointalign.cli.main import main
+sys.argv = ["pointalign", *sys.argv[1:]]
+try:
+    main()
+except SystemExit as exit:
+    code = exit.code
+sys.stderr.write("MODULES " + " ".join(sorted(sys.modules)) + "\\n")
+sys.stderr.write("OPENBLAS " + os.environ.get("OPENBLAS_NUM_THREADS", "unset") + "\\n")
+sys.exit(code)
+"""
+
+
+def _probe(*args: str, env: dict[str, str] | None = None) -> tuple[subprocess.CompletedProcess[str], set[str], str]:
+    environment = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    done = subprocess.run(
+        [sys.executable, "-c", _PROBE, *args],
+        capture_output=True,
+        text=True,
+        env={**environment, **(env or {})},
+        cwd=REPO,
+        timeout=600,
+    )
+    lines = done.stderr.strip().splitlines()
+    modules = lines[-2].split()[1:] if len(lines) >= 2 and lines[-2].startswith("MODULES") else []
+    blas = lines[-1].split()[-1] if lines and lines[-1].startswith("OPENBLAS") else ""
+    return done, set(modules), blas
+
+
+def _scans() -> tuple[str, str]:
+    a, b = SAMPLE_DATA / "scan_a.ply", SAMPLE_DATA / "scan_b.ply"
+    if not (a.exists() and b.exists()):
+        pytest.skip("sample_data/ is not generated")
+    return str(a), str(b)
+
+
+def test_align_of_two_clouds_imports_none_of_the_lazy_modules() -> None:
+    a, b = _scans()
+    done, modules, blas = _probe("align", a, b, "--json", "-q")
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["pairing"] == "features"
+    assert "pointalign.pipeline.register" in modules and "pointalign.core.features" in modules  # the probe works
+    assert sorted(m for m in LAZY if m in modules) == []
+    assert blas == "1"  # said before numpy loaded: OpenBLAS started no pool of threads
+    kept, _, blas = _probe("align", a, b, "--json", "-q", env={"OPENBLAS_NUM_THREADS": "2"})
+    assert kept.returncode == 0 and blas == "2"  # a value the user set is kept
+    assert json.loads(kept.stdout)["transform"] == json.loads(done.stdout)["transform"]
+
+
+def test_the_lazy_modules_still_load_when_their_option_asks(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    a, b = _scans()
+    outputs = [str(tmp_path / "T.txt"), str(tmp_path / "residuals.csv")]
+    asks = ("-t", outputs[0], "--residuals-out", outputs[1], "--e57-pose", "keep")
+    done, modules, _ = _probe("align", a, b, "-q", *asks)
+    assert done.returncode == 0, done.stderr
+    assert {"pointalign.io.transforms", "pointalign.io.residuals", "pointalign.io.e57", "tempfile"} <= modules
+    assert all(os.path.getsize(path) > 0 for path in outputs)
+
+
+def test_every_command_is_found_through_the_lazy_group(cli) -> None:  # type: ignore[no-untyped-def]
+    from pointalign.cli import commands  # noqa: F401  (imports every command module)
+    from pointalign.cli.main import cli as group
+
+    assert set(group.commands) == set(COMMANDS)  # the table names each command and only those
+    for name, module in COMMANDS.items():
+        assert group.commands[name].callback.__module__ == f"pointalign.cli.{module}"
+    listing = cli("--help")
+    assert all(f"  {name} " in listing.out + listing.err for name in COMMANDS)
+    wrong = cli("algn", "pairs.csv")
+    assert wrong.code == 2 and "No such command 'algn'" in wrong.err and "align" in wrong.err.split("No such")[1]
