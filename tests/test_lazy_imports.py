@@ -45,13 +45,14 @@ try:
 except SystemExit as exit:
     code = exit.code
 sys.stderr.write("MODULES " + " ".join(sorted(sys.modules)) + "\\n")
-sys.stderr.write("OPENBLAS " + os.environ.get("OPENBLAS_NUM_THREADS", "unset") + "\\n")
+pools = [os.environ.get(name, "unset") for name in ("OPENBLAS_NUM_THREADS", "OMP_WAIT_POLICY")]
+sys.stderr.write("OPENBLAS " + ",".join(pools) + "\\n")
 sys.exit(code)
 """
 
 
 def _probe(*args: str, env: dict[str, str] | None = None) -> tuple[subprocess.CompletedProcess[str], set[str], str]:
-    environment = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    environment = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_WAIT_POLICY")}
     done = subprocess.run(
         [sys.executable, "-c", _PROBE, *args],
         capture_output=True,
@@ -80,9 +81,10 @@ def test_align_of_two_clouds_imports_none_of_the_lazy_modules() -> None:
     assert json.loads(done.stdout)["pairing"] == "features"
     assert "pointalign.pipeline.register" in modules and "pointalign.core.features" in modules  # the probe works
     assert sorted(m for m in LAZY if m in modules) == []
-    assert blas == "1"  # said before numpy loaded: OpenBLAS started no pool of threads
-    kept, _, blas = _probe("align", a, b, "--json", "-q", env={"OPENBLAS_NUM_THREADS": "2"})
-    assert kept.returncode == 0 and blas == "2"  # a value the user set is kept
+    assert blas == "1,PASSIVE"  # said before numpy and pykdtree loaded (cli/thread_pools.py)
+    given = {"OPENBLAS_NUM_THREADS": "2", "OMP_WAIT_POLICY": "ACTIVE"}
+    kept, _, blas = _probe("align", a, b, "--json", "-q", env=given)
+    assert kept.returncode == 0 and blas == "2,ACTIVE"  # values the user set are kept
     assert json.loads(kept.stdout)["transform"] == json.loads(done.stdout)["transform"]
 
 

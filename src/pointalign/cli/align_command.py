@@ -169,9 +169,9 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     if opts["init_transform"] and opts["pairing"] != "nearest":
         raise click.UsageError("--init is the starting transform of --pairing nearest")
 
-    from .blas_threads import single_blas_thread
+    from .thread_pools import settle_thread_pools
 
-    single_blas_thread()  # before numpy loads
+    settle_thread_pools()  # before numpy and the k-d tree load
     from ..io.output import check_outputs, write_outputs
     from ..pipeline.align import align
     from ..pipeline.options import AlignOptions

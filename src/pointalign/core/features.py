@@ -51,9 +51,9 @@ def estimate_normals(
         valid = np.isfinite(distances)
         count = valid.sum(axis=1)
         safe = np.where(valid, indices, 0)
-        neighbours = points[safe] * valid[..., None]
-        mean = neighbours.sum(axis=1) / np.maximum(count, 1)[:, None]
-        centred = (points[safe] - mean[:, None, :]) * valid[..., None]
+        gathered = points[safe]  # (block, max_nn, 3), gathered once
+        mean = (gathered * valid[..., None]).sum(axis=1) / np.maximum(count, 1)[:, None]
+        centred = (gathered - mean[:, None, :]) * valid[..., None]
         covariance = np.einsum("nki,nkj->nij", centred, centred)
         _, vectors = np.linalg.eigh(covariance)
         normals[start : start + step] = vectors[:, :, 0]
