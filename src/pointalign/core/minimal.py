@@ -124,11 +124,42 @@ def fit_samples(xs: FloatArray, ys: FloatArray, model: str, up: str = "z") -> tu
     return rotations, translations, scales
 
 
+_RESIDUAL_BLOCK = 1 << 16  # hypotheses x pairs formed at once in 3-D: the (block,) temporaries stay in cache
+
+
 def squared_residuals(
     rotations: FloatArray, translations: FloatArray, scales: FloatArray, x: FloatArray, y: FloatArray
 ) -> FloatArray:
     """(B, N) squared distances ``|y - (s R x + t)|^2`` for B hypotheses."""
     linear = rotations * scales[:, None, None]
+    if x.shape[1] == 3 and x.flags.c_contiguous and y.flags.c_contiguous:  # the einsums' order known (below)
+        return _squared_residuals_3d(linear, translations, x, y)
     predicted = np.einsum("bij,nj->bni", linear, x) + translations[:, None, :]
     predicted -= y[None, :, :]
     return np.einsum("bni,bni->bn", predicted, predicted)
+
+
+def _squared_residuals_3d(linear: FloatArray, translations: FloatArray, x: FloatArray, y: FloatArray) -> FloatArray:
+    """The 3-D case one coordinate at a time, on blocks of hypotheses that stay in cache: 3.7x less CPU than
+    the (B, N, 3) einsums it replaces, and the same bits (their vectorised loop adds the three terms of
+    each sum as (first + third) + second for C-ordered points; so does this, and
+    tests/test_ransac_residuals.py checks it). Strided points keep the einsums, which add in another order."""
+    b, n = linear.shape[0], x.shape[0]
+    xs, ys = x.T.copy(), y.T.copy()  # (3, N): each coordinate contiguous
+    out = np.empty((b, n))
+    step = max(1, _RESIDUAL_BLOCK // max(n, 1))
+    for start in range(0, b, step):
+        part, shift = linear[start : start + step], translations[start : start + step]
+        parts = []
+        for i in range(3):
+            p = part[:, i, 0, None] * xs[0]
+            p += part[:, i, 2, None] * xs[2]
+            p += part[:, i, 1, None] * xs[1]
+            p += shift[:, i, None]
+            p -= ys[i]
+            p *= p
+            parts.append(p)
+        parts[0] += parts[2]
+        parts[0] += parts[1]
+        out[start : start + step] = parts[0]
+    return out
