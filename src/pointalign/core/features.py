@@ -14,6 +14,7 @@ from .transform import FloatArray
 
 BINS = 11
 _PAIRS_PER_BLOCK = 1 << 20  # point pairs processed at once: bounds the temporaries to ~200 MB
+_FPFH_PAIRS_PER_BLOCK = 1 << 15  # the pair features' block: its thirty (P,) temporaries stay in cache (2x faster)
 
 
 Neighbourhood = tuple[np.ndarray, np.ndarray]  # (distances, indices), (N, k), nearest first; missing: inf, N
@@ -127,7 +128,7 @@ def fpfh(
     neighbour = indices[rows, cols]
     spfh = np.zeros((n, 3 * BINS))
     columns, normal_columns = points.T.copy(), normals.T.copy()  # (3, N): each coordinate contiguous
-    step = max(1, _PAIRS_PER_BLOCK // max_nn)
+    step = max(1, _FPFH_PAIRS_PER_BLOCK // max_nn)  # rows per block (a row's pairs are never split)
     edges = np.searchsorted(rows, np.arange(0, n + step, step))  # rows are sorted: each block's pairs
     for start, lo, hi in zip(range(0, n, step), edges[:-1], edges[1:], strict=False):
         r, nb = rows[lo:hi], neighbour[lo:hi]
