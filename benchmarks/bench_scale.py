@@ -187,15 +187,38 @@ def real_pairs(repeat: int) -> list[tuple]:
     ]  # fmt: skip
     for label, source, target, truth in pairs:
         command = [sys.executable, "-m", "pointalign", "align", str(source), str(target), "--json", "-q"]
-        ours = _run(command, repeat, dict(os.environ))
         voxel = json.loads(measure(command)[3])["pairing_detail"]["voxel"]
+        peer = [sys.executable, "-c", OPEN3D, str(source), str(target), str(voxel)]
+        ours, theirs = _interleaved([command, peer], repeat)
         rows.append(row(f"{label}: pointalign align, voxel {voxel:.3g}", ours, truth, None))
-        theirs = _run([sys.executable, "-c", OPEN3D, str(source), str(target), str(voxel)], repeat, dict(os.environ))
         rows.append(row(f"{label}: Open3D pipeline, same voxel", theirs, truth, ours[:3]))
     return rows
 
 
+def _interleaved(commands: list[list[str]], repeat: int) -> list[tuple[float, float, float, Transform]]:
+    """Each command's medians (wall, CPU, peak) and last matrix, the commands taking turns run by run: on a
+    shared machine a burst of load then falls on both peers, not on one peer's runs."""
+    samples: list[list[tuple[float, float, float]]] = [[] for _ in commands]
+    outs = [""] * len(commands)
+    for _ in range(repeat):
+        for k, command in enumerate(commands):
+            wall, cpu, peak, outs[k] = measure(command)
+            samples[k].append((wall, cpu, peak))
+    return [(*_median(samples[k]), _matrix(outs[k])) for k in range(len(commands))]  # type: ignore[misc]
+
+
+def compile_bytecode() -> None:
+    """Byte-compile the pointalign that ``python -m pointalign`` imports, as installing it does (pip writes the
+    .pyc files; numpy's and Open3D's are there): with PYTHONDONTWRITEBYTECODE=1 a source tree would otherwise
+    compile its hundred modules in every measured process, about 0.1 s of CPU that no installed copy pays."""
+    import compileall
+
+    where = [sys.executable, "-c", "import os, pointalign; print(os.path.dirname(pointalign.__file__))"]
+    compileall.compile_dir(subprocess.run(where, capture_output=True, text=True, check=True).stdout.strip(), quiet=1)
+
+
 def main(sizes: tuple[int, ...] = SIZES[:3], repeat: int = 3) -> None:
+    compile_bytecode()
     report(f"real pairs, whole processes, medians of {repeat}", real_pairs(repeat))
     for count in sizes:
         with tempfile.TemporaryDirectory() as name:
