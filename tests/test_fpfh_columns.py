@@ -1,5 +1,6 @@
 """FPFH on (3, P) columns and the dense weighted sum give the same bits as the (P, 3) formulation with
-np.einsum, np.cross, np.linalg.norm and the rank-by-rank sparse sum (kept here as the oracle)."""
+np.einsum, np.cross, np.linalg.norm and the rank-by-rank sparse sum (kept here as the oracle); normals on
+cache-sized chunks the same bits as on one block."""
 
 from __future__ import annotations
 
@@ -85,3 +86,30 @@ def test_columns_and_dense_sum_give_the_same_bits_as_the_rows() -> None:
         ours = fpfh(points, normals, radius, 100, found=found)
         assert ours.tobytes() == _fpfh_rows(points, normals, found).tobytes()
         assert n < 10 or np.count_nonzero(ours) > ours.size // 10  # real histograms, not zeros
+
+
+def _normals_one_block(points, radius, max_nn):  # type: ignore[no-untyped-def]
+    """Normals with every neighbourhood at once (the formulation before the chunks)."""
+    distances, indices = neighbourhoods(points, radius, max_nn)
+    valid = np.isfinite(distances)
+    count = valid.sum(axis=1)
+    safe = np.where(valid, indices, 0)
+    neighbours = points[safe] * valid[..., None]
+    mean = neighbours.sum(axis=1) / np.maximum(count, 1)[:, None]
+    centred = (points[safe] - mean[:, None, :]) * valid[..., None]
+    normals = np.linalg.eigh(np.einsum("nki,nkj->nij", centred, centred))[1][:, :, 0].copy()
+    normals[count < 3] = np.array([0.0, 0.0, 1.0])
+    normals[np.einsum("ij,ij->i", normals, points - points.mean(axis=0)) < 0] *= -1.0
+    return normals
+
+
+def test_normals_on_chunks_give_the_same_bits_as_one_block() -> None:
+    rng = np.random.default_rng(13)
+    for n, radius in ((5000, 0.1), (3001, 0.05), (40, 1.0), (2, 1.0)):
+        points = _surface(rng, n, 1.0)
+        points[: n // 10] = points[n - n // 10 :]
+        for max_nn in (30, 7):
+            ours = estimate_normals(points, radius, max_nn)
+            assert ours.tobytes() == _normals_one_block(points, radius, max_nn).tobytes()
+            found = neighbourhoods(points, radius, max_nn)
+            assert estimate_normals(points, radius, max_nn, found=found).tobytes() == ours.tobytes()

@@ -14,6 +14,7 @@ from .transform import FloatArray
 
 BINS = 11
 _PAIRS_PER_BLOCK = 1 << 20  # point pairs processed at once: bounds the temporaries to ~200 MB
+_NORMALS_CHUNK = 1 << 15  # (point, neighbour) pairs whose covariances are formed at once: in cache
 _FPFH_PAIRS_PER_BLOCK = 1 << 15  # the pair features' block: its thirty (P,) temporaries stay in cache (2x faster)
 
 
@@ -49,16 +50,19 @@ def estimate_normals(
             distances, indices = tree.neighbourhoods(block, max_nn, radius)
         else:
             distances, indices = found[0][start : start + step], found[1][start : start + step]  # type: ignore[index]
-        valid = np.isfinite(distances)
-        count = valid.sum(axis=1)
-        safe = np.where(valid, indices, 0)
-        gathered = points[safe]  # (block, max_nn, 3), gathered once
-        mean = (gathered * valid[..., None]).sum(axis=1) / np.maximum(count, 1)[:, None]
-        centred = (gathered - mean[:, None, :]) * valid[..., None]
-        covariance = np.einsum("nki,nkj->nij", centred, centred)
-        _, vectors = np.linalg.eigh(covariance)
-        normals[start : start + step] = vectors[:, :, 0]
-        normals[start : start + step][count < 3] = np.array([0.0, 0.0, 1.0])
+        chunk = max(1, _NORMALS_CHUNK // max_nn)  # the covariances on cache-sized chunks of the block
+        for first in range(0, distances.shape[0], chunk):
+            valid = np.isfinite(distances[first : first + chunk])
+            count = valid.sum(axis=1)
+            safe = np.where(valid, indices[first : first + chunk], 0)
+            gathered = points[safe]  # (chunk, max_nn, 3), gathered once
+            mean = (gathered * valid[..., None]).sum(axis=1) / np.maximum(count, 1)[:, None]
+            centred = (gathered - mean[:, None, :]) * valid[..., None]
+            covariance = np.einsum("nki,nkj->nij", centred, centred)
+            _, vectors = np.linalg.eigh(covariance)
+            into = normals[start + first : start + first + count.shape[0]]
+            into[:] = vectors[:, :, 0]
+            into[count < 3] = np.array([0.0, 0.0, 1.0])
     outward = np.einsum("ij,ij->i", normals, points - points.mean(axis=0)) < 0
     normals[outward] *= -1.0
     return normals
@@ -123,9 +127,8 @@ def fpfh(
     # Column 0 is the point itself (distance 0), as in Open3D's loop that starts at k = 1.
     present = np.isfinite(distances)
     counts = present.sum(axis=1)
-    rows, cols = np.nonzero(present[:, 1:])
-    cols = cols + 1
-    neighbour = indices[rows, cols]
+    rows = np.nonzero(present[:, 1:])[0]
+    neighbour = indices[:, 1:][present[:, 1:]]  # row by row, as the nonzero rows
     spfh = np.zeros((n, 3 * BINS))
     columns, normal_columns = points.T.copy(), normals.T.copy()  # (3, N): each coordinate contiguous
     step = max(1, _FPFH_PAIRS_PER_BLOCK // max_nn)  # rows per block (a row's pairs are never split)
