@@ -28,9 +28,27 @@ _GRACE_S = 2.0
 _STARTED = "started"
 
 
+# What a row may run that ``align`` imports only when it runs it (a one-off command need not import the
+# rest): a worker imports them once before its first row, so that a row's clock (--row-timeout) holds the
+# row's work, not the worker's imports.
+_ROW_MODULES = (
+    "pointalign.core.snooping",
+    "pointalign.core.uncertainty",
+    "pointalign.io.clouds",
+    "pointalign.io.correspondences",
+    "pointalign.io.residuals",
+    "pointalign.io.transforms",
+    "pointalign.pipeline.register",
+)
+
+
 def _worker(connection: Connection) -> None:
     signal.signal(signal.SIGTERM, raise_terminated)  # a stopped row still removes its temporary files
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    import importlib
+
+    for module in _ROW_MODULES:
+        importlib.import_module(module)
     while True:
         try:
             task = connection.recv()
