@@ -4,6 +4,7 @@
 import numpy as np
 
 from pointalign.io.clouds import read_cloud
+from pointalign.pipeline import register_many
 from pointalign.pipeline.align import align
 from pointalign.pipeline.options import AlignOptions
 from pointalign.pipeline.register_many import EdgeJob, register_edge, serial_runner
@@ -14,7 +15,9 @@ from tests.conftest import SAMPLE_DATA
 SCANS = SAMPLE_DATA / "scans"
 
 
-def test_a_pair_on_prepared_scans_is_the_pair_align_registers():
+def test_a_pair_on_prepared_scans_is_the_pair_align_registers(monkeypatch):
+    # the edge's last ICP (pipeline/edge_icp.py, tested on its own) set aside: the verified pose is align's
+    monkeypatch.setattr(register_many, "polish_edge", lambda edge, source, target: edge)
     source, target = (read_cloud(str(SCANS / f"scan_{k}.ply")).points for k in (1, 0))
     options = AlignOptions(pairing="features", max_iterations=100_000)
     prepared, voxel = prepare_scans([source, target], 1, options, serial_runner)  # the target's own voxel
