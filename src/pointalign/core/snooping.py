@@ -26,7 +26,7 @@ from ..errors import DegenerateError
 from .closed_form import Estimate, estimate
 from .conditioning import minimal_pairs
 from .constrained import planar_equivalent
-from .uncertainty import Adjustment, adjust
+from .uncertainty import Adjustment, adjust, standardized
 
 DEFAULT_ALPHA0 = 0.001
 DEFAULT_POWER = 0.80
@@ -73,16 +73,23 @@ def noncentrality(alpha0: float = DEFAULT_ALPHA0, power: float = DEFAULT_POWER) 
     return (_NORMAL.inv_cdf(1.0 - alpha0 / 2.0) + _NORMAL.inv_cdf(power)) ** 2
 
 
-def point_statistics(adjustment: Adjustment, sigma: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per pair: the largest |w| over its coordinates (NaN when none is controlled) and the redundancy
-    number of that coordinate."""
-    w = np.abs(adjustment.standardized(sigma))
+def point_statistics(
+    adjustment: Adjustment, sigma: float, rows: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per pair (of ``rows`` only, when given): the largest |w| over its coordinates (NaN when none is
+    controlled) and the redundancy number of that coordinate."""
+    if rows is None:
+        numbers = adjustment.redundancy_numbers
+        w = np.abs(adjustment.standardized(sigma))
+    else:
+        numbers = adjustment.numbers_at(rows)
+        w = np.abs(standardized(adjustment.residuals[rows], numbers, adjustment.weights[rows], sigma))
     filled = np.where(np.isnan(w), -1.0, w)  # |w| >= 0: -1 marks an untested coordinate
     columns = np.argmax(filled, axis=1)
-    rows = np.arange(w.shape[0])
-    worst = filled[rows, columns]
+    at = np.arange(w.shape[0])
+    worst = filled[at, columns]
     tested = worst >= 0
-    number = np.where(tested, adjustment.redundancy_numbers[rows, columns], np.nan)
+    number = np.where(tested, numbers[at, columns], np.nan)
     return np.where(tested, worst, np.nan), number
 
 

@@ -25,10 +25,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from .constrained import CONSTRAINED_MODELS, axes, planar_equivalent
+from .leverage import Leverage, reach
 from .moments import _shifted
 from .transform import FloatArray, Transform
 
@@ -48,7 +50,26 @@ class Adjustment:
     residuals: FloatArray  # (N, d) target - T(source), every pair
     used: np.ndarray  # (N,) pairs in the adjustment
     weights: FloatArray  # (N,) p_i (0 for unused)
-    redundancy_numbers: FloatArray  # (N, d): (Q_vv P)_jj, NaN for unused pairs
+    leverage: Leverage  # the redundancy numbers, row by row on demand
+    squares: FloatArray  # (N,) |v_i|^2 of every pair
+
+    @cached_property
+    def redundancy_numbers(self) -> FloatArray:
+        """(N, d): (Q_vv P)_jj, NaN for unused pairs (computed on first use)."""
+        return self.leverage.numbers()
+
+    def numbers_at(self, rows: np.ndarray) -> FloatArray:
+        """The rows ``rows`` of ``redundancy_numbers`` (the same bits), without computing the others."""
+        if "redundancy_numbers" in self.__dict__:
+            return self.redundancy_numbers[rows]
+        return self.leverage.numbers(rows)
+
+    def weakly_controlled(self, limit: float) -> np.ndarray:
+        """Indices of used pairs with a redundancy number below ``limit``; the bound answers for most fits."""
+        if self.leverage.smallest_number() >= limit:
+            return np.zeros(0, dtype=np.int64)
+        numbers = self.redundancy_numbers
+        return np.flatnonzero(self.used & (np.min(np.where(self.used[:, None], numbers, 1.0), axis=1) < limit))
 
     @property
     def sigma(self) -> float | None:
@@ -67,10 +88,15 @@ class Adjustment:
 
     def standardized(self, sigma: float) -> FloatArray:
         """Baarda's w (N, d): ``v_j / (sigma sqrt(q_vv,jj))``; NaN where the redundancy number is ~0 or unused."""
-        qvv = self.redundancy_numbers / np.where(self.weights > 0, self.weights, np.nan)[:, None]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            w = self.residuals / (sigma * np.sqrt(qvv))
-        return np.where(self.redundancy_numbers > _CONTROLLED, w, np.nan)
+        return standardized(self.residuals, self.redundancy_numbers, self.weights, sigma)
+
+
+def standardized(residuals: FloatArray, numbers: FloatArray, weights: FloatArray, sigma: float) -> FloatArray:
+    """Baarda's w of some rows, from their residuals, redundancy numbers and weights (each row on its own)."""
+    qvv = numbers / np.where(weights > 0, weights, np.nan)[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w = residuals / (sigma * np.sqrt(qvv))
+    return np.where(numbers > _CONTROLLED, w, np.nan)
 
 
 # Redundancy numbers below this are treated as 0: the observation is not controlled by the others
@@ -191,7 +217,10 @@ def adjust(
     w = np.where(mask, w, 0.0)
     names = parameter_names(model, d, up)
     u = len(names)
-    residuals = target - transform.apply(source)
+    # target - T(source) as Transform.apply forms T(source), without its temporaries
+    residuals = np.asarray(source, dtype=np.float64) @ (transform.scale * transform.rotation).T
+    residuals += transform.translation
+    np.subtract(target, residuals, out=residuals)
     everything = bool(mask.all())
     x = source if everything else source[mask]
     pw = w if everything else w[mask]
@@ -202,7 +231,7 @@ def adjust(
         centre = x.mean(axis=0) if unweighted else (pw @ x) / pw.sum()
     # The design rows are affine in the (centred) point: A(p) = B_0 + sum_k p_k B_k. So the normal matrix
     # needs only the weighted moments of [1, p], and each redundancy number a quadratic form in [1, p]:
-    # O(N d^2) work and memory, never the (N, d, u) design matrix itself.
+    # O(N d^2) work and memory, never the (N, d, u) design matrix itself (core.leverage, on demand).
     basis = affine_design(transform, d, model, up)  # (d+1, d, u)
     p = _shifted(x, centre)
     wp = p if unweighted else p * pw[:, None]
@@ -210,6 +239,8 @@ def adjust(
     moments[0, 0] = pw.sum()
     moments[0, 1:] = moments[1:, 0] = wp.sum(axis=0)
     moments[1:, 1:] = wp.T @ p
+    extent = reach(p)
+    del p, wp
     normal = np.einsum("mn,mji,njk->ik", moments, basis, basis)
     observations = int(mask.sum()) * d
     redundancy = observations - u
@@ -220,22 +251,11 @@ def adjust(
     q_centred = 0.5 * (q_centred + q_centred.T)
     jac = _centred_to_document(transform, centre, names)
     cofactor = jac @ q_centred @ jac.T
-    # redundancy numbers r_j = 1 - p_j a_j Q a_j^T (diagonal of Q_vv P)
+    # redundancy numbers r_j = 1 - p_j a_j Q a_j^T (diagonal of Q_vv P): quadratic forms in [1, p]
     forms = np.einsum("mji,ik,njk->jmn", basis, q_centred, basis)  # (d, d+1, d+1)
-    # h_j = G_00 + 2 p . G_0k + p^T G_kl p for every coordinate j, from two matrix products
-    linear = p @ (2.0 * forms[:, 0, 1:]).T + forms[:, 0, 0]  # (M, d)
-    quadratic = (p @ forms[:, 1:, 1:].transpose(1, 0, 2).reshape(d, d * d)).reshape(-1, d, d)  # (M, j, l)
-    hat = linear + np.einsum("mjl,ml->mj", quadratic, p)
-    if not unweighted:
-        hat *= pw[:, None]
-    np.subtract(1.0, hat, out=hat)
-    np.clip(hat, 0.0, 1.0, out=hat)
-    if everything:
-        numbers = hat
-    else:
-        numbers = np.full((n, d), np.nan)
-        numbers[mask] = hat
-    vtpv = float(w @ np.einsum("ij,ij->i", residuals, residuals))
+    leverage = Leverage(np.asarray(source, dtype=np.float64), mask, w, centre, forms, unweighted, extent)
+    squares = np.einsum("ij,ij->i", residuals, residuals)
+    vtpv = float(w @ squares)
     sigma0 = math.sqrt(vtpv / redundancy) if redundancy > 0 else None
     return Adjustment(
         parameters=names,
@@ -249,7 +269,8 @@ def adjust(
         residuals=residuals,
         used=mask,
         weights=w,
-        redundancy_numbers=numbers,
+        leverage=leverage,
+        squares=squares,
     )
 
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import InputError, NotPairsLayoutError
 from .columns import NAN_POLICIES, find_named, finite_rows, lower_names, resolve_column
-from .files import InputInfo, check_magnitude, extension, read_bytes
+from .files import COORDINATE_LIMIT, InputInfo, check_magnitude, extension, read_bytes
 from .npy import load_npy
 from .text_table import Table, read_table
 
@@ -89,6 +89,15 @@ def _refuse_transform_matrix(table: Table) -> None:
         )
 
 
+def _check_pair_magnitude(path: str, source: np.ndarray, target: np.ndarray) -> None:
+    """check_magnitude of the pairs side by side, from each side's largest and smallest value (no copy of
+    the pairs; the rows are only searched when one is beyond the limit)."""
+    limit = COORDINATE_LIMIT
+    if all(side.max() <= limit and side.min() >= -limit for side in (source, target)):
+        return
+    check_magnitude(path, np.hstack([source, target]), "pair")
+
+
 def _table_from_npy(path: str, data: bytes) -> Table:
     array = load_npy(path, data)
     return Table(path, ",", None, array, {}, None)  # an array has rows, not lines
@@ -161,6 +170,6 @@ def read_pairs(
             ids = [v for v, k in zip(ids, keep, strict=True) if k]
     source = np.ascontiguousarray(numeric[:, coords[:d]])
     target = np.ascontiguousarray(numeric[:, coords[d:]])
-    check_magnitude(path, np.hstack([source, target]), "pair")
+    _check_pair_magnitude(path, source, target)
     info = InputInfo(path=path, format=fmt, points=int(source.shape[0]), sha256=digest.hexdigest())
     return PairSet(source, target, weights, ids, dropped, info, sigmas)

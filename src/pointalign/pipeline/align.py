@@ -11,7 +11,7 @@ from threadpoolctl import threadpool_limits
 
 from ..core.closed_form import estimate
 from ..core.conditioning import Conditioning, image_conditioning, measure, require_well_posed
-from ..core.metrics import pair_residuals, residual_stats
+from ..core.metrics import residual_stats
 from ..core.moments import weighted_moments
 from ..core.ransac import ransac
 from ..core.sampling import bounding_diagonal
@@ -226,7 +226,7 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             transform, inliers, conditioning, threshold, ransac_info = _estimate_pairs(x, y, w, opts, diagonal)
             transform, inliers, survey = survey_fit(transform, x, y, w, inliers, opts, sigma_unit)
             warnings = survey.warnings
-            residuals = pair_residuals(transform, x, y)
+            residuals = np.sqrt(survey.adjustment.squares)  # |target - T(source)|: the same bits as pair_residuals
         stats = residual_stats(residuals[inliers])
         if data["pairing"] == "index" and not opts.ransac:
             if data["rule"] == "tables_equal_counts":

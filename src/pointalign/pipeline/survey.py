@@ -85,13 +85,7 @@ def survey_fit(
     else:
         adjustment = adjust(transform, source, target, model, weights, up, sigma, used)
     test = global_test(adjustment, sigma, options.alpha) if sigma is not None else None
-    numbers = adjustment.redundancy_numbers
-    low = [
-        int(i)
-        for i in np.flatnonzero(
-            adjustment.used & (np.min(np.where(adjustment.used[:, None], numbers, 1.0), axis=1) < LOW_REDUNDANCY)
-        )
-    ]
+    low = [int(i) for i in adjustment.weakly_controlled(LOW_REDUNDANCY)]
     if low:
         warnings.append(
             f"{len(low)} point(s) with a redundancy number below {LOW_REDUNDANCY:g} (not controlled by the others: "
@@ -134,10 +128,17 @@ class Flags:
         return [name for name in names if getattr(self, name)[i]]
 
 
-def point_table(survey: Survey, inliers: np.ndarray) -> dict[str, Any]:
-    """Per pair (arrays): residual components, horizontal and vertical parts, redundancy, w, MDB and flags."""
+def point_table(survey: Survey, inliers: np.ndarray, rows: np.ndarray | None = None) -> dict[str, Any]:
+    """Per pair (arrays; of ``rows`` only, in that order, when given): residual components, horizontal and
+    vertical parts, redundancy, w, MDB and flags. Every value of a row depends on that pair alone."""
     adj = survey.adjustment
-    v = adj.residuals
+
+    def pick(values: np.ndarray) -> np.ndarray:
+        return values if rows is None else values[rows]
+
+    v = pick(adj.residuals)
+    numbers = adj.redundancy_numbers if rows is None else adj.numbers_at(rows)
+    used, weights = pick(adj.used), pick(adj.weights)
     n, d = v.shape
     if d == 3:
         h1, h2, vert = axes(survey.up)
@@ -146,29 +147,33 @@ def point_table(survey: Survey, inliers: np.ndarray) -> dict[str, Any]:
         horizontal, vertical = np.hypot(v[:, 0], v[:, 1]), None
     sigma = survey.sigma
     if sigma is not None and sigma > 0:
-        w, number = point_statistics(adj, sigma)
+        w, number = point_statistics(adj, sigma, rows)
     else:
         w = number = np.full(n, np.nan)
+    index = np.arange(n) if rows is None else np.asarray(rows)
+    removed = np.zeros(n, dtype=bool)
     for r in survey.removed:  # a removed point keeps the w it was removed with
-        w[r.index], number[r.index] = r.w, r.redundancy
-    weakest = np.where(adj.used, np.min(np.where(adj.used[:, None], adj.redundancy_numbers, 1.0), axis=1), np.nan)
+        for at in np.flatnonzero(index == r.index) if rows is not None else (r.index,):
+            w[at], number[at] = r.w, r.redundancy
+            removed[at] = True
+    weakest = np.where(used, np.min(np.where(used[:, None], numbers, 1.0), axis=1), np.nan)
     mdb = np.full(n, np.nan)
     if sigma is not None:
         with np.errstate(divide="ignore", invalid="ignore"):
-            mdb = np.where(weakest > 0, sigma * np.sqrt(noncentrality(survey.alpha0) / (adj.weights * weakest)), np.nan)
-    removed = np.zeros(n, dtype=bool)
-    removed[[r.index for r in survey.removed]] = True
+            mdb = np.where(weakest > 0, sigma * np.sqrt(noncentrality(survey.alpha0) / (weights * weakest)), np.nan)
     above = np.isfinite(w) & (w > survey.critical) if survey.critical is not None else np.zeros(n, dtype=bool)
-    flags = Flags(removed, ~removed & ~np.asarray(inliers, dtype=bool), weakest < LOW_REDUNDANCY, above & ~removed)
+    outlier = ~removed & ~pick(np.asarray(inliers, dtype=bool))
+    flags = Flags(removed, outlier, weakest < LOW_REDUNDANCY, above & ~removed)
     return {
         "residuals": v,
         "horizontal": horizontal,
         "vertical": vertical,
         "w": w,
         "redundancy": number,
-        "redundancy_numbers": adj.redundancy_numbers,
+        "redundancy_numbers": numbers,
         "mdb": mdb,
         "flags": flags,
+        "squares": pick(adj.squares),  # |v|^2, for the order of the document's rows
     }
 
 
@@ -177,38 +182,46 @@ DOCUMENT_POINTS = 1_000  # a control network has tens to hundreds; a million pai
 
 
 def worst_first(table: dict[str, Any], limit: int = DOCUMENT_POINTS) -> np.ndarray:
-    """Pair indices ordered by |w| (then residual) descending; ties by index."""
+    """Positions in ``table`` of its ``limit`` worst pairs, ordered by |w| (then residual) descending; ties
+    by position. (Every pair tied with the limit-th one's w is ranked, so ties at the cut are by residual.)"""
     w = np.where(np.isfinite(table["w"]), table["w"], -1.0)
-    residual = np.sqrt(np.einsum("ij,ij->i", table["residuals"], table["residuals"]))
+    residual = np.sqrt(table["squares"])
     index = np.arange(w.shape[0])
-    if limit < w.shape[0]:  # the top ``limit`` by w first (linear time), then sort only those
-        index = np.sort(np.argpartition(-w, limit - 1)[:limit])
+    if limit < w.shape[0]:  # the pairs with a w among the top ``limit`` first (linear time), then sort those
+        cut = np.partition(w, w.shape[0] - limit)[w.shape[0] - limit]
+        index = np.flatnonzero(w >= cut)
     order = np.lexsort((index, -residual[index], -w[index]))
-    return index[order]
+    return index[order[:limit]]
 
 
 def point_rows(
     survey: Survey, ids: list[str] | None, inliers: np.ndarray, limit: int = DOCUMENT_POINTS
 ) -> list[dict[str, Any]]:
-    """The document's per-point rows, worst first."""
-    table = point_table(survey, inliers)
+    """The document's per-point rows, worst first (the redundancy numbers of the candidates only, when a
+    bound on them says which pairs can be among the worst: pipeline.worst_points)."""
+    from .worst_points import candidates
+
+    rows = candidates(survey, limit)
+    table = point_table(survey, inliers, rows)
+    positions = worst_first(table, limit).tolist()
     v = table["residuals"]
     d = v.shape[1]
-    rows = []
-    for i in worst_first(table, limit).tolist():
+    listed = []
+    for at in positions:
+        i = at if rows is None else int(rows[at])
         row: dict[str, Any] = {"index": i, "id": None if ids is None else ids[i]}
         for k, axis in enumerate("xyz"[:d]):
-            row[f"d{axis}"] = float(v[i, k])
-        row["residual"] = float(np.linalg.norm(v[i]))
-        row["horizontal"] = float(table["horizontal"][i])
-        row["vertical"] = None if table["vertical"] is None else float(table["vertical"][i])
-        row["redundancy"] = _null(table["redundancy"][i])
-        row["redundancy_numbers"] = [_null(x) for x in table["redundancy_numbers"][i]]
-        row["w"] = _null(table["w"][i])
-        row["mdb"] = _null(table["mdb"][i])
-        row["flags"] = table["flags"][i]
-        rows.append(row)
-    return rows
+            row[f"d{axis}"] = float(v[at, k])
+        row["residual"] = float(np.linalg.norm(v[at]))
+        row["horizontal"] = float(table["horizontal"][at])
+        row["vertical"] = None if table["vertical"] is None else float(table["vertical"][at])
+        row["redundancy"] = _null(table["redundancy"][at])
+        row["redundancy_numbers"] = [_null(x) for x in table["redundancy_numbers"][at]]
+        row["w"] = _null(table["w"][at])
+        row["mdb"] = _null(table["mdb"][at])
+        row["flags"] = table["flags"][at]
+        listed.append(row)
+    return listed
 
 
 def uncertainty_block(survey: Survey, ids: list[str] | None, inliers: np.ndarray) -> dict[str, Any]:
