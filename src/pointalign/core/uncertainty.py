@@ -214,7 +214,8 @@ def adjust(
     n, d = source.shape
     w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64).copy()
     mask = w > 0 if used is None else (np.asarray(used, dtype=bool) & (w > 0))
-    w = np.where(mask, w, 0.0)
+    if not mask.all():
+        w = np.where(mask, w, 0.0)
     names = parameter_names(model, d, up)
     u = len(names)
     # target - T(source) as Transform.apply forms T(source), without its temporaries

@@ -89,6 +89,23 @@ def _refuse_transform_matrix(table: Table) -> None:
         )
 
 
+def _all_finite(numeric: np.ndarray) -> bool:
+    """True when every cell is finite, from one sequential sum (a NaN or an infinity makes it non-finite; an
+    overflow of finite values too, and then finite_rows looks column by column)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return bool(np.isfinite(np.add.reduce(numeric, axis=None)))
+
+
+def _columns(numeric: np.ndarray, picks: list[int]) -> np.ndarray:
+    """The columns ``picks`` as a C-ordered copy: a slice when they are consecutive (one copy, not an
+    index gather and then a second copy into C order). A view would save the copy but not the bits: BLAS
+    sums strided rows in another order."""
+    first = picks[0]
+    if picks == list(range(first, first + len(picks))):
+        return np.ascontiguousarray(numeric[:, first : first + len(picks)])
+    return np.ascontiguousarray(numeric[:, picks])
+
+
 def _check_pair_magnitude(path: str, source: np.ndarray, target: np.ndarray) -> None:
     """check_magnitude of the pairs side by side, from each side's largest and smallest value (no copy of
     the pairs; the rows are only searched when one is beyond the limit)."""
@@ -136,7 +153,7 @@ def read_pairs(
     sigma_index = None if table.names is None else find_named(lower_names(table) or [], ["sigma"])
     used = coords + ([weight_index] if weight_index is not None else [])
     used += [sigma_index] if sigma_index is not None else []
-    keep, dropped = finite_rows(table, used, nan)
+    keep, dropped = (None, 0) if _all_finite(table.numeric) else finite_rows(table, used, nan)
     numeric = table.numeric if keep is None else table.numeric[keep]
     if numeric.shape[0] == 0:
         raise InputError(f"{path}: no pairs left after dropping {dropped} rows with NaN or infinite values")
@@ -168,8 +185,8 @@ def read_pairs(
         ids = table.text[id_index]
         if keep is not None:
             ids = [v for v, k in zip(ids, keep, strict=True) if k]
-    source = np.ascontiguousarray(numeric[:, coords[:d]])
-    target = np.ascontiguousarray(numeric[:, coords[d:]])
+    source = _columns(numeric, coords[:d])
+    target = _columns(numeric, coords[d:])
     _check_pair_magnitude(path, source, target)
     info = InputInfo(path=path, format=fmt, points=int(source.shape[0]), sha256=digest.hexdigest())
     return PairSet(source, target, weights, ids, dropped, info, sigmas)

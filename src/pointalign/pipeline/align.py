@@ -227,7 +227,7 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             transform, inliers, survey = survey_fit(transform, x, y, w, inliers, opts, sigma_unit)
             warnings = survey.warnings
             residuals = np.sqrt(survey.adjustment.squares)  # |target - T(source)|: the same bits as pair_residuals
-        stats = residual_stats(residuals[inliers])
+        stats = residual_stats(residuals if inliers.all() else residuals[inliers])
         if data["pairing"] == "index" and not opts.ransac:
             if data["rule"] == "tables_equal_counts":
                 require_rows_correspond(stats.rmse, src, dst)

@@ -39,6 +39,10 @@ def candidates(survey: Any, limit: int) -> np.ndarray | None:
     largest = np.abs(v[:, 0])
     for k in range(1, d):
         np.maximum(largest, np.abs(v[:, k]), out=largest)
+    if adj.leverage.unweighted and not survey.removed and bool(adj.used.all()):  # one scale for every pair
+        cut = np.partition(largest, n - limit)[n - limit] * ((1.0 - _SLACK) * math.sqrt(smallest) / (1.0 + _SLACK))
+        chosen = np.flatnonzero(largest >= cut)
+        return chosen if chosen.shape[0] <= max(8 * limit, n // 16) else None
     scale = np.sqrt(adj.weights) / sigma  # 0 for pairs outside the adjustment
     lower = largest * scale
     upper = lower * ((1.0 + _SLACK) / math.sqrt(smallest))
