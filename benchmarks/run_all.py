@@ -6,6 +6,7 @@ import bench_arun_table1
 import bench_clouds
 import bench_fit
 import bench_multiway
+import bench_pairs_scale
 import bench_phase
 import bench_ransac
 import bench_read
@@ -26,3 +27,4 @@ if __name__ == "__main__":
     bench_trajectory.main()
     bench_scale.main()
     bench_multiway.main()
+    bench_pairs_scale.main()
