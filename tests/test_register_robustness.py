@@ -70,12 +70,17 @@ def test_a_loop_closure_on_a_repeated_structure_is_pruned_and_reported(cli, stri
         assert np.linalg.norm(found.translation - expected.translation) < 0.005, scan["name"]
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: a repeated structure's shifted fit (fitness 0.65) is verified "
-                   "when RANSAC never proposes the true pose (fitness 1.0); see docs/verification.md")
-def test_the_repeat_is_not_taken_for_the_whole_scan(cli, tmp_path):
-    # With seed 2, C (x in [3, 5]) is registered onto A shifted by the repeat's 2 units, confidently.
-    folder, truth = _write_strip(tmp_path, seed=2)
-    run = cli("align", folder / "C.ply", folder / "A.ply", "--json", "-q")
-    found = Transform.from_matrix(np.array(json.loads(run.out)["transform"]["matrix"]))
-    expected = truth["A"].inverse().compose(truth["C"])
-    assert run.code != 0 or np.linalg.norm(found.translation - expected.translation) < 0.05
+@pytest.mark.parametrize(("seed", "source"), [(2, "C"), (10, "C"), (9, "B")])
+def test_the_repeat_is_not_taken_for_the_whole_scan(cli, tmp_path, seed, source):
+    # With these seeds RANSAC's largest consensus places the part scan onto A shifted by the repeat's 2 units
+    # (a coarse fitness of about 0.7); the true pose (the part scan wholly inside A) is the consensus the
+    # matches left unexplained hold (pipeline/challenger.py): it fits the whole scan and wins.
+    folder, truth = _write_strip(tmp_path, seed=seed)
+    run = cli("align", folder / f"{source}.ply", folder / "A.ply", "--json", "-q")
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    found = Transform.from_matrix(np.array(doc["transform"]["matrix"]))
+    expected = truth["A"].inverse().compose(truth[source])
+    assert doc["verification"]["verdict"] == "confident"
+    assert np.linalg.norm(found.translation - expected.translation) < 0.005
+    assert rotation_difference_deg(found, expected) < 0.2

@@ -16,6 +16,7 @@ from ..core.ransac import RansacResult, ransac
 from ..core.transform import Transform, rotation_difference_deg
 from ..errors import DegenerateError, InputError, NoConsensusError
 from ..progress import report
+from .challenger import challenger, fits_more_at_start
 from .options import AlignOptions
 from .refine import IcpPlan, coarse_icp
 from .verification import ransac_consensus
@@ -271,6 +272,21 @@ def global_registration(
         raise NoConsensusError(f"global registration on feature matches failed: {failures[-1]}")
     report("ICP level 1/2", f"coarse, verifying {len(hypotheses)} RANSAC poses")
     (matching, matches, result), coarse, distinct, rival, alternatives = _choose(hypotheses, grids, plan, options)
+    rival_hypothesis = challenger(
+        sets, (matching, matches, result), coarse, source_down, target_down, tau, options, _EXTRA_SAMPLES
+    )
+    if (
+        rival_hypothesis is not None
+        and not same_pose(rival_hypothesis[2].transform, coarse.transform, plan.voxel)
+        and fits_more_at_start(source_down, target_down, rival_hypothesis[2].transform, result.transform, tau)
+    ):
+        # A second consensus in the matches the chosen pose leaves unexplained (pipeline/challenger.py): it
+        # joins the others only when its coarse ICP fits more of the source, so the rest is unchanged otherwise.
+        if coarse_icp(grids, rival_hypothesis[2].transform, plan, options).fitness > coarse.fitness:
+            hypotheses.append(rival_hypothesis)
+            (matching, matches, result), coarse, distinct, rival, alternatives = _choose(
+                hypotheses, grids, plan, options
+            )
     poses = len(distinct)
     detail = {
         "voxel": voxel,
