@@ -165,6 +165,8 @@ def test_two_rows_naming_one_output_are_refused_before_anything_runs(cli, tmp_pa
 
 
 def test_row_timeout_stops_a_long_row_and_the_others_finish(tmp_path):
+    # the long row (a whole registration) takes 0.6 s idle, the quick one (a fit of pairs) 0.012 s: 0.25 s
+    # stops the one and leaves the other 20 times its time, also on a loaded machine
     manifest = tmp_path / "m.jsonl"
     rows = [
         {"name": "long", "source": str(SCAN_A), "target": str(SCAN_B), "transform_out": "long.txt"},
@@ -172,7 +174,7 @@ def test_row_timeout_stops_a_long_row_and_the_others_finish(tmp_path):
     ]
     manifest.write_text("".join(json.dumps(r) + "\n" for r in rows))
     results, junit = tmp_path / "r.jsonl", tmp_path / "j.xml"
-    run = run_process("batch", manifest, "--row-timeout", "0.05", "--results", results, "--junit", junit)
+    run = run_process("batch", manifest, "--row-timeout", "0.25", "--results", results, "--junit", junit)
     records = {r["name"]: r for r in map(json.loads, results.read_text().splitlines())}
     assert records["long"]["status"] == "error" and records["long"]["error"]["kind"] == "timeout", records
     assert records["quick"]["status"] == "ok"
