@@ -69,19 +69,27 @@ def challenger(
     budget = max(1, min(budget, budget_cap, options.max_iterations))
     report("RANSAC", f"{i.size} {name} feature matches the chosen pose leaves unexplained")
     try:
-        result = ransac(
-            source_down[i],
-            target_down[j],
-            tau,
-            model=options.model,
-            up=options.up,
-            confidence=options.confidence,
-            max_iterations=budget,
-            seed=options.seed,
-        )
+        result = ransac_on_matches(source_down[i], target_down[j], tau, options, budget, options.seed)
     except (NoConsensusError, DegenerateError):
         return None
     return name, int(i.size), result
+
+
+def ransac_on_matches(
+    source: np.ndarray, target: np.ndarray, tau: float, options: AlignOptions, budget: int, seed: int
+) -> RansacResult:
+    """RANSAC on matched grid points with the pair's model and confidence: every search of global registration
+    (the first ones and the second) runs through here."""
+    return ransac(
+        source,
+        target,
+        tau,
+        model=options.model,
+        up=options.up,
+        confidence=options.confidence,
+        max_iterations=budget,
+        seed=seed,
+    )
 
 
 def fits_more_at_start(

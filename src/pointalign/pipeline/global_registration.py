@@ -12,11 +12,11 @@ import numpy as np
 
 from ..core.features import descriptor_matches, fpfh, ratio_matches
 from ..core.icp import IcpResult
-from ..core.ransac import RansacResult, ransac
+from ..core.ransac import RansacResult
 from ..core.transform import Transform, rotation_difference_deg
 from ..errors import DegenerateError, InputError, NoConsensusError
 from ..progress import report
-from .challenger import challenger, fits_more_at_start
+from .challenger import challenger, fits_more_at_start, ransac_on_matches
 from .options import AlignOptions
 from .refine import IcpPlan, coarse_icp
 from .verification import ransac_consensus
@@ -101,16 +101,7 @@ def _hypotheses(
             budget = options.max_iterations if first else min(options.max_iterations, _EXTRA_SAMPLES)
             report("RANSAC", f"{i.size} {name} feature matches, seed {seed}")
             try:
-                result = ransac(
-                    source_down[i],
-                    target_down[j],
-                    tau,
-                    model=options.model,
-                    up=options.up,
-                    confidence=options.confidence,
-                    max_iterations=budget,
-                    seed=seed,
-                )
+                result = ransac_on_matches(source_down[i], target_down[j], tau, options, budget, seed)
             except (NoConsensusError, DegenerateError) as exc:  # degenerate: a consensus on one line or point
                 failures.append(f"{i.size} {name} matches, seed {seed}: {exc}")
                 continue
