@@ -5,14 +5,11 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
-
-import pytest
 
 from pointalign.cli.lazy_group import COMMANDS
 
-from .conftest import REPO, SAMPLE_DATA
+from .import_probe import probe as _probe
+from .import_probe import sample_scans as _scans
 
 # Imported by ``align`` of two clouds before (start-up CPU it did not need): now only where they are used.
 LAZY = (
@@ -35,43 +32,6 @@ LAZY = (
     "statistics",
     "tempfile",  # a file written
 )
-
-_PROBE = """
-import os, sys
-from pointalign.cli.main import main
-sys.argv = ["pointalign", *sys.argv[1:]]
-try:
-    main()
-except SystemExit as exit:
-    code = exit.code
-sys.stderr.write("MODULES " + " ".join(sorted(sys.modules)) + "\\n")
-pools = [os.environ.get(name, "unset") for name in ("OPENBLAS_NUM_THREADS", "OMP_WAIT_POLICY")]
-sys.stderr.write("OPENBLAS " + ",".join(pools) + "\\n")
-sys.exit(code)
-"""
-
-
-def _probe(*args: str, env: dict[str, str] | None = None) -> tuple[subprocess.CompletedProcess[str], set[str], str]:
-    environment = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_WAIT_POLICY")}
-    done = subprocess.run(
-        [sys.executable, "-c", _PROBE, *args],
-        capture_output=True,
-        text=True,
-        env={**environment, **(env or {})},
-        cwd=REPO,
-        timeout=600,
-    )
-    lines = done.stderr.strip().splitlines()
-    modules = lines[-2].split()[1:] if len(lines) >= 2 and lines[-2].startswith("MODULES") else []
-    blas = lines[-1].split()[-1] if lines and lines[-1].startswith("OPENBLAS") else ""
-    return done, set(modules), blas
-
-
-def _scans() -> tuple[str, str]:
-    a, b = SAMPLE_DATA / "scan_a.ply", SAMPLE_DATA / "scan_b.ply"
-    if not (a.exists() and b.exists()):
-        pytest.skip("sample_data/ is not generated")
-    return str(a), str(b)
 
 
 def test_align_of_two_clouds_imports_none_of_the_lazy_modules() -> None:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -13,7 +12,8 @@ import pytest
 from pointalign.core.features import estimate_normals, fpfh, narrower, neighbourhoods
 from pointalign.core.nearest import NearestTree, nearest_distances
 
-from .conftest import REPO, SAMPLE_DATA
+from .import_probe import probe
+from .import_probe import sample_scans as _scans
 
 
 def _brute(points: np.ndarray, queries: np.ndarray) -> np.ndarray:
@@ -67,46 +67,25 @@ def test_one_wide_neighbourhood_serves_normals_and_fpfh_bit_for_bit() -> None:
     assert np.array_equal(fpfh(points, normals, 0.5, 100), fpfh(points, normals, 0.5, 100, found=wide))
 
 
-_PROBE = """
-import sys
-from pointalign.cli.main import main
-sys.argv = ["pointalign", *sys.argv[1:]]
-try:
-    main()
-except SystemExit as exit:
-    code = exit.code
-sys.stderr.write("MODULES " + " ".join(sorted(m for m in sys.modules if m.split(".")[0] == "scipy")) + "\\n")
-sys.exit(code)
-"""
-
-
 def _align(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-c", _PROBE, "align", *args],
-        capture_output=True,
-        text=True,
-        env={**__import__("os").environ, **(env or {})},
-        cwd=REPO,
-        timeout=600,
-    )
+    return probe("align", *args, env=env)[0]
 
 
-def _scans() -> tuple[str, str]:
-    a, b = SAMPLE_DATA / "scan_a.ply", SAMPLE_DATA / "scan_b.ply"
-    if not (a.exists() and b.exists()):
-        pytest.skip("sample_data/ is not generated")
-    return str(a), str(b)
+def _scipy(*args: str) -> tuple[subprocess.CompletedProcess[str], list[str]]:
+    """The finished ``align ARGS`` and the scipy modules it imported."""
+    done, modules, _ = probe("align", *args)
+    return done, sorted(m for m in modules if m.split(".")[0] == "scipy")
 
 
 def test_align_of_two_clouds_does_not_import_scipy() -> None:
     a, b = _scans()
-    done = _align(a, b, "--json", "-q")
+    done, scipy = _scipy(a, b, "--json", "-q")
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["pairing"] == "features"
-    assert done.stderr.strip().splitlines()[-1] == "MODULES", done.stderr
+    assert "MODULES" in done.stderr and scipy == [], scipy
     # ICP from the identity lands in a local minimum here, which the verification refuses: kept, for the imports
-    nearest = _align(a, b, "--pairing", "nearest", "--accept-unverified", "--json", "-q")
-    assert nearest.returncode == 0 and nearest.stderr.strip().splitlines()[-1] == "MODULES"
+    nearest, scipy = _scipy(a, b, "--pairing", "nearest", "--accept-unverified", "--json", "-q")
+    assert nearest.returncode == 0 and "MODULES" in nearest.stderr and scipy == []
 
 
 def test_clouds_give_the_same_bytes_whatever_the_thread_count(tmp_path) -> None:  # type: ignore[no-untyped-def]
