@@ -31,7 +31,8 @@ STAGES = (  # (module, function, what it is)
     ("pointalign.pipeline.register", "icp_plan", "target voxel grid and its normals"),
     ("pointalign.pipeline.register", "coarse_icp", "coarse ICP (source grid, target grid)"),
     ("pointalign.pipeline.register", "fine_icp", "fine ICP (15k source points, fine target)"),
-    ("pointalign.pipeline.register", "nearest_distances", "residual of every source point (statistics)"),
+    ("pointalign.pipeline.residual_pass", "MovedSource.distances", "residual of every source point (statistics)"),
+    ("pointalign.pipeline.residual_pass", "MovedSource.tree", "k-d tree of the moved source (verification)"),
     ("pointalign.pipeline.register", "_verify", "verification signals"),
 )
 
@@ -56,8 +57,11 @@ def profile_pointalign(source: Path, target: Path, init: Path) -> tuple[dict[str
 
     spent: dict[str, float] = {"imports": time.process_time() - started}
     for module, function, what in STAGES:
-        loaded = importlib.import_module(module)
-        setattr(loaded, function, _timed(spent, what, getattr(loaded, function)))
+        owner = importlib.import_module(module)
+        *path, name = function.split(".")  # "Class.method" patches the class
+        for part in path:
+            owner = getattr(owner, part)
+        setattr(owner, name, _timed(spent, what, getattr(owner, name)))
     args = ["align", str(source), str(target), "--pairing", "nearest", "--init", str(init), "--json", "-q"]
     with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):
         main(args)
