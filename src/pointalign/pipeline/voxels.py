@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.cells import OccupiedCells
 from ..core.features import Neighbourhood, estimate_normals, narrower, neighbourhoods
 from ..core.nearest import NearestTree
 from ..core.sampling import bounding_diagonal, median_spacing, voxel_downsample
@@ -23,10 +24,11 @@ def automatic_voxel(cloud: np.ndarray, tree: NearestTree | None = None) -> tuple
         return max(low, min(high, diagonal / 60.0)), spacing
     # Cells are counted on a strided sample: at ~2500 cells each holds hundreds of points of a big scan,
     # so a sample of 200k occupies the same cells, and the seven counts cost 0.15 s instead of 1 s at 1M.
-    sample = cloud[:: max(1, cloud.shape[0] // _VOXEL_SAMPLE)]
+    # Only the count is needed: core.cells counts the cells voxel_downsample would make (0.04 s, not 0.1, at 1M).
+    sample = OccupiedCells(cloud[:: max(1, cloud.shape[0] // _VOXEL_SAMPLE)])
     for _ in range(7):  # geometric bisection: cells fall as the voxel grows; 7 halvings of the log range
         middle = float(np.sqrt(low * high))
-        cells = voxel_downsample(sample, middle)[0].shape[0]
+        cells = sample.count(middle)
         low, high = (middle, high) if cells > TARGET_CELLS else (low, middle)
     return float(np.sqrt(low * high)), spacing
 
