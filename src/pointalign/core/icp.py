@@ -14,6 +14,7 @@ from .closed_form import transform_from_moments
 from .constrained import axes
 from .moments import weighted_moments
 from .nearest import NearestTree
+from .tracked_nearest import TrackedNearest
 from .transform import FloatArray, Transform
 
 _ROTATION_TOL = 1e-7  # radians per step
@@ -129,6 +130,8 @@ def icp(
     if method == "plane" and target_normals is None:
         raise ValueError("point-to-plane ICP needs target normals")
     tree = target_tree if target_tree is not None else NearestTree(target)
+    # the source's nearest target points, step after step: only the queries a step may have changed are searched
+    tracked = TrackedNearest(tree)
     transform = init
     distance = max_distance
     floor = final_distance if final_distance is not None else max_distance
@@ -138,7 +141,7 @@ def icp(
     n = source.shape[0]
     for iteration in range(1, iterations + 1):
         moved = transform.apply(source)
-        found, index = tree.nearest(moved, distance)
+        found, index = tracked.nearest(moved, distance)
         inlier = np.isfinite(found)
         if reciprocal or model in ("similarity", "yaw-similarity"):
             # Reciprocal pairs only: with one-way nearest neighbours, source points past the overlap
@@ -181,7 +184,7 @@ def icp(
             distance = max(floor, distance * SHRINK)  # settled at this distance: tighten it
             recent.clear()
     moved = transform.apply(source)
-    found, _ = tree.nearest(moved, distance)
+    found, _ = tracked.nearest(moved, distance)
     inlier = np.isfinite(found)
     fitness = float(inlier.mean()) if n else 0.0
     rmse = float(np.sqrt(np.mean(found[inlier] ** 2))) if inlier.any() else 0.0
