@@ -5,7 +5,9 @@ Each peer runs as a whole process (start-up, reading, every stage, writing), one
 - ``pointalign align S T`` (features, then ICP) against Open3D's tutorial pipeline (voxel grid, normals, FPFH,
   RANSAC on feature matches, point-to-plane ICP on the full clouds) at pointalign's own voxel;
 - ``pointalign align S T --pairing nearest --init INIT`` (ICP alone) against small_gicp's GICP from the same
-  start (its own voxel grid at the same voxel, its defaults otherwise); ``--nearest-only`` runs just these two.
+  start (its own voxel grid at the same voxel, its defaults otherwise); and small_gicp's GICP and VGICP at finer
+  voxels (pointalign's over 2, 3, 4, 6, 8: the first within 0.1 degree of the truth, as pointalign is; none: the
+  most accurate), since at the same voxel its error is 20x pointalign's; ``--nearest-only`` runs just these.
 Wall time, CPU time (user + system of the process), peak resident memory, and the error against the known
 pose (degrees, metres). ``python benchmarks/bench_scale.py [--sizes 100000,1000000] [--repeat 3]``;
 ``--sizes 10000000`` runs the 10M pair once. Open3D's pipeline runs up to ``--open3d-up-to`` points per cloud
@@ -131,6 +133,15 @@ result = small_gicp.align(t, s, init, registration_type="GICP", downsampling_res
 np.savetxt(sys.stdout, result.T_target_source)
 """.replace("import sys,", "import os, sys,")
 
+# small_gicp at a finer resolution than pointalign's voxel (the comparable-accuracy rows): argv[5] is the
+# registration type, argv[6] the downsampling resolution; the correspondence distance (GICP) and the VGICP voxel
+# stay those of the same-voxel row (2 voxels, and its own 1 m default), so only the resolution changes.
+SMALL_GICP_FINER = SMALL_GICP.replace('registration_type="GICP"', "registration_type=sys.argv[5]").replace(
+    "downsampling_resolution=voxel", "downsampling_resolution=float(sys.argv[6])"
+)
+FINER = (2, 3, 4, 6, 8)  # the resolutions tried: pointalign's voxel over these
+COMPARABLE_DEG = 0.1  # "comparable accuracy": within this rotation error of the truth
+
 
 def _median(samples: list[tuple[float, ...]]) -> tuple[float, ...]:
     return tuple(float(np.median([s[i] for s in samples])) for i in range(len(samples[0])))
@@ -207,7 +218,33 @@ def compare_nearest(
     rows.append(row(f"{label}: pointalign --pairing nearest (ICP alone)", nearest[:4], truth, None))
     gicp = _run([*python, "-c", SMALL_GICP, str(source), str(target), str(init), str(voxel)], repeat, env)
     rows.append(row(f"{label}: small_gicp GICP, same start and voxel", gicp, truth, nearest[:3]))
+    for kind in ("GICP", "VGICP"):
+        args = [str(source), str(target), str(init), str(voxel)]
+        rows.append(_comparable(label, kind, args, voxel, truth, repeat, nearest))
     return rows
+
+
+def _comparable(
+    label: str, kind: str, args: list[str], voxel: float, truth: Transform, repeat: int, ours: tuple
+) -> tuple:
+    """small_gicp (``kind``) at the coarsest of pointalign's voxel / FINER whose rotation error is within
+    COMPARABLE_DEG (one run each to find it, then ``repeat`` runs there); none: the most accurate one tried."""
+    tried = []
+    for k in FINER:
+        command = [sys.executable, "-c", SMALL_GICP_FINER, *args, kind, str(voxel / k)]
+        found = _matrix(measure(command)[3])
+        tried.append((rotation_difference_deg(found, truth), k, command))
+        if tried[-1][0] <= COMPARABLE_DEG:
+            break
+    degrees, k, command = tried[-1] if tried[-1][0] <= COMPARABLE_DEG else min(tried)
+    what = (
+        f"the first within {COMPARABLE_DEG:g} deg"
+        if degrees <= COMPARABLE_DEG
+        else f"none within {COMPARABLE_DEG:g} deg, the best"
+    )
+    errors = ", ".join(f"/{kk} {d:.3f}" for d, kk, _ in tried)
+    name = f"{label}: small_gicp {kind} at voxel/{k} = {voxel / k:.3g}, {what} (deg: {errors})"
+    return row(name, _run(command, repeat, {}), truth, ours[:3])
 
 
 def bunny_truth(source: str, target: str) -> Transform:
