@@ -23,6 +23,7 @@ from common import REPO
 
 sys.path.insert(0, str(REPO / "src"))
 
+NESTED = "  of which "  # a stage inside the one above it: shown, not added to the total
 STAGES = (  # (module, function, what it is)
     ("pointalign.pipeline.align", "read_cloud", "reading both clouds"),
     ("pointalign.pipeline.align", "_cloud_conditioning", "conditioning of the clouds"),
@@ -31,6 +32,7 @@ STAGES = (  # (module, function, what it is)
     ("pointalign.pipeline.register", "icp_plan", "target voxel grid and its normals"),
     ("pointalign.pipeline.register", "coarse_icp", "coarse ICP (source grid, target grid)"),
     ("pointalign.pipeline.register", "fine_icp", "fine ICP (15k source points, fine target)"),
+    ("pointalign.pipeline.refine", "planned_fine_target", NESTED + "the fine target (its grid, normals, tree)"),
     ("pointalign.pipeline.residual_pass", "MovedSource.distances", "residual of every source point (statistics)"),
     ("pointalign.pipeline.residual_pass", "MovedSource.tree", "k-d tree of the moved source (verification)"),
     ("pointalign.pipeline.register", "_verify", "verification signals"),
@@ -103,10 +105,12 @@ def main(sizes: tuple[int, ...]) -> None:
             code = ["-c", SMALL_GICP, str(source), str(target), str(init), str(voxel)]
             peer = subprocess.run([sys.executable, *code], capture_output=True, text=True, check=True).stdout.split()
         print(f"\n== {count:,} points per cloud: CPU seconds in one process (python start-up not included)")
-        for what, seconds in spent.items():
-            print(f"  {what:48s} {seconds:6.3f}")
-        print(f"  {'the rest (CLI, document, gates)':48s} {total - sum(spent.values()):6.3f}")
-        print(f"  {'pointalign total':48s} {total:6.3f}")
+        for what in ["imports", *(stage[2] for stage in STAGES)]:  # in the pipeline's order, nested under theirs
+            if what in spent:
+                print(f"  {what:52s} {spent[what]:6.3f}")
+        outer = sum(seconds for what, seconds in spent.items() if not what.startswith(NESTED))
+        print(f"  {'the rest (CLI, document, gates)':52s} {total - outer:6.3f}")
+        print(f"  {'pointalign total':52s} {total:6.3f}")
         imports, reading, gicp = (float(v) for v in peer)
         total = imports + reading + gicp
         print(f"  small_gicp: imports {imports:.3f}, reading {reading:.3f}, GICP {gicp:.3f}, total {total:.3f}")
