@@ -140,3 +140,23 @@ def test_z_ordered_trees_and_queries_give_the_callers_indices(d: int) -> None:
     e5, ei5 = cKDTree(points).query(queries, k=5)
     assert np.array_equal(d5, e5) and np.array_equal(i5, ei5)
     assert np.array_equal(np.linalg.norm(points[i5[:, 0]] - queries, axis=1), d5[:, 0])
+
+
+@pytest.mark.parametrize(("n", "d"), [(40_000, 3), (70_001, 2), (5_000, 3)])
+def test_z_order_is_morton_order_then_index(n: int, d: int) -> None:
+    """z_order against a plain Morton code (each coordinate's bits interleaved one by one), across its chunks."""
+    from pointalign.core.nearest import z_order
+
+    rng = np.random.default_rng(n)
+    points = np.round(rng.normal(size=(n, d)) * [40.0, 3.0, 0.5][:d], 3)  # repeated values too
+    index_bits = (n - 1).bit_length()
+    bits = min(21 if d == 3 else 32, (64 - index_bits) // d)
+    low, high = points.min(axis=0), points.max(axis=0)
+    scale = (2.0**bits - 1.0) / float((high - low).max())
+    code = np.zeros(n, dtype=np.uint64)
+    for axis in range(d):
+        x = ((points[:, axis] - low[axis]) * scale).astype(np.uint64)
+        for bit in range(bits):
+            code |= ((x >> np.uint64(bit)) & np.uint64(1)) << np.uint64(d * bit + axis)
+    expected = np.lexsort((np.arange(n), code))
+    assert np.array_equal(z_order(points), expected)

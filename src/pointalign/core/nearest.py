@@ -14,7 +14,8 @@ from .sampling import extent
 from .transform import FloatArray
 
 _BLOCK = 1 << 20  # query points answered at once: bounds the (block, k) gathers and result arrays
-_CHUNK = 1 << 18  # points given Morton codes at once
+_CHUNK = 1 << 15  # points given Morton codes at once: the four buffers stay in the core's cache (1M: 35 -> 30 ms
+# against 256k at once, 55 ms with a temporary array per operation)
 _ORDERED = 4096  # from this many points (data or queries) on, they are put in Z-order first
 _SERIAL = 100_000  # fewer (query, neighbour) answers than this run on one thread: a team of threads costs more
 # (15k bounded k=1 queries, an ICP step: 0.9 s of CPU on one thread, 2.1 s on two on a busy machine, where the
@@ -55,17 +56,26 @@ def z_order(points: FloatArray) -> np.ndarray | None:
     span = float((high - low).max())
     scale = (2.0**bits - 1.0) / span if span > 0 else 0.0
     keys = np.empty(n, dtype=np.uint64)
-    for start in range(0, n, _CHUNK):  # chunks: the temporaries stay small (and in cache)
+    spread = [(np.uint64(shift), np.uint64(mask)) for shift, mask in steps]
+    m = min(n, _CHUNK)
+    coordinate, x, shifted = np.empty(m), np.empty(m, dtype=np.uint64), np.empty(m, dtype=np.uint64)
+    for start in range(0, n, _CHUNK):  # chunks, each operation in place: the buffers stay in cache
         block = points[start : start + _CHUNK]
-        code = np.zeros(block.shape[0], dtype=np.uint64)
+        k = block.shape[0]
+        code, c, xk, sk = keys[start : start + k], coordinate[:k], x[:k], shifted[:k]
+        code[:] = 0
         for axis in range(d):
-            x = ((block[:, axis] - low[axis]) * scale).astype(np.uint64)
-            for shift, mask in steps:
-                x = (x | (x << np.uint64(shift))) & np.uint64(mask)
-            code |= x << np.uint64(axis)
+            np.subtract(block[:, axis], low[axis], out=c)
+            c *= scale
+            xk[:] = c  # truncated to an integer, as astype(np.uint64)
+            for shift, mask in spread:
+                np.left_shift(xk, shift, out=sk)
+                xk |= sk
+                xk &= mask
+            xk <<= np.uint64(axis)
+            code |= xk
         code <<= np.uint64(index_bits)
-        code |= np.arange(start, start + block.shape[0], dtype=np.uint64)
-        keys[start : start + block.shape[0]] = code
+        code |= np.arange(start, start + k, dtype=np.uint64)
     keys.sort()
     keys &= np.uint64((1 << index_bits) - 1)
     return keys.astype(np.int32 if n < 2**31 else np.intp)
@@ -113,7 +123,7 @@ class NearestTree:
         self.n = int(self.data.shape[0])
         # The tree holds the points in Z-order; ``_original`` maps its indices back to the caller's.
         self._original = None if coherent else z_order(self.data)
-        ordered = self.data if self._original is None else self.data[self._original]
+        ordered = self.data if self._original is None else np.take(self.data, self._original, axis=0)  # 2x T[o]
         self._tree = KDTree(ordered, leafsize=leafsize) if self.n else None
 
     def _query(

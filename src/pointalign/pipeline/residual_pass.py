@@ -47,7 +47,7 @@ class MovedSource:
             if order is not None:
                 gathered = np.empty_like(self.source, dtype=np.float64)
                 for start in range(0, self.n, _CHUNK):
-                    gathered[start : start + _CHUNK] = self.source[order[start : start + _CHUNK]]
+                    gathered[start : start + _CHUNK] = np.take(self.source, order[start : start + _CHUNK], axis=0)
                 self._moved = gathered
         except BaseException as exc:  # raised again where the points are needed
             self._failure = exc
@@ -80,7 +80,7 @@ class MovedSource:
                 if gathered:
                     rows = moved[start:stop]
                 else:
-                    rows = self.source[start:stop] if order is None else self.source[order[start:stop]]
+                    rows = self.source[start:stop] if order is None else np.take(self.source, order[start:stop], axis=0)
                 _apply(pose, rows, moved[start:stop])
             self._pose, self._moved = pose, moved
         assert self._moved is not None
