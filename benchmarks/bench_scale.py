@@ -204,19 +204,19 @@ def compare_nearest(
     env: dict[str, str],
     voxel: float | None = None,
 ) -> list[tuple]:
-    """``--pairing nearest --init`` against small_gicp's GICP from the same start, at pointalign's voxel."""
+    """``--pairing nearest --init`` against small_gicp's GICP from the same start, at pointalign's voxel (the two
+    taking turns run by run, so that a burst of the machine's load falls on both); then small_gicp at finer voxels."""
     python = [sys.executable]
     rows = []
     init = folder / "init.txt"
     np.savetxt(init, NUDGE.compose(truth).matrix)
-    nearest, document = _run_with_output(
-        [*python, "-m", "pointalign", "align", str(source), str(target), "--pairing", "nearest", "--init", str(init),
-         "--json", "-q"], repeat,
-    )  # fmt: skip
-    if voxel is None:  # the voxel pointalign chose (the same for ICP alone as with features)
-        voxel = json.loads(document)["pairing_detail"]["voxel"]
-    rows.append(row(f"{label}: pointalign --pairing nearest (ICP alone)", nearest[:4], truth, None))
-    gicp = _run([*python, "-c", SMALL_GICP, str(source), str(target), str(init), str(voxel)], repeat, env)
+    ours = [*python, "-m", "pointalign", "align", str(source), str(target), "--pairing", "nearest", "--init", str(init),
+            "--json", "-q"]  # fmt: skip
+    if voxel is None:  # the voxel pointalign chose (the same for ICP alone as with features): one run more
+        voxel = json.loads(measure(ours)[3])["pairing_detail"]["voxel"]
+    peer = [*python, "-c", SMALL_GICP, str(source), str(target), str(init), str(voxel)]
+    nearest, gicp = _interleaved([ours, peer], repeat)
+    rows.append(row(f"{label}: pointalign --pairing nearest (ICP alone)", nearest, truth, None))
     rows.append(row(f"{label}: small_gicp GICP, same start and voxel", gicp, truth, nearest[:3]))
     for kind in ("GICP", "VGICP"):
         args = [str(source), str(target), str(init), str(voxel)]
