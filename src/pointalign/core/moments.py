@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,6 +60,22 @@ def as_point_pairs(
     return x, y, w
 
 
+_ONES: list[weakref.ref] = []  # the last vector of ones handed out, while someone holds it
+
+
+def ones(n: int) -> FloatArray:
+    """A read-only vector of ``n`` ones, the same array while one is held: the unit weights of an
+    unweighted fit (BLAS sums ``ones @ x`` in its own order, so the sums need the vector itself), shared
+    by the fit and its adjustment instead of a fresh 80 MB each per 10M pairs."""
+    held = _ONES[0]() if _ONES else None
+    if held is not None and held.shape == (n,):
+        return held
+    vector = np.ones(n)
+    vector.flags.writeable = False
+    _ONES[:] = [weakref.ref(vector)]
+    return vector
+
+
 def _shifted(points: FloatArray, offset: FloatArray) -> FloatArray:
     """``points - offset``, fast (``rowwise``)."""
     return rowwise(np.subtract, points, offset)
@@ -113,7 +130,7 @@ def weighted_moments(source: FloatArray, target: FloatArray, weights: FloatArray
     ref_y, y = _reference(target)
     if weights is None:
         count = n
-        w = np.ones(n)
+        w = ones(n)
         wx, wy = x, y
     else:
         count = int(np.count_nonzero(weights))

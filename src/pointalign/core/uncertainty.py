@@ -31,7 +31,8 @@ import numpy as np
 
 from .constrained import CONSTRAINED_MODELS, axes, planar_equivalent
 from .leverage import Leverage, reach
-from .moments import _shifted
+from .moments import _shifted, ones, rowwise
+from .passes import column_reach, residuals_and_squares
 from .transform import FloatArray, Transform
 
 
@@ -212,17 +213,19 @@ def adjust(
 ) -> Adjustment:
     """The Gauss-Markov quantities of ``transform`` (the least-squares fit of ``used`` pairs)."""
     n, d = source.shape
-    w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64).copy()
-    mask = w > 0 if used is None else (np.asarray(used, dtype=bool) & (w > 0))
-    if not mask.all():
+    if weights is None:  # unit weights: one shared read-only vector (core.moments.ones), never written
+        w = ones(n)
+        mask = np.ones(n, dtype=bool) if used is None else np.array(used, dtype=bool)
+    else:
+        w = np.asarray(weights, dtype=np.float64).copy()
+        mask = w > 0 if used is None else (np.asarray(used, dtype=bool) & (w > 0))
+    everything = bool(mask.all())
+    if not everything:
         w = np.where(mask, w, 0.0)
     names = parameter_names(model, d, up)
     u = len(names)
-    # target - T(source) as Transform.apply forms T(source), without its temporaries
-    residuals = np.asarray(source, dtype=np.float64) @ (transform.scale * transform.rotation).T
-    residuals += transform.translation
-    np.subtract(target, residuals, out=residuals)
-    everything = bool(mask.all())
+    blocked = _blockable(source, target)
+    buffer = np.empty((n, d)) if blocked else None  # p, then the residuals (core.passes)
     x = source if everything else source[mask]
     pw = w if everything else w[mask]
     unweighted = bool(np.all(pw == 1.0))
@@ -234,14 +237,24 @@ def adjust(
     # needs only the weighted moments of [1, p], and each redundancy number a quadratic form in [1, p]:
     # O(N d^2) work and memory, never the (N, d, u) design matrix itself (core.leverage, on demand).
     basis = affine_design(transform, d, model, up)  # (d+1, d, u)
-    p = _shifted(x, centre)
+    # p is formed in the residuals' buffer when every pair is used: the residuals overwrite it below
+    p = rowwise(np.subtract, x, centre, out=buffer) if buffer is not None and everything else _shifted(x, centre)
     wp = p if unweighted else p * pw[:, None]
     moments = np.empty((d + 1, d + 1))  # sum w [1, p]^T [1, p]
     moments[0, 0] = pw.sum()
     moments[0, 1:] = moments[1:, 0] = wp.sum(axis=0)
     moments[1:, 1:] = wp.T @ p
-    extent = reach(p)
+    extent = column_reach(p) if p.shape[0] and p.flags.c_contiguous else reach(p)
     del p, wp
+    if buffer is not None:
+        residuals, squares = buffer, np.empty(n)
+        residuals_and_squares(transform, source, target, residuals, squares)
+    else:
+        # target - T(source) as Transform.apply forms T(source), without its temporaries
+        residuals = np.asarray(source, dtype=np.float64) @ (transform.scale * transform.rotation).T
+        residuals += transform.translation
+        np.subtract(target, residuals, out=residuals)
+        squares = np.einsum("ij,ij->i", residuals, residuals)
     normal = np.einsum("mn,mji,njk->ik", moments, basis, basis)
     observations = int(mask.sum()) * d
     redundancy = observations - u
@@ -255,7 +268,6 @@ def adjust(
     # redundancy numbers r_j = 1 - p_j a_j Q a_j^T (diagonal of Q_vv P): quadratic forms in [1, p]
     forms = np.einsum("mji,ik,njk->jmn", basis, q_centred, basis)  # (d, d+1, d+1)
     leverage = Leverage(np.asarray(source, dtype=np.float64), mask, w, centre, forms, unweighted, extent)
-    squares = np.einsum("ij,ij->i", residuals, residuals)
     vtpv = float(w @ squares)
     sigma0 = math.sqrt(vtpv / redundancy) if redundancy > 0 else None
     return Adjustment(
@@ -272,6 +284,14 @@ def adjust(
         weights=w,
         leverage=leverage,
         squares=squares,
+    )
+
+
+def _blockable(source: FloatArray, target: FloatArray) -> bool:
+    """The residuals can be formed block by block (core.passes) with the same bits: C-ordered float64."""
+    return all(
+        isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous and a.ndim == 2
+        for a in (source, target)
     )
 
 

@@ -11,6 +11,7 @@ from ..errors import InputError, NotPairsLayoutError
 from .columns import NAN_POLICIES, find_named, finite_rows, lower_names, resolve_column
 from .files import COORDINATE_LIMIT, InputInfo, check_magnitude, extension, read_bytes
 from .npy import load_npy
+from .pairs_npy import read_npy_pairs
 from .text_table import Table, read_table
 
 _AXES = ("x", "y", "z")
@@ -129,8 +130,14 @@ def read_pairs(
     """Read a correspondence file (delimited text or ``.npy`` of shape (N, 2d))."""
     if nan not in NAN_POLICIES:
         raise InputError(f"--nan must be one of {', '.join(NAN_POLICIES)}, got {nan!r}")
-    data, digest = read_bytes(path)
     ext = extension(path)
+    if ext == "npy" and columns is None and weights_column is None:
+        plain = read_npy_pairs(path)  # the common big file, in one pass (None: read it the general way)
+        if plain is not None:
+            source, target, sha256 = plain
+            info = InputInfo(path=path, format="npy", points=int(source.shape[0]), sha256=sha256)
+            return PairSet(source, target, None, None, 0, info)
+    data, digest = read_bytes(path)
     if ext == "npy":
         table = _table_from_npy(path, data)
         fmt = "npy"

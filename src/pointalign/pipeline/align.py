@@ -12,7 +12,7 @@ from threadpoolctl import threadpool_limits
 from ..core.closed_form import estimate
 from ..core.conditioning import Conditioning, image_conditioning, measure, require_well_posed
 from ..core.metrics import residual_stats
-from ..core.moments import weighted_moments
+from ..core.moments import ones, weighted_moments
 from ..core.ransac import ransac
 from ..core.sampling import bounding_diagonal
 from ..errors import InputError
@@ -232,8 +232,10 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             verification = registered[9]
             data["detail"] = detail
         else:
+            unit = ones(x.shape[0]) if w is None else None  # held: the fit and the adjustment share it
             transform, inliers, conditioning, threshold, ransac_info = _estimate_pairs(x, y, w, opts, diagonal)
             transform, inliers, survey = survey_fit(transform, x, y, w, inliers, opts, sigma_unit)
+            del unit
             warnings = survey.warnings
             residuals = np.sqrt(survey.adjustment.squares)  # |target - T(source)|: the same bits as pair_residuals
         stats = residual_stats(residuals if inliers.all() else residuals[inliers])

@@ -29,20 +29,17 @@ def candidates(survey: Any, limit: int) -> np.ndarray | None:
     (a small fit, no sigma to scale w, or a bound too loose to narrow the pairs down)."""
     adj = survey.adjustment
     v = adj.residuals
-    n, d = v.shape
+    n = v.shape[0]
     sigma = survey.sigma
     if n < BOUNDED_FROM or n <= limit or sigma is None or not (math.isfinite(sigma) and sigma > 0):
         return None
     smallest = adj.leverage.smallest_number()
     if smallest < _SMALLEST_NUMBER:
         return None
-    largest = np.abs(v[:, 0])
-    for k in range(1, d):
-        np.maximum(largest, np.abs(v[:, k]), out=largest)
     if adj.leverage.unweighted and not survey.removed and bool(adj.used.all()):  # one scale for every pair
-        cut = np.partition(largest, n - limit)[n - limit] * ((1.0 - _SLACK) * math.sqrt(smallest) / (1.0 + _SLACK))
-        chosen = np.flatnonzero(largest >= cut)
+        chosen = _largest_components_above(v, limit, (1.0 - _SLACK) * math.sqrt(smallest) / (1.0 + _SLACK))
         return chosen if chosen.shape[0] <= max(8 * limit, n // 16) else None
+    largest = _largest_component(v)
     scale = np.sqrt(adj.weights) / sigma  # 0 for pairs outside the adjustment
     lower = largest * scale
     upper = lower * ((1.0 + _SLACK) / math.sqrt(smallest))
@@ -58,3 +55,44 @@ def candidates(survey: Any, limit: int) -> np.ndarray | None:
     if chosen.shape[0] > max(8 * limit, n // 16):
         return None
     return chosen
+
+
+def _largest_component(v: np.ndarray) -> np.ndarray:
+    """max_j |v_ij| of each row."""
+    largest = np.abs(v[:, 0])
+    for k in range(1, v.shape[1]):
+        np.maximum(largest, np.abs(v[:, k]), out=largest)
+    return largest
+
+
+# Rows per block of the one pass below, and the pool size past which it is pruned.
+_BLOCK = 1 << 16
+_POOL = 1 << 14
+
+
+def _largest_components_above(v: np.ndarray, limit: int, factor: float) -> np.ndarray:
+    """Ascending indices of the rows whose largest |component| is at least ``factor`` times the ``limit``-th
+    largest of all rows' (``0 < factor <= 1``): the same rows as ``flatnonzero(largest >= kth * factor)`` over
+    the whole ``largest`` array, in one pass of blocks and without it. A pool keeps every row at or above
+    ``factor`` times the pool's own ``limit``-th largest, which never exceeds the final one's, so the pool
+    holds every row the answer needs and its ``limit``-th largest is the overall one (the same value)."""
+    n = v.shape[0]
+    values: list[np.ndarray] = []
+    indices: list[np.ndarray] = []
+    pooled = 0
+    floor = -np.inf
+    for start in range(0, n, _BLOCK):
+        largest = _largest_component(v[start : start + _BLOCK])
+        keep = np.flatnonzero(largest >= floor)
+        values.append(largest[keep])
+        indices.append(keep + start)
+        pooled += keep.shape[0]
+        if pooled > _POOL and pooled >= limit:
+            pool, where = np.concatenate(values), np.concatenate(indices)
+            floor = np.partition(pool, pool.shape[0] - limit)[pool.shape[0] - limit] * factor
+            kept = pool >= floor
+            values, indices = [pool[kept]], [where[kept]]
+            pooled = values[0].shape[0]
+    pool, where = np.concatenate(values), np.concatenate(indices)
+    cut = np.partition(pool, pool.shape[0] - limit)[pool.shape[0] - limit] * factor
+    return where[pool >= cut]

@@ -1,0 +1,140 @@
+"""Whole-array expressions of the pairs path computed in cache-sized blocks, with the same bits.
+
+A 10M-pair fit is memory-bound: each whole-array temporary is a fresh 80-240 MB that the kernel must
+fault in and zero, and each numpy expression a pass over memory. The functions here walk the arrays once,
+in blocks of ``BLOCK`` rows that stay in the cache, and give exactly the numbers of the expressions they
+replace (each says which, and why the bits cannot differ):
+
+- elementwise operations (``+``, ``-``, ``*``, ``sqrt``, ``abs``, ``maximum``) round each element on its own;
+- ``x @ M`` with a (d, d) ``M`` forms each row from that row alone (BLAS gemm, the same kernel for every
+  block of a multiple of its tile height, and for the tail; but never a one-row block, which numpy hands to
+  gemv: :func:`blocks`; tests compare against the whole-array product);
+- ``np.add.reduce`` of a contiguous 1-D array is numpy's pairwise sum, whose recursion splits ``n`` at
+  ``n // 2`` rounded down to a multiple of 8: :func:`pairwise_sum` follows the same splits down to blocks
+  and lets numpy sum those, so the tree, and the sum, are the same;
+- ``np.add.reduce(x, axis=0)`` of a C-ordered (n, d) array adds the rows one after the other (numpy's
+  inner loop runs along a row): :func:`row_sums` makes the same additions, in the same order, with
+  ``np.add.accumulate`` down each column of a block, carrying the sum from block to block;
+- min and max do not depend on the order of their operands.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .transform import FloatArray, Transform
+
+BLOCK = 1 << 16  # rows per block: a (65536, 3) float64 block is 1.5 MB
+_PAIRWISE_LEAF = 1 << 16  # numpy's pairwise sum below this many values is left to numpy
+_TILE = 1024  # row groups for the column-wise min/max (see column_reach)
+
+
+def blocks(n: int) -> list[tuple[int, int]]:
+    """(start, end) of ``BLOCK``-row blocks of ``n`` rows, the last one of at least two rows: numpy answers a
+    one-row product by another kernel (gemv), whose rounding differs from gemm's."""
+    starts = list(range(0, n, BLOCK))
+    if len(starts) > 1 and n - starts[-1] < 2:
+        starts.pop()
+    return list(zip(starts, [*starts[1:], n], strict=True))
+
+
+def _add_rows(block: FloatArray, offset: FloatArray) -> None:
+    """``block += offset`` for (m, d) rows and a d-vector, over rows of ``_TILE`` points against a tiled
+    offset (a d-long inner loop is slow); the same elementwise additions."""
+    m, d = block.shape
+    bulk = (m // _TILE) * _TILE
+    if bulk:
+        view = block[:bulk].reshape(-1, d * _TILE)
+        np.add(view, np.tile(offset, _TILE), out=view)
+    if bulk < m:
+        np.add(block[bulk:], offset, out=block[bulk:])
+
+
+def residuals_and_squares(
+    transform: Transform, source: FloatArray, target: FloatArray, out: FloatArray, squares: FloatArray
+) -> None:
+    """``out = target - (source @ (s R)^T + t)`` and ``squares = einsum("ij,ij->i", out, out)`` in one pass
+    (C-ordered float64 inputs; ``out`` (n, d) and ``squares`` (n,) C-ordered, ``out`` may hold anything)."""
+    n = source.shape[0]
+    matrix = (transform.scale * transform.rotation).T
+    translation = np.asarray(transform.translation, dtype=np.float64)
+    for start, end in blocks(n):
+        block = out[start:end]
+        np.matmul(source[start:end], matrix, out=block)
+        _add_rows(block, translation)
+        np.subtract(target[start:end], block, out=block)
+        np.einsum("ij,ij->i", block, block, out=squares[start:end])
+
+
+def row_sums(points: FloatArray) -> FloatArray:
+    """``np.add.reduce(points, axis=0)`` of (n, d) C-ordered float64 points, n > 0: the rows added in order
+    (x_0 + x_1 + ...), a column of a block at a time (numpy's own loop runs d values per call: slow)."""
+    n, d = points.shape
+    sums = np.empty(d)
+    size = min(n, BLOCK) + 1
+    column, running = np.empty(size), np.empty(size)
+    for start in range(0, n, BLOCK):
+        block = points[start : start + BLOCK]
+        m = block.shape[0]
+        for j in range(d):
+            if start == 0:
+                values, partial = column[:m], running[:m]
+                values[:] = block[:, j]
+            else:
+                values, partial = column[: m + 1], running[: m + 1]
+                values[0] = sums[j]
+                values[1:] = block[:, j]
+            np.add.accumulate(values, out=partial)
+            sums[j] = partial[-1]
+    return sums
+
+
+def column_reach(points: FloatArray) -> FloatArray:
+    """``np.maximum(-points.min(axis=0), points.max(axis=0))`` for (n, d) C-ordered points (n > 0), over rows
+    of ``_TILE`` points (min and max are exact, in any order)."""
+    n, d = points.shape
+    bulk = (n // _TILE) * _TILE
+    lows, highs = [], []
+    if bulk:
+        view = points[:bulk].reshape(-1, d * _TILE)
+        lows.append(view.min(axis=0).reshape(_TILE, d).min(axis=0))
+        highs.append(view.max(axis=0).reshape(_TILE, d).max(axis=0))
+    if bulk < n:
+        lows.append(points[bulk:].min(axis=0))
+        highs.append(points[bulk:].max(axis=0))
+    low = np.min(lows, axis=0)
+    high = np.max(highs, axis=0)
+    return np.maximum(-low, high)
+
+
+def pairwise_leaves(n: int) -> list[tuple[int, int]]:
+    """The (start, end) of the leaves of numpy's pairwise-sum tree of ``n`` values cut at ``_PAIRWISE_LEAF``,
+    in order."""
+    leaves: list[tuple[int, int]] = []
+
+    def split(start: int, count: int) -> None:
+        if count <= _PAIRWISE_LEAF:
+            leaves.append((start, start + count))
+            return
+        half = count // 2
+        half -= half % 8
+        split(start, half)
+        split(start + half, count - half)
+
+    split(0, n)
+    return leaves
+
+
+def combine_leaves(n: int, sums: list[float]) -> float:
+    """The pairwise sum of ``n`` values from its leaves' sums (:func:`pairwise_leaves`' order)."""
+    values = iter(sums)
+
+    def total(count: int) -> float:
+        if count <= _PAIRWISE_LEAF:
+            return next(values)
+        half = count // 2
+        half -= half % 8
+        left = total(half)
+        return left + total(count - half)
+
+    return total(n)

@@ -1,0 +1,207 @@
+"""The one-pass kernels of the pairs path give the same bits as the whole-array numpy expressions they replace
+(core.passes, core.order_statistics, the worst pairs' pool), and the one-pass ``.npy`` reader the same pairs,
+hash and result document as the general reader."""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_limits
+
+from pointalign.core import order_statistics, passes
+from pointalign.core.leverage import reach
+from pointalign.core.metrics import residual_stats
+from pointalign.core.moments import ones
+from pointalign.core.transform import Transform
+from pointalign.core.uncertainty import adjust
+from pointalign.io.correspondences import read_pairs
+from pointalign.io.pairs_npy import read_npy_pairs
+from pointalign.pipeline import worst_points
+
+
+def _rotation(rng: np.random.Generator) -> np.ndarray:
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    return q if np.linalg.det(q) > 0 else -q
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 65536, 65537, 65538, 65539, 131_073, 200_003])
+@pytest.mark.parametrize("threads", [1, None])
+def test_residuals_and_squares_are_the_whole_array_expression(n: int, threads: int | None) -> None:
+    with threadpool_limits(limits=threads, user_api="blas"):  # align runs BLAS on one thread
+        _compare_residuals(n)
+
+
+def _compare_residuals(n: int) -> None:
+    rng = np.random.default_rng(n)
+    source = rng.uniform(-300, 300, (n, 3)) + 4e6
+    transform = Transform(_rotation(rng), rng.normal(size=3) * 1e3, 1.0003)
+    target = transform.apply(source) + rng.normal(0, 0.01, (n, 3))
+    expected = source @ (transform.scale * transform.rotation).T
+    expected += transform.translation
+    np.subtract(target, expected, out=expected)
+    out, squares = np.full((n, 3), np.nan), np.empty(n)
+    passes.residuals_and_squares(transform, source, target, out, squares)
+    assert np.array_equal(out, expected)
+    assert np.array_equal(squares, np.einsum("ij,ij->i", expected, expected))
+
+
+@pytest.mark.parametrize("n", [1, 2, 1023, 1025, 65536, 65537, 300_001])
+@pytest.mark.parametrize("d", [2, 3])
+def test_row_sums_and_reach_are_numpys(n: int, d: int) -> None:
+    points = np.random.default_rng(n + d).normal(size=(n, d)) * 1e5
+    assert np.array_equal(passes.row_sums(points), np.add.reduce(points, axis=0))
+    assert np.array_equal(passes.row_sums(points) / n, points.mean(axis=0))
+    assert np.array_equal(passes.column_reach(points), reach(points))
+
+
+@pytest.mark.parametrize("n", [100, 65536, 65537, 131_079, 1_000_001])
+def test_pairwise_leaves_rebuild_numpys_sum(n: int) -> None:
+    values = np.random.default_rng(n).exponential(size=n)
+    leaves = passes.pairwise_leaves(n)
+    assert leaves[0][0] == 0 and leaves[-1][1] == n
+    assert all(a[1] == b[0] for a, b in itertools.pairwise(leaves))
+    sums = [np.add.reduce(values[a:b]) for a, b in leaves]
+    assert passes.combine_leaves(n, sums) == np.add.reduce(values)
+
+
+def _samples(rng: np.random.Generator, n: int) -> list[np.ndarray]:
+    return [
+        rng.rayleigh(0.01, n),
+        np.sort(rng.exponential(1.0, n)),  # sorted: the strided sample is still spread over the values
+        np.round(rng.normal(5.0, 1.0, n), 2),  # many ties
+        np.concatenate([np.zeros(n // 2), rng.uniform(0, 1, n - n // 2)]),
+    ]
+
+
+@pytest.mark.parametrize("n", [262_144, 262_145, 1_000_003])
+def test_percentiles_and_mean_square_are_numpys(n: int) -> None:
+    for r in _samples(np.random.default_rng(n), n):
+        assert order_statistics.linear_percentiles(r, (50.0, 95.0)) == [float(v) for v in np.percentile(r, [50, 95])]
+        assert order_statistics.mean_of_squares(r) == float(np.mean(r * r))
+
+
+def test_percentiles_of_values_with_a_nan_are_numpys() -> None:
+    r = np.random.default_rng(2).rayleigh(1.0, 300_000)
+    r[123] = np.nan
+    got = order_statistics.linear_percentiles(r, (50.0, 95.0))
+    assert all(np.isnan(v) for v in got) and all(np.isnan(np.percentile(r, [50, 95])))
+
+
+def test_residual_stats_of_many_residuals_are_the_whole_array_formulas() -> None:
+    r = np.random.default_rng(4).rayleigh(0.005, 2_000_001)
+    stats = residual_stats(r)
+    median, p95 = np.percentile(r, [50.0, 95.0])
+    assert stats.median == float(median) and stats.p95 == float(p95)
+    assert stats.rmse == float(np.sqrt(np.mean(r * r)))
+    assert stats.mean == float(np.mean(r)) and stats.max == float(np.max(r))
+
+
+@pytest.mark.parametrize("n", [20_000, 65_537, 400_000])
+def test_the_worst_pairs_pool_finds_the_rows_of_the_whole_array_cut(n: int) -> None:
+    rng = np.random.default_rng(n)
+    v = rng.normal(0, 0.01, (n, 3))
+    v[rng.integers(0, n, 50)] *= 100  # blunders
+    limit, factor = 1000, 0.9
+    largest = np.abs(v).max(axis=1)
+    cut = np.partition(largest, n - limit)[n - limit] * factor
+    assert np.array_equal(worst_points._largest_components_above(v, limit, factor), np.flatnonzero(largest >= cut))
+
+
+def test_adjust_is_the_same_for_strided_and_contiguous_pairs() -> None:
+    rng = np.random.default_rng(9)
+    pairs = rng.uniform(0, 100, (70_001, 6))
+    pairs[:, 3:] = pairs[:, :3] @ _rotation(rng).T + 5.0 + rng.normal(0, 0.01, (70_001, 3))
+    transform = Transform(np.eye(3), np.zeros(3), 1.0)
+    strided = adjust(transform, pairs[:, :3], pairs[:, 3:], "rigid")
+    contiguous = adjust(transform, np.ascontiguousarray(pairs[:, :3]), np.ascontiguousarray(pairs[:, 3:]), "rigid")
+    assert np.array_equal(strided.residuals, contiguous.residuals)
+    assert np.array_equal(strided.squares, contiguous.squares)
+    assert strided.vtpv == contiguous.vtpv and np.array_equal(strided.cofactor, contiguous.cofactor)
+
+
+def test_unit_weights_are_shared_and_read_only() -> None:
+    held = ones(10)
+    assert ones(10) is held and not held.flags.writeable
+    with pytest.raises(ValueError):
+        held[0] = 2.0
+
+
+def _write_npy(path: Path, array: np.ndarray, trailing: bytes = b"") -> Path:
+    np.save(path, array)
+    if trailing:
+        with path.open("ab") as handle:
+            handle.write(trailing)
+    return path
+
+
+def test_one_pass_reader_gives_the_general_readers_pairs_and_hash(tmp_path: Path) -> None:
+    rng = np.random.default_rng(3)
+    for d in (2, 3):
+        path = _write_npy(tmp_path / f"p{d}.npy", rng.normal(size=(70_000, 2 * d)) * 1e3, trailing=b"tail")
+        fast = read_npy_pairs(str(path))
+        assert fast is not None
+        general = read_pairs(str(path), columns=[str(i + 1) for i in range(2 * d)])  # --columns: the general way
+        assert np.array_equal(fast[0], general.source) and np.array_equal(fast[1], general.target)
+        assert fast[0].flags.c_contiguous and fast[1].flags.c_contiguous
+        assert fast[2] == hashlib.sha256(path.read_bytes()).hexdigest() == general.info.sha256
+
+
+def test_one_pass_reader_leaves_every_other_file_to_the_general_reader(tmp_path: Path) -> None:
+    rng = np.random.default_rng(5)
+    pairs = rng.normal(size=(70_000, 6))
+    nan, big = pairs.copy(), pairs.copy()
+    nan[65_600, 4] = np.nan  # in the second block
+    big[3, 1] = 1e60
+    cases = {
+        "small": pairs[:100],
+        "nan": nan,
+        "inf": np.where(np.arange(6) == 2, np.inf, pairs),
+        "beyond": big,
+        "f32": pairs.astype(np.float32),
+        "fortran": np.asfortranarray(pairs),
+        "odd": pairs[:, :5],
+        "wide": rng.normal(size=(70_000, 8)),
+    }
+    for name, array in cases.items():
+        assert read_npy_pairs(str(_write_npy(tmp_path / f"{name}.npy", array))) is None, name
+    short = tmp_path / "short.npy"
+    short.write_bytes(_write_npy(tmp_path / "whole.npy", pairs).read_bytes()[:-8])
+    assert read_npy_pairs(str(short)) is None
+    assert read_npy_pairs(str(tmp_path / "missing.npy")) is None
+
+
+def _document(cli, *args: object) -> dict:  # type: ignore[no-untyped-def]
+    run = cli("align", *args, "--json", "-q")
+    assert run.code == 0, run.err
+    document = json.loads(run.out)
+    document.pop("timing_s")
+    return document
+
+
+def test_the_document_of_a_big_npy_is_the_general_readers(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(8)
+    source = rng.uniform(0, 50, (90_000, 3))
+    target = source @ _rotation(rng).T + 3.0 + rng.normal(0, 0.002, source.shape)
+    target[::9000] += 0.5
+    path = _write_npy(tmp_path / "pairs.npy", np.hstack([source, target]))
+    for extra in ([], ["--sigma", "0.002"], ["--model", "similarity"]):
+        fast = _document(cli, path, *extra)
+        general = _document(cli, path, "--columns", "1,2,3,4,5,6", *extra)
+        assert fast == general
+        assert fast["uncertainty"]["points_listed"] == 1000
+
+
+def test_a_big_npy_with_a_nan_is_still_refused_or_dropped(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    pairs = np.random.default_rng(6).normal(size=(70_000, 6))
+    pairs[70_000 - 5, 0] = np.nan
+    path = _write_npy(tmp_path / "nan.npy", pairs)
+    refused = cli("align", path, "-q")
+    assert refused.code == 2 and "NaN" in refused.err
+    dropped = cli("align", path, "--nan", "drop", "--json", "-q")
+    assert dropped.code == 0 and json.loads(dropped.out)["dropped_rows"] == 1
