@@ -205,3 +205,46 @@ def test_a_big_npy_with_a_nan_is_still_refused_or_dropped(cli, tmp_path: Path) -
     assert refused.code == 2 and "NaN" in refused.err
     dropped = cli("align", path, "--nan", "drop", "--json", "-q")
     assert dropped.code == 0 and json.loads(dropped.out)["dropped_rows"] == 1
+
+
+def _write_csv(path: Path, header: str, array: np.ndarray) -> Path:
+    np.savetxt(path, array, delimiter=",", header=header, comments="", fmt="%.6f")
+    return path
+
+
+def test_the_document_of_a_big_csv_is_the_general_readers(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(12)
+    source = rng.uniform(0, 50, (40_000, 3))
+    target = source @ _rotation(rng).T + 3.0 + rng.normal(0, 0.002, source.shape)
+    extra = rng.normal(size=(40_000, 1))
+    path = _write_csv(tmp_path / "pairs.csv", "tx,ty,tz,nx,sx,sy,sz", np.hstack([target, extra, source]))
+    assert path.stat().st_size > 1 << 20  # the polars path
+    for options in ([], ["--sigma", "0.002"], ["--model", "yaw"]):
+        fast = _document(cli, path, *options)
+        general = _document(cli, path, "--columns", "sx,sy,sz,tx,ty,tz", *options)  # the Table path
+        assert fast == general
+        assert fast["inputs"][0]["format"] == "csv" and fast["inputs"][0]["points"] == 40_000
+
+
+def test_a_big_csv_with_a_weight_a_gap_or_a_huge_value_goes_the_general_way(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(13)
+    pairs = np.hstack([rng.uniform(0, 50, (40_000, 6)), rng.uniform(1, 2, (40_000, 1))])
+    weighted = _write_csv(tmp_path / "w.csv", "sx,sy,sz,tx,ty,tz,weight", pairs)
+    document = _document(cli, weighted, "--model", "translation")
+    assert document["uncertainty"]["parameters"] == ["tx", "ty", "tz"]
+    unweighted = _document(
+        cli, _write_csv(tmp_path / "u.csv", "sx,sy,sz,tx,ty,tz", pairs[:, :6]), "--model", "translation"
+    )
+    assert document["transform"] != unweighted["transform"]  # the weights were used
+    text = (tmp_path / "u.csv").read_text().splitlines()
+    text[30_000] = ",".join([*text[30_000].split(",")[:5], ""])  # an empty cell
+    gap = tmp_path / "gap.csv"
+    gap.write_text("\n".join(text) + "\n")
+    refused = cli("align", gap, "-q")
+    assert refused.code == 2 and "line 30001" in refused.err
+    assert json.loads(cli("align", gap, "--nan", "drop", "--json", "-q").out)["dropped_rows"] == 1
+    text[20_000] = "1e60," + ",".join(text[20_000].split(",")[1:])
+    huge = tmp_path / "huge.csv"
+    huge.write_text("\n".join(text[:30_000]) + "\n")
+    beyond = cli("align", huge, "-q")
+    assert beyond.code == 2 and "beyond" in beyond.err

@@ -11,8 +11,9 @@ from ..errors import InputError, NotPairsLayoutError
 from .columns import NAN_POLICIES, find_named, finite_rows, lower_names, resolve_column
 from .files import COORDINATE_LIMIT, InputInfo, check_magnitude, extension, read_bytes
 from .npy import load_npy
+from .pairs_frame import pairs_from_parse, plain_layout
 from .pairs_npy import read_npy_pairs
-from .text_table import Table, read_table
+from .text_table import PolarsParse, Table, read_table_or
 
 _AXES = ("x", "y", "z")
 _SOURCE_PREFIXES = ("s", "src_", "source_")
@@ -148,7 +149,23 @@ def read_pairs(
         if columns is None:
             columns = [str(i + 1) for i in range(table.columns)]
     else:
-        table = read_table(path, data, {"id"})
+        plain = columns is None and weights_column is None
+
+        def from_frame(parse: PolarsParse) -> PairSet | None:
+            """The plain big table: both sides from polars' columns (io.pairs_frame), no Table."""
+            lower = None if parse.names is None else [n.strip().lower() for n in parse.names]
+            layout = None if lower is None or not plain or not plain_layout(lower) else _named_layout(lower)
+            sides = None if layout is None else pairs_from_parse(parse, layout)
+            if sides is None:
+                return None
+            fmt = {",": "csv", ";": "csv", "\t": "tsv", " ": "txt"}[parse.delimiter]
+            info = InputInfo(path=path, format=fmt, points=int(sides[0].shape[0]), sha256=digest.hexdigest())
+            return PairSet(sides[0], sides[1], None, None, 0, info)
+
+        read = read_table_or(path, data, {"id"}, from_frame)
+        if isinstance(read, PairSet):
+            return read
+        table = read
         fmt = {",": "csv", ";": "csv", "\t": "tsv", " ": "txt"}[table.delimiter]
     _refuse_transform_matrix(table)
     coords, weight_index = _layout(table, columns)

@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, TypeVar
 
 import numpy as np
 
 from ..errors import InputError
 
+T = TypeVar("T")
 FAST_PATH_BYTES = 1 << 20
 _DELIMITERS = (",", ";", "\t")
 _COMMENT = re.compile(rb"#[^\r\n]*")
@@ -148,8 +151,19 @@ def parse_text(path: str, text: str, text_columns: set[str] = frozenset()) -> Ta
     return Table(path, delimiter, names, numeric, text_map, np.array(data_lines))
 
 
-def _parse_polars(path: str, data: bytes, text_columns: set[str]) -> Table | None:
-    """The fast path for big files; None whenever the result might differ from ``parse_text``'s."""
+@dataclass
+class PolarsParse:
+    """A table parsed by polars (every cell of a numeric column a float, maybe NaN or null), before any copy."""
+
+    frame: Any  # polars.DataFrame
+    delimiter: str
+    names: list[str] | None  # header names as written, or None without a header
+    columns: list[str]  # the frame's column names (the header's, or column_0...)
+    text_idx: set[int]
+
+
+def _polars_frame(path: str, data: bytes, text_columns: set[str]) -> PolarsParse | None:
+    """The fast path's parse for big files; None whenever polars cannot parse the file as the spec would."""
     import polars as pl
 
     if b"#" in data:
@@ -189,6 +203,12 @@ def _parse_polars(path: str, data: bytes, text_columns: set[str]) -> Table | Non
         return None
     if frame.width != width or frame.height == 0:
         return None
+    return PolarsParse(frame, delimiter, first_tokens if has_header else None, columns, text_idx)
+
+
+def _table_from_frame(path: str, parse: PolarsParse) -> Table | None:
+    """The Table of a polars parse; None whenever the result might differ from ``parse_text``'s."""
+    frame, columns, text_idx, width = parse.frame, parse.columns, parse.text_idx, len(parse.columns)
     numeric_names = [n for i, n in enumerate(columns) if i not in text_idx]
     # column-major: each column is contiguous
     block = (frame.select(numeric_names) if text_idx else frame).to_numpy()
@@ -202,7 +222,13 @@ def _parse_polars(path: str, data: bytes, text_columns: set[str]) -> Table | Non
     text = {i: frame.get_column(columns[i]).to_list() for i in sorted(text_idx)}
     if any(v is None or v == "" for values in text.values() for v in values):
         return None
-    return Table(path, delimiter, first_tokens if has_header else None, numeric, text, None)
+    return Table(path, parse.delimiter, parse.names, numeric, text, None)
+
+
+def _parse_polars(path: str, data: bytes, text_columns: set[str]) -> Table | None:
+    """The fast path for big files; None whenever the result might differ from ``parse_text``'s."""
+    parse = _polars_frame(path, data, text_columns)
+    return None if parse is None else _table_from_frame(path, parse)
 
 
 MAX_COLUMNS = 4096  # a sanity limit: tables of points or pairs have a few columns, scanner exports a few dozen
@@ -229,6 +255,18 @@ def _check_width(path: str, data: bytes) -> None:
 
 def read_table(path: str, data: bytes, text_columns: set[str] = frozenset()) -> Table:  # type: ignore[assignment]
     """Read a delimited text table from ``data`` (the bytes of ``path``)."""
+    return read_table_or(path, data, text_columns, lambda parse: None)  # type: ignore[no-any-return]
+
+
+def read_table_or(
+    path: str,
+    data: bytes,
+    text_columns: set[str],
+    from_frame: Callable[[PolarsParse], T | None],
+) -> Table | T:
+    """``read_table``, except that a big file parsed by polars is first offered to ``from_frame``, whose
+    answer, when not None, is returned instead of the Table (a caller that needs some columns only can take
+    them from polars' own buffers, without the (rows, columns) copy)."""
     if not data or data.isspace():  # isspace stops at the first other byte; strip() would copy
         raise InputError(f"{path}: the file is empty")
     nul = data.find(b"\0", 0, 1 << 16)
@@ -236,7 +274,12 @@ def read_table(path: str, data: bytes, text_columns: set[str] = frozenset()) -> 
         raise InputError(f"{path}: not a text file (binary data at byte {nul})")
     _check_width(path, data)
     if len(data) > FAST_PATH_BYTES:
-        table = _parse_polars(path, data, text_columns)
-        if table is not None:
-            return table
+        parse = _polars_frame(path, data, text_columns)
+        if parse is not None:
+            taken = from_frame(parse)
+            if taken is not None:
+                return taken
+            table = _table_from_frame(path, parse)
+            if table is not None:
+                return table
     return parse_text(path, _decode(path, data), text_columns)
