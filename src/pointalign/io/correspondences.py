@@ -133,9 +133,9 @@ def read_pairs(
         raise InputError(f"--nan must be one of {', '.join(NAN_POLICIES)}, got {nan!r}")
     ext = extension(path)
     if ext == "npy" and columns is None and weights_column is None:
-        plain = read_npy_pairs(path)  # the common big file, in one pass (None: read it the general way)
-        if plain is not None:
-            source, target, sha256 = plain
+        one_pass = read_npy_pairs(path)  # the common big file, in one pass (None: read it the general way)
+        if one_pass is not None:
+            source, target, sha256 = one_pass
             info = InputInfo(path=path, format="npy", points=int(source.shape[0]), sha256=sha256)
             return PairSet(source, target, None, None, 0, info)
     data, digest = read_bytes(path)
@@ -149,12 +149,12 @@ def read_pairs(
         if columns is None:
             columns = [str(i + 1) for i in range(table.columns)]
     else:
-        plain = columns is None and weights_column is None
+        as_named = columns is None and weights_column is None  # the layout comes from the header alone
 
         def from_frame(parse: PolarsParse) -> PairSet | None:
             """The plain big table: both sides from polars' columns (io.pairs_frame), no Table."""
             lower = None if parse.names is None else [n.strip().lower() for n in parse.names]
-            layout = None if lower is None or not plain or not plain_layout(lower) else _named_layout(lower)
+            layout = None if lower is None or not as_named or not plain_layout(lower) else _named_layout(lower)
             sides = None if layout is None else pairs_from_parse(parse, layout)
             if sides is None:
                 return None
