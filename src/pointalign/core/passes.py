@@ -14,7 +14,7 @@ replace (each says which, and why the bits cannot differ):
   and lets numpy sum those, so the tree, and the sum, are the same;
 - ``np.add.reduce(x, axis=0)`` of a C-ordered (n, d) array adds the rows one after the other (numpy's
   inner loop runs along a row): :func:`row_sums` makes the same additions, in the same order, with
-  ``np.add.accumulate`` down each column of a block, carrying the sum from block to block;
+  ``np.add.accumulate`` down each column;
 - min and max do not depend on the order of their operands.
 """
 
@@ -66,26 +66,16 @@ def residuals_and_squares(
         np.einsum("ij,ij->i", block, block, out=squares[start:end])
 
 
-def row_sums(points: FloatArray) -> FloatArray:
-    """``np.add.reduce(points, axis=0)`` of (n, d) C-ordered float64 points, n > 0: the rows added in order
-    (x_0 + x_1 + ...), a column of a block at a time (numpy's own loop runs d values per call: slow)."""
+def row_sums(points: FloatArray, scratch: FloatArray | None = None) -> FloatArray:
+    """``np.add.reduce(points, axis=0)`` of (n, d) float64 points, n > 0: the rows added in order
+    (x_0 + x_1 + ...), as ``np.add.accumulate`` down each column makes them (numpy's own loop runs d values
+    per call: slow). ``scratch`` is any (n,) float64 buffer for the running sums (its values are lost)."""
     n, d = points.shape
+    running = np.empty(n) if scratch is None else scratch
     sums = np.empty(d)
-    size = min(n, BLOCK) + 1
-    column, running = np.empty(size), np.empty(size)
-    for start in range(0, n, BLOCK):
-        block = points[start : start + BLOCK]
-        m = block.shape[0]
-        for j in range(d):
-            if start == 0:
-                values, partial = column[:m], running[:m]
-                values[:] = block[:, j]
-            else:
-                values, partial = column[: m + 1], running[: m + 1]
-                values[0] = sums[j]
-                values[1:] = block[:, j]
-            np.add.accumulate(values, out=partial)
-            sums[j] = partial[-1]
+    for j in range(d):
+        np.add.accumulate(points[:, j], out=running)
+        sums[j] = running[n - 1]
     return sums
 
 

@@ -32,7 +32,7 @@ import numpy as np
 from .constrained import CONSTRAINED_MODELS, axes, planar_equivalent
 from .leverage import Leverage, reach
 from .moments import _shifted, ones, rowwise
-from .passes import column_reach, residuals_and_squares
+from .passes import column_reach, residuals_and_squares, row_sums
 from .transform import FloatArray, Transform
 
 
@@ -228,11 +228,15 @@ def adjust(
     buffer = np.empty((n, d)) if blocked else None  # p, then the residuals (core.passes)
     x = source if everything else source[mask]
     pw = w if everything else w[mask]
-    unweighted = bool(np.all(pw == 1.0))
+    unweighted = weights is None or bool(np.all(pw == 1.0))  # unit weights: pw is ones (w zeroed outside)
+    # the squares' buffer holds running sums until the residual pass fills it (core.passes.row_sums)
+    squares = np.empty(n) if buffer is not None and everything else None
     if x.shape[0] == 0:
         centre = np.zeros(d)
+    elif unweighted:  # x.mean(axis=0), the same additions
+        centre = row_sums(x, squares) / x.shape[0] if squares is not None else x.mean(axis=0)
     else:
-        centre = x.mean(axis=0) if unweighted else (pw @ x) / pw.sum()
+        centre = (pw @ x) / pw.sum()
     # The design rows are affine in the (centred) point: A(p) = B_0 + sum_k p_k B_k. So the normal matrix
     # needs only the weighted moments of [1, p], and each redundancy number a quadratic form in [1, p]:
     # O(N d^2) work and memory, never the (N, d, u) design matrix itself (core.leverage, on demand).
@@ -242,12 +246,12 @@ def adjust(
     wp = p if unweighted else p * pw[:, None]
     moments = np.empty((d + 1, d + 1))  # sum w [1, p]^T [1, p]
     moments[0, 0] = pw.sum()
-    moments[0, 1:] = moments[1:, 0] = wp.sum(axis=0)
+    moments[0, 1:] = moments[1:, 0] = row_sums(wp, squares) if squares is not None else wp.sum(axis=0)
     moments[1:, 1:] = wp.T @ p
     extent = column_reach(p) if p.shape[0] and p.flags.c_contiguous else reach(p)
     del p, wp
     if buffer is not None:
-        residuals, squares = buffer, np.empty(n)
+        residuals, squares = buffer, np.empty(n) if squares is None else squares
         residuals_and_squares(transform, source, target, residuals, squares)
     else:
         # target - T(source) as Transform.apply forms T(source), without its temporaries
