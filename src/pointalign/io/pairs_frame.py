@@ -21,38 +21,30 @@ def _column_chunks(parse: PolarsParse, index: int) -> list[np.ndarray]:
     return [chunk.to_numpy() for chunk in series.get_chunks()]  # float64 without nulls: views, no copy
 
 
-def _finite_range(chunks: list[np.ndarray]) -> tuple[float, float] | None:
-    """(min, max) over the chunks, or None when a value is NaN (a null reads as NaN) or infinite."""
-    low, high = np.inf, -np.inf
-    for chunk in chunks:
-        if chunk.shape[0] == 0:
-            continue
-        smallest, largest = float(chunk.min()), float(chunk.max())  # a NaN makes both NaN
-        if not (np.isfinite(smallest) and np.isfinite(largest)):
-            return None
-        low, high = min(low, smallest), max(high, largest)
-    return low, high
+def _largest_magnitude(chunk: np.ndarray) -> float:
+    """max |value| of a chunk (NaN when it holds a NaN, or a null read as NaN; inf for an infinity)."""
+    return float(np.max(np.abs(chunk))) if chunk.shape[0] else 0.0
 
 
 def pairs_from_parse(parse: PolarsParse, layout: list[int]) -> tuple[np.ndarray, np.ndarray] | None:
     """(source, target) from the coordinate columns ``layout`` (source then target) of a polars parse, or
-    None (a non-finite cell in any numeric column, or a coordinate beyond the limit)."""
+    None (a non-finite cell in any numeric column, or a coordinate beyond the limit). Each chunk is checked
+    right after it is copied, while it is in the cache."""
     rows = parse.frame.height
     d = len(layout) // 2
-    chunks = {i: _column_chunks(parse, i) for i in range(len(parse.columns)) if i not in parse.text_idx}
-    ranges = {i: _finite_range(c) for i, c in chunks.items()}
-    if any(r is None for r in ranges.values()):
-        return None
-    if any(ranges[i][1] > COORDINATE_LIMIT or ranges[i][0] < -COORDINATE_LIMIT for i in layout):  # type: ignore[index]
-        return None
     sides = np.empty((rows, d)), np.empty((rows, d))
     for k, column in enumerate(layout):
-        side = sides[k // d]
-        start = 0
-        for chunk in chunks[column]:
+        side, start = sides[k // d], 0
+        for chunk in _column_chunks(parse, column):
             side[start : start + chunk.shape[0], k % d] = chunk
             start += chunk.shape[0]
+            if not _largest_magnitude(chunk) <= COORDINATE_LIMIT:  # NaN fails too
+                return None
         if start != rows:
+            return None
+    others = set(range(len(parse.columns))) - set(layout) - parse.text_idx
+    for column in sorted(others):  # every numeric column must be finite (as io.text_table requires)
+        if not all(np.isfinite(_largest_magnitude(chunk)) for chunk in _column_chunks(parse, column)):
             return None
     return sides
 
