@@ -97,6 +97,7 @@ def main(sizes: tuple[int, ...] = (1_000_000, 10_000_000), repeat: int = 3, fold
         # bytecode (outside the source tree), whatever PYTHONDONTWRITEBYTECODE the shell sets.
         os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
         os.environ["PYTHONPYCACHEPREFIX"] = str(Path(scratch) / "pycache")
+        print("load average at the start: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
         for count in sizes:
             npy, csv = write_pairs(where, count)
             title = f"{count:,} pairs, whole processes, medians of {repeat}"
@@ -106,6 +107,7 @@ def main(sizes: tuple[int, ...] = (1_000_000, 10_000_000), repeat: int = 3, fold
                 f"{title}: CSV ({csv.stat().st_size / 1e6:.0f} MB)",
                 compare(csv, POLARS, "polars.read_csv + fit", repeat, 1.5),
             )
+        print("\nload average at the end: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
 
 
 if __name__ == "__main__":
