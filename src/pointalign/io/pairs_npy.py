@@ -77,6 +77,9 @@ def _read(handle: Any) -> tuple[np.ndarray, np.ndarray, str] | None:
     source, target = np.empty((rows, d)), np.empty((rows, d))
     buffer = np.empty((min(rows, _BLOCK_ROWS), columns))
     view = buffer.data.cast("B")
+    item = np.dtype((np.void, 8 * d))  # the bytes of one side of one row, copied as they are
+    source_rows, target_rows = source.view(item).reshape(rows), target.view(item).reshape(rows)
+    buffer_rows = buffer.view(item).reshape(-1, 2)
     low, high = np.inf, -np.inf
     for start in range(0, rows, _BLOCK_ROWS):
         count = min(_BLOCK_ROWS, rows - start)
@@ -89,8 +92,9 @@ def _read(handle: Any) -> tuple[np.ndarray, np.ndarray, str] | None:
         if not (np.isfinite(smallest) and np.isfinite(largest)):
             return None
         low, high = min(low, smallest), max(high, largest)
-        source[start : start + count] = block[:, :d]
-        target[start : start + count] = block[:, d:]
+        rows_of = buffer_rows[:count]  # each row as two d-float items: one strided copy per side, not per value
+        source_rows[start : start + count] = rows_of[:, 0]
+        target_rows[start : start + count] = rows_of[:, 1]
     while True:  # bytes after the array are not read by numpy, but they are part of the file's hash
         count = handle.readinto(view)
         if not count:
