@@ -11,7 +11,9 @@ from ..errors import InputError, NotPairsLayoutError
 from .columns import NAN_POLICIES, find_named, finite_rows, lower_names, resolve_column
 from .files import COORDINATE_LIMIT, InputInfo, check_magnitude, extension, read_bytes
 from .npy import load_npy
-from .text_table import Table, read_table
+from .pairs_frame import pairs_from_parse, plain_layout
+from .pairs_npy import read_npy_pairs
+from .text_table import PolarsParse, Table, read_table_or
 
 _AXES = ("x", "y", "z")
 _SOURCE_PREFIXES = ("s", "src_", "source_")
@@ -129,8 +131,14 @@ def read_pairs(
     """Read a correspondence file (delimited text or ``.npy`` of shape (N, 2d))."""
     if nan not in NAN_POLICIES:
         raise InputError(f"--nan must be one of {', '.join(NAN_POLICIES)}, got {nan!r}")
-    data, digest = read_bytes(path)
     ext = extension(path)
+    if ext == "npy" and columns is None and weights_column is None:
+        one_pass = read_npy_pairs(path)  # the common big file, in one pass (None: read it the general way)
+        if one_pass is not None:
+            source, target, sha256 = one_pass
+            info = InputInfo(path=path, format="npy", points=int(source.shape[0]), sha256=sha256)
+            return PairSet(source, target, None, None, 0, info)
+    data, digest = read_bytes(path)
     if ext == "npy":
         table = _table_from_npy(path, data)
         fmt = "npy"
@@ -141,7 +149,23 @@ def read_pairs(
         if columns is None:
             columns = [str(i + 1) for i in range(table.columns)]
     else:
-        table = read_table(path, data, {"id"})
+        as_named = columns is None and weights_column is None  # the layout comes from the header alone
+
+        def from_frame(parse: PolarsParse) -> PairSet | None:
+            """The plain big table: both sides from polars' columns (io.pairs_frame), no Table."""
+            lower = None if parse.names is None else [n.strip().lower() for n in parse.names]
+            layout = None if lower is None or not as_named or not plain_layout(lower) else _named_layout(lower)
+            sides = None if layout is None else pairs_from_parse(parse, layout)
+            if sides is None:
+                return None
+            fmt = {",": "csv", ";": "csv", "\t": "tsv", " ": "txt"}[parse.delimiter]
+            info = InputInfo(path=path, format=fmt, points=int(sides[0].shape[0]), sha256=digest.hexdigest())
+            return PairSet(sides[0], sides[1], None, None, 0, info)
+
+        read = read_table_or(path, data, {"id"}, from_frame)
+        if isinstance(read, PairSet):
+            return read
+        table = read
         fmt = {",": "csv", ";": "csv", "\t": "tsv", " ": "txt"}[table.delimiter]
     _refuse_transform_matrix(table)
     coords, weight_index = _layout(table, columns)
