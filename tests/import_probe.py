@@ -20,16 +20,17 @@ try:
 except SystemExit as exit:
     code = exit.code
 sys.stderr.write("MODULES " + " ".join(sorted(sys.modules)) + "\\n")
-pools = [os.environ.get(name, "unset") for name in ("OPENBLAS_NUM_THREADS", "OMP_WAIT_POLICY")]
+names = ("OPENBLAS_NUM_THREADS", "OMP_WAIT_POLICY", "NUMPY_MADVISE_HUGEPAGE")
+pools = [os.environ.get(name, "unset") for name in names]
 sys.stderr.write("OPENBLAS " + ",".join(pools) + "\\n")
 sys.exit(code)
 """
-_POOLS = ("OPENBLAS_NUM_THREADS", "OMP_WAIT_POLICY")
+_POOLS = ("OPENBLAS_NUM_THREADS", "OMP_WAIT_POLICY", "NUMPY_MADVISE_HUGEPAGE")
 
 
 def probe(*args: str, env: dict[str, str] | None = None) -> tuple[subprocess.CompletedProcess[str], set[str], str]:
-    """(the finished process, the modules it imported, its thread-pool settings "OPENBLAS,OMP_WAIT_POLICY") of
-    ``pointalign ARGS``; the pool variables of this environment are left out unless ``env`` gives them."""
+    """(the finished process, the modules it imported, its settings "OPENBLAS,OMP_WAIT_POLICY,NUMPY_MADVISE_HUGEPAGE")
+    of ``pointalign ARGS``; the pool variables of this environment are left out unless ``env`` gives them."""
     environment = {k: v for k, v in os.environ.items() if k not in _POOLS}
     done = subprocess.run(
         [sys.executable, "-c", _PROBE, *args],

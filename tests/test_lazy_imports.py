@@ -41,10 +41,10 @@ def test_align_of_two_clouds_imports_none_of_the_lazy_modules() -> None:
     assert json.loads(done.stdout)["pairing"] == "features"
     assert "pointalign.pipeline.register" in modules and "pointalign.core.features" in modules  # the probe works
     assert sorted(m for m in LAZY if m in modules) == []
-    assert blas == "1,PASSIVE"  # said before numpy and pykdtree loaded (cli/thread_pools.py)
-    given = {"OPENBLAS_NUM_THREADS": "2", "OMP_WAIT_POLICY": "ACTIVE"}
+    assert blas == "1,PASSIVE,0"  # said before numpy and pykdtree loaded (cli/thread_pools.py)
+    given = {"OPENBLAS_NUM_THREADS": "2", "OMP_WAIT_POLICY": "ACTIVE", "NUMPY_MADVISE_HUGEPAGE": "1"}
     kept, _, blas = _probe("align", a, b, "--json", "-q", env=given)
-    assert kept.returncode == 0 and blas == "2,ACTIVE"  # values the user set are kept
+    assert kept.returncode == 0 and blas == "2,ACTIVE,1"  # values the user set are kept
     assert json.loads(kept.stdout)["transform"] == json.loads(done.stdout)["transform"]
 
 
