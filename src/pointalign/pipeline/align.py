@@ -22,6 +22,7 @@ from ..io.files import InputInfo
 from ..io.image import is_image, read_image
 from ..progress import report
 from .gates import GateLimits, evaluate_gates
+from .held_clouds import HeldPair
 from .options import AlignOptions, Distance
 from .pairing import index_misfit, pair_points, pairing_rule, require_rows_correspond
 from .result import AlignResult, IcpInfo, RansacInfo
@@ -110,11 +111,21 @@ def _cloud_conditioning(source: np.ndarray, target: np.ndarray, model: str) -> C
 
 
 def _register_clouds(
-    x: np.ndarray, y: np.ndarray, pairing: str, opts: AlignOptions, diagonal: float, init: Any
+    x: np.ndarray | None,
+    y: np.ndarray | None,
+    pairing: str,
+    opts: AlignOptions,
+    diagonal: float,
+    init: Any,
+    held: HeldPair | None = None,
 ) -> tuple[Any, ...]:
-    """Registration without correspondences, and what the result needs from it."""
+    """Registration without correspondences, and what the result needs from it. With ``held`` (x and y None)
+    the points are the held clouds', handed to the registration as its only reference to them."""
     from .register import register  # scipy.spatial: 0.2 s that pairs never pay
 
+    if held is not None:
+        x, y = held.source.points, held.target.points
+    assert x is not None and y is not None
     if x.shape[1] != y.shape[1]:
         raise InputError(f"the clouds' dimensions differ: {x.shape[1]}-D source, {y.shape[1]}-D target")
     if init is not None and init.dimension != x.shape[1]:
@@ -127,9 +138,14 @@ def _register_clouds(
         )
     conditioning = _cloud_conditioning(x, y, opts.model)
     threshold = opts.threshold.resolve_within(diagonal, "--threshold") if opts.threshold is not None else None
-    reg = register(x, y, pairing, opts, init=init, threshold=threshold)
+    dimension = x.shape[1]
+    if held is None:
+        reg = register(x, y, pairing, opts, init=init, threshold=threshold)
+    else:  # the arguments are register's only references: the points go once it has its local copies
+        del x, y
+        reg = register(held.source.take(), held.target.take(), pairing, opts, init=init, threshold=threshold)
     ransac_info = RansacInfo.from_result(reg.ransac, opts.max_iterations) if reg.ransac is not None else None
-    method = opts.icp_method_for(x.shape[1])
+    method = opts.icp_method_for(dimension)
     icp_info = IcpInfo.from_result(reg.icp, method) if reg.icp is not None else None
     return (
         reg.transform,
@@ -170,6 +186,7 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
         if streams is not None:
             with threadpool_limits(limits=1, user_api="blas"):
                 return align_out_of_core(*streams, opts)
+    held = None  # the clouds during their registration (below)
     with threadpool_limits(limits=1, user_api="blas"):
         if target is None:
             report("reading", str(source) if _is_path(source) else "pairs")
@@ -221,8 +238,11 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             from .register import SpanError
 
             viewed = _with_viewpoints(opts, data["inputs"])
+            if _is_path(source) and _is_path(target):  # read here: nobody else holds the points
+                held = HeldPair(src, dst)  # big float32 clouds held narrow (pipeline/held_clouds.py)
+                x = y = src = dst = data["source"] = data["target"] = data["cloud"] = None
             try:
-                registered = _register_clouds(x, y, data["pairing"], viewed, diagonal, init)
+                registered = _register_clouds(x, y, data["pairing"], viewed, diagonal, init, held)
             except SpanError as exc:
                 a, b = data["inputs"]
                 raise InputError(f"{a.path}, {b.path}: {exc}") from None
@@ -261,6 +281,10 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
     timing = {"read": read_done - started, "estimate": estimated - read_done, "total": time.perf_counter() - started}
     if verification is not None:
         timing["verification"] = verification.seconds  # part of "estimate"
+    if held is not None:  # given back last: the residual statistics' copies came and went without them
+        src, dst = held.clouds()
+        x, y, data["cloud"] = src.points, dst.points, src
+        del held
     return AlignResult(
         transform=transform,
         model=opts.model,

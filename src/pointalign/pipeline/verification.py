@@ -37,6 +37,7 @@ MAX_FREE_SPACE = 0.10  # share of moved points in space the other scanner saw th
 MAX_LOG10_FALSE_ALARMS = 0.0  # the consensus beats what chance gives (a-contrario, log10 NFA < 0)
 
 _SAMPLE = 6000  # points of each cloud the signals are measured on (strided: deterministic)
+_BACKWARD_LEAF = 1024  # points per leaf of the moved source's tree (a few thousand queries)
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,26 @@ def _strided(points: np.ndarray, count: int = _SAMPLE) -> np.ndarray:
     return points[:: max(1, -(-points.shape[0] // count))]
 
 
+def _strided_index(n: int, count: int = _SAMPLE) -> np.ndarray:
+    """The rows ``_strided`` takes of ``n``."""
+    return np.arange(0, n, max(1, -(-n // count)))
+
+
+def _backward_distances(
+    moved_all: np.ndarray | None, moving: Any, transform: Transform, queries: np.ndarray, distance: float
+) -> np.ndarray:
+    """Each query's distance to the nearest moved source point within ``distance`` (else inf), on a k-d tree
+    of the moved source made for these few thousand queries and dropped (leaves of 1024 points: 10M points
+    are built in 0.7 s instead of 1.0 s with leaves of 64, and queried as fast; the answers do not depend on
+    the leaves)."""
+    from ..core.nearest import NearestTree
+
+    if moved_all is not None:
+        return NearestTree(moved_all).nearest(queries, distance)[0]
+    tree = NearestTree(moving.moved(transform), coherent=True, leafsize=_BACKWARD_LEAF)
+    return tree.nearest(queries, distance)[0]
+
+
 def _threshold_signal(value: float | None, threshold: float, larger_is_better: bool, reason: str) -> Signal:
     if value is None:  # nothing to measure it on: no overlap, which the overlap signals already report
         return Signal(None, threshold, None)
@@ -111,11 +132,10 @@ def verify(
     ``target_tree`` is the core.nearest.NearestTree of ``target``; ``distance``
     the inlier distance; ``voxel`` the registration's voxel (the normals' scale); ``source_distances``
     each source point's nearest-target distance when the caller has them; ``moving`` the source's
-    ``residual_pass.MovedSource`` when the caller has one (its moved points and their tree, made once).
+    ``residual_pass.MovedSource`` when the caller has one (its moved points, made once, are released here
+    once the signals have the rows they need).
     """
     import time
-
-    from ..core.nearest import NearestTree
 
     started = time.perf_counter()
     evidence = evidence or Evidence()
@@ -131,11 +151,7 @@ def verify(
         source_distances = target_tree.nearest(sample, distance)[0]
     forward = overlap(source_distances, distance) or 0.0  # no points measured: no overlap shown
     target_sample = _strided(target)
-    moved_tree = NearestTree(moved_all) if moved_all is not None else moving.tree(transform)
-    backward_distances = moved_tree.nearest(target_sample, distance)[0]
-    del moved_tree
-    if moving is not None:
-        moving.forget_tree()  # 10M points: 110 MB of tree the rest does not need
+    backward_distances = _backward_distances(moved_all, moving, transform, target_sample, distance)
     backward = overlap(backward_distances, distance) or 0.0
     signals["overlap_source"] = _threshold_signal(
         forward,
@@ -151,6 +167,15 @@ def verify(
         f"overlap: only {_percent(backward)} of the target lies within {distance:.3g} of the moved source "
         f"(needs {MIN_OVERLAP:.0%})",
     )
+    # The rows of the moved source the rest measures, taken now: then the moved points can go (10M: 229 MB,
+    # before the residual sharpness's copy of the residuals).
+    probe_index = np.arange(0, source.shape[0], max(1, -(-source.shape[0] // _SAMPLE)))
+    probe = moved_rows(probe_index)
+    n = source.shape[0]  # the free-space signal's samples of the moved source (a scanner's position known)
+    seen_from_target = moved_rows(_strided_index(n)) if evidence.target_viewpoint is not None else None
+    seen_as_scan = moved_rows(_strided_index(n, 4 * _SAMPLE)) if evidence.source_viewpoint is not None else None
+    if moving is not None:
+        moving.release()  # the caller's next pose moves the source again
     # 2. Residual sharpness, on the overlap.
     sharp = residual_sharpness(np.asarray(source_distances, dtype=np.float64), distance)
     signals["residual_sharpness"] = _threshold_signal(
@@ -162,8 +187,6 @@ def verify(
         + f" of the inlier distance (at most {MAX_SHARPNESS}): the surfaces cross rather than coincide",
     )
     # 3. Normals of the overlapping pairs, and 4. the basin's curvature along its flattest direction.
-    probe_index = np.arange(0, source.shape[0], max(1, -(-source.shape[0] // _SAMPLE)))
-    probe = moved_rows(probe_index)
     found, index = target_tree.nearest(probe, distance)
     pair = np.isfinite(found)
     agreement = curvature = None
@@ -210,9 +233,7 @@ def verify(
     else:
         signals["unique_optimum"] = Signal(None, MAX_RIVAL, None)
     # 6. Free space, where the scanners' positions are known.
-    if moved_all is None and (evidence.source_viewpoint is not None or evidence.target_viewpoint is not None):
-        moved_all = transform.apply(source)  # the scanners' positions are known: their rays need the moved source
-    signals["free_space"] = _free_space(moved_all, target, transform, evidence, distance)
+    signals["free_space"] = _free_space(seen_from_target, seen_as_scan, target, transform, evidence, distance)
     # 7. Significance of the feature consensus against chance.
     if evidence.consensus is not None:
         value = log10_false_alarms(*evidence.consensus)
@@ -238,18 +259,25 @@ def verify(
 
 
 def _free_space(
-    moved: np.ndarray | None, target: np.ndarray, transform: Transform, evidence: Evidence, distance: float
+    seen_from_target: np.ndarray | None,
+    seen_as_scan: np.ndarray | None,
+    target: np.ndarray,
+    transform: Transform,
+    evidence: Evidence,
+    distance: float,
 ) -> Signal:
-    """Each scan, seen from the other's scanner: the share of its points in front of that scanner's surface
-    (``moved``, the moved source, is needed only when a scanner's position is known)."""
+    """Each scan, seen from the other's scanner: the share of its points in front of that scanner's surface.
+    The moved source's strided samples are needed only when a scanner's position is known:
+    ``seen_from_target`` (``_strided``) for the target's scanner, ``seen_as_scan`` (``_strided`` of
+    ``4 * _SAMPLE``: the rays) for the source's."""
     shares = []
     if evidence.target_viewpoint is not None:
-        assert moved is not None
-        shares.append(_in_front(_strided(moved), target, evidence.target_viewpoint, distance))
+        assert seen_from_target is not None
+        shares.append(_in_front(seen_from_target, target, evidence.target_viewpoint, distance))
     if evidence.source_viewpoint is not None:
-        assert moved is not None
+        assert seen_as_scan is not None
         viewpoint = transform.apply(evidence.source_viewpoint[None, :])[0]
-        shares.append(_in_front(_strided(target), moved, viewpoint, distance))
+        shares.append(_in_front(_strided(target), seen_as_scan, viewpoint, distance, sampled=True))
     measured = [s for s in shares if s is not None]
     if not measured:
         return Signal(None, MAX_FREE_SPACE, None)
@@ -263,11 +291,14 @@ def _free_space(
     )
 
 
-def _in_front(points: np.ndarray, scan: np.ndarray, viewpoint: np.ndarray, margin: float) -> float | None:
-    """Share of ``points`` nearer to ``viewpoint`` than the surface ``scan`` saw in their direction."""
+def _in_front(
+    points: np.ndarray, scan: np.ndarray, viewpoint: np.ndarray, margin: float, sampled: bool = False
+) -> float | None:
+    """Share of ``points`` nearer to ``viewpoint`` than the surface ``scan`` saw in their direction
+    (``sampled``: ``scan`` is already the scan's ``_strided(scan, 4 * _SAMPLE)``, the rays)."""
     from ..core.nearest import NearestTree
 
-    rays = _strided(scan, 4 * _SAMPLE) - viewpoint
+    rays = (_strided(scan, 4 * _SAMPLE) if not sampled else scan) - viewpoint
     ranges = np.linalg.norm(rays, axis=1)
     keep = ranges > 0
     rays, ranges = rays[keep], ranges[keep]
