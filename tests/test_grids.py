@@ -45,3 +45,37 @@ def test_grid_normals_once_and_one_search_for_normals_and_features() -> None:
     assert np.array_equal(normals, expected) and np.array_equal(separate.normals("target", voxel), expected)
     found = shared.neighbourhood("target", voxel)
     assert np.array_equal(fpfh(down, normals, 5.0 * voxel, 100, found=found), fpfh(down, normals, 5.0 * voxel, 100))
+
+
+def _bincount_reference(points: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
+    """The grid as np.unique and np.bincount give it (the centroids' sums in point order)."""
+    _, inverse = np.unique(np.floor((points - points.min(axis=0)) / voxel), axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    counts = np.bincount(inverse)
+    sums = np.column_stack([np.bincount(inverse, weights=points[:, k]) for k in range(points.shape[1])])
+    return sums / counts[:, None], inverse
+
+
+def test_centroids_are_bincounts_bits_whatever_the_chunks(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """np.add.at chunk by chunk sums each cell in point order, as bincount does: the same bits; the int32
+    keys and in-place ranks give the same index."""
+    rng = np.random.default_rng(9)
+    points = _scan(rng, 50_000) * 37.0 + np.array([3e5, 4e6, 12.0])  # UTM-like: rounding shows in the sums
+    expected = _bincount_reference(points, 0.9)
+    for chunk in (sampling._CHUNK, 4096, 777):
+        monkeypatch.setattr(sampling, "_CHUNK", chunk)
+        centroids, inverse = sampling.voxel_downsample(points, 0.9)
+        assert inverse.dtype == np.int32 and np.array_equal(inverse, expected[1])
+        assert centroids.tobytes() == expected[0].tobytes()
+
+
+def test_grids_keep_the_targets_index_only() -> None:
+    rng = np.random.default_rng(10)
+    source, target = _scan(rng, 20_000), _scan(rng, 20_000)
+    grids = Grids(source, target, 0.01)
+    down, kept = grids.get("source", 0.05)
+    assert kept is None and np.array_equal(down, sampling.voxel_downsample(source, 0.05)[0])
+    assert np.array_equal(grids.cells("source", 0.05), sampling.voxel_downsample(source, 0.05)[1])
+    cells = grids.get("target", 0.05)[1]
+    assert cells is not None and grids.cells("target", 0.05) is cells
+    assert np.array_equal(cells, sampling.voxel_downsample(target, 0.05)[1])

@@ -39,14 +39,21 @@ def _cells(points: FloatArray, origin: FloatArray, voxel: float) -> np.ndarray:
     return cells
 
 
-def _keys(points: FloatArray, origin: FloatArray, voxel: float, extent_cells: np.ndarray) -> np.ndarray:
+def _keys(
+    points: FloatArray, origin: FloatArray, voxel: float, extent_cells: np.ndarray, dtype: type = np.int64
+) -> np.ndarray:
     """Each point's row-major cell key (``np.ravel_multi_index`` of its cell), chunk by chunk: the (N, d)
-    cells are never held at once."""
-    keys = np.empty(points.shape[0], dtype=np.int64)
+    cells are never held at once. ``dtype``: int32 when the grid has fewer than 2**31 cells (half the bytes)."""
+    keys: np.ndarray = np.empty(points.shape[0], dtype=dtype)
     for start in range(0, points.shape[0], _CHUNK):
         cells = _cells(points[start : start + _CHUNK], origin, voxel)
         keys[start : start + _CHUNK] = np.ravel_multi_index(cells.T, extent_cells)
     return keys
+
+
+def _index_type(count: float) -> type:
+    """int32 for indices below ``count`` when they fit (half the bytes of int64), else intp."""
+    return np.int32 if count < 2**31 else np.intp
 
 
 def voxel_downsample(points: FloatArray, voxel: float) -> tuple[FloatArray, np.ndarray]:
@@ -58,22 +65,42 @@ def voxel_downsample(points: FloatArray, voxel: float) -> tuple[FloatArray, np.n
     size = float(np.prod(extent_cells.astype(float)))
     if size <= max(_DENSE_CELLS, _DENSE_PER_POINT * points.shape[0]):
         # A dense count over the grid's cells, O(N): the occupied cells in key order are the sorted unique
-        # keys, so the same inverse as the sort below (and, summed by the same bincount, the same centroids).
-        keys = _keys(points, origin, voxel, extent_cells)
+        # keys, so the same inverse as the sort below (and, summed in the same order, the same centroids).
+        keys = _keys(points, origin, voxel, extent_cells, _index_type(size))
         occupied = np.zeros(int(size), dtype=bool)  # a flag per cell: 1 byte, not bincount's 8-byte count
         occupied[keys] = True
-        inverse = (np.cumsum(occupied) - 1)[keys]
-        del keys, occupied
+        rank: np.ndarray = np.cumsum(occupied, dtype=_index_type(size))  # each occupied cell's number, plus one
+        del occupied
+        rank -= 1
+        for start in range(0, keys.shape[0], _CHUNK):  # each key becomes its cell's number, in place
+            keys[start : start + _CHUNK] = rank[keys[start : start + _CHUNK]]
+        inverse = keys
+        del keys, rank
     elif size < 2**62:
         _, inverse = np.unique(_keys(points, origin, voxel, extent_cells), return_inverse=True)
     else:  # a huge grid: fall back to unique rows
         _, inverse = np.unique(_cells(points, origin, voxel), axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
-    counts = np.bincount(inverse)
-    centroids = np.column_stack([np.bincount(inverse, weights=points[:, k]) for k in range(points.shape[1])])
-    if counts.size < 2**31:  # each point's cell is kept as long as the grid: half the bytes
-        inverse = inverse.astype(np.int32)
-    return centroids / counts[:, None], inverse
+    cells = int(inverse.max()) + 1 if inverse.size else 0
+    if inverse.dtype != _index_type(cells):  # each point's cell is kept as long as the grid: half the bytes
+        inverse = inverse.astype(_index_type(cells))
+    return _centroids(points, inverse, cells), inverse
+
+
+def _centroids(points: FloatArray, inverse: np.ndarray, cells: int) -> FloatArray:
+    """Each cell's mean point: the sums of ``np.bincount(inverse, weights=column)``, the same bits (one
+    sequential sum per cell, in point order), accumulated chunk by chunk with ``np.add.at``: it adds in
+    index order too, and takes the int32 inverse and the strided columns as they are, where bincount makes an
+    intp copy of the inverse and a contiguous copy of the column (10M points: 152 MB) for each of its calls."""
+    d = points.shape[1]
+    counts = np.zeros(cells, dtype=np.int64)
+    sums = np.zeros((d, cells))
+    for start in range(0, points.shape[0], _CHUNK):
+        index = inverse[start : start + _CHUNK]
+        np.add.at(counts, index, 1)
+        for k in range(d):
+            np.add.at(sums[k], index, points[start : start + _CHUNK, k])
+    return sums.T / counts[:, None]
 
 
 def median_spacing(points: FloatArray, sample: int = _SPACING_SAMPLE, tree: Any = None) -> float:

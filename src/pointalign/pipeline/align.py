@@ -240,7 +240,8 @@ def align(source: Any, target: Any = None, options: AlignOptions | None = None, 
             viewed = _with_viewpoints(opts, data["inputs"])
             if _is_path(source) and _is_path(target):  # read here: nobody else holds the points
                 held = HeldPair(src, dst)  # big float32 clouds held narrow (pipeline/held_clouds.py)
-                x = y = src = dst = data["source"] = data["target"] = data["cloud"] = None
+                x = y = data["source"] = data["target"] = data["cloud"] = None
+                del src, dst
             try:
                 registered = _register_clouds(x, y, data["pairing"], viewed, diagonal, init, held)
             except SpanError as exc:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..core.features import Neighbourhood, estimate_normals, narrower, neighbourhoods
@@ -45,16 +47,29 @@ class Grids:
         self.clouds = {"source": source, "target": target}
         self.spacing = spacing  # the target's median point spacing
         self.features = features
-        self._made: dict[tuple[str, float], tuple[np.ndarray, np.ndarray]] = {}
+        self._made: dict[tuple[str, float], tuple[np.ndarray, np.ndarray | None]] = {}
         self._normals: dict[tuple[str, float], np.ndarray] = {}
         self._found: dict[tuple[str, float], Neighbourhood] = {}
 
-    def get(self, cloud: str, voxel: float) -> tuple[np.ndarray, np.ndarray]:
-        """(centroids, index of each point's centroid) of ``cloud`` ('source' or 'target') at ``voxel``."""
+    KEEPS_CELLS = ("target",)  # the clouds whose point-to-centroid index is kept (the fine ICP's finer target grid)
+
+    def get(self, cloud: str, voxel: float) -> tuple[np.ndarray, Any]:
+        """(centroids, index of each point's centroid) of ``cloud`` ('source' or 'target') at ``voxel``.
+
+        Only the target's index is kept with its grid: the source's (10M points: 38 MB, at the peak of the
+        run) is None here (typed Any: the target's is an array), and ``cells`` makes it again when something
+        needs it."""
         key = (cloud, voxel)
         if key not in self._made:
-            self._made[key] = voxel_downsample(self.clouds[cloud], voxel)
+            centroids, cells = voxel_downsample(self.clouds[cloud], voxel)
+            self._made[key] = (centroids, cells if cloud in self.KEEPS_CELLS else None)
         return self._made[key]
+
+    def cells(self, cloud: str, voxel: float) -> np.ndarray:
+        """The index of each point of ``cloud``'s centroid at ``voxel`` (made again, the same numbers, where
+        the grid does not keep it)."""
+        kept = self.get(cloud, voxel)[1]
+        return kept if kept is not None else voxel_downsample(self.clouds[cloud], voxel)[1]
 
     def neighbourhood(self, cloud: str, voxel: float) -> Neighbourhood:
         """The FPFH's neighbourhoods (``FEATURES``) of the grid's centroids."""
