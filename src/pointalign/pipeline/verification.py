@@ -37,7 +37,6 @@ MAX_FREE_SPACE = 0.10  # share of moved points in space the other scanner saw th
 MAX_LOG10_FALSE_ALARMS = 0.0  # the consensus beats what chance gives (a-contrario, log10 NFA < 0)
 
 _SAMPLE = 6000  # points of each cloud the signals are measured on (strided: deterministic)
-_BACKWARD_LEAF = 1024  # points per leaf of the moved source's tree (a few thousand queries)
 
 
 @dataclass(frozen=True)
@@ -97,16 +96,16 @@ def _strided_index(n: int, count: int = _SAMPLE) -> np.ndarray:
 def _backward_distances(
     moved_all: np.ndarray | None, moving: Any, transform: Transform, queries: np.ndarray, distance: float
 ) -> np.ndarray:
-    """Each query's distance to the nearest moved source point within ``distance`` (else inf), on a k-d tree
-    of the moved source made for these few thousand queries and dropped (leaves of 1024 points: 10M points
-    are built in 0.7 s instead of 1.0 s with leaves of 64, and queried as fast; the answers do not depend on
-    the leaves)."""
-    from ..core.nearest import NearestTree
+    """For the overlap of the target: 0 for each query with a moved source point within ``distance``, inf for
+    the others, as a k-d tree of the moved source answers it (pipeline/backward_overlap.py: without building
+    one for a big source; its points are in Z-order there)."""
+    from .backward_overlap import within
 
     if moved_all is not None:
-        return NearestTree(moved_all).nearest(queries, distance)[0]
-    tree = NearestTree(moving.moved(transform), coherent=True, leafsize=_BACKWARD_LEAF)
-    return tree.nearest(queries, distance)[0]
+        found = within(moved_all, queries, distance)
+    else:
+        found = within(moving.moved(transform), queries, distance, coherent=True)
+    return np.where(found, 0.0, np.inf)
 
 
 def _threshold_signal(value: float | None, threshold: float, larger_is_better: bool, reason: str) -> Signal:
