@@ -31,7 +31,9 @@ def read_las(path: str, data: bytes, digest: str, extension: str) -> Cloud:
         raise InputError(f"{path}: cannot read the {extension.upper()} file ({type(exc).__name__}: {exc})") from None
     if len(las.points) == 0:
         raise InputError(f"{path}: the {extension.upper()} file has no points")
-    points = np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)]).astype(np.float64)
+    points = np.empty((len(las.points), 3))  # each scaled column converted into place: one column at a time
+    for k, column in enumerate((las.x, las.y, las.z)):
+        points[:, k] = np.asarray(column)
     attributes = {
         name: np.asarray(las[name]).copy() for name in las.point_format.dimension_names if name not in ("X", "Y", "Z")
     }

@@ -191,7 +191,13 @@ def read_pcd(path: str, data: bytes, digest: str) -> Cloud:
         raise InputError(f"{path}: unknown PCD DATA type {mode!r}")
     if count == 0:
         raise InputError(f"{path}: the PCD file has no points")
-    points = np.column_stack([records[a].astype(np.float64) for a in ("x", "y", "z")])
+    columns = [records[a] for a in ("x", "y", "z")]
+    if all(column.ndim == 1 for column in columns):  # each column converted into place: no float64 temporaries
+        points = np.empty((count, 3))
+        for k, column in enumerate(columns):
+            points[:, k] = column
+    else:
+        points = np.column_stack([column.astype(np.float64) for column in columns])
     attributes = {
         name: np.ascontiguousarray(records[name])
         for name in dtype.names  # type: ignore[union-attr]

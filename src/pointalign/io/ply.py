@@ -78,7 +78,8 @@ def _header(path: str, data: bytes, size: int | None = None) -> tuple[str, list[
     if found is None:
         raise InputError(f"{path}: PLY header has no end_header line")
     end = found.start()
-    body = data.index(b"\n", end) + 1 if b"\n" in data[end:] else len(data)
+    newline = data.find(b"\n", end)  # not ``in data[end:]``: a copy of the whole body (10M points: 120 MB)
+    body = newline + 1 if newline >= 0 else len(data)
     lines = data[:end].decode("ascii", errors="replace").splitlines()
     fmt = ""
     elements: list[_Element] = []
