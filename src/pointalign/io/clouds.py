@@ -23,6 +23,7 @@ from .text_cloud import (
     text_cloud_bytes,
 )
 
+_HASHING = "<hashing>"  # the readers' digest until the hash is done (read_cloud puts the hash in its place)
 CLOUD_EXTENSIONS = ("ply", "pcd", *TEXT_EXTENSIONS, "npy", *MESH_EXTENSIONS, "las", "laz", "e57")
 
 
@@ -42,23 +43,27 @@ def read_cloud(path: str, nan: str = "error") -> Cloud:
     data, digest = read_bytes(path)
     if not data:
         raise InputError(f"{path}: the file is empty")
+    # The file's SHA-256 is computed on a thread (io.files.Digest) while the reader parses: asked for after.
     if ext == "ply":
-        cloud = read_ply(path, data, digest.hexdigest())
+        cloud = read_ply(path, data, _HASHING)
     elif ext == "pcd":
-        cloud = read_pcd(path, data, digest.hexdigest())
+        cloud = read_pcd(path, data, _HASHING)
     elif ext in TEXT_EXTENSIONS:
-        cloud = read_text_cloud(path, data, digest.hexdigest(), ext)
+        cloud = read_text_cloud(path, data, _HASHING, ext)
     elif ext == "npy":
-        cloud = read_npy_cloud(path, data, digest.hexdigest())
+        cloud = read_npy_cloud(path, data, _HASHING)
     elif ext in MESH_EXTENSIONS:
-        cloud = read_mesh(path, data, digest.hexdigest(), ext)
+        cloud = read_mesh(path, data, _HASHING, ext)
     elif ext == "e57":
         from .e57 import read_e57
 
-        cloud = read_e57(path, data, digest.hexdigest())
+        cloud = read_e57(path, data, _HASHING)
     else:
-        cloud = read_las(path, data, digest.hexdigest(), ext)
-    return _finite(cloud, nan)
+        cloud = read_las(path, data, _HASHING, ext)
+    cloud = _finite(cloud, nan)
+    if cloud.info.sha256 == _HASHING:
+        cloud = replace(cloud, info=replace(cloud.info, sha256=digest.hexdigest()))
+    return cloud
 
 
 def _finite(cloud: Cloud, nan: str) -> Cloud:
