@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..core.features import estimate_normals
+from ..core.order_statistics import median_within
 from ..core.ransac import chance_inlier_probability
 from ..core.transform import Transform
 from ..core.verification_signals import (
@@ -22,7 +23,6 @@ from ..core.verification_signals import (
     log10_false_alarms,
     normal_agreement,
     overlap,
-    residual_sharpness,
 )
 
 CONFIDENT, AMBIGUOUS, UNSUPPORTED = "confident", "ambiguous", "unsupported"
@@ -176,7 +176,9 @@ def verify(
     if moving is not None:
         moving.release()  # the caller's next pose moves the source again
     # 2. Residual sharpness, on the overlap.
-    sharp = residual_sharpness(np.asarray(source_distances, dtype=np.float64), distance)
+    # core.verification_signals.residual_sharpness's number, without its copy of the inliers' residuals
+    middle = median_within(np.asarray(source_distances, dtype=np.float64), distance)
+    sharp = middle / distance if middle is not None else None
     signals["residual_sharpness"] = _threshold_signal(
         sharp,
         MAX_SHARPNESS,
