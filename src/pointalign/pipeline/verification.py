@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from ..core.bounded_median import median_within
 from ..core.features import estimate_normals
-from ..core.order_statistics import median_within
 from ..core.ransac import chance_inlier_probability
 from ..core.transform import Transform
 from ..core.verification_signals import (

@@ -1,11 +1,11 @@
-"""core/order_statistics.py: the same float as np.median, whatever the values."""
+"""core/bounded_median.py: the same float as np.median, whatever the values."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pointalign.core.order_statistics import median_within
+from pointalign.core.bounded_median import median_within
 
 
 def _expected(values: np.ndarray, bound: float) -> float | None:
