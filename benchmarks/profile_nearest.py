@@ -34,7 +34,7 @@ STAGES = (  # (module, function, what it is)
     ("pointalign.pipeline.register", "fine_icp", "fine ICP (15k source points, fine target)"),
     ("pointalign.pipeline.refine", "planned_fine_target", NESTED + "the fine target (its grid, normals, tree)"),
     ("pointalign.pipeline.residual_pass", "MovedSource.distances", "residual of every source point (statistics)"),
-    ("pointalign.pipeline.residual_pass", "MovedSource.tree", "k-d tree of the moved source (verification)"),
+    ("pointalign.pipeline.backward_overlap", "within", "target's overlap with the moved source (verification)"),
     ("pointalign.pipeline.register", "_verify", "verification signals"),
 )
 

@@ -43,9 +43,6 @@ def test_moved_source_residuals_are_the_plain_queries_bit_for_bit(monkeypatch, n
         assert np.isinf(found).any() != exact  # far points exist: inf unless asked for
         index = np.array([5, 0, 5, source.shape[0] - 1, 17])  # unsorted, repeated
         assert np.array_equal(moving.rows(pose, index), pose.apply(source)[index])
-        probe = target[::7]
-        plain = NearestTree(pose.apply(source)).nearest(probe, 0.05)[0]
-        assert np.array_equal(moving.tree(pose).nearest(probe, 0.05)[0], plain)
         moving.release()
 
 

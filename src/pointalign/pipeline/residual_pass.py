@@ -1,11 +1,11 @@
-"""The source moved by a pose, its residuals against the target's tree, and its own tree, for one pose
-after another (the registration's answer, then any fallback pose the verification tries).
+"""The source moved by a pose and its residuals against the target's tree, for one pose after another
+(the registration's answer, then any fallback pose the verification tries).
 
 The source is put in Z-order once; each pose moves it in that order (a rigid motion keeps near points
 near), so the residual pass queries the target's tree in a cache-friendly order without sorting 10M
-queries again, and the verification's tree of the moved source is built on points already in order
-(a k-d tree of 10M points in random order takes 3x as long to build). Every answer is each point's own
-exact distance: the order changes the speed, never the numbers.
+queries again, and the verification's backward overlap (pipeline/backward_overlap.py) reads the same
+moved points, already in order. Every answer is each point's own exact distance: the order changes the
+speed, never the numbers.
 """
 
 from __future__ import annotations
@@ -34,7 +34,6 @@ class MovedSource:
         self._ordered = False
         self._pose: Transform | None = None
         self._moved: np.ndarray | None = None  # the moved points, or (``_pose`` None) the source in Z-order
-        self._tree: NearestTree | None = None
         self._early: threading.Thread | None = None
         self._failure: BaseException | None = None
         if early and self.n >= _EARLY:
@@ -71,7 +70,6 @@ class MovedSource:
         """The source points moved by ``pose``, in Z-order."""
         self._wait()
         if self._pose is not pose:
-            self._tree = None
             order = self.order()
             gathered = self._pose is None and self._moved is not None  # the early thread's gathered source
             moved = self._moved if self._moved is not None else np.empty_like(self.source, dtype=np.float64)
@@ -93,7 +91,7 @@ class MovedSource:
         ``exact`` the rest (the part of a scan outside the overlap) are answered by an unbounded pass on the
         same tree; without it they stay ``inf``: the statistics only use the points within ``near``."""
         if self.n >= _EARLY:
-            release_free_memory()  # the peak of a big run comes next: the tree of the moved source
+            release_free_memory()  # the peak of a big run comes next: the residual pass and the verification
         moved, order = self.moved(pose), self.order()
         bound = near * (1.0 + 1e-9)  # a hair past: a point at exactly ``near`` is found
         if order is None:
@@ -108,14 +106,6 @@ class MovedSource:
             distances[far] = tree.distances(self.rows(pose, far))
         return distances
 
-    def tree(self, pose: Transform) -> NearestTree:
-        """A k-d tree of the source moved by ``pose`` (its points already in order)."""
-        moved = self.moved(pose)
-        if self._tree is None:
-            # leaves of 64: a quarter of the nodes (10M points: 65 MB less, 0.2 s), for a few thousand queries
-            self._tree = NearestTree(moved, coherent=True, leafsize=64)
-        return self._tree
-
     def rows(self, pose: Transform, index: np.ndarray) -> np.ndarray:
         """The moved points of the source points ``index`` (the caller's numbering)."""
         moved, order = self.moved(pose), self.order()
@@ -127,14 +117,10 @@ class MovedSource:
         at = at[np.argsort(order[at], kind="stable")]  # ...listed by their own number
         return moved[at[np.searchsorted(order[at], index)]]
 
-    def forget_tree(self) -> None:
-        """Drop the moved source's tree (the moved points stay)."""
-        self._tree = None
-
     def release(self) -> None:
-        """Drop the moved points and their tree (the Z-order stays)."""
+        """Drop the moved points (the Z-order stays)."""
         self._wait()
-        self._pose = self._moved = self._tree = None
+        self._pose = self._moved = None
 
 
 def _apply(pose: Transform, points: np.ndarray, out: np.ndarray) -> None:
