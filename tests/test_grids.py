@@ -75,7 +75,12 @@ def test_grids_keep_the_targets_index_only() -> None:
     grids = Grids(source, target, 0.01)
     down, kept = grids.get("source", 0.05)
     assert kept is None and np.array_equal(down, sampling.voxel_downsample(source, 0.05)[0])
-    assert np.array_equal(grids.cells("source", 0.05), sampling.voxel_downsample(source, 0.05)[1])
     cells = grids.get("target", 0.05)[1]
-    assert cells is not None and grids.cells("target", 0.05) is cells
+    assert cells is not None and grids.get("target", 0.05)[1] is cells
     assert np.array_equal(cells, sampling.voxel_downsample(target, 0.05)[1])
+
+
+def test_voxel_centroids_are_c_ordered_rows() -> None:
+    points = np.random.default_rng(11).uniform(0, 10, (5000, 3))
+    centroids, _ = sampling.voxel_downsample(points, 0.9)
+    assert centroids.flags.c_contiguous  # rows as the points are: reductions over them keep numpy's order

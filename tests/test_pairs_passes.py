@@ -248,3 +248,23 @@ def test_a_big_csv_with_a_weight_a_gap_or_a_huge_value_goes_the_general_way(cli,
     huge.write_text("\n".join(text[:30_000]) + "\n")
     beyond = cli("align", huge, "-q")
     assert beyond.code == 2 and "beyond" in beyond.err
+
+
+def test_a_big_csv_with_a_byte_order_mark_is_read_as_without_it(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(14)
+    source = rng.uniform(0, 50, (40_000, 3))
+    plain = _write_csv(tmp_path / "plain.csv", "sx,sy,sz,tx,ty,tz", np.hstack([source, source + 1.0]))
+    marked = tmp_path / "marked.csv"
+    marked.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())  # Excel's "CSV UTF-8"
+    assert marked.stat().st_size > 1 << 20  # the polars path
+    with_mark, without = _document(cli, marked), _document(cli, plain)
+    for document in (with_mark, without):
+        document.pop("inputs")  # the names and hashes differ
+    assert with_mark == without
+
+
+def test_the_sums_and_the_adjustment_of_no_pairs_are_numpys() -> None:
+    assert np.array_equal(passes.row_sums(np.empty((0, 3))), np.zeros(3))
+    empty = np.empty((0, 3))
+    adjustment = adjust(Transform.identity(3), empty, empty, "rigid")
+    assert adjustment.sigma0 is None and adjustment.redundancy == -6

@@ -68,3 +68,14 @@ def test_plainly_finite_sends_every_doubtful_cloud_to_the_full_checks() -> None:
         bad[4, 1] = value
         assert not _plainly_finite(bad)
     assert not _plainly_finite(np.zeros((0, 3)))
+
+
+def test_a_one_point_last_chunk_moves_as_pose_apply_does(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    # numpy hands a one-row product to gemv, whose rounding differs from gemm's: no chunk is one row
+    monkeypatch.setattr(residual_pass, "_CHUNK", 777)
+    source, _ = _clouds(2 * (3 * 777 + 1))
+    assert source.shape[0] % 777 == 1
+    pose = _pose(7.0)
+    moving = MovedSource(source)
+    everything = np.arange(source.shape[0])
+    assert moving.rows(pose, everything).tobytes() == pose.apply(source).tobytes()

@@ -4,8 +4,8 @@ np.percentile copies the array and partitions the copy; for 10M residuals that i
 passes. The percentiles need only a few order statistics: a strided sample brackets each one, one pass of
 blocks counts the values below each bracket and gathers those inside it (a few thousand), and a partition of
 those gives the exact order statistic, which numpy's linear interpolation (copied below, numpy 2.x
-``_quantile`` / ``_get_indexes`` / ``_lerp``) turns into the same bits. Should a bracket miss (it cannot
-with finite values, but the sample is a guess), or should the values hold a NaN, np.percentile answers.
+``_quantile`` / ``_get_indexes`` / ``_lerp``) turns into the same bits. Should a bracket miss (rare: the
+sample is a guess; it is checked), or should the values hold a NaN, np.percentile answers.
 The mean square follows numpy's pairwise summation tree (core.passes).
 """
 

@@ -29,10 +29,12 @@ _PAIRWISE_LEAF = 1 << 16  # numpy's pairwise sum below this many values is left 
 _TILE = 1024  # row groups for the column-wise min/max (see column_reach)
 
 
-def blocks(n: int) -> list[tuple[int, int]]:
-    """(start, end) of ``BLOCK``-row blocks of ``n`` rows, the last one of at least two rows: numpy answers a
+def blocks(n: int, size: int = BLOCK) -> list[tuple[int, int]]:
+    """(start, end) of ``size``-row blocks of ``n`` rows, the last one of at least two rows: numpy answers a
     one-row product by another kernel (gemv), whose rounding differs from gemm's."""
-    starts = list(range(0, n, BLOCK))
+    starts = list(range(0, n, size))
+    if not starts:
+        return []
     if len(starts) > 1 and n - starts[-1] < 2:
         starts.pop()
     return list(zip(starts, [*starts[1:], n], strict=True))
@@ -67,10 +69,12 @@ def residuals_and_squares(
 
 
 def row_sums(points: FloatArray, scratch: FloatArray | None = None) -> FloatArray:
-    """``np.add.reduce(points, axis=0)`` of (n, d) float64 points, n > 0: the rows added in order
+    """``np.add.reduce(points, axis=0)`` of (n, d) float64 points: the rows added in order
     (x_0 + x_1 + ...), as ``np.add.accumulate`` down each column makes them (numpy's own loop runs d values
     per call: slow). ``scratch`` is any (n,) float64 buffer for the running sums (its values are lost)."""
     n, d = points.shape
+    if n == 0:
+        return np.zeros(d)  # numpy's sum of no rows
     running = np.empty(n) if scratch is None else scratch
     sums = np.empty(d)
     for j in range(d):

@@ -100,7 +100,7 @@ def _centroids(points: FloatArray, inverse: np.ndarray, cells: int) -> FloatArra
         np.add.at(counts, index, 1)
         for k in range(d):
             np.add.at(sums[k], index, points[start : start + _CHUNK, k])
-    return sums.T / counts[:, None]
+    return np.ascontiguousarray(sums.T) / counts[:, None]  # C-ordered rows, as the points are
 
 
 def median_spacing(points: FloatArray, sample: int = _SPACING_SAMPLE, tree: Any = None) -> float:

@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from .bounded_median import median_within
 from .ransac import log_tail_bound
 from .transform import FloatArray
 
@@ -29,8 +30,8 @@ def residual_sharpness(residuals: FloatArray, distance: float) -> float | None:
     whole ball (points uniform in a ball of radius d have a median distance of 0.79 d, uniform near a
     plane 0.5 d). None when there are no inliers.
     """
-    inside = residuals[residuals <= distance]  # a copy: the median may reorder it in place
-    return float(np.median(inside, overwrite_input=True)) / distance if inside.size else None
+    middle = median_within(np.asarray(residuals, dtype=np.float64), distance)  # np.median's float, no copy
+    return middle / distance if middle is not None else None
 
 
 def normal_agreement(source_normals: FloatArray, target_normals: FloatArray) -> float | None:

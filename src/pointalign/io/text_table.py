@@ -166,6 +166,7 @@ def _polars_frame(path: str, data: bytes, text_columns: set[str]) -> PolarsParse
     """The fast path's parse for big files; None whenever polars cannot parse the file as the spec would."""
     import polars as pl
 
+    data = data.removeprefix(b"\xef\xbb\xbf")  # a UTF-8 byte-order mark (Excel's CSV), as parse_text drops it
     if b"#" in data:
         data = _COMMENT.sub(b"", data)
     head = data[: 1 << 16].decode("utf-8", errors="replace").splitlines()
@@ -203,6 +204,9 @@ def _polars_frame(path: str, data: bytes, text_columns: set[str]) -> PolarsParse
         return None
     if frame.width != width or frame.height == 0:
         return None
+    numeric = [n for i, n in enumerate(columns) if i not in text_idx]
+    if frame.columns != columns or any(frame.schema[n] != pl.Float64 for n in numeric):
+        return None  # polars named or typed a column otherwise than the header says: ask the spec
     return PolarsParse(frame, delimiter, first_tokens if has_header else None, columns, text_idx)
 
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..core.moments import rowwise
 from ..core.nearest import NearestTree, z_order
+from ..core.passes import blocks
 from ..core.transform import Transform
 
 _CHUNK = 1 << 18  # points moved at once: the temporaries stay a few MB
@@ -73,8 +74,7 @@ class MovedSource:
             order = self.order()
             gathered = self._pose is None and self._moved is not None  # the early thread's gathered source
             moved = self._moved if self._moved is not None else np.empty_like(self.source, dtype=np.float64)
-            for start in range(0, self.n, _CHUNK):
-                stop = min(self.n, start + _CHUNK)
+            for start, stop in blocks(self.n, _CHUNK):  # never a one-row product: the same bits as pose.apply
                 if gathered:
                     rows = moved[start:stop]
                 else:

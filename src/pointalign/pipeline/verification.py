@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 
-from ..core.bounded_median import median_within
 from ..core.features import estimate_normals
 from ..core.ransac import chance_inlier_probability
 from ..core.transform import Transform
@@ -23,6 +22,7 @@ from ..core.verification_signals import (
     log10_false_alarms,
     normal_agreement,
     overlap,
+    residual_sharpness,
 )
 
 CONFIDENT, AMBIGUOUS, UNSUPPORTED = "confident", "ambiguous", "unsupported"
@@ -176,9 +176,7 @@ def verify(
     if moving is not None:
         moving.release()  # the caller's next pose moves the source again
     # 2. Residual sharpness, on the overlap.
-    # core.verification_signals.residual_sharpness's number, without its copy of the inliers' residuals
-    middle = median_within(np.asarray(source_distances, dtype=np.float64), distance)
-    sharp = middle / distance if middle is not None else None
+    sharp = residual_sharpness(source_distances, distance)
     signals["residual_sharpness"] = _threshold_signal(
         sharp,
         MAX_SHARPNESS,

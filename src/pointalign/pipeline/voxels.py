@@ -59,19 +59,12 @@ class Grids:
         """(centroids, index of each point's centroid) of ``cloud`` ('source' or 'target') at ``voxel``.
 
         Only the target's index is kept with its grid: the source's (10M points: 38 MB, at the peak of the
-        run) is None here (typed Any: the target's is an array), and ``cells`` makes it again when something
-        needs it."""
+        run) is None here (typed Any: the target's is an array); sampling.voxel_downsample makes it again."""
         key = (cloud, voxel)
         if key not in self._made:
             centroids, cells = voxel_downsample(self.clouds[cloud], voxel)
             self._made[key] = (centroids, cells if cloud in self.KEEPS_CELLS else None)
         return self._made[key]
-
-    def cells(self, cloud: str, voxel: float) -> np.ndarray:
-        """The index of each point of ``cloud``'s centroid at ``voxel`` (made again, the same numbers, where
-        the grid does not keep it)."""
-        kept = self.get(cloud, voxel)[1]
-        return kept if kept is not None else voxel_downsample(self.clouds[cloud], voxel)[1]
 
     def neighbourhood(self, cloud: str, voxel: float) -> Neighbourhood:
         """The FPFH's neighbourhoods (``FEATURES``) of the grid's centroids."""
