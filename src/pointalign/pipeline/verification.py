@@ -146,7 +146,7 @@ def verify(
 
     # 1. Overlap both ways.
     if source_distances is None:
-        sample = moved_rows(np.arange(0, source.shape[0], max(1, -(-source.shape[0] // _SAMPLE))))
+        sample = moved_rows(_strided_index(source.shape[0]))
         source_distances = target_tree.nearest(sample, distance)[0]
     forward = overlap(source_distances, distance) or 0.0  # no points measured: no overlap shown
     target_sample = _strided(target)
@@ -168,7 +168,7 @@ def verify(
     )
     # The rows of the moved source the rest measures, taken now: then the moved points can go (10M: 229 MB,
     # before the residual sharpness's copy of the residuals).
-    probe_index = np.arange(0, source.shape[0], max(1, -(-source.shape[0] // _SAMPLE)))
+    probe_index = _strided_index(source.shape[0])
     probe = moved_rows(probe_index)
     n = source.shape[0]  # the free-space signal's samples of the moved source (a scanner's position known)
     seen_from_target = moved_rows(_strided_index(n)) if evidence.target_viewpoint is not None else None
