@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -147,7 +146,7 @@ def _median(samples: list[tuple[float, ...]]) -> tuple[float, ...]:
     return tuple(float(np.median([s[i] for s in samples])) for i in range(len(samples[0])))
 
 
-def _run(args: list[str], repeat: int, env: dict[str, str]) -> tuple[float, float, float, Transform]:
+def _run(args: list[str], repeat: int) -> tuple[float, float, float, Transform]:
     return _run_with_output(args, repeat)[0]
 
 
@@ -177,21 +176,20 @@ def compare(
     nearest_only: bool = False,
 ) -> list[tuple]:
     python = [sys.executable]
-    env = dict(os.environ)
     if nearest_only:
-        return compare_nearest(source, target, truth, label, repeat, folder, env)
+        return compare_nearest(source, target, truth, label, repeat, folder)
     # --pairing features said: two clouds of equal counts are otherwise paired by index (a known defect)
     command = [*python, "-m", "pointalign", "align", str(source), str(target), "--pairing", "features", "--json", "-q"]
     ours, document = _run_with_output(command, repeat)
     voxel = json.loads(document)["pairing_detail"]["voxel"]
     rows = [row(f"{label}: pointalign align (features + ICP), voxel {voxel:.3g}", ours, truth, None)]
     if open3d:
-        theirs = _run([*python, "-c", OPEN3D, str(source), str(target), str(voxel)], repeat, env)
+        theirs = _run([*python, "-c", OPEN3D, str(source), str(target), str(voxel)], repeat)
         rows.append(row(f"{label}: Open3D pipeline, same voxel", theirs, truth, ours[:3]))
     else:
         skipped = "skipped (--open3d-up-to): at 10M it took 112 s of CPU (issue #12)"
         rows.append((f"{label}: Open3D pipeline, same voxel", skipped))
-    return rows + compare_nearest(source, target, truth, label, repeat, folder, env, voxel)
+    return rows + compare_nearest(source, target, truth, label, repeat, folder, voxel)
 
 
 def compare_nearest(
@@ -201,7 +199,6 @@ def compare_nearest(
     label: str,
     repeat: int,
     folder: Path,
-    env: dict[str, str],
     voxel: float | None = None,
 ) -> list[tuple]:
     """``--pairing nearest --init`` against small_gicp's GICP from the same start, at pointalign's voxel (the two
@@ -244,7 +241,7 @@ def _comparable(
     )
     errors = ", ".join(f"/{kk} {d:.3f}" for d, kk, _ in tried)
     name = f"{label}: small_gicp {kind} at voxel/{k} = {voxel / k:.3g}, {what} (deg: {errors})"
-    return row(name, _run(command, repeat, {}), truth, ours[:3])
+    return row(name, _run(command, repeat), truth, ours[:3])
 
 
 def bunny_truth(source: str, target: str) -> Transform:

@@ -12,6 +12,7 @@ other layout behave exactly as before.
 from __future__ import annotations
 
 import hashlib
+import os
 from typing import Any
 
 import numpy as np
@@ -56,8 +57,6 @@ def read_npy_pairs(path: str) -> tuple[np.ndarray, np.ndarray, str] | None:
 
 
 def _read(handle: Any) -> tuple[np.ndarray, np.ndarray, str] | None:
-    import os
-
     size = os.fstat(handle.fileno()).st_size
     if size < FAST_FROM_BYTES:
         return None
