@@ -121,7 +121,7 @@ def lidar_pair() -> tuple[str, str]:
 
 def million_point_scans() -> tuple[str, str]:
     """bun045 and bun000 each resampled to about 1M points (jittered copies, shuffled), binary PLY."""
-    from pointalign.io.clouds import read_cloud
+    from pointalign.io.clouds.formats import read_cloud
 
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as folder:

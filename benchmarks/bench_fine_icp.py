@@ -1,5 +1,5 @@
 """The fine ICP level's cost against the target's size: bench_scale's densified LiDAR pair at 100k, 1M and 3M
-points per cloud, the fine level (15k source points) against the fine target (pipeline.fine_target: a voxel grid
+points per cloud, the fine level (15k source points) against the fine target (pipeline.clouds.fine_target: a voxel grid
 of at most 1M strided points when the target is dense) and against the full target, from the same coarse result.
 
 CPU seconds of the level (process time, median of ``--repeat``), its iterations, the CPU per iteration, the time
@@ -33,17 +33,17 @@ def measure(count: int, repeat: int) -> list[tuple[str, str]]:
     from bench_scale import NUDGE, densified_pair, error
 
     from pointalign.core.nearest import NearestTree
-    from pointalign.io.clouds import read_cloud
-    from pointalign.pipeline import fine_target as fine_module
+    from pointalign.io.clouds.formats import read_cloud
+    from pointalign.pipeline.clouds import fine_target as fine_module
+    from pointalign.pipeline.clouds.refine import coarse_icp, fine_icp, icp_plan, planned_fine_target
+    from pointalign.pipeline.clouds.registration import _reference
+    from pointalign.pipeline.clouds.voxels import Grids, automatic_voxel
     from pointalign.pipeline.options import AlignOptions
-    from pointalign.pipeline.refine import coarse_icp, fine_icp, icp_plan, planned_fine_target
-    from pointalign.pipeline.register import _reference
-    from pointalign.pipeline.voxels import Grids, automatic_voxel
 
     with tempfile.TemporaryDirectory() as name:
         source_path, target_path, truth = densified_pair(Path(name), count)
         source, target = read_cloud(str(source_path)).points, read_cloud(str(target_path)).points
-    # the local frames of pipeline.register
+    # the local frames of pipeline.clouds.registration
     source_origin, target_origin = _reference(source), _reference(target)
     source, target = source - source_origin, target - target_origin
     to_local, from_local = Transform(np.eye(3), -target_origin), Transform(np.eye(3), source_origin)

@@ -116,8 +116,8 @@ def main() -> None:
     if not SCANS.is_dir():
         print("../shared/realdata is absent: nothing to measure")
         return
-    from pointalign.io.clouds import read_cloud
-    from pointalign.pipeline.voxels import automatic_voxel
+    from pointalign.io.clouds.formats import read_cloud
+    from pointalign.pipeline.clouds.voxels import automatic_voxel
 
     voxel = automatic_voxel(read_cloud(str(SCANS / "bun000.ply")).points)[0]  # pointalign's own voxel
     rows = []

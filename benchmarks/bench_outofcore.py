@@ -48,7 +48,7 @@ def write_las(path: Path, originals: np.ndarray, count: int, seed: int, move: Tr
 
 
 def las_pair(folder: Path, count: int) -> tuple[Path, Path, Transform]:
-    from pointalign.io.clouds import read_cloud
+    from pointalign.io.clouds.formats import read_cloud
 
     paths = []
     for index, name in enumerate(("source", "target")):

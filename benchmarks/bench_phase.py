@@ -4,7 +4,7 @@
    known yaw: `--pairing phase --model yaw`, pointalign's FPFH pipeline (`--pairing features`) and Open3D's
    tutorial pipeline (FPFH, RANSAC, point-to-plane ICP, same voxel), whole processes / in-process, in the
    same run: median time and the error against the reference pose.
-2. 2-D laser scans of synthetic floor plans (pointalign.sample_scenes) turned by 0-330 degrees:
+2. 2-D laser scans of synthetic floor plans (pointalign.samples.scenes) turned by 0-330 degrees:
    phase correlation against point-to-point ICP from the identity (pointalign --pairing nearest, and
    Open3D's registration_icp on the scans lifted to z = 0): how many land within 0.5 degrees and 1 %.
 """
@@ -24,7 +24,7 @@ from common import REPO, pointalign_command, report
 
 sys.path.insert(0, str(REPO))
 from pointalign.core.transform import Transform, rotation_difference_deg
-from pointalign.sample_scenes import scan_pair
+from pointalign.samples.scenes import scan_pair
 
 REALDATA = REPO.parent / "shared" / "realdata"
 LIDAR = (
@@ -58,8 +58,8 @@ def _error(matrix: np.ndarray | None, truth: Transform) -> str:
 
 
 def lidar(repeat: int) -> list[tuple[str, str]]:
-    from pointalign.io.cloud import Cloud
-    from pointalign.io.clouds import cloud_bytes, read_cloud
+    from pointalign.io.clouds.cloud import Cloud
+    from pointalign.io.clouds.formats import cloud_bytes, read_cloud
 
     rows = []
     with tempfile.TemporaryDirectory() as folder:

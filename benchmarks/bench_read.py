@@ -12,7 +12,7 @@ import numpy as np
 from common import REPO, median_time, report
 
 sys.path.insert(0, str(REPO / "src"))
-from pointalign.io.clouds import read_cloud
+from pointalign.io.clouds.formats import read_cloud
 
 FORMATS = [  # (file name, open3d write options)
     ("ascii.ply", {"write_ascii": True}),

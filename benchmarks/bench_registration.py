@@ -96,7 +96,7 @@ def control_cases(folder: Path) -> list[Case]:
 
 
 def _points(path: Path) -> np.ndarray:
-    from pointalign.io.clouds import read_cloud
+    from pointalign.io.clouds.formats import read_cloud
 
     return read_cloud(str(path), "error").points
 
@@ -158,7 +158,7 @@ def main() -> int:
     parser.add_argument("--no-open3d", action="store_true")
     args = parser.parse_args()
     from pointalign.core.sampling import bounding_diagonal
-    from pointalign.pipeline.voxels import automatic_voxel
+    from pointalign.pipeline.clouds.voxels import automatic_voxel
 
     with tempfile.TemporaryDirectory() as folder:
         cases = real_cases() + control_cases(Path(folder))

@@ -54,7 +54,7 @@ def write_ply(path: Path, points: np.ndarray) -> None:
 def densified_pair(folder: Path, count: int) -> tuple[Path, Path, Transform]:
     """(source, target, T_target_source): both real scans resampled to ``count`` points (jittered copies,
     shuffled), the source then moved by MOVE; the truth is small_gicp's reference pose after MOVE's inverse."""
-    from pointalign.io.clouds import read_cloud
+    from pointalign.io.clouds.formats import read_cloud
 
     rng = np.random.default_rng(count)
     paths = []
@@ -124,7 +124,7 @@ np.savetxt(sys.stdout, fine.transformation)
 
 SMALL_GICP = """
 import sys, numpy as np, small_gicp
-from pointalign.io.clouds import read_cloud
+from pointalign.io.clouds.formats import read_cloud
 source, target, init, voxel = sys.argv[1], sys.argv[2], np.loadtxt(sys.argv[3]), float(sys.argv[4])
 s, t = read_cloud(source).points, read_cloud(target).points
 result = small_gicp.align(t, s, init, registration_type="GICP", downsampling_resolution=voxel,

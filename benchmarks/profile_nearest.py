@@ -27,15 +27,19 @@ NESTED = "  of which "  # a stage inside the one above it: shown, not added to t
 STAGES = (  # (module, function, what it is)
     ("pointalign.pipeline.align", "read_cloud", "reading both clouds"),
     ("pointalign.pipeline.align", "_cloud_conditioning", "conditioning of the clouds"),
-    ("pointalign.pipeline.register", "NearestTree", "k-d tree of the full target"),
-    ("pointalign.pipeline.register", "automatic_voxel", "point spacing and automatic voxel"),
-    ("pointalign.pipeline.register", "icp_plan", "target voxel grid and its normals"),
-    ("pointalign.pipeline.register", "coarse_icp", "coarse ICP (source grid, target grid)"),
-    ("pointalign.pipeline.register", "fine_icp", "fine ICP (15k source points, fine target)"),
-    ("pointalign.pipeline.refine", "planned_fine_target", NESTED + "the fine target (its grid, normals, tree)"),
-    ("pointalign.pipeline.residual_pass", "MovedSource.distances", "residual of every source point (statistics)"),
-    ("pointalign.pipeline.backward_overlap", "within", "target's overlap with the moved source (verification)"),
-    ("pointalign.pipeline.register", "_verify", "verification signals"),
+    ("pointalign.pipeline.clouds.registration", "NearestTree", "k-d tree of the full target"),
+    ("pointalign.pipeline.clouds.registration", "automatic_voxel", "point spacing and automatic voxel"),
+    ("pointalign.pipeline.clouds.registration", "icp_plan", "target voxel grid and its normals"),
+    ("pointalign.pipeline.clouds.registration", "coarse_icp", "coarse ICP (source grid, target grid)"),
+    ("pointalign.pipeline.clouds.registration", "fine_icp", "fine ICP (15k source points, fine target)"),
+    ("pointalign.pipeline.clouds.refine", "planned_fine_target", NESTED + "the fine target (its grid, normals, tree)"),
+    (
+        "pointalign.pipeline.clouds.residual_pass",
+        "MovedSource.distances",
+        "residual of every source point (statistics)",
+    ),
+    ("pointalign.pipeline.verify.backward_overlap", "within", "target's overlap with the moved source (verification)"),
+    ("pointalign.pipeline.clouds.registration", "_verify", "verification signals"),
 )
 
 
@@ -74,7 +78,7 @@ SMALL_GICP = """
 import sys, time, numpy as np
 t0 = time.process_time()
 import small_gicp
-from pointalign.io.clouds import read_cloud
+from pointalign.io.clouds.formats import read_cloud
 t1 = time.process_time()
 s, t = read_cloud(sys.argv[1]).points, read_cloud(sys.argv[2]).points
 t2 = time.process_time()

@@ -5,8 +5,8 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "src"))
 
-from pointalign.sample_data import write_sample_data
-from pointalign.sample_scans import write_scan_set
+from pointalign.samples.data import write_sample_data
+from pointalign.samples.scans import write_scan_set
 
 if __name__ == "__main__":
     folder = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "sample_data")

@@ -31,11 +31,11 @@ class Control:
 
     def write(self, folder: Path) -> tuple[Path, Path]:
         """Binary PLY files (a cloud format: never paired by index, whatever the point counts)."""
-        from pointalign.io.cloud import Cloud
-        from pointalign.io.clouds import cloud_bytes
+        from pointalign.io.clouds.cloud import Cloud
+        from pointalign.io.clouds.formats import cloud_bytes
 
         folder.mkdir(parents=True, exist_ok=True)
-        # Equal counts would make `--pairing auto` pair rows by index (pipeline/pairing.py, today even for
+        # Equal counts would make `--pairing auto` pair rows by index (pipeline/pairs/pairing.py, today even for
         # clouds): one point fewer keeps every control on the registration path a user of two scans gets.
         target_points = self.target if len(self.target) != len(self.source) else self.target[:-1]
         source, target = folder / f"{self.name}_source.ply", folder / f"{self.name}_target.ply"
@@ -45,7 +45,7 @@ class Control:
 
 
 def _points(relative: str) -> np.ndarray:
-    from pointalign.io.clouds import read_cloud
+    from pointalign.io.clouds.formats import read_cloud
 
     return read_cloud(str(REALDATA / relative), "error").points
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from pointalign.core.transform import Transform
-from pointalign.io.cloud import Cloud
-from pointalign.io.clouds import cloud_bytes, read_cloud
+from pointalign.io.clouds.cloud import Cloud
+from pointalign.io.clouds.formats import cloud_bytes, read_cloud
 from pointalign.io.transforms import format_matrix
-from pointalign.sample_data import _rotation
+from pointalign.samples.data import _rotation
 from tests.conftest import SAMPLE_DATA, run_process
 
 TRUTH = SAMPLE_DATA / "scan_b_from_a_truth.txt"

@@ -1,12 +1,12 @@
-"""pipeline/backward_overlap.py: the same answers as a k-d tree of the whole cloud, without one."""
+"""pipeline/verify/backward_overlap.py: the same answers as a k-d tree of the whole cloud, without one."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from pointalign.core.nearest import NearestTree, z_order
-from pointalign.pipeline import backward_overlap
-from pointalign.pipeline.backward_overlap import within
+from pointalign.pipeline.verify import backward_overlap
+from pointalign.pipeline.verify.backward_overlap import within
 
 
 def _whole_tree(cloud: np.ndarray, queries: np.ndarray, distance: float) -> np.ndarray:

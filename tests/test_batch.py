@@ -133,11 +133,12 @@ def test_bad_batch_options(manifest, tmp_path):
 def test_internal_error_in_a_row_is_isolated(tmp_path, monkeypatch):
     import importlib
 
-    from pointalign.pipeline.batch import read_manifest, run_row
+    from pointalign.io.manifest import read_manifest
+    from pointalign.pipeline.batch.run import run_row
 
     shutil.copy(SAMPLE_DATA / "control_points_3d.csv", tmp_path / "p.csv")
     (tmp_path / "m.jsonl").write_text('{"pairs": "p.csv"}\n')
-    align_module = importlib.import_module("pointalign.pipeline.align")
+    align_module = importlib.import_module("pointalign.pipeline.pairs.align_pairs")
     monkeypatch.setattr(align_module, "estimate", lambda *a, **k: 1 / 0)
     record = run_row(read_manifest(str(tmp_path / "m.jsonl"))[0], str(tmp_path), {})
     assert record["status"] == "error" and record["exit_code"] == 70

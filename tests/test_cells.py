@@ -7,7 +7,7 @@ import pytest
 
 from pointalign.core.cells import OccupiedCells
 from pointalign.core.sampling import voxel_downsample
-from pointalign.pipeline.voxels import automatic_voxel
+from pointalign.pipeline.clouds.voxels import automatic_voxel
 
 
 @pytest.mark.parametrize(

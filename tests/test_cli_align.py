@@ -317,7 +317,7 @@ def test_two_point_files_by_id_and_index(cli, tmp_path, rng):
 def test_no_traceback_for_internal_errors_without_v(monkeypatch, cli, pairs3d):
     import importlib
 
-    pipeline = importlib.import_module("pointalign.pipeline.align")
+    pipeline = importlib.import_module("pointalign.pipeline.pairs.align_pairs")
 
     def boom(*args, **kwargs):
         raise RuntimeError("synthetic bug")

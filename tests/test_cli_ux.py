@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from pointalign.io.clouds import read_cloud
+from pointalign.io.clouds.formats import read_cloud
 from pointalign.io.transforms import read_transform
 from tests.conftest import REPO, SAMPLE_DATA, Run, run_process
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from pointalign import InputError
-from pointalign.io.cloud import Cloud
-from pointalign.io.clouds import cloud_bytes, read_cloud
-from pointalign.io.pcd import lzf_decompress
+from pointalign.io.clouds.cloud import Cloud
+from pointalign.io.clouds.formats import cloud_bytes, read_cloud
+from pointalign.io.clouds.pcd import lzf_decompress
 from tests.conftest import SAMPLE_DATA
 
 SAMPLE_TRUTH = SAMPLE_DATA / "scan_b_from_a_truth.txt"

@@ -1,4 +1,4 @@
-"""The fine ICP level's target (pipeline.fine_target): the full cloud for scans as sparse as the fine level, a
+"""The fine ICP level's target (pipeline.clouds.fine_target): the full cloud for scans as sparse as the fine level, a
 finer voxel grid of bounded size for dense ones; the same accuracy, the same bytes whatever the thread count."""
 
 import json
@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 
 from pointalign.core.nearest import NearestTree
-from pointalign.core.sampling import median_spacing, voxel_downsample
+from pointalign.core.sampling import voxel_downsample
+from pointalign.core.spacing import median_spacing
 from pointalign.core.transform import Transform, rotation_difference_deg
-from pointalign.io.cloud import Cloud
-from pointalign.io.clouds import cloud_bytes, read_cloud
-from pointalign.pipeline import fine_target as fine_module
-from pointalign.pipeline import refine
+from pointalign.io.clouds.cloud import Cloud
+from pointalign.io.clouds.formats import cloud_bytes, read_cloud
+from pointalign.pipeline.clouds import fine_target as fine_module
+from pointalign.pipeline.clouds import refine
 from tests.conftest import SAMPLE_DATA, run_process
 
 VOXEL = 0.007  # about the automatic voxel of the sample scans

@@ -7,7 +7,7 @@ import numpy as np
 
 from pointalign.core import sampling
 from pointalign.core.features import estimate_normals, fpfh
-from pointalign.pipeline.voxels import Grids
+from pointalign.pipeline.clouds.voxels import Grids
 
 
 def _scan(rng: np.random.Generator, n: int) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Big float32 clouds held narrow during their registration (pipeline/held_clouds.py): the same result bytes,
+"""Big float32 clouds held narrow during their registration (pipeline/clouds/held_clouds.py): the same result bytes,
 the same points given back, and clouds that are not float32 numbers kept as they are."""
 
 from __future__ import annotations
@@ -7,10 +7,10 @@ import json
 
 import numpy as np
 
-from pointalign.io.cloud import Cloud
-from pointalign.io.clouds import read_cloud
-from pointalign.pipeline import held_clouds
-from pointalign.pipeline.held_clouds import HeldCloud, float32_copy
+from pointalign.io.clouds.cloud import Cloud
+from pointalign.io.clouds.formats import read_cloud
+from pointalign.pipeline.clouds import held_clouds
+from pointalign.pipeline.clouds.held_clouds import HeldCloud, float32_copy
 from tests.import_probe import sample_scans
 
 

@@ -7,8 +7,8 @@ import pytest
 
 from pointalign.core.helmert import ARCSEC, parameters, rotation_angles
 from pointalign.core.transform import Transform
-from pointalign.io.geodetic import _rotation_xyz
 from pointalign.io.transforms import read_transform
+from pointalign.io.writers.geodetic import _rotation_xyz
 from tests.conftest import random_rotation, write_pairs
 
 # EPSG Guidance Note 7-2, the Position Vector worked example (WGS 72 -> WGS 84)

@@ -192,8 +192,8 @@ class _Abort:
 
 
 def test_a_dead_worker_is_its_rows_error_and_the_others_finish(tmp_path):
-    from pointalign.pipeline.batch import Row
-    from pointalign.pipeline.batch_workers import run_in_workers
+    from pointalign.io.manifest import Row
+    from pointalign.pipeline.batch.workers import run_in_workers
 
     rows = [
         Row(1, 2, "fine", {"pairs": str(PAIRS)}),
@@ -242,7 +242,7 @@ def test_junit_is_well_formed_with_control_characters(cli, tmp_path):
 def test_sigterm_exits_143_and_leaves_no_temporary(tmp_path):
     code = (
         "import sys, time\n"
-        "import pointalign.io.output as out\n"
+        "import pointalign.io.writers.atomic as out\n"
         "real = out.os.chmod\n"
         "def slow(*a):\n"
         "    print('writing', flush=True)\n"

@@ -5,7 +5,7 @@ import pytest
 
 from pointalign import InputError
 from pointalign.io import text_table
-from pointalign.io.correspondences import read_pairs
+from pointalign.io.pairs.correspondences import read_pairs
 from pointalign.io.text_table import parse_text, read_table
 
 

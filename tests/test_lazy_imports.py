@@ -22,12 +22,12 @@ LAZY = (
     "pointalign.core.phase",
     "pointalign.core.snooping",  # survey fits of matched pairs
     "pointalign.core.uncertainty",
-    "pointalign.io.correspondences",  # a file of pairs
-    "pointalign.io.e57",  # an E57 input, or --e57-pose / --e57-scan given
-    "pointalign.io.residuals",  # --residuals-out
-    "pointalign.io.trajectories",  # a file whose extension a trajectory may have
+    "pointalign.io.pairs.correspondences",  # a file of pairs
+    "pointalign.io.clouds.e57",  # an E57 input, or --e57-pose / --e57-scan given
+    "pointalign.io.writers.residuals",  # --residuals-out
+    "pointalign.io.trajectories.formats",  # a file whose extension a trajectory may have
     "pointalign.io.transforms",  # --init, --expect, -t
-    "pointalign.pipeline.phase_registration",  # --pairing phase
+    "pointalign.pipeline.phase.registration",  # --pairing phase
     "concurrent.futures",
     "statistics",
     "tempfile",  # a file written
@@ -39,7 +39,8 @@ def test_align_of_two_clouds_imports_none_of_the_lazy_modules() -> None:
     done, modules, blas = _probe("align", a, b, "--json", "-q")
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["pairing"] == "features"
-    assert "pointalign.pipeline.register" in modules and "pointalign.core.features" in modules  # the probe works
+    assert "pointalign.pipeline.clouds.registration" in modules  # the probe works
+    assert "pointalign.core.features" in modules
     assert sorted(m for m in LAZY if m in modules) == []
     assert blas == "1,PASSIVE,0"  # said before numpy and pykdtree loaded (cli/thread_pools.py)
     given = {"OPENBLAS_NUM_THREADS": "2", "OMP_WAIT_POLICY": "ACTIVE", "NUMPY_MADVISE_HUGEPAGE": "1"}
@@ -54,7 +55,8 @@ def test_the_lazy_modules_still_load_when_their_option_asks(tmp_path) -> None:  
     asks = ("-t", outputs[0], "--residuals-out", outputs[1], "--e57-pose", "keep")
     done, modules, _ = _probe("align", a, b, "-q", *asks)
     assert done.returncode == 0, done.stderr
-    assert {"pointalign.io.transforms", "pointalign.io.residuals", "pointalign.io.e57", "tempfile"} <= modules
+    wanted = {"pointalign.io.transforms", "pointalign.io.writers.residuals", "pointalign.io.clouds.e57", "tempfile"}
+    assert wanted <= modules
     assert all(os.path.getsize(path) > 0 for path in outputs)
 
 

@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-import pointalign.pipeline.worst_points as worst_points
+import pointalign.pipeline.pairs.worst_points as worst_points
 from pointalign.core.closed_form import fit
 from pointalign.core.uncertainty import adjust
-from pointalign.pipeline.survey import point_table
+from pointalign.pipeline.pairs.survey import point_table
 
 
 def _pairs(rng: np.random.Generator, n: int, d: int = 3, blunders: int = 0) -> tuple[np.ndarray, np.ndarray]:

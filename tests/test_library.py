@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from dataclasses import fields
 
 import numpy as np
 import pytest
@@ -24,7 +23,7 @@ def _cli_defaults() -> dict[str, object]:
 
 def test_library_and_cli_share_every_default():
     cli_defaults = _cli_defaults()
-    options = {f.name: f.default for f in fields(AlignOptions)}
+    options = AlignOptions.defaults()
     shared = [
         n
         for n in options
@@ -86,7 +85,7 @@ def test_fit_and_ransac_take_open3d_trimesh_and_duck_typed_clouds(rng, tmp_path)
 
 def test_align_with_open3d_clouds_registers_them_as_clouds(rng):
     o3d = pytest.importorskip("open3d")
-    from pointalign.io.clouds import read_cloud
+    from pointalign.io.clouds.formats import read_cloud
 
     from .conftest import SAMPLE_DATA
 
@@ -179,5 +178,5 @@ def test_api_page_names_every_public_name_and_option():
     for name in pointalign.__all__:
         if name != "__version__":
             assert f"pointalign.{name}" in page or f"`{name}`" in page, name
-    for option in fields(AlignOptions):
-        assert f"| `{option.name}` |" in page, option.name
+    for name in AlignOptions.names():
+        assert f"| `{name}` |" in page, name

@@ -1,6 +1,6 @@
-"""Clouds larger than memory (pipeline/outofcore.py): LAS/LAZ/COPC, binary PLY and PCD read in chunks (a tiny
-chunk forced so that the chunked path runs on small files), voxelised while read, residuals of every source
-point in chunks, the moved cloud written in chunks; bad headers exit 2; no partial output."""
+"""Clouds larger than memory (pipeline/out_of_core/registration.py): LAS/LAZ/COPC, binary PLY and PCD read in
+chunks (a tiny chunk forced so that the chunked path runs on small files), voxelised while read, residuals of
+every source point in chunks, the moved cloud written in chunks; bad headers exit 2; no partial output."""
 
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ from .conftest import SAMPLE_DATA
 
 laspy = pytest.importorskip("laspy")
 
-from pointalign.io.clouds import cloud_bytes, read_cloud  # noqa: E402
-from pointalign.pipeline.outofcore_grid import StreamingGrid  # noqa: E402
+from pointalign.io.clouds.formats import cloud_bytes, read_cloud  # noqa: E402
+from pointalign.pipeline.out_of_core.grid import StreamingGrid  # noqa: E402
 
 from .copc_writer import write_copc  # noqa: E402
 

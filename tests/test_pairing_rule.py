@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pointalign.core.transform import Transform, rotation_difference_deg
-from pointalign.io.clouds import cloud_bytes, read_cloud
+from pointalign.io.clouds.formats import cloud_bytes, read_cloud
 from pointalign.io.transforms import read_transform
 
 from .conftest import REALDATA, SAMPLE_DATA, needs_realdata, random_rotation, write_pairs
@@ -94,7 +94,7 @@ def test_ids_win_and_pairs_files_say_so(cli, tmp_path, rng):
 
 
 def test_tables_of_different_lengths_and_headerless_text_go_to_features(tmp_path, rng):
-    from pointalign.pipeline.pairing import pairing_rule
+    from pointalign.pipeline.pairs.pairing import pairing_rule
 
     x = rng.uniform(0, 1, (10, 3))
     a, b = _table(tmp_path / "a.csv", x), _table(tmp_path / "b.csv", x[:9])

@@ -19,9 +19,9 @@ from pointalign.core.metrics import residual_stats
 from pointalign.core.moments import ones
 from pointalign.core.transform import Transform
 from pointalign.core.uncertainty import adjust
-from pointalign.io.correspondences import read_pairs
-from pointalign.io.pairs_npy import read_npy_pairs
-from pointalign.pipeline import worst_points
+from pointalign.io.pairs.correspondences import read_pairs
+from pointalign.io.pairs.npy_blocks import read_npy_pairs
+from pointalign.pipeline.pairs import worst_points
 
 
 def _rotation(rng: np.random.Generator) -> np.ndarray:

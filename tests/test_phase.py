@@ -9,7 +9,7 @@ import pytest
 
 from pointalign.core.phase import correlation_surface, pulses, rasterise, spectrum, tukey_window
 from pointalign.core.transform import Transform, rotation_difference_deg
-from pointalign.sample_scenes import floor_plan, laser_scan, moved_image, sample_image, scan_pair
+from pointalign.samples.scenes import floor_plan, laser_scan, moved_image, sample_image, scan_pair
 from tests.conftest import REALDATA, needs_realdata
 
 
@@ -164,7 +164,7 @@ def _yawed(points: np.ndarray, degrees: float, shift) -> tuple[np.ndarray, Trans
 
 
 def _lidar_case(tmp_path, source_path, target_path, truth_path, degrees):
-    from pointalign.io.clouds import read_cloud
+    from pointalign.io.clouds.formats import read_cloud
 
     source = read_cloud(str(source_path)).points
     turned, turn = _yawed(source, degrees, (6.0, -4.0, 0.3))
@@ -202,7 +202,7 @@ def test_lidar_pairs_turned_by_a_known_yaw(cli, tmp_path, folder, source, target
 @needs_realdata()
 @pytest.mark.realdata
 def test_overlapping_crops_of_one_scan_moved_by_a_yaw(cli, tmp_path):
-    from pointalign.io.clouds import read_cloud
+    from pointalign.io.clouds.formats import read_cloud
 
     points = read_cloud(str(REALDATA / "small_gicp" / "target.ply")).points
     x = points[:, 0] - np.median(points[:, 0])

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from pointalign.core.transform import Transform, rotation_difference_deg
-from pointalign.io.cloud import Cloud
-from pointalign.io.clouds import cloud_bytes
+from pointalign.io.clouds.cloud import Cloud
+from pointalign.io.clouds.formats import cloud_bytes
 
 
 def _height(bumps: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -74,7 +74,7 @@ def test_a_loop_closure_on_a_repeated_structure_is_pruned_and_reported(cli, stri
 def test_the_repeat_is_not_taken_for_the_whole_scan(cli, tmp_path, seed, source):
     # With these seeds RANSAC's largest consensus places the part scan onto A shifted by the repeat's 2 units
     # (a coarse fitness of about 0.7); the true pose (the part scan wholly inside A) is the consensus the
-    # matches left unexplained hold (pipeline/challenger.py): it fits the whole scan and wins.
+    # matches left unexplained hold (pipeline/clouds/challenger.py): it fits the whole scan and wins.
     folder, truth = _write_strip(tmp_path, seed=seed)
     run = cli("align", folder / f"{source}.ply", folder / "A.ply", "--json", "-q")
     assert run.code == 0, run.err

@@ -1,8 +1,8 @@
-"""The rounds ``register --pairs auto`` registers its pairs in (pipeline/register_schedule.py)."""
+"""The rounds ``register --pairs auto`` registers its pairs in (pipeline/many_scans/schedule.py)."""
 
 from types import SimpleNamespace
 
-from pointalign.pipeline.register_schedule import adaptive_rounds
+from pointalign.pipeline.many_scans.schedule import adaptive_rounds
 
 PAIRS = [(1, 0), (2, 1), (2, 0), (3, 2), (3, 0)]
 

@@ -11,10 +11,10 @@ from pointalign.core.icp import icp
 from pointalign.core.nearest import nearest_distances
 from pointalign.core.sampling import voxel_downsample
 from pointalign.core.transform import Transform, rotation_difference_deg
-from pointalign.io.cloud import Cloud
-from pointalign.io.clouds import cloud_bytes, read_cloud
+from pointalign.io.clouds.cloud import Cloud
+from pointalign.io.clouds.formats import cloud_bytes, read_cloud
 from pointalign.io.transforms import format_matrix
-from pointalign.sample_data import _rotation, _scan, _surface
+from pointalign.samples.data import _rotation, _scan, _surface
 from tests.conftest import SAMPLE_DATA
 
 
@@ -304,7 +304,7 @@ def test_scans_in_utm_coordinates(cli, tmp_path):
 
 
 def test_automatic_voxel_on_a_sample_matches_the_whole_cloud(rng, monkeypatch):
-    from pointalign.pipeline import voxels as register
+    from pointalign.pipeline.clouds import voxels as register
 
     points, _ = _surface(rng, 450_000)
     sampled, _ = register.automatic_voxel(points)

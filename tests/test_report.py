@@ -155,7 +155,7 @@ def test_batch_report_rows(pages):
 
 def test_pages_are_deterministic(pages):
     doc = pages["pairs_doc"]
-    from pointalign.io.correspondences import read_pairs
+    from pointalign.io.pairs.correspondences import read_pairs
 
     pairs = read_pairs(str(PAIRS))
     residuals = np.linalg.norm(

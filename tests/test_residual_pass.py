@@ -8,9 +8,9 @@ import pytest
 
 from pointalign.core.nearest import NearestTree, nearest_distances, z_order
 from pointalign.core.transform import Transform
-from pointalign.io.clouds import _plainly_finite
-from pointalign.pipeline import residual_pass
-from pointalign.pipeline.residual_pass import MovedSource
+from pointalign.io.clouds.formats import _plainly_finite
+from pointalign.pipeline.clouds import residual_pass
+from pointalign.pipeline.clouds.residual_pass import MovedSource
 
 
 def _pose(degrees: float) -> Transform:

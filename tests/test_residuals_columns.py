@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from pointalign.io import residual_columns, residuals
-from pointalign.pipeline.survey import Flags
+from pointalign.io.writers import residual_columns, residuals
+from pointalign.pipeline.pairs.survey import Flags
 
 AWKWARD = [0.0, -0.0, 1.0, -2.5, 0.1, 1 / 3, 1e-4, 9.999e-5, 1e-5, -3.2e-7, 1e-300, -1e-300, 5e-324,
            2.2250738585072014e-308, 123456789012345.6, 9.99e15, 1e15, 1e16, -1e16, 1.5e17, 1e22, 2.0**60,

@@ -12,7 +12,7 @@ SAMPLE = SAMPLE_DATA / "control_points_survey.csv"
 
 
 def test_sample_is_what_make_sample_data_writes(tmp_path):
-    from pointalign.sample_data import write_sample_data
+    from pointalign.samples.data import write_sample_data
 
     written = {p.split("/")[-1]: open(p, "rb").read() for p in write_sample_data(str(tmp_path))}
     for name in ("control_points_survey.csv", "control_points_survey_truth.txt"):

@@ -252,7 +252,7 @@ def test_yaw_model_for_vio(cli, tmp_path):
     rng = np.random.default_rng(5)
     level = p @ yaw.T + [1.0, 2.0, 0.3] + rng.normal(0, 0.003, p.shape)
     q_yaw = np.array([np.cos(angle / 2), 0, 0, np.sin(angle / 2)])
-    from pointalign.io.trajectories import quaternion_multiply
+    from pointalign.io.trajectories.formats import quaternion_multiply
 
     est_q = quaternion_multiply(q_yaw[None, :], q)
     gt_path = write_tum(tmp_path / "g.txt", t, p, q)
@@ -309,7 +309,7 @@ def test_rpe_over_no_pairs_is_null_and_fails_its_gate(cli):
 
 
 def test_sample_trajectories_are_generated():
-    from pointalign.sample_trajectories import FILES, trajectory_pair
+    from pointalign.samples.trajectories import FILES, trajectory_pair
 
     groundtruth, estimate = trajectory_pair()
     assert (SAMPLE_DATA / FILES[0]).read_bytes() == groundtruth

@@ -1,4 +1,4 @@
-"""The verification of registrations (pipeline/verification.py): signals, verdicts, refusal, check."""
+"""The verification of registrations (pipeline/verify/verification.py): signals, verdicts, refusal, check."""
 
 import json
 

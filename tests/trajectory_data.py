@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pointalign.sample_trajectories import _quaternions
+from pointalign.samples.trajectories import _quaternions
 
 _quat_from_yaw_pitch_roll = _quaternions  # the sample generator's (w, x, y, z) from yaw, pitch, roll
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from .version import __version__
 
 _EXPORTS = {
     "fit": ("pointalign.library", "fit"),
@@ -23,9 +23,9 @@ _EXPORTS = {
     "DegenerateError": ("pointalign.errors", "DegenerateError"),
     "NoConsensusError": ("pointalign.errors", "NoConsensusError"),
     "NotConvergedError": ("pointalign.errors", "NotConvergedError"),
-    "align_trajectories": ("pointalign.pipeline.trajectory", "align_trajectories"),
-    "TrajectoryOptions": ("pointalign.pipeline.trajectory", "TrajectoryOptions"),
-    "read_trajectory": ("pointalign.io.trajectories", "read_trajectory"),
+    "align_trajectories": ("pointalign.pipeline.trajectories.evaluation", "align_trajectories"),
+    "TrajectoryOptions": ("pointalign.pipeline.trajectories.evaluation", "TrajectoryOptions"),
+    "read_trajectory": ("pointalign.io.trajectories.formats", "read_trajectory"),
     "RowsDoNotCorrespondError": ("pointalign.errors", "RowsDoNotCorrespondError"),
     "UnverifiedError": ("pointalign.errors", "UnverifiedError"),
     "InternalError": ("pointalign.errors", "InternalError"),
@@ -67,12 +67,12 @@ if TYPE_CHECKING:
         RowsDoNotCorrespondError,
         UnverifiedError,
     )
-    from .io.trajectories import read_trajectory
+    from .io.trajectories.formats import read_trajectory
     from .io.transforms import read_transform
     from .library import align, fit, ransac
     from .pipeline.options import AlignOptions
     from .pipeline.result import AlignResult
-    from .pipeline.trajectory import TrajectoryOptions, align_trajectories
+    from .pipeline.trajectories.evaluation import TrajectoryOptions, align_trajectories
 
 
 def __getattr__(name: str) -> Any:

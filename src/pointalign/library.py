@@ -83,9 +83,9 @@ def _is_path(value: Any) -> bool:
 
 
 def as_cloud(value: Any, name: str, nan: str = defaults.NAN, any_dimension: bool = False) -> Any:
-    """A :class:`pointalign.io.cloud.Cloud` from any accepted input (paths are read as the CLI reads them)."""
-    from .io.cloud import Cloud
-    from .io.clouds import read_cloud
+    """A :class:`pointalign.io.clouds.cloud.Cloud` from any accepted input (paths are read as the CLI reads them)."""
+    from .io.clouds.cloud import Cloud
+    from .io.clouds.formats import read_cloud
     from .io.files import InputInfo
 
     if isinstance(value, Cloud):
@@ -194,12 +194,10 @@ def align(source: Any, target: Any = None, options: Any = None, **kwargs: Any) -
     its fields as keywords (``threshold="1%"``, ``pairing="features"``, ``max_rmse=0.01`` ...).
     Returns an :class:`pointalign.AlignResult`.
     """
-    from dataclasses import fields
-
     from .pipeline.align import align as pipeline_align
     from .pipeline.options import AlignOptions
 
-    known = [f.name for f in fields(AlignOptions)]
+    known = AlignOptions.names()
     for key in kwargs:
         if key not in known:
             raise unknown_keyword("align", key, known)

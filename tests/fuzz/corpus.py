@@ -86,8 +86,8 @@ def build_corpus(folder: Path) -> dict[str, Path]:
     """Write every base file into ``folder``; {name: path}."""
     import trimesh
 
-    from pointalign.io.cloud import Cloud
-    from pointalign.io.clouds import cloud_bytes, read_cloud
+    from pointalign.io.clouds.cloud import Cloud
+    from pointalign.io.clouds.formats import cloud_bytes, read_cloud
 
     folder.mkdir(parents=True, exist_ok=True)
     scan = read_cloud(str(SAMPLE_DATA / "scan_a.ply"))
@@ -121,7 +121,7 @@ def build_corpus(folder: Path) -> dict[str, Path]:
     files["compressed.pcd"] += stream
     truth = np.loadtxt(SAMPLE_DATA / "control_points_3d_truth.txt")
     files["pairs.csv"] = (SAMPLE_DATA / "control_points_3d.csv").read_bytes()
-    from pointalign.io.correspondences import read_pairs
+    from pointalign.io.pairs.correspondences import read_pairs
 
     pairs = read_pairs(str(SAMPLE_DATA / "control_points_3d.csv"))
     buffer = io.BytesIO()

@@ -174,9 +174,20 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     from .thread_pools import settle_thread_pools
 
     settle_thread_pools()  # before numpy and the k-d tree load
-    from ..io.output import check_outputs, write_outputs
+    from ..io.writers.atomic import check_outputs, write_outputs
     from ..pipeline.align import align
-    from ..pipeline.options import AlignOptions
+    from ..pipeline.options import (
+        AlignOptions,
+        ConsensusOptions,
+        EstimationOptions,
+        FeatureOptions,
+        GateOptions,
+        PhaseOptions,
+        RefinementOptions,
+        StreamingOptions,
+        SurveyOptions,
+        VerificationOptions,
+    )
     from .outputs import moved_source, note, residuals_csv, unwritten_source_attributes, warn_unwritten
 
     outputs = [opts["transform_out"], opts["residuals_out"], opts["output"], opts["report"]]
@@ -187,50 +198,68 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     )
     set_stdin_format(opts["stdio_format"])
     check_outputs(outputs, opts["overwrite"], stdout=True, inputs=[*files, opts["init_transform"], opts["expect"]])
-    options = AlignOptions(
-        model=opts["model"],
-        method=opts["method"],
-        weights_column=opts["weights_column"],
-        columns=tuple(c for c in opts["columns"].split(",") if c.strip()) if opts["columns"] else None,
-        nan=opts["nan"],
-        pairing=opts["pairing"],
-        ransac=opts["ransac"],
-        threshold=opts["threshold"],
-        confidence=opts["confidence"],
-        max_iterations=opts["max_iterations"],
-        seed=opts["seed"],
-        min_inlier_ratio=opts["min_inlier_ratio"],
-        max_rmse=opts["max_rmse"],
-        max_p95=opts["max_p95"],
-        voxel=opts["voxel"],
-        matching=opts["matching"],
-        match_ratio=opts["match_ratio"],
-        fpfh=opts["fpfh"],
-        icp=not opts["no_icp"],
-        icp_method=opts["icp_method"],
-        icp_max_distance=opts["icp_max_distance"],
-        icp_iterations=opts["icp_iterations"],
-        icp_weighting=opts["icp_weighting"],
-        require_converged=opts["require_converged"],
-        init=opts["init_transform"],
-        expect=opts["expect"],
-        max_rotation_error=opts["max_rotation_error"],
-        max_translation_error=opts["max_translation_error"],
-        phase_cell=opts["phase_cell"],
-        up=opts["up"],
-        sigma=opts["sigma"],
-        alpha=opts["alpha"],
-        robust=opts["robust"],
-        helmert_convention=opts["helmert_convention"],
-        require_global_test=opts["require_global_test"],
-        alpha0=opts["alpha0"],
-        accept_unverified=opts["accept_unverified"],
-        source_viewpoint=opts["source_viewpoint"],
-        target_viewpoint=opts["target_viewpoint"],
-        exact_residuals=bool(opts["residuals_out"] or opts["report"]),  # only these show the far points
-        out_of_core=opts["out_of_core"],
-        memory_budget=opts["memory_budget"],
-        chunk_points=opts["chunk_points"],
+    options = AlignOptions(  # assembled from the command's option groups
+        estimation=EstimationOptions(
+            model=opts["model"],
+            method=opts["method"],
+            up=opts["up"],
+            pairing=opts["pairing"],
+            weights_column=opts["weights_column"],
+            columns=tuple(c for c in opts["columns"].split(",") if c.strip()) if opts["columns"] else None,
+            nan=opts["nan"],
+        ),
+        consensus=ConsensusOptions(
+            ransac=opts["ransac"],
+            threshold=opts["threshold"],
+            confidence=opts["confidence"],
+            max_iterations=opts["max_iterations"],
+            seed=opts["seed"],
+        ),
+        features=FeatureOptions(
+            voxel=opts["voxel"],
+            matching=opts["matching"],
+            match_ratio=opts["match_ratio"],
+            fpfh=opts["fpfh"],
+        ),
+        refinement=RefinementOptions(
+            icp=not opts["no_icp"],
+            icp_method=opts["icp_method"],
+            icp_max_distance=opts["icp_max_distance"],
+            icp_iterations=opts["icp_iterations"],
+            icp_weighting=opts["icp_weighting"],
+            require_converged=opts["require_converged"],
+            init=opts["init_transform"],
+        ),
+        verification=VerificationOptions(
+            accept_unverified=opts["accept_unverified"],
+            source_viewpoint=opts["source_viewpoint"],
+            target_viewpoint=opts["target_viewpoint"],
+            exact_residuals=bool(opts["residuals_out"] or opts["report"]),  # only these show the far points
+        ),
+        gates=GateOptions(
+            min_inlier_ratio=opts["min_inlier_ratio"],
+            max_rmse=opts["max_rmse"],
+            max_p95=opts["max_p95"],
+            expect=opts["expect"],
+            max_rotation_error=opts["max_rotation_error"],
+            max_translation_error=opts["max_translation_error"],
+        ),
+        survey=SurveyOptions(
+            sigma=opts["sigma"],
+            alpha=opts["alpha"],
+            robust=opts["robust"],
+            helmert_convention=opts["helmert_convention"],
+            require_global_test=opts["require_global_test"],
+            alpha0=opts["alpha0"],
+        ),
+        phase=PhaseOptions(
+            phase_cell=opts["phase_cell"],
+        ),
+        streaming=StreamingOptions(
+            out_of_core=opts["out_of_core"],
+            memory_budget=opts["memory_budget"],
+            chunk_points=opts["chunk_points"],
+        ),
     )
     from .progress_line import progress_line
 

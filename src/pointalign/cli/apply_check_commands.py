@@ -74,7 +74,7 @@ def apply_command(
 ) -> None:
     """Write INPUT moved by TRANSFORM (.txt, .npy or a result .json) to OUTPUT, any cloud format."""
     session.verbose, session.quiet = verbose, quiet
-    from ..io.output import check_outputs, write_outputs
+    from ..io.writers.atomic import check_outputs, write_outputs
     from ..pipeline.apply import apply_transform
     from .outputs import note, warn_unwritten
 
@@ -149,9 +149,9 @@ def check_command(
 ) -> None:
     """Nearest-neighbour residuals of SOURCE on TARGET, fitness and gates: exit 0, or 3 when a gate fails."""
     session.json, session.verbose, session.quiet = as_json, verbose, quiet
-    from ..io.output import check_outputs, write_outputs
-    from ..io.residuals import per_point_csv
     from ..io.transforms import format_matrix
+    from ..io.writers.atomic import check_outputs, write_outputs
+    from ..io.writers.residuals import per_point_csv
     from ..pipeline.check import check
     from ..pipeline.gates import GateLimits, gate_summary
 

@@ -32,10 +32,10 @@ voxel, icp_method, max_rmse, expect, max_rotation_error, ...). Paths are relativ
 def _local(
     rows: list[Any], arguments: tuple[Any, ...], jobs: int, row_timeout: float | None = None
 ) -> Iterator[tuple[int, dict[str, Any]]]:
-    from ..pipeline.batch import run_row
+    from ..pipeline.batch.run import run_row
 
     if jobs > 1 or row_timeout is not None:  # worker processes: one that dies or hangs costs only its row
-        from ..pipeline.batch_workers import run_in_workers
+        from ..pipeline.batch.workers import run_in_workers
 
         yield from run_in_workers(rows, arguments, jobs, row_timeout)
         return
@@ -51,7 +51,7 @@ def _dask(rows: list[Any], arguments: tuple[Any, ...], address: str) -> Iterator
 
         raise MissingDependencyError("--scheduler needs Dask: pip install 'pointalign[distributed]'") from None
     from ..errors import InputError
-    from ..pipeline.batch import run_row
+    from ..pipeline.batch.run import run_row
 
     try:
         client = Client(address, timeout="10s")
@@ -86,8 +86,7 @@ def _summary(records: list[dict[str, Any]], quiet: bool) -> None:
         residuals, inliers, transform = doc.get("residuals") or {}, doc.get("inliers") or {}, doc.get("transform") or {}
         message = (doc.get("error") or {}).get("message", "")
         if record["status"] == "gate_failed":
-            from ..pipeline.gates import gate_summary
-            from ..pipeline.result import Gate
+            from ..pipeline.gates import Gate, gate_summary
 
             message = gate_summary(tuple(Gate(**g) for g in doc.get("gates", [])))
         table.add_row(
@@ -167,9 +166,9 @@ def batch_command(
 ) -> int:
     """Run every row of MANIFEST; exit with the worst row's code (0 < 3 < 1 < 2 < 70 by severity)."""
     session.verbose, session.quiet = verbose, quiet
-    from ..io.junit import junit_xml
-    from ..io.output import check_outputs, write_outputs
-    from ..pipeline.batch import read_manifest
+    from ..io.manifest import read_manifest
+    from ..io.writers.atomic import check_outputs, write_outputs
+    from ..io.writers.junit import junit_xml
 
     if scheduler and jobs > 1:
         raise click.UsageError("--jobs runs local processes and --scheduler a Dask cluster: choose one")
@@ -177,7 +176,7 @@ def batch_command(
         raise click.UsageError("MANIFEST '-' (standard input) is not supported: name the manifest file")
     check_outputs([results, junit, report], overwrite, stdout=True, inputs=[manifest])  # one may be standard output
     rows = read_manifest(manifest)
-    from ..pipeline.batch import check_distinct_outputs
+    from ..pipeline.batch.run import check_distinct_outputs
 
     check_distinct_outputs(manifest, rows, [results, junit, report])
     defaults = {

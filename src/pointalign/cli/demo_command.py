@@ -42,11 +42,11 @@ def demo_command(session: Session, out_dir: str | None, overwrite: bool, quiet: 
     from rich.console import Console
 
     from ..core.transform import rotation_difference_deg
-    from ..io.output import check_outputs, write_outputs
     from ..io.transforms import format_matrix, read_transform
+    from ..io.writers.atomic import check_outputs, write_outputs
     from ..pipeline.align import align
     from ..pipeline.options import AlignOptions, Distance
-    from ..sample_data import write_sample_data
+    from ..samples.data import write_sample_data
     from .outputs import moved_source_bytes, residuals_csv
     from .render import print_summary
 

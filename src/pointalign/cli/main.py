@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import click
 
-from .. import __version__
+from ..version import __version__
 from .lazy_group import LazyGroup
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_GATE, EXIT_INTERNAL = 0, 1, 2, 3, 70
@@ -141,7 +141,7 @@ def _reset_io_state() -> None:
     from ..io import stdio
 
     stdio.reset()
-    e57 = sys.modules.get("pointalign.io.e57")  # not imported yet: nothing to reset (and --help stays fast)
+    e57 = sys.modules.get("pointalign.io.clouds.e57")  # not imported yet: nothing to reset (and --help stays fast)
     if e57 is not None:
         e57.set_e57_options()
 

@@ -16,7 +16,7 @@ class ByteSize(click.ParamType):
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
         from ..errors import InputError
-        from ..pipeline.outofcore import parse_size
+        from ..pipeline.out_of_core.registration import parse_size
 
         try:
             return parse_size(value)

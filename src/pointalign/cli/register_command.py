@@ -180,14 +180,14 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
     session.json, session.verbose, session.quiet = o["as_json"], o["verbose"], o["quiet"]
     from ..core.sampling import bounding_diagonal
     from ..errors import InputError
-    from ..io.clouds import cloud_bytes
-    from ..io.output import check_outputs, write_outputs
+    from ..io.clouds.formats import cloud_bytes
     from ..io.transforms import format_matrix
+    from ..io.writers.atomic import check_outputs, write_outputs
+    from ..pipeline.many_scans.outputs import merged_cloud, to_document
+    from ..pipeline.many_scans.register import register_many, require_connected
+    from ..pipeline.many_scans.scan_set import candidate_pairs, read_pairs_file, read_scan_manifest, read_scans
     from ..pipeline.options import AlignOptions
     from ..pipeline.parallel import DaskRunner, LocalRunner
-    from ..pipeline.register_many import register_many, require_connected
-    from ..pipeline.register_outputs import merged_cloud, to_document
-    from ..pipeline.scan_set import candidate_pairs, read_pairs_file, read_scan_manifest, read_scans
 
     if o["scheduler"] and o["jobs"] > 1:
         raise click.UsageError("--jobs runs local processes and --scheduler a Dask cluster: choose one")

@@ -55,12 +55,12 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
         pairing += ")"
     table.add_row("pairing", pairing)
     if result.pairing_rule is not None:
-        from ..pipeline.pairing import PAIRING_RULES
+        from ..pipeline.pairs.pairing import PAIRING_RULES
 
         table.add_row("pairing rule", f"{result.pairing_rule}: {PAIRING_RULES[result.pairing_rule]}")
     if result.dropped_rows:
         table.add_row("dropped rows", f"{result.dropped_rows} (NaN/Inf or empty, --nan drop)")
-    if "out_of_core" in detail:  # pipeline.outofcore: what the registration held of each cloud
+    if "out_of_core" in detail:  # pipeline.out_of_core.registration: what the registration held of each cloud
         table.add_row("out of core", _out_of_core(detail["out_of_core"]))
     table.add_row("model", f"{result.model}, {result.dimension}-D, method {result.method}")
     head, table = table, _continued(table)  # the matrix goes between the two halves, unfolded

@@ -48,7 +48,7 @@ def set_stdin_format(fmt: str | None) -> None:
 def _checked(fmt: str | None) -> str | None:
     if fmt is None:
         return None
-    from ..io.clouds import CLOUD_EXTENSIONS
+    from ..io.clouds.formats import CLOUD_EXTENSIONS
 
     known = (*CLOUD_EXTENSIONS, "json")
     ext = fmt.lower().lstrip(".")

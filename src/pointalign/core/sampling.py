@@ -1,15 +1,13 @@
-"""Voxel-grid downsampling and spacing estimates (numpy and one k-d tree)."""
+"""Voxel-grid downsampling, extents and bounding diagonals (numpy only; the spacing, which needs a k-d tree, is
+core.spacing)."""
 
 from __future__ import annotations
-
-from typing import Any
 
 import numpy as np
 
 from .moments import rowwise
 from .transform import FloatArray
 
-_SPACING_SAMPLE = 20_000
 _DENSE_CELLS = 1 << 24  # a grid of at most this many cells (or _DENSE_PER_POINT per point) is counted densely
 _DENSE_PER_POINT = 4
 
@@ -101,20 +99,6 @@ def _centroids(points: FloatArray, inverse: np.ndarray, cells: int) -> FloatArra
         for k in range(d):
             np.add.at(sums[k], index, points[start : start + _CHUNK, k])
     return np.ascontiguousarray(sums.T) / counts[:, None]  # C-ordered rows, as the points are
-
-
-def median_spacing(points: FloatArray, sample: int = _SPACING_SAMPLE, tree: Any = None) -> float:
-    """Median distance from a point to its nearest neighbour, on a strided sample of at most
-    ``sample`` points (the neighbours are searched among all points)."""
-    if points.shape[0] < 2:
-        return 0.0
-    from .nearest import NearestTree  # here, not at the top: the correspondence path never needs it
-
-    if tree is None:
-        tree = NearestTree(points)
-    probe = points[:: max(1, points.shape[0] // sample)]
-    distances, _ = tree.neighbourhoods(probe, 2, None)
-    return float(np.median(distances[:, 1]))
 
 
 def bounding_diagonal(points: FloatArray) -> float:

@@ -13,7 +13,7 @@ from ..errors import InputError
 from .files import extension, read_bytes
 from .npy import load_npy
 
-TRANSFORM_EXTENSIONS = ("txt", "npy", "json", "proj")  # and .pdal.json (io.geodetic)
+TRANSFORM_EXTENSIONS = ("txt", "npy", "json", "proj")  # and .pdal.json (io.writers.geodetic)
 
 
 def format_matrix(matrix: np.ndarray) -> str:
@@ -42,7 +42,7 @@ def matrix_bytes(path: str, matrix: np.ndarray, document: dict[str, object] | No
 
 def _geodetic_bytes(path: str, matrix: np.ndarray, document: dict[str, object] | None) -> bytes:
     """``.proj`` (a PROJ Helmert step, in the document's chosen convention) or ``.pdal.json``."""
-    from .geodetic import is_pdal, pdal_bytes, proj_bytes
+    from .writers.geodetic import is_pdal, pdal_bytes, proj_bytes
 
     if is_pdal(path):
         return pdal_bytes(matrix)
@@ -98,11 +98,11 @@ def read_transform_noted(path: str) -> tuple[Transform, str | None]:
         )
     data, _ = read_bytes(path)
     if ext == "proj":
-        from .geodetic import read_proj
+        from .writers.geodetic import read_proj
 
         return read_proj(path, data.decode("utf-8", errors="replace")), None
     if path.lower().endswith(".pdal.json"):
-        from .geodetic import read_pdal
+        from .writers.geodetic import read_pdal
 
         matrix = read_pdal(path, data)
     elif ext == "npy":

@@ -6,9 +6,9 @@ from dataclasses import replace
 from typing import NamedTuple
 
 from ..errors import InputError
-from ..io.clouds import cloud_bytes, read_cloud, unwritten_attributes
+from ..io.clouds.formats import cloud_bytes, read_cloud, unwritten_attributes
 from ..io.transforms import read_transform_noted
-from .moving import move_cloud
+from .clouds.moving import move_cloud
 
 
 class Applied(NamedTuple):
@@ -30,7 +30,7 @@ def apply_transform(
     """The bytes of ``output_path`` (the cloud of ``input_path`` moved by the transform, or its inverse),
     the names of the attributes that its format cannot hold, and notes for the user. ``covariance`` adds
     each moved point's standard deviations (sigma_x, sigma_y[, sigma_z], sigma) from a fitted result
-    document. ``out_of_core`` is (mode, memory budget, points per chunk): pipeline.outofcore."""
+    document. ``out_of_core`` is (mode, memory budget, points per chunk): pipeline.out_of_core.registration."""
     transform, note = read_transform_noted(transform_path)
     if covariance and inverse:
         raise InputError("--covariance propagates the fit's uncertainty forwards (source to target): drop --inverse")
@@ -47,7 +47,7 @@ def apply_transform(
     moved = move_cloud(cloud, transform, output_path, precision)
     out = moved.cloud
     if covariance:
-        from .survey import moved_point_sigmas
+        from .pairs.survey import moved_point_sigmas
 
         sigmas = moved_point_sigmas(transform_path, out.points, cloud.points)
         out = replace(out, attributes={**out.attributes, **sigmas})
@@ -58,9 +58,10 @@ def apply_transform(
 def _streamed(transform_path, transform, input_path, output_path, settings, out_of_core):  # type: ignore[no-untyped-def]
     """The input moved and written chunk by chunk when it is read out of core (its points times
     IN_MEMORY_BYTES_PER_POINT beyond the budget, or ``always``), else None."""
-    from ..io.streaming import NotStreamable, open_stream, streamable
-    from .outofcore import DEFAULT_MEMORY_BUDGET, IN_MEMORY_BYTES_PER_POINT, OUT_OF_CORE_MODES
-    from .outofcore_write import moved_stream, streamed_unwritten
+    from ..io.clouds.streaming import open_stream, streamable
+    from ..io.clouds.streaming_types import NotStreamable
+    from .out_of_core.registration import DEFAULT_MEMORY_BUDGET, IN_MEMORY_BYTES_PER_POINT, OUT_OF_CORE_MODES
+    from .out_of_core.write import moved_stream, streamed_unwritten
 
     mode, budget, chunk = out_of_core
     nan, precision, covariance = settings

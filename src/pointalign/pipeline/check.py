@@ -9,18 +9,19 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from .. import __version__
 from ..core.metrics import ResidualStats, residual_stats
-from ..core.sampling import bounding_diagonal, median_spacing
+from ..core.sampling import bounding_diagonal
+from ..core.spacing import median_spacing
 from ..core.transform import Transform
 from ..errors import InputError
-from ..io.cloud import Cloud
-from ..io.clouds import read_cloud
+from ..io.clouds.cloud import Cloud
+from ..io.clouds.formats import read_cloud
 from ..io.files import InputInfo
 from ..io.transforms import read_transform_noted
-from .gates import GateLimits, evaluate_gates
+from ..version import __version__
+from .gates import Gate, GateLimits, evaluate_gates
 from .options import Distance
-from .result import SCHEMA, Gate, transform_block
+from .result import SCHEMA, transform_block
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,7 @@ class CheckResult:
     source_cloud: Cloud | None = None
     target_cloud: Cloud | None = None
     warnings: tuple[str, ...] = ()  # a --transform projected onto the nearest rotation, say
-    verification: Any = None  # pipeline.verification.Verification of the transform on the data
+    verification: Any = None  # pipeline.verify.verification.Verification of the transform on the data
 
     @property
     def status(self) -> str:
@@ -96,7 +97,7 @@ def check(
     The viewpoints (``"X,Y,Z"``, each in its cloud's frame; default: a PCD's VIEWPOINT) feed the
     verification's free-space signal.
     """
-    from .verification import parse_viewpoint
+    from .options import parse_viewpoint
 
     parse_viewpoint(source_viewpoint, "--source-viewpoint")  # refused before any work is done
     parse_viewpoint(target_viewpoint, "--target-viewpoint")
@@ -145,9 +146,10 @@ def _verification(
     --inlier-distance it judges at the distance registration's last ICP level uses, max(3 spacings,
     half a voxel): on scans of uneven density (LiDAR rings) 3 median spacings is the densest part's noise."""
     from ..core.nearest import nearest_distances
-    from ..io.viewpoints import pcd_viewpoint
-    from .verification import Evidence, parse_viewpoint, verify
-    from .voxels import automatic_voxel
+    from ..io.clouds.viewpoints import pcd_viewpoint
+    from .clouds.voxels import automatic_voxel
+    from .options import parse_viewpoint
+    from .verify.verification import Evidence, verify
 
     if dst.count < 2 or src.count < 2:
         return None

@@ -6,13 +6,28 @@ A failed gate is a result (status gate_failed, exit 3), not an error: outputs ar
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..core.metrics import ResidualStats
 from ..core.transform import Transform, rotation_difference_deg
 from .options import Distance
-from .result import Gate
+
+
+@dataclass(frozen=True)
+class Gate:
+    name: str
+    limit: float
+    value: float
+    passed: bool
+    reason: str | None = None  # why a gate failed that its value alone does not explain
+
+    def to_dict(self) -> dict[str, Any]:
+        document = {"name": self.name, "limit": self.limit, "value": self.value, "passed": self.passed}
+        if self.reason is not None:
+            document["reason"] = self.reason
+        return document
 
 
 @dataclass(frozen=True)

@@ -6,11 +6,11 @@ from typing import Any
 
 import numpy as np
 
-from ..core.sampling import median_spacing
+from ..core.spacing import median_spacing
 from ..errors import InputError, NotPairsLayoutError
-from ..io.clouds import read_cloud
-from ..io.correspondences import read_pairs
+from ..io.clouds.formats import read_cloud
 from ..io.files import extension
+from ..io.pairs.correspondences import read_pairs
 
 
 def _bounds(points: np.ndarray) -> dict[str, list[float]]:
@@ -33,7 +33,7 @@ def _attributes(cloud: Any) -> list[dict[str, Any]]:
 
 def describe(path: str, nan: str = "error") -> dict[str, Any]:
     """A dictionary for ``info``: a correspondence file when it has pair columns, else a cloud."""
-    from .trajectory_info import describe_trajectory
+    from .trajectories.info import describe_trajectory
 
     trajectory = describe_trajectory(path, nan)  # TUM, KITTI, EuRoC: poses, not points
     if trajectory is not None:

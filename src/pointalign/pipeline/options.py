@@ -1,10 +1,11 @@
-"""What a user can ask of ``align``: the CLI's options as one plain value."""
+"""What a user can ask of ``align``: the CLI's options as one value, made of small groups by concern."""
 
 from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 
@@ -62,29 +63,52 @@ DISTANCE_RANGE = (1e-12, 1e12)  # of the target's bounding-box diagonal
 
 
 MATCHINGS = ("auto", "mutual", "ratio", "nearest")
+REGISTRATIONS = ("features", "nearest", "phase")  # pairings of two clouds without correspondences
+
+
+# The options by concern: each group is what one part of the pipeline reads (a function that needs only the
+# ICP settings takes ``options.refinement``). The field names are the CLI's (and the library's keywords),
+# unique across the groups, so that ``AlignOptions(threshold=...)`` and ``options.threshold`` name one field.
 
 
 @dataclass(frozen=True)
-class AlignOptions:
+class EstimationOptions:
+    """What is estimated from what: the model, the closed form, the pairing, the input columns."""
+
     model: str = defaults.MODEL
     method: str = defaults.METHOD
+    up: str = defaults.UP  # the vertical axis of the constrained models (yaw, yaw-similarity, planar)
+    pairing: str = defaults.PAIRING
     weights_column: str | None = None
     columns: tuple[str, ...] | None = None
     nan: str = defaults.NAN
-    pairing: str = defaults.PAIRING
+
+
+@dataclass(frozen=True)
+class ConsensusOptions:
+    """Robust estimation: RANSAC on matched pairs (and on feature matches between clouds)."""
+
     ransac: bool = False
     threshold: Distance | None = None
     confidence: float = defaults.CONFIDENCE
     max_iterations: int = defaults.MAX_ITERATIONS
     seed: int = defaults.SEED
-    min_inlier_ratio: float | None = None
-    max_rmse: Distance | None = None
-    max_p95: Distance | None = None
-    # two clouds without correspondences (pairing features / nearest)
+
+
+@dataclass(frozen=True)
+class FeatureOptions:
+    """Two clouds without correspondences: the voxel and the FPFH descriptor matches."""
+
     voxel: Distance | None = None
     matching: str = defaults.MATCHING  # descriptor matches RANSAC searches: auto, mutual, ratio, nearest
     match_ratio: float = defaults.MATCH_RATIO  # Lowe's ratio for matching "ratio"
     fpfh: str = defaults.FPFH  # descriptors: core.features (numpy) or Open3D's compute_fpfh_feature
+
+
+@dataclass(frozen=True)
+class RefinementOptions:
+    """ICP after the global step (or alone, ``--pairing nearest`` from ``init``)."""
+
     icp: bool = True
     icp_method: str = defaults.ICP_METHOD
     icp_max_distance: Distance | None = None
@@ -92,35 +116,129 @@ class AlignOptions:
     icp_weighting: str = defaults.ICP_WEIGHTING
     require_converged: bool = False
     init: str | None = None  # path of a transform file to start ICP from
-    # CI gates against a known transform
-    expect: str | None = None  # path of the expected transform
-    max_rotation_error: float | None = None  # degrees
-    max_translation_error: Distance | None = None
-    # phase correlation (--pairing phase): the finest raster's cell
-    phase_cell: Distance | None = None
-    # constrained models (yaw, yaw-similarity, planar): the vertical axis
-    up: str = defaults.UP
-    # survey: uncertainty, the global test, data snooping, Helmert output
-    sigma: float | None = None  # a-priori sigma of a coordinate (data units)
-    alpha: float = defaults.ALPHA  # global test
-    robust: str | None = None  # "snooping"
-    helmert_convention: str = defaults.HELMERT_CONVENTION
-    require_global_test: bool = False
-    alpha0: float = defaults.ALPHA0  # data snooping, per test
-    # verification of registrations without correspondences (pipeline/verification.py)
+
+
+@dataclass(frozen=True)
+class VerificationOptions:
+    """The verdict on a registration without correspondences (pipeline/verify)."""
+
     accept_unverified: bool = False  # keep a pose the verification does not support (status "unverified")
     source_viewpoint: str | None = None  # "X,Y,Z": the scanner's position in the source's frame
     target_viewpoint: str | None = None
     # clouds: the exact distance of every source point, also those beyond the inlier distance (an unbounded
     # search each); False leaves those residuals inf: the statistics only use the inliers
     exact_residuals: bool = True
-    # clouds larger than memory (pipeline/outofcore.py): auto, always or never; the memory budget in bytes
-    # (None: DEFAULT_MEMORY_BUDGET) that decides and bounds it; the points per chunk read
+
+
+@dataclass(frozen=True)
+class GateOptions:
+    """CI gates: limits on the residuals and the inlier ratio, and the distance to an expected transform."""
+
+    min_inlier_ratio: float | None = None
+    max_rmse: Distance | None = None
+    max_p95: Distance | None = None
+    expect: str | None = None  # path of the expected transform
+    max_rotation_error: float | None = None  # degrees
+    max_translation_error: Distance | None = None
+
+
+@dataclass(frozen=True)
+class SurveyOptions:
+    """The surveyor's adjustment of matched pairs: uncertainty, the global test, data snooping, Helmert."""
+
+    sigma: float | None = None  # a-priori sigma of a coordinate (data units)
+    alpha: float = defaults.ALPHA  # global test
+    robust: str | None = None  # "snooping"
+    helmert_convention: str = defaults.HELMERT_CONVENTION
+    require_global_test: bool = False
+    alpha0: float = defaults.ALPHA0  # data snooping, per test
+
+
+@dataclass(frozen=True)
+class PhaseOptions:
+    """Phase correlation (``--pairing phase``): the finest raster's cell."""
+
+    phase_cell: Distance | None = None
+
+
+@dataclass(frozen=True)
+class StreamingOptions:
+    """Clouds larger than memory (pipeline/out_of_core): auto, always or never; the memory budget in bytes
+    (None: DEFAULT_MEMORY_BUDGET) that decides and bounds it; the points per chunk read."""
+
     out_of_core: str = "auto"
     memory_budget: int | None = None
     chunk_points: int = 1_000_000
 
-    def __post_init__(self) -> None:
+
+GROUPS: dict[str, type] = {
+    "estimation": EstimationOptions,
+    "consensus": ConsensusOptions,
+    "features": FeatureOptions,
+    "refinement": RefinementOptions,
+    "verification": VerificationOptions,
+    "gates": GateOptions,
+    "survey": SurveyOptions,
+    "phase": PhaseOptions,
+    "streaming": StreamingOptions,
+}
+# Every option's group, by its name: the names are unique across the groups.
+OWNER: dict[str, str] = {f.name: group for group, kind in GROUPS.items() for f in fields(kind)}
+
+
+@dataclass(frozen=True, init=False)
+class AlignOptions:
+    """Everything a user can ask of ``align``, in groups by concern. Built from the groups (as the CLI does)
+    or from the options' own names as keywords (``AlignOptions(threshold=Distance(0.05))``, the library's
+    way); either way ``options.threshold`` reads the option and ``options.consensus`` its group."""
+
+    estimation: EstimationOptions
+    consensus: ConsensusOptions
+    features: FeatureOptions
+    refinement: RefinementOptions
+    verification: VerificationOptions
+    gates: GateOptions
+    survey: SurveyOptions
+    phase: PhaseOptions
+    streaming: StreamingOptions
+
+    def __init__(self, **given: Any) -> None:
+        changes: dict[str, dict[str, Any]] = {group: {} for group in GROUPS}
+        for name, value in given.items():
+            if name in GROUPS:
+                if not isinstance(value, GROUPS[name]):
+                    raise InputError(f"AlignOptions({name}=...) takes a {GROUPS[name].__name__}, got {value!r}")
+                continue
+            if name not in OWNER:
+                raise TypeError(f"AlignOptions.__init__() got an unexpected keyword argument {name!r}")
+            changes[OWNER[name]][name] = value
+        for group, kind in GROUPS.items():
+            base = given.get(group) or kind()
+            object.__setattr__(self, group, replace(base, **changes[group]) if changes[group] else base)
+        self._validate()
+
+    def __getattr__(self, name: str) -> Any:
+        group = OWNER.get(name)
+        if group is None:
+            raise AttributeError(f"'AlignOptions' object has no attribute {name!r}")
+        return getattr(object.__getattribute__(self, group), name)
+
+    @staticmethod
+    def names() -> list[str]:
+        """Every option's name, as the library's keywords and the CLI's options (kebab-cased) have it."""
+        return list(OWNER)
+
+    @staticmethod
+    def defaults() -> dict[str, Any]:
+        """Every option's default, by its name."""
+        return {f.name: f.default for kind in GROUPS.values() for f in fields(kind)}
+
+    @staticmethod
+    def types() -> dict[str, Any]:
+        """Every option's annotation, by its name (what a manifest's cell is converted to)."""
+        return {f.name: f.type for kind in GROUPS.values() for f in fields(kind)}
+
+    def _validate(self) -> None:
         if self.pairing not in PAIRINGS:
             raise InputError(f"unknown pairing {self.pairing!r}: expected one of {', '.join(PAIRINGS)}")
         if not 0.0 < self.confidence < 1.0:
@@ -164,8 +282,6 @@ class AlignOptions:
             )
         if self.robust is not None and self.pairing in ("features", "nearest", "phase"):
             raise InputError("--robust snooping tests matched pairs; clouds registered without pairs have none")
-        from .verification import parse_viewpoint  # X,Y,Z: refused before any work is done
-
         parse_viewpoint(self.source_viewpoint, "--source-viewpoint")
         parse_viewpoint(self.target_viewpoint, "--target-viewpoint")
 
@@ -173,3 +289,31 @@ class AlignOptions:
         """The ICP step used: point-to-plane needs 3-D normals and has no scale, so a similarity, a
         yaw-similarity and 2-D scans use point-to-point (yaw and planar linearise like rigid)."""
         return self.icp_method if self.model in ("rigid", "yaw", "planar") and dimension == 3 else "point"
+
+
+def uses_percent(options: AlignOptions) -> bool:
+    """Whether a distance option is a percentage of the target's diagonal (which must then be measured)."""
+    distances = (
+        options.consensus.threshold,
+        options.gates.max_rmse,
+        options.gates.max_p95,
+        options.features.voxel,
+        options.refinement.icp_max_distance,
+        options.gates.max_translation_error,
+        options.phase.phase_cell,
+    )
+    return any(d is not None and d.percent for d in distances)
+
+
+def parse_viewpoint(text: str | None, what: str) -> np.ndarray | None:
+    """``X,Y,Z`` as a 3-vector (None for None)."""
+    if text is None:
+        return None
+    parts = [p for p in str(text).replace(" ", ",").split(",") if p]
+    try:
+        values = np.array([float(p) for p in parts])
+    except ValueError:
+        raise InputError(f"{what}: expected X,Y,Z numbers, got {text!r}") from None
+    if values.shape != (3,) or not np.all(np.isfinite(values)):
+        raise InputError(f"{what}: expected three finite numbers X,Y,Z, got {text!r}")
+    return values

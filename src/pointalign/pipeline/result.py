@@ -7,28 +7,14 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
 from ..core.conditioning import Conditioning
 from ..core.metrics import ResidualStats
 from ..core.transform import Transform
 from ..io.files import InputInfo
+from ..version import __version__
+from .gates import Gate
 
 SCHEMA = "pointalign.result/1"
-
-
-@dataclass(frozen=True)
-class Gate:
-    name: str
-    limit: float
-    value: float
-    passed: bool
-    reason: str | None = None  # why a gate failed that its value alone does not explain
-
-    def to_dict(self) -> dict[str, Any]:
-        document = {"name": self.name, "limit": self.limit, "value": self.value, "passed": self.passed}
-        if self.reason is not None:
-            document["reason"] = self.reason
-        return document
 
 
 @dataclass(frozen=True)
@@ -115,10 +101,10 @@ class AlignResult:
     target_points: Any = None
     warnings: tuple[str, ...] = ()
     up: str | None = None  # the vertical axis of a constrained model (yaw, yaw-similarity, planar)
-    pairing_rule: str | None = None  # which rule of --pairing chose the pairing (pipeline.pairing.PAIRING_RULES)
-    survey: Any = None  # pipeline.survey.Survey for correspondence fits: the uncertainty block
+    pairing_rule: str | None = None  # which rule of --pairing chose the pairing (pipeline.pairs.pairing.PAIRING_RULES)
+    survey: Any = None  # pipeline.pairs.survey.Survey for correspondence fits: the uncertainty block
     helmert_convention: str = "position_vector"
-    verification: Any = None  # pipeline.verification.Verification, for registrations of clouds
+    verification: Any = None  # pipeline.verify.verification.Verification, for registrations of clouds
 
     @property
     def dimension(self) -> int:
@@ -179,15 +165,9 @@ class AlignResult:
             document["warnings"] = list(self.warnings)
         if self.up is not None:
             document["up"] = self.up
-        document["uncertainty"] = None
-        if self.survey is not None:
-            from .survey import uncertainty_block
+        from .pairs.survey import survey_blocks  # the survey's blocks live with the survey
 
-            document["uncertainty"] = uncertainty_block(self.survey, self.ids, self.inlier_mask)
-        if self.dimension == 3:
-            from .survey import helmert_block
-
-            document["helmert"] = helmert_block(t, self.survey, self.helmert_convention)
+        document.update(survey_blocks(t, self.survey, self.ids, self.inlier_mask, self.helmert_convention))
         return document
 
 

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ..io.cloud import Cloud
+from ..io.clouds.cloud import Cloud
 from .page import _html
 from .page import short as _number
 from .svg import _frame, scatter
@@ -44,7 +44,7 @@ def _residual_colour(ratio: float | None) -> str:
 def _graph_svg(doc: dict[str, Any], width: int = 520, height: int = 420) -> str:
     """Nodes on a circle in scan order; an edge's colour is its residual displacement relative to the
     pruning limit (2 ICP distances), pruned edges dashed grey, tree edges thicker."""
-    from ..pipeline.pose_graph import AGREEMENT
+    from ..pipeline.many_scans.pose_graph import AGREEMENT
 
     scans = doc["scans"]
     n = len(scans)

@@ -1,0 +1,118 @@
+"""LAS/LAZ header numbers checked against the file before a decoder sees them, and LAZ decoded in a
+child process: a damaged chunk table makes lazrs (Rust) try to allocate tens of gigabytes and abort
+the whole process (SIGABRT, no message), which no ``except`` can catch. In a child, an abort or an
+exhausted address space is one file's error (exit 2), and a batch goes on with its other rows."""
+
+from __future__ import annotations
+
+import math
+import resource
+import struct
+import subprocess
+import sys
+
+from ...errors import InputError
+
+_HEADER = struct.Struct("<4s20xBB68xHIIBHI20x3d3d")  # LAS 1.0-1.4 public header, fields used here
+_DECODE = (
+    "import io, sys, laspy\n"
+    "las = laspy.read(io.BytesIO(sys.stdin.buffer.read()))\n"
+    "copc = ('CopcInfoVlr', 'CopcHierarchyVlr')\n"  # a COPC's octree records describe its LAZ chunks only
+    "las.header.vlrs = type(las.header.vlrs)(v for v in las.header.vlrs if type(v).__name__ not in copc)\n"
+    "if las.header.evlrs:\n"
+    "    las.header.evlrs = type(las.header.evlrs)(v for v in las.header.evlrs if type(v).__name__ not in copc)\n"
+    "out = io.BytesIO()\n"
+    "las.write(out, do_compress=False)\n"
+    "sys.stdout.buffer.write(out.getvalue())\n"
+)
+_GIB = 1 << 30
+
+
+def check_las_header(path: str, data: bytes, kind: str) -> tuple[int, int]:
+    """(points, bytes of the uncompressed point records) the header declares, refused when they cannot
+    be true of ``data``: offsets past the end, a zero or non-finite scale, more point records than bytes."""
+    if len(data) < _HEADER.size:
+        raise InputError(f"{path}: cannot read the {kind} file (truncated: {len(data)} bytes, shorter than its header)")
+    (signature, major, minor, header_size, offset, vlrs, _, record, legacy) = _HEADER.unpack_from(data)[:9]
+    scales = _HEADER.unpack_from(data)[9:12]
+    if signature != b"LASF":
+        raise InputError(f"{path}: not a {kind} file (it does not start with 'LASF')")
+    points = legacy
+    if (major, minor) >= (1, 4) and len(data) >= 255:
+        points = struct.unpack_from("<Q", data, 247)[0] or legacy
+        evlr_start, evlrs = struct.unpack_from("<QI", data, 235)
+        if evlrs and (evlr_start > len(data) or evlrs * 60 > len(data) - evlr_start):
+            raise InputError(
+                f"{path}: {kind} header: {evlrs} extended VLRs at byte {evlr_start} cannot fit in "
+                f"the {len(data)}-byte file"
+            )
+    if not header_size <= offset <= len(data):
+        raise InputError(f"{path}: {kind} header: point data offset {offset} is outside the {len(data)}-byte file")
+    if vlrs * 54 > offset - header_size:
+        raise InputError(f"{path}: {kind} header: {vlrs} VLRs cannot fit before the point data at byte {offset}")
+    if not all(math.isfinite(s) and s != 0 for s in scales):
+        raise InputError(f"{path}: {kind} header: scale factors {scales} (each must be a non-zero number)")
+    compressed = is_compressed(data)
+    if record == 0 and points:
+        raise InputError(f"{path}: {kind} header: point record length 0")
+    if not compressed and points * record > len(data) - offset:
+        held = (len(data) - offset) // max(record, 1)
+        raise InputError(f"{path}: truncated: the header promises {points} points, the file holds {held}")
+    if compressed:
+        _check_chunk_table(path, data, offset, kind)
+    return points, points * record
+
+
+def is_compressed(data: bytes) -> bool:
+    """LAZ sets bit 7 (or 6) of the point format byte."""
+    return len(data) > 104 and bool(data[104] & 0xC0)
+
+
+def _check_chunk_table(path: str, data: bytes, offset: int, kind: str) -> None:
+    """LAZ point data starts with the chunk table's offset; the table starts with its version and number of
+    chunks. Each chunk holds at least one byte, so there are no more chunks than bytes of point data."""
+    if offset + 8 > len(data):
+        raise InputError(f"{path}: truncated: no LAZ chunk table offset after the header")
+    table = struct.unpack_from("<q", data, offset)[0]
+    if table == -1:  # written by a stream that could not seek back: lazrs finds the table at the end
+        return
+    if not offset + 8 <= table <= len(data) - 8:
+        raise InputError(f"{path}: {kind} chunk table offset {table} is outside the {len(data)}-byte file")
+    chunks = struct.unpack_from("<I", data, table + 4)[0]
+    if chunks > table - offset - 8 + 1:
+        raise InputError(f"{path}: {kind} chunk table declares {chunks} chunks in {table - offset - 8} bytes of points")
+
+
+def _limit(address_space: int):  # type: ignore[no-untyped-def]
+    def apply() -> None:
+        _, hard = resource.getrlimit(resource.RLIMIT_AS)
+        limit = address_space if hard == resource.RLIM_INFINITY else min(address_space, hard)
+        resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+
+    return apply
+
+
+def decompress_laz(path: str, data: bytes, uncompressed: int) -> bytes:
+    """The LAS bytes of a LAZ file, decoded by laspy/lazrs in a child process with a bounded address space."""
+    # The decoder needs the records, laspy's arrays and a copy or two of them, plus the interpreter.
+    address_space = max(2 * _GIB, 2 * _GIB + 6 * uncompressed + 2 * len(data))
+    try:
+        done = subprocess.run(
+            [sys.executable, "-c", _DECODE],
+            input=data,
+            capture_output=True,
+            preexec_fn=_limit(address_space),
+            check=False,
+        )
+    except OSError as exc:
+        raise InputError(f"{path}: cannot start the LAZ decoder ({exc.strerror or exc})") from None
+    if done.returncode != 0:
+        lines = done.stderr.decode(errors="replace").strip().splitlines()
+        if done.returncode < 0 or not lines:
+            reason = f"the decoder was killed by signal {-done.returncode}" if done.returncode < 0 else "no message"
+        else:
+            reason = lines[-1]
+            if "memory" in done.stderr.decode(errors="replace").lower():
+                reason = f"the decoder ran out of memory: {reason}"
+        raise InputError(f"{path}: cannot read the LAZ file, it is damaged ({reason})")
+    return done.stdout

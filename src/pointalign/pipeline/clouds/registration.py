@@ -1,0 +1,255 @@
+"""Two clouds without correspondences: global registration on FPFH matches, then ICP; or ICP alone."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from ...core.icp import IcpResult
+from ...core.moments import rowwise
+from ...core.nearest import NearestTree
+from ...core.ransac import RansacResult
+from ...core.sampling import bounding_diagonal, extent
+from ...core.transform import Transform
+from ...errors import DegenerateError, InputError, NotConvergedError, UnverifiedError
+from ...progress import report
+from ..options import DISTANCE_RANGE, AlignOptions, parse_viewpoint
+from ..verify.verification import Evidence, Verification, ransac_consensus, verify
+from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback
+from .refine import coarse_icp, fine_icp, icp_plan
+from .residual_pass import MovedSource
+from .voxels import Grids, automatic_voxel
+
+
+class SpanError(InputError):
+    """The clouds reach further than a voxel grid can index: a stray point, usually a damaged file."""
+
+
+@dataclass(frozen=True)
+class Registration:
+    """``transform`` maps the source into the target frame; ``ransac`` and ``icp`` are the steps' own
+    results, whose transforms are between the centred (local) frames the steps ran in."""
+
+    transform: Transform
+    residuals: np.ndarray  # per source point: distance to the nearest target point (inf beyond the inlier
+    # distance unless options.verification.exact_residuals)
+    inliers: np.ndarray  # per source point: within the inlier distance
+    inlier_distance: float
+    ransac: RansacResult | None
+    icp: IcpResult | None
+    detail: dict[str, Any] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+    verification: Verification | None = None
+
+
+def register(
+    source: np.ndarray,
+    target: np.ndarray,
+    pairing: str,
+    options: AlignOptions,
+    *,
+    init: Transform | None = None,
+    threshold: float | None = None,
+    prepared: Any = None,
+) -> Registration:
+    """``pairing`` 'features' (global registration, then ICP), 'phase' (phase correlation, then ICP) or
+    'nearest' (ICP from ``init``, else identity).
+
+    ``options`` supplies the model, the RANSAC budget and the ICP settings; ``threshold`` (absolute) is
+    the feature-match inlier distance, by default 1.5 voxels. ``prepared`` (pipeline/many_scans/scan_features.py's
+    PreparedPair, from ``register``): each cloud's local frame, spacing and grids, computed once per scan.
+    """
+    if pairing == "features" and min(source.shape[0], target.shape[0]) < MIN_FEATURE_POINTS:
+        raise DegenerateError(
+            f"too few points for registration without correspondences ({source.shape[0]} and {target.shape[0]}; "
+            f"it needs at least {MIN_FEATURE_POINTS} in each cloud): give matched points (an id column or "
+            "equal counts with --pairing index) or a starting transform with --pairing nearest --init"
+        )
+    # Work in local frames, each cloud shifted by a point near its centroid: UTM or ECEF coordinates
+    # (1e6-1e7) would otherwise make the point-to-plane step (rotations about the origin) meaningless.
+    report("preparing", "k-d tree, point spacing, voxel grids")
+    if prepared is None:
+        source_origin, target_origin = _reference(source), _reference(target)
+        source, target = rowwise(np.subtract, source, source_origin), rowwise(np.subtract, target, target_origin)
+    else:
+        (source_origin, target_origin), (source, target) = prepared.origins, prepared.local
+    to_local = Transform(np.eye(source.shape[1]), -target_origin)
+    from_local = Transform(np.eye(source.shape[1]), source_origin)
+    if init is not None:
+        init = to_local.compose(init.compose(from_local))
+    # the source's Z-order for the residual pass, sorted on a second thread while the target's tree is built
+    moving = MovedSource(source, early=True)
+    # one tree of the full target: spacing, fine ICP, final residuals
+    target_tree = NearestTree(target) if prepared is None else prepared.target_tree()
+    voxel, spacing = automatic_voxel(target, target_tree) if prepared is None else prepared.target_geometry
+    auto_voxel = voxel
+    diagonal = bounding_diagonal(target)
+    if options.features.voxel is not None:
+        voxel = options.features.voxel.resolve_within(diagonal, "--voxel")
+    span = float(max((high - low).max() for low, high in (extent(source), extent(target))))
+    if span > DISTANCE_RANGE[1] * min(voxel, spacing):
+        raise SpanError(
+            f"the clouds span {span:.6g}, more than {DISTANCE_RANGE[1]:g} voxels of {min(voxel, spacing):.6g}: "
+            "a stray point far from the others (a damaged file?)"
+        )
+    detail: dict[str, Any] = {"voxel": voxel, "spacing": spacing}
+    grids = Grids(source, target, spacing, features=pairing == "features" and options.features.fpfh == "numpy")
+    if prepared is not None:
+        grids = prepared.grids()
+    # The features' verification runs coarse ICP even under --no-icp: the plan serves both.
+    plan = (
+        icp_plan(options, grids, voxel, diagonal)
+        if options.refinement.icp or pairing in ("features", "phase")
+        else None
+    )
+    robust = coarse = None
+    found = None
+    if pairing == "features" and plan is not None:
+        found = global_registration(source, grids, voxel, options, plan, threshold, auto_voxel)
+        robust, coarse = found.ransac, found.coarse
+        detail.update(found.detail)
+        start = robust.transform
+    elif pairing == "phase" and plan is not None:
+        cell = options.phase.phase_cell.resolve(diagonal) if options.phase.phase_cell is not None else None
+        from ..phase.registration import phase_registration
+
+        phased = phase_registration(grids, options, plan, cell, options.estimation.up, target_tree)
+        coarse, start = phased.coarse, phased.start
+        detail.update(phased.detail)
+    else:
+        start = init if init is not None else Transform.identity(source.shape[1])
+    refined = None
+    warnings: list[str] = []
+    transform = start
+    if options.refinement.icp and plan is not None:
+        if coarse is None:
+            report("ICP level 1/2", "coarse, on the voxel grids")
+            coarse = coarse_icp(grids, start, plan, options)
+        report("ICP level 2/2", "fine, on the full clouds")
+        refined = fine_icp(grids, coarse, plan, options, target_tree)
+        transform = refined.transform
+        if not refined.converged:
+            message = f"ICP did not converge in {refined.iterations} iterations (raise --icp-iterations?)"
+            if options.refinement.require_converged:
+                raise NotConvergedError(message)
+            warnings.append(message)
+    inlier_distance = refined.max_distance if refined is not None else (threshold or 1.5 * voxel)
+    report("residuals", "each source point to its nearest target point")
+    distances = moving.distances(target_tree, transform, inlier_distance, options.verification.exact_residuals)
+    in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
+    origins = (source_origin, target_origin)
+    verification = _verify(
+        source, target, transform, target_tree, distances, inlier_distance, voxel, options, found, origins, moving
+    )
+    tie = verification.signals["unique_optimum"].passed is False  # a rival as good: the others are no answer
+    if not verification.confident and not tie and found is not None and options.refinement.icp and plan is not None:
+        # The best-fitting pose is refuted by the data: the next distinct ones, then the correspondence
+        # graph's, go through the same ICP and verification (a wrong pose of a low-overlap pair can fit
+        # better than the right one; the signals tell them apart).
+        refuted = [found.coarse.transform]
+        tries = _Tries(source, target, grids, plan, options, target_tree, voxel, found, origins, moving)
+        chosen = tries.first_confident(found.alternatives, refuted)
+        if chosen is None:
+            chosen = tries.first_confident(graph_fallback(found, grids, plan, options, refuted), refuted)
+        if chosen is not None:
+            robust, refined, distances, verification, rank = chosen
+            transform, inlier_distance = refined.transform, refined.max_distance
+            in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
+            detail.update(chosen_pose=rank, match_inliers=int(robust.inliers.sum()))
+    if not verification.confident and not options.verification.accept_unverified:
+        raise UnverifiedError(f"unverified registration: {verification.summary()}")
+    if not verification.confident:
+        warnings.append(f"unverified registration ({verification.verdict}): {verification.summary()}")
+    return Registration(
+        in_global_frames,
+        distances,
+        distances <= inlier_distance,
+        inlier_distance,
+        robust,
+        refined,
+        detail,
+        tuple(warnings),
+        verification,
+    )
+
+
+class _Tries:
+    """Fine ICP and verification of the fallback poses, in order, until one is confident."""
+
+    def __init__(self, source, target, grids, plan, options, tree, voxel, found, origins, moving) -> None:  # type: ignore[no-untyped-def]
+        self.source, self.target, self.grids, self.plan, self.options = source, target, grids, plan, options
+        self.tree, self.voxel, self.found, self.origins = tree, voxel, found, origins
+        self.moving = moving
+        self.rank = 1
+
+    def first_confident(self, poses: Any, refuted: list[Transform]) -> tuple[Any, ...] | None:
+        for alternative, coarse, rival, apart in poses:
+            self.rank += 1
+            candidate = fine_icp(self.grids, coarse, self.plan, self.options, self.tree)
+            near = self.moving.distances(self.tree, candidate.transform, candidate.max_distance)
+            evidence_of = replace(
+                self.found,
+                detail={"rival_ratio": rival, "rival_degrees": apart},
+                consensus=ransac_consensus(
+                    alternative, self.grids.get("target", self.voxel)[0], self.options.estimation.model
+                ),
+            )
+            checked = _verify(
+                self.source,
+                self.target,
+                candidate.transform,
+                self.tree,
+                near,
+                candidate.max_distance,
+                self.voxel,
+                self.options,
+                evidence_of,
+                self.origins,
+                self.moving,
+            )
+            if checked.confident:
+                return alternative, candidate, near, checked, self.rank
+            refuted.append(coarse.transform)
+        return None
+
+
+def _verify(
+    source: np.ndarray,
+    target: np.ndarray,
+    transform: Transform,
+    target_tree: Any,
+    distances: np.ndarray,
+    inlier_distance: float,
+    voxel: float,
+    options: AlignOptions,
+    found: Any,
+    origins: tuple[np.ndarray, np.ndarray],
+    moving: MovedSource | None = None,
+) -> Verification:
+    """The verification of a pose (local frames), with the evidence of the feature search ``found``."""
+    rival = consensus = None
+    if found is not None:
+        rival = (found.detail.get("rival_ratio"), found.detail.get("rival_degrees"))
+        consensus = found.consensus
+    views = [
+        parse_viewpoint(options.verification.source_viewpoint, "--source-viewpoint"),
+        parse_viewpoint(options.verification.target_viewpoint, "--target-viewpoint"),
+    ]
+    evidence = Evidence(
+        rival_ratio=None if rival is None else rival[0],
+        rival_degrees=None if rival is None else rival[1],
+        consensus=consensus,
+        source_viewpoint=None if views[0] is None or views[0].shape[0] != source.shape[1] else views[0] - origins[0],
+        target_viewpoint=None if views[1] is None or views[1].shape[0] != target.shape[1] else views[1] - origins[1],
+    )
+    checked = verify(source, target, transform, target_tree, inlier_distance, voxel, evidence, distances, moving)
+    if moving is not None:
+        moving.release()  # the moved source and its tree: 10M points take 300 MB
+    return checked
+
+
+def _reference(points: np.ndarray) -> np.ndarray:
+    """A point near the centroid (a strided sample's mean), so that local coordinates are small."""
+    return points[:: max(1, points.shape[0] // 1024)].mean(axis=0)

@@ -1,0 +1,331 @@
+"""Is a registered pose supported by the data? Independent signals on the final pose, each held to a
+threshold, and a verdict: ``confident``, ``ambiguous`` (the data admit other poses) or ``unsupported``.
+
+Every threshold is a unitless ratio (of point counts, or of distances to the inlier distance, which
+is itself a multiple of the point spacing), so the same rule holds for a 15 cm bunny and a 70 m
+street; docs/verification.md says how each was set.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ...core.features import estimate_normals
+from ...core.ransac import chance_inlier_probability
+from ...core.transform import Transform
+from ...core.verification_signals import (
+    basin_curvature,
+    free_space_violations,
+    log10_false_alarms,
+    normal_agreement,
+    overlap,
+    residual_sharpness,
+)
+
+CONFIDENT, AMBIGUOUS, UNSUPPORTED = "confident", "ambiguous", "unsupported"
+
+# The thresholds (docs/verification.md: why these values).
+MIN_OVERLAP = 0.10  # each cloud: share of its points within the inlier distance of the other
+MAX_SHARPNESS = 0.38  # median inlier residual / inlier distance (0.5 for residuals spread evenly)
+MIN_NORMAL_AGREEMENT = 0.30  # share of pairs with normals within 30 degrees; chance (unrelated) gives 0.134
+MIN_BASIN_CURVATURE = 2e-3  # flattest / steepest curvature of the point-to-plane cost
+MAX_RIVAL = 0.95  # fitness of the best distinct rival pose over the best pose's
+MAX_FREE_SPACE = 0.10  # share of moved points in space the other scanner saw through
+MAX_LOG10_FALSE_ALARMS = 0.0  # the consensus beats what chance gives (a-contrario, log10 NFA < 0)
+
+_SAMPLE = 6000  # points of each cloud the signals are measured on (strided: deterministic)
+
+
+@dataclass(frozen=True)
+class Signal:
+    value: float | None  # None: not measured (no viewpoint, no consensus step)
+    threshold: float
+    passed: bool | None
+    reason: str = ""  # in words, when it failed
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"value": self.value, "threshold": self.threshold, "passed": self.passed}
+
+
+@dataclass(frozen=True)
+class Verification:
+    verdict: str
+    signals: dict[str, Signal]
+    reasons: tuple[str, ...]
+    seconds: float = 0.0
+    detail: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def confident(self) -> bool:
+        return self.verdict == CONFIDENT
+
+    def summary(self) -> str:
+        return "; ".join(self.reasons) if self.reasons else "every signal passed"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "verdict": self.verdict,
+            "signals": {name: s.to_dict() for name, s in self.signals.items()},
+            "reasons": list(self.reasons),
+        }
+
+
+@dataclass(frozen=True)
+class Evidence:
+    """What the registration knows beyond the two clouds and the pose (all optional)."""
+
+    rival_ratio: float | None = None  # best distinct rival's fitness / best fitness
+    rival_degrees: float | None = None
+    consensus: tuple[int, int, int, int, float] | None = None  # (inliers, pairs, sample size, hypotheses, p_chance)
+    source_viewpoint: np.ndarray | None = None  # in the source's (local) frame
+    target_viewpoint: np.ndarray | None = None  # in the target's (local) frame
+
+
+def _strided(points: np.ndarray, count: int = _SAMPLE) -> np.ndarray:
+    return points[:: max(1, -(-points.shape[0] // count))]
+
+
+def _strided_index(n: int, count: int = _SAMPLE) -> np.ndarray:
+    """The rows ``_strided`` takes of ``n``."""
+    return np.arange(0, n, max(1, -(-n // count)))
+
+
+def _backward_distances(
+    moved_all: np.ndarray | None, moving: Any, transform: Transform, queries: np.ndarray, distance: float
+) -> np.ndarray:
+    """For the overlap of the target: 0 for each query with a moved source point within ``distance``, inf for
+    the others, as a k-d tree of the moved source answers it (pipeline/verify/backward_overlap.py: without building
+    one for a big source; its points are in Z-order there)."""
+    from .backward_overlap import within
+
+    if moved_all is not None:
+        found = within(moved_all, queries, distance)
+    else:
+        found = within(moving.moved(transform), queries, distance, coherent=True)
+    return np.where(found, 0.0, np.inf)
+
+
+def _threshold_signal(value: float | None, threshold: float, larger_is_better: bool, reason: str) -> Signal:
+    if value is None:  # nothing to measure it on: no overlap, which the overlap signals already report
+        return Signal(None, threshold, None)
+    passed = value >= threshold if larger_is_better else value <= threshold
+    return Signal(value, threshold, bool(passed), "" if passed else reason)
+
+
+def verify(
+    source: np.ndarray,
+    target: np.ndarray,
+    transform: Transform,
+    target_tree: Any,
+    distance: float,
+    voxel: float,
+    evidence: Evidence | None = None,
+    source_distances: np.ndarray | None = None,
+    moving: Any = None,
+) -> Verification:
+    """Signals on ``transform`` (source into target frame) between ``source`` and ``target``.
+
+    ``target_tree`` is the core.nearest.NearestTree of ``target``; ``distance``
+    the inlier distance; ``voxel`` the registration's voxel (the normals' scale); ``source_distances``
+    each source point's nearest-target distance when the caller has them; ``moving`` the source's
+    ``residual_pass.MovedSource`` when the caller has one (its moved points, made once, are released here
+    once the signals have the rows they need).
+    """
+    import time
+
+    started = time.perf_counter()
+    evidence = evidence or Evidence()
+    signals: dict[str, Signal] = {}
+    moved_all = transform.apply(source) if moving is None else None
+
+    def moved_rows(index: np.ndarray) -> np.ndarray:
+        return moved_all[index] if moved_all is not None else moving.rows(transform, index)
+
+    # 1. Overlap both ways.
+    if source_distances is None:
+        sample = moved_rows(_strided_index(source.shape[0]))
+        source_distances = target_tree.nearest(sample, distance)[0]
+    forward = overlap(source_distances, distance) or 0.0  # no points measured: no overlap shown
+    target_sample = _strided(target)
+    backward_distances = _backward_distances(moved_all, moving, transform, target_sample, distance)
+    backward = overlap(backward_distances, distance) or 0.0
+    signals["overlap_source"] = _threshold_signal(
+        forward,
+        MIN_OVERLAP,
+        True,
+        f"overlap: only {_percent(forward)} of the source lies within {distance:.3g} of the target "
+        f"(needs {MIN_OVERLAP:.0%})",
+    )
+    signals["overlap_target"] = _threshold_signal(
+        backward,
+        MIN_OVERLAP,
+        True,
+        f"overlap: only {_percent(backward)} of the target lies within {distance:.3g} of the moved source "
+        f"(needs {MIN_OVERLAP:.0%})",
+    )
+    # The rows of the moved source the rest measures, taken now: then the moved points can go (10M: 229 MB,
+    # before the residual sharpness's copy of the residuals).
+    probe_index = _strided_index(source.shape[0])
+    probe = moved_rows(probe_index)
+    n = source.shape[0]  # the free-space signal's samples of the moved source (a scanner's position known)
+    seen_from_target = moved_rows(_strided_index(n)) if evidence.target_viewpoint is not None else None
+    seen_as_scan = moved_rows(_strided_index(n, 4 * _SAMPLE)) if evidence.source_viewpoint is not None else None
+    if moving is not None:
+        moving.release()  # the caller's next pose moves the source again
+    # 2. Residual sharpness, on the overlap.
+    sharp = residual_sharpness(source_distances, distance)
+    signals["residual_sharpness"] = _threshold_signal(
+        sharp,
+        MAX_SHARPNESS,
+        False,
+        "residual sharpness: the median residual in the overlap is "
+        + (f"{sharp:.2f}" if sharp is not None else "undefined (no overlap)")
+        + f" of the inlier distance (at most {MAX_SHARPNESS}): the surfaces cross rather than coincide",
+    )
+    # 3. Normals of the overlapping pairs, and 4. the basin's curvature along its flattest direction.
+    found, index = target_tree.nearest(probe, distance)
+    pair = np.isfinite(found)
+    agreement = curvature = None
+    planar = source.shape[1] != 3  # normals and the point-to-plane basin are 3-D measurements
+    if pair.sum() >= 6 and not planar:
+        radius = 2.0 * voxel
+        source_normals = estimate_normals(source[probe_index[pair]], radius, 30) @ transform.rotation.T
+        target_points = target[index[pair]]
+        target_normals = estimate_normals(target_points, radius, 30)
+        agreement = normal_agreement(source_normals, target_normals)
+        curvature, _ = basin_curvature(target_points, target_normals)
+    if planar:
+        signals["normal_agreement"] = Signal(None, MIN_NORMAL_AGREEMENT, None)
+        signals["basin_curvature"] = Signal(None, MIN_BASIN_CURVATURE, None)
+    else:
+        signals["normal_agreement"] = _threshold_signal(
+            agreement,
+            MIN_NORMAL_AGREEMENT,
+            True,
+            "normal agreement: "
+            + (f"only {_percent(agreement)}" if agreement is not None else "none (no overlap)")
+            + f" of the overlapping pairs have normals within 30 degrees (needs {MIN_NORMAL_AGREEMENT:.0%})",
+        )
+        signals["basin_curvature"] = _threshold_signal(
+            curvature,
+            MIN_BASIN_CURVATURE,
+            True,
+            "flat basin: the fit barely changes when the pose slides along its flattest direction (curvature "
+            + (f"{curvature:.2g}" if curvature is not None else "undefined")
+            + f", needs {MIN_BASIN_CURVATURE:g}): the shape in the overlap (a plane, a corridor) does not fix "
+            "the pose",
+        )
+    # 5. The best pose against its best distinct rival.
+    if evidence.rival_ratio is not None:
+        apart = f"{evidence.rival_degrees:.0f} degrees apart " if evidence.rival_degrees is not None else ""
+        signals["unique_optimum"] = _threshold_signal(
+            evidence.rival_ratio,
+            MAX_RIVAL,
+            False,
+            f"ambiguous registration: two poses {apart}fit about equally well (the rival reaches "
+            f"{evidence.rival_ratio:.0%} of the best fitness, at most {MAX_RIVAL:.0%}); the clouds' shape does "
+            "not fix the pose: give matched points or --pairing nearest --init",
+        )
+    else:
+        signals["unique_optimum"] = Signal(None, MAX_RIVAL, None)
+    # 6. Free space, where the scanners' positions are known.
+    signals["free_space"] = _free_space(seen_from_target, seen_as_scan, target, transform, evidence, distance)
+    # 7. Significance of the feature consensus against chance.
+    if evidence.consensus is not None:
+        value = log10_false_alarms(*evidence.consensus)
+        inliers, pairs = evidence.consensus[0], evidence.consensus[1]
+        signals["significance"] = _threshold_signal(
+            value,
+            MAX_LOG10_FALSE_ALARMS,
+            False,
+            f"significance: {inliers} of {pairs} feature matches agree, which chance explains "
+            f"(log10 of the expected false alarms {value:.1f}, needs below {MAX_LOG10_FALSE_ALARMS:g})",
+        )
+    else:
+        signals["significance"] = Signal(None, MAX_LOG10_FALSE_ALARMS, None)
+    failed = [name for name, s in signals.items() if s.passed is False]
+    if not failed:
+        verdict = CONFIDENT
+    elif set(failed) <= {"unique_optimum", "basin_curvature"}:
+        verdict = AMBIGUOUS
+    else:
+        verdict = UNSUPPORTED
+    reasons = tuple(signals[name].reason for name in failed)
+    return Verification(verdict, signals, reasons, time.perf_counter() - started)
+
+
+def _free_space(
+    seen_from_target: np.ndarray | None,
+    seen_as_scan: np.ndarray | None,
+    target: np.ndarray,
+    transform: Transform,
+    evidence: Evidence,
+    distance: float,
+) -> Signal:
+    """Each scan, seen from the other's scanner: the share of its points in front of that scanner's surface.
+    The moved source's strided samples are needed only when a scanner's position is known:
+    ``seen_from_target`` (``_strided``) for the target's scanner, ``seen_as_scan`` (``_strided`` of
+    ``4 * _SAMPLE``: the rays) for the source's."""
+    shares = []
+    if evidence.target_viewpoint is not None:
+        assert seen_from_target is not None
+        shares.append(_in_front(seen_from_target, target, evidence.target_viewpoint, distance))
+    if evidence.source_viewpoint is not None:
+        assert seen_as_scan is not None
+        viewpoint = transform.apply(evidence.source_viewpoint[None, :])[0]
+        shares.append(_in_front(_strided(target), seen_as_scan, viewpoint, distance, sampled=True))
+    measured = [s for s in shares if s is not None]
+    if not measured:
+        return Signal(None, MAX_FREE_SPACE, None)
+    value = max(measured)
+    return _threshold_signal(
+        value,
+        MAX_FREE_SPACE,
+        False,
+        f"free space: {value:.0%} of the moved points lie in space the other scanner saw through "
+        f"(at most {MAX_FREE_SPACE:.0%})",
+    )
+
+
+def _in_front(
+    points: np.ndarray, scan: np.ndarray, viewpoint: np.ndarray, margin: float, sampled: bool = False
+) -> float | None:
+    """Share of ``points`` nearer to ``viewpoint`` than the surface ``scan`` saw in their direction
+    (``sampled``: ``scan`` is already the scan's ``_strided(scan, 4 * _SAMPLE)``, the rays)."""
+    from ...core.nearest import NearestTree
+
+    rays = (_strided(scan, 4 * _SAMPLE) if not sampled else scan) - viewpoint
+    ranges = np.linalg.norm(rays, axis=1)
+    keep = ranges > 0
+    rays, ranges = rays[keep], ranges[keep]
+    if ranges.size < 2:
+        return None
+    directions = rays / ranges[:, None]
+    tree = NearestTree(directions)
+    # The scan's angular sampling: the median angle to the nearest other direction; a point is on a ray
+    # the scanner sampled when a direction lies within two of those.
+    step = float(np.median(tree.neighbourhoods(directions[:: max(1, directions.shape[0] // 2000)], 2, None)[0][:, 1]))
+    offsets = points - viewpoint
+    point_ranges = np.linalg.norm(offsets, axis=1)
+    ok = point_ranges > 0
+    found, index = tree.nearest(offsets[ok] / point_ranges[ok, None], max(2.0 * step, 1e-9))
+    seen = np.full(int(ok.sum()), np.nan)
+    hit = np.isfinite(found)
+    seen[hit] = ranges[index[hit]]
+    return free_space_violations(point_ranges[ok], seen, 3.0 * margin)
+
+
+def _percent(value: float | None) -> str:
+    return "none" if value is None else f"{value:.1%}"
+
+
+def ransac_consensus(ransac: Any, target_down: np.ndarray, model: str) -> tuple[int, int, int, int, float]:
+    """The evidence tuple of a RansacResult over matches into ``target_down``."""
+    from ...core.conditioning import minimal_pairs
+
+    m = minimal_pairs(model, target_down.shape[1])
+    p_chance = chance_inlier_probability(target_down, ransac.threshold)
+    return int(np.count_nonzero(ransac.inliers)), int(ransac.inliers.shape[0]), m, int(ransac.hypotheses), p_chance
