@@ -36,6 +36,8 @@ def test_library_and_cli_share_every_default():
         assert cli_defaults[name] == options[name], name
     import inspect
 
+    import pointalign.core.ransac  # the module itself: nothing above needs it loaded
+
     core = inspect.signature(pointalign.core.ransac.ransac).parameters
     assert core["max_iterations"].default == options["max_iterations"] == cli_defaults["max_iterations"]
     assert core["confidence"].default == options["confidence"]

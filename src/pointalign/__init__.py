@@ -1,6 +1,18 @@
 """pointalign: estimate the transform that maps a source point set onto a target.
 
-The names below load lazily so that ``pointalign --help`` and the correspondence path start fast.
+    import pointalign
+    T = pointalign.fit(source, target, model="rigid")            # matched (N, d) points -> Transform
+    r = pointalign.ransac(source, target, threshold="1%")         # RansacResult: .transform, .inliers
+    res = pointalign.align("scan_a.ply", "scan_b.ply")            # AlignResult; .to_dict() is the document
+    c = pointalign.check("moved.ply", "scan_b.ply")               # CheckResult: how well one lies on the other
+    cloud = pointalign.read_cloud("scan.las")                     # Cloud: .points, .attributes, .info
+    moved = pointalign.apply(T, cloud)                            # the cloud moved, normals turned
+
+Also: ``estimate`` (fit with its conditioning), ``AlignOptions`` (every option of ``align``), ``Transform``,
+``read_transform``, ``align_trajectories`` / ``TrajectoryOptions`` / ``read_trajectory`` (evo's APE and RPE),
+and the errors, all ``PointAlignError``: ``InputError``, ``DegenerateError``, ``NoConsensusError``,
+``NotConvergedError``, ``RowsDoNotCorrespondError``, ``UnverifiedError``, ``InternalError``. docs/api.md has
+every argument. The names load lazily, so that ``pointalign --help`` and the correspondence path start fast.
 """
 
 from __future__ import annotations
@@ -29,7 +41,12 @@ _EXPORTS = {
     "RowsDoNotCorrespondError": ("pointalign.errors", "RowsDoNotCorrespondError"),
     "UnverifiedError": ("pointalign.errors", "UnverifiedError"),
     "InternalError": ("pointalign.errors", "InternalError"),
+    "read_cloud": ("pointalign.library", "read_cloud"),
+    "check": ("pointalign.library", "check"),
+    "apply": ("pointalign.library", "apply"),
 }
+
+_SUBPACKAGES = ("cli", "core", "io", "pipeline", "report", "samples")
 
 __all__ = [
     "AlignOptions",
@@ -47,9 +64,12 @@ __all__ = [
     "__version__",
     "align",
     "align_trajectories",
+    "apply",
+    "check",
     "estimate",
     "fit",
     "ransac",
+    "read_cloud",
     "read_trajectory",
     "read_transform",
 ]
@@ -69,7 +89,7 @@ if TYPE_CHECKING:
     )
     from .io.trajectories.formats import read_trajectory
     from .io.transforms import read_transform
-    from .library import align, fit, ransac
+    from .library import align, apply, check, fit, ransac, read_cloud
     from .pipeline.options import AlignOptions
     from .pipeline.result import AlignResult
     from .pipeline.trajectories.evaluation import TrajectoryOptions, align_trajectories
@@ -81,4 +101,12 @@ def __getattr__(name: str) -> Any:
 
         module, attribute = _EXPORTS[name]
         return getattr(importlib.import_module(module), attribute)
+    if name in _SUBPACKAGES:  # pointalign.core.ransac without importing it first, as before the lazy names
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
     raise AttributeError(f"module 'pointalign' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -14,15 +14,53 @@ import difflib
 import functools
 import inspect
 import os
+import re
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
 from . import defaults
 from .errors import InputError, InternalError, PointAlignError
 
+if TYPE_CHECKING:
+    from .core.ransac import RansacResult
+    from .core.transform import Transform
+    from .io.clouds.cloud import Cloud
+    from .pipeline.check import CheckResult
+    from .pipeline.result import AlignResult
+
 F = TypeVar("F", bound=Callable[..., Any])
+_FLAG = re.compile(r"--([a-z][a-z0-9]*(?:-[a-z0-9]+)*)(?: ([\w.%+-]+))?")
+# The words that follow a flag as its value in the pipeline's messages (``--pairing features``).
+_CHOICES = {
+    *("auto", "index", "id", "features", "nearest", "phase", "mutual", "ratio"),
+    *("rigid", "similarity", "translation", "yaw", "yaw-similarity", "planar", "svd", "quaternion"),
+    *("snooping", "point", "plane", "tukey", "huber", "trimmed", "none", "numpy", "open3d", "x", "y", "z"),
+    *("always", "never", "error", "drop", "position_vector", "coordinate_frame"),
+}
+
+
+def in_keywords(message: str) -> str:
+    """A message written for the command line, in the library's words: ``--pairing features`` is the
+    keyword ``pairing="features"``, ``--threshold 0.05`` is ``threshold=0.05``, ``--ransac`` is ``ransac=True``
+    (the CLI's flags are the keywords, kebab-cased)."""
+    from .pipeline.options import AlignOptions
+
+    types = AlignOptions.types()
+
+    def keyword(match: re.Match[str]) -> str:
+        name, value = match.group(1).replace("-", "_"), match.group(2)
+        if name not in types:
+            return match.group(0)
+        if value in _CHOICES:
+            return f'{name}="{value}"'
+        if value is not None and re.fullmatch(r"[-+]?[0-9.]+(?:[eE][-+]?[0-9]+)?%?", value):
+            return f'{name}="{value}"' if value.endswith("%") else f"{name}={value}"
+        rest = f" {value}" if value is not None else ""
+        return (f"{name}=True" if types[name] == "bool" else f"{name}=") + rest
+
+    return _FLAG.sub(keyword, message)
 
 
 def suggestion(name: str, known: list[str]) -> str:
@@ -54,7 +92,9 @@ def _library_boundary(function: F) -> F:
             raise InputError(f"{function.__name__}(): {exc}") from None
         try:
             return function(*args, **kwargs)
-        except PointAlignError:
+        except PointAlignError as exc:
+            if exc.args and isinstance(exc.args[0], str):
+                exc.args = (in_keywords(exc.args[0]), *exc.args[1:])
             raise
         except (ValueError, TypeError, ArithmeticError, np.linalg.LinAlgError, OSError) as exc:
             raise InputError(f"{function.__name__}(): {exc}") from exc
@@ -143,7 +183,7 @@ def fit(
     weights: Any | None = None,
     method: str = defaults.METHOD,
     up: str = defaults.UP,
-) -> Any:
+) -> Transform:
     """The closed-form transform (Arun 1987, Umeyama 1991; Horn 1987 with ``method="quaternion"``) that maps
     the matched points ``source`` onto ``target``: a :class:`pointalign.Transform`."""
     from .core.closed_form import fit as closed_form_fit
@@ -164,7 +204,7 @@ def ransac(
     weights: Any | None = None,
     method: str = defaults.METHOD,
     up: str = defaults.UP,
-) -> Any:
+) -> RansacResult:
     """Robust fit of matched points with outliers (a RansacResult: ``.transform``, ``.inliers``, ``.iterations``).
     ``threshold`` is the inlier distance: a number, or a percentage of the target's diagonal (``"1%"``)."""
     from .core.ransac import ransac as core_ransac
@@ -186,7 +226,7 @@ def ransac(
 
 
 @_library_boundary
-def align(source: Any, target: Any = None, options: Any = None, **kwargs: Any) -> Any:
+def align(source: Any, target: Any = None, options: Any = None, **kwargs: Any) -> AlignResult:
     """Estimate the transform that maps ``source`` onto ``target`` exactly as ``pointalign align`` does.
 
     ``source`` alone is a correspondence file or an (N, 2d) array of pairs; with ``target``, both are point sets
@@ -211,3 +251,53 @@ def align(source: Any, target: Any = None, options: Any = None, **kwargs: Any) -
         value if _is_path(value) else as_cloud(value, name) for value, name in ((source, "source"), (target, "target"))
     ]
     return pipeline_align(clouds[0], clouds[1], options, **kwargs)
+
+
+@_library_boundary
+def read_cloud(path: str | os.PathLike[str], nan: str = defaults.NAN) -> Cloud:
+    """A cloud file of any format the CLI reads (``.points`` (N, d) float64, ``.attributes``, ``.faces``,
+    ``.info``), checked as the CLI checks it; ``nan="drop"`` drops and counts non-finite points."""
+    from .io.clouds.formats import read_cloud as read_any_cloud
+
+    return read_any_cloud(os.fsdecode(path), nan)
+
+
+@_library_boundary
+def check(
+    source: str | os.PathLike[str],
+    target: str | os.PathLike[str],
+    transform: str | os.PathLike[str] | None = None,
+    inlier_distance: float | str | None = None,
+    nan: str = defaults.NAN,
+) -> CheckResult:
+    """What ``pointalign check`` measures: how well ``source`` (moved by the ``transform`` file, else as it is)
+    lies on ``target``: each source point's distance to the nearest target point, the statistics over the
+    inliers (within ``inlier_distance``, by default three times the target's spacing), the fitness and the
+    verification of the pose (``.residuals``, ``.stats``, ``.verification``; ``.to_dict()`` is the document)."""
+    from .pipeline.check import check as check_clouds
+    from .pipeline.options import Distance
+
+    distance = Distance.parse(inlier_distance, "inlier_distance") if inlier_distance is not None else None
+    moved_by = os.fsdecode(transform) if transform is not None else None
+    return check_clouds(os.fsdecode(source), os.fsdecode(target), moved_by, distance, None, nan)
+
+
+@_library_boundary
+def apply(transform: Any, source: Any, inverse: bool = False) -> Cloud:
+    """``source`` (a path or any cloud ``align`` takes) moved by ``transform`` (a Transform, a (d+1)x(d+1)
+    matrix or a transform file): every attribute kept, normals rotated, as ``pointalign apply`` moves it."""
+    from .core.transform import Transform as TransformType
+    from .io.transforms import read_transform
+
+    if isinstance(transform, TransformType):
+        moving = transform
+    elif _is_path(transform):
+        moving = read_transform(os.fsdecode(transform))
+    else:
+        moving = TransformType.from_matrix(np.asarray(transform, dtype=np.float64))
+    if inverse:
+        moving = moving.inverse()
+    cloud = as_cloud(source, "source")
+    if cloud.dimension != moving.dimension:
+        raise InputError(f"a {moving.dimension}-D transform cannot move {cloud.dimension}-D points")
+    return cloud.moved(moving.apply(cloud.points), moving.rotation)  # type: ignore[no-any-return]

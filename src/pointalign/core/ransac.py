@@ -49,6 +49,14 @@ class RansacResult:
     def inlier_ratio(self) -> float:
         return float(np.count_nonzero(self.inliers)) / self.inliers.shape[0]
 
+    def __repr__(self) -> str:
+        t = self.transform
+        return (
+            f"RansacResult(inliers={int(np.count_nonzero(self.inliers))}/{self.inliers.shape[0]}, "
+            f"iterations={self.iterations}, threshold={self.threshold:.6g}, stopped={self.stopped!r}, "
+            f"rotation_angle_deg={t.rotation_angle_deg:.6g}, scale={t.scale:.6g})"
+        )
+
 
 def samples_needed(inlier_ratio: float, sample_size: int, confidence: float) -> float:
     """Samples for ``confidence`` of drawing one all-inlier sample: log(1-p) / log(1-w^m)."""

@@ -66,6 +66,14 @@ MATCHINGS = ("auto", "mutual", "ratio", "nearest")
 REGISTRATIONS = ("features", "nearest", "phase")  # pairings of two clouds without correspondences
 
 
+def _distances(group: Any, *names: str) -> None:
+    """A group's distances as ``Distance``: the library may give a number (data units) or ``"P%"``."""
+    for name in names:
+        value = getattr(group, name)
+        if value is not None and not isinstance(value, Distance):
+            object.__setattr__(group, name, Distance.parse(value, name))
+
+
 # The options by concern: each group is what one part of the pipeline reads (a function that needs only the
 # ICP settings takes ``options.refinement``). The field names are the CLI's (and the library's keywords),
 # unique across the groups, so that ``AlignOptions(threshold=...)`` and ``options.threshold`` name one field.
@@ -83,6 +91,12 @@ class EstimationOptions:
     columns: tuple[str, ...] | None = None
     nan: str = defaults.NAN
 
+    def __post_init__(self) -> None:
+        if isinstance(self.columns, str):  # "sx,sy,sz,tx,ty,tz", as the CLI takes them
+            object.__setattr__(self, "columns", tuple(c for c in self.columns.split(",") if c))
+        elif self.columns is not None and not isinstance(self.columns, tuple):
+            object.__setattr__(self, "columns", tuple(self.columns))
+
 
 @dataclass(frozen=True)
 class ConsensusOptions:
@@ -94,6 +108,9 @@ class ConsensusOptions:
     max_iterations: int = defaults.MAX_ITERATIONS
     seed: int = defaults.SEED
 
+    def __post_init__(self) -> None:
+        _distances(self, "threshold")
+
 
 @dataclass(frozen=True)
 class FeatureOptions:
@@ -103,6 +120,9 @@ class FeatureOptions:
     matching: str = defaults.MATCHING  # descriptor matches RANSAC searches: auto, mutual, ratio, nearest
     match_ratio: float = defaults.MATCH_RATIO  # Lowe's ratio for matching "ratio"
     fpfh: str = defaults.FPFH  # descriptors: core.features (numpy) or Open3D's compute_fpfh_feature
+
+    def __post_init__(self) -> None:
+        _distances(self, "voxel")
 
 
 @dataclass(frozen=True)
@@ -116,6 +136,9 @@ class RefinementOptions:
     icp_weighting: str = defaults.ICP_WEIGHTING
     require_converged: bool = False
     init: str | None = None  # path of a transform file to start ICP from
+
+    def __post_init__(self) -> None:
+        _distances(self, "icp_max_distance")
 
 
 @dataclass(frozen=True)
@@ -141,6 +164,9 @@ class GateOptions:
     max_rotation_error: float | None = None  # degrees
     max_translation_error: Distance | None = None
 
+    def __post_init__(self) -> None:
+        _distances(self, "max_rmse", "max_p95", "max_translation_error")
+
 
 @dataclass(frozen=True)
 class SurveyOptions:
@@ -159,6 +185,9 @@ class PhaseOptions:
     """Phase correlation (``--pairing phase``): the finest raster's cell."""
 
     phase_cell: Distance | None = None
+
+    def __post_init__(self) -> None:
+        _distances(self, "phase_cell")
 
 
 @dataclass(frozen=True)
@@ -189,8 +218,10 @@ OWNER: dict[str, str] = {f.name: group for group, kind in GROUPS.items() for f i
 @dataclass(frozen=True, init=False)
 class AlignOptions:
     """Everything a user can ask of ``align``, in groups by concern. Built from the groups (as the CLI does)
-    or from the options' own names as keywords (``AlignOptions(threshold=Distance(0.05))``, the library's
-    way); either way ``options.threshold`` reads the option and ``options.consensus`` its group."""
+    or from the options' own names as keywords (``AlignOptions(threshold=0.05)``, the library's way: a
+    distance is a ``Distance``, a number in data units or a ``"P%"`` string of the target's diagonal, and
+    ``columns`` a tuple or ``"a,b,c"``); either way ``options.threshold`` reads the option (a ``Distance``)
+    and ``options.consensus`` its group."""
 
     estimation: EstimationOptions
     consensus: ConsensusOptions
