@@ -1,13 +1,16 @@
 # The README's two commands: `make demo` and `make test`. On a fresh Debian machine with python3
 # they do all the set-up: system libraries open3d needs, a virtual environment, the package.
 PYTHON ?= python3
-VENV   := .venv
+VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.pointalign-installed
+# The demo needs the package and its runtime dependencies only; the tests add the test and dev extras
+# (pytest, the peers they compare with, ruff, mypy: most of the environment's size).
+RUNTIME_STAMP := $(VENV)/.pointalign-runtime
 
-.PHONY: demo test lint typecheck bench sample-data setup system-libs clean
+.PHONY: demo test lint typecheck bench sample-data setup runtime system-libs venv clean
 
-demo: setup
+demo: runtime
 	$(BIN)/pointalign demo
 
 test: setup
@@ -34,14 +37,24 @@ sample-data: setup
 
 setup: system-libs $(STAMP)
 
+runtime: system-libs $(RUNTIME_STAMP)
+
 system-libs:
 	@sh scripts/system_libs.sh
 
-$(STAMP): pyproject.toml
+venv:
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || { sh scripts/system_libs.sh venv && $(PYTHON) -m venv $(VENV); }
-	$(BIN)/python -m pip install --quiet --upgrade pip
+	@test -f $(VENV)/.pip-upgraded || { $(BIN)/python -m pip install --quiet --upgrade pip && touch $(VENV)/.pip-upgraded; }
+
+$(RUNTIME_STAMP): pyproject.toml
+	@$(MAKE) --no-print-directory venv
+	@test -f $(STAMP) -a $(STAMP) -nt pyproject.toml || $(BIN)/python -m pip install --quiet -e .
+	@touch $(RUNTIME_STAMP)
+
+$(STAMP): pyproject.toml
+	@$(MAKE) --no-print-directory venv
 	$(BIN)/python -m pip install --quiet -e ".[test,dev]"
-	@touch $(STAMP)
+	@touch $(STAMP) $(RUNTIME_STAMP)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .mypy_cache .hypothesis
