@@ -25,39 +25,71 @@ from .options import (
     verification_options,
 )
 from .outofcore_options import out_of_core_options
+from .sectioned_help import SectionedCommand
 from .stdio_options import check_stdio, format_option, named, set_stdin_format
 from .trajectory_command import TRAJECTORY_EXAMPLES, is_trajectory_call, run_trajectory, trajectory_options
 
 ALIGN_EXAMPLES = """
 \b
 Examples:
-  pointalign align pairs.csv                          # matrix on stdout, summary on stderr
+  pointalign align pairs.csv   # matrix on stdout, summary on stderr
   pointalign align pairs.csv --model similarity -t T.json
-  pointalign align pairs.csv --model yaw --up z         # gravity-aligned: rotation about z only
-  pointalign align control.csv --sigma 0.005 --robust snooping -t T.proj --report r.html
-  pointalign align pairs.csv --ransac --threshold 0.05 --residuals-out res.csv
-  pointalign align pairs.csv --ransac --threshold 1% --min-inlier-ratio 0.6
+  pointalign align pairs.csv --model yaw --up z   # rotation about z only
+  pointalign align control.csv --sigma 0.005 --robust snooping -t T.proj
+  pointalign align pairs.csv --ransac --threshold 0.05 --residuals-out r.csv
+  pointalign align pairs.csv --threshold 1% --min-inlier-ratio 0.6
   pointalign align pairs.txt --columns 2,3,4,5,6,7 --weights-column 8
   pointalign align src.csv dst.csv --pairing id --max-rmse 0.02 --json
-  pointalign align scan_a.ply scan_b.ply -o a_moved.ply -t T.txt      # clouds: features, RANSAC, ICP
-  pointalign align scan_a.ply scan_b.ply --voxel 1% --icp-method point --require-converged
-  pointalign align scan.las ref.las --pairing nearest --init rough.txt --icp-max-distance 0.5
-  pointalign align scan.ply ref.ply --expect T_survey.txt --max-rotation-error 0.5 --max-translation-error 0.01
+  pointalign align a.ply b.ply -o a_moved.ply -t T.txt   # features, ICP
+  pointalign align a.ply b.ply --voxel 1% --require-converged
+  pointalign align scan.las ref.las --pairing nearest --init rough.txt
+  pointalign align scan.ply ref.ply --expect T_survey.txt \\
+      --max-rotation-error 0.5 --max-translation-error 0.01
   pointalign align scan.ply ref.ply --report report.html
-  pointalign align scan_a.csv scan_b.csv --pairing phase               # 2-D scans: phase correlation, ICP
-  pointalign align a.png b.png --pairing phase                         # two grey images: rotation, shift
+  pointalign align a.csv b.csv --pairing phase   # 2-D scans: phase, ICP
+  pointalign align a.png b.png --pairing phase   # two grey images
 """
+
+
+SECTIONS = (  # the help's sections: one concern each, as AlignOptions' groups (pipeline/options.py)
+    ("Estimation", ("model", "up", "method", "columns", "weights_column", "nan", "pairing")),
+    ("Robust estimation (RANSAC)", ("ransac", "threshold", "confidence", "max_iterations", "seed")),
+    ("Two clouds: features", ("voxel", "matching", "match_ratio", "fpfh")),
+    (
+        "Two clouds: ICP",
+        ("no_icp", "icp_method", "icp_max_distance", "icp_iterations", "icp_weighting", "require_converged"),
+    ),
+    ("Two clouds: verification", ("accept_unverified", "source_viewpoint", "target_viewpoint", "init_transform")),
+    ("Phase correlation", ("phase_cell",)),
+    ("Clouds larger than memory", ("out_of_core", "memory_budget", "chunk_points")),
+    ("Survey (matched pairs)", ("sigma", "alpha", "require_global_test", "robust", "alpha0", "helmert_convention")),
+    (
+        "Gates (exit 3 when one fails)",
+        ("max_rmse", "max_p95", "min_inlier_ratio", "expect", "max_rotation_error", "max_translation_error"),
+    ),
+    ("Outputs", ("transform_out", "output", "precision", "residuals_out", "report", "as_json", "overwrite")),
+    (
+        "Trajectories (TUM, KITTI, EuRoC)",
+        ("t_max_diff", "t_offset", "align_first", "align_origin", "ape_part", "rpe_delta", "rpe_unit", "max_rpe"),
+    ),
+    ("Input and output streams", ("stdio_format", "pose", "scan")),
+    ("General", ("verbose", "quiet", "help")),
+)
 
 
 @cli.command(
     "align",
+    cls=SectionedCommand,
+    sections=SECTIONS,
     epilog=ALIGN_EXAMPLES + TRAJECTORY_EXAMPLES,
     short_help="Estimate the transform from matched pairs or two point files.",
 )
 @click.argument("files", nargs=-1, required=True, metavar="PAIRS | SOURCE TARGET")
 @click.option(
     "--model",
-    type=click.Choice(["rigid", "similarity", "translation", "yaw", "yaw-similarity", "planar", "none"]),
+    type=click.Choice(
+        ["rigid", "similarity", "translation", "yaw", "yaw-similarity", "planar", "none"], case_sensitive=False
+    ),
     default=defaults.MODEL,
     show_default=True,
     help="rigid: R, t. similarity: s, R, t (Umeyama 1991). translation: t only. yaw: rotation about --up and "
@@ -66,14 +98,14 @@ Examples:
 )
 @click.option(
     "--up",
-    type=click.Choice(["x", "y", "z"]),
+    type=click.Choice(["x", "y", "z"], case_sensitive=False),
     default=defaults.UP,
     show_default=True,
     help="The vertical axis of --model yaw, yaw-similarity and planar (2-D data: z, the plane's normal).",
 )
 @click.option(
     "--method",
-    type=click.Choice(["svd", "quaternion"]),
+    type=click.Choice(["svd", "quaternion"], case_sensitive=False),
     default=defaults.METHOD,
     show_default=True,
     help="Closed form: SVD (Arun 1987, Umeyama 1991) or unit quaternion (Horn 1987, 3-D).",
@@ -87,7 +119,7 @@ Examples:
 @nan_option
 @click.option(
     "--pairing",
-    type=click.Choice(["auto", "index", "id", "features", "nearest", "phase"]),
+    type=click.Choice(["auto", "index", "id", "features", "nearest", "phase"], case_sensitive=False),
     default=defaults.PAIRING,
     show_default=True,
     help="How the rows of SOURCE and TARGET are matched (two files only). auto: id when both carry one; "

@@ -98,7 +98,7 @@ def apply_command(
     "check",
     short_help="Measure how well SOURCE (moved by --transform) lies on TARGET; no estimation.",
     epilog="\b\nExamples:\n  pointalign check scan.ply ref.ply --transform T.txt --max-rmse 0.002\n"
-    "  pointalign check moved.ply ref.ply --inlier-distance 1% --min-inlier-ratio 0.6 --json\n"
+    "  pointalign check moved.ply ref.ply --inlier-distance 1% --json\n"
     "  pointalign check scan.ply ref.ply --transform T.json --report check.html",
 )
 @click.argument("source", type=click.Path(dir_okay=False))

@@ -18,14 +18,15 @@ BATCH_EXAMPLES = """
 Examples:
   pointalign batch scans.csv --results results.jsonl --junit junit.xml
   pointalign batch scans.jsonl --jobs 4 --report batch.html --max-rmse 0.002
-  pointalign batch scans.csv --scheduler tcp://10.0.0.5:8786 --results results.jsonl
-  pointalign batch scans.csv --skip-existing              # resume: rows whose outputs exist are skipped
-  pointalign batch scans.csv --jobs 2 --row-timeout 600   # a row past 10 minutes is stopped and recorded
+  pointalign batch scans.csv --scheduler tcp://10.0.0.5:8786 --results r.jsonl
+  pointalign batch scans.csv --skip-existing    # resume: skip rows done
+  pointalign batch scans.csv --jobs 2 --row-timeout 600   # 10 min a row
 
 \b
-A manifest row (CSV header or JSON Lines keys): source, target (or pairs), optional output,
-transform_out, residuals_out, name, and any align option (model, ransac, threshold, pairing,
-voxel, icp_method, max_rmse, expect, max_rotation_error, ...). Paths are relative to the manifest.
+A manifest row (CSV header or JSON Lines keys): source, target (or pairs),
+optional output, transform_out, residuals_out, name, and any align option
+(model, ransac, threshold, pairing, voxel, icp_method, max_rmse, expect,
+max_rotation_error, ...). Paths are relative to the manifest.
 """
 
 

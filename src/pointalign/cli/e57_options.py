@@ -28,7 +28,7 @@ e57_options = stack(
     click.option(
         "--e57-pose",
         "pose",
-        type=click.Choice(["apply", "keep"]),
+        type=click.Choice(["apply", "keep"], case_sensitive=False),
         default="apply",
         show_default=True,
         expose_value=False,

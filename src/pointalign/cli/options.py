@@ -47,7 +47,7 @@ verbosity_options = stack(
 )
 nan_option = click.option(
     "--nan",
-    type=click.Choice(["error", "drop"]),
+    type=click.Choice(["error", "drop"], case_sensitive=False),
     default=defaults.NAN,
     show_default=True,
     help="Rows with NaN/Inf/empty coordinates: refuse the file, or drop the rows (and count them).",
@@ -80,7 +80,7 @@ cloud_options = stack(
     ),
     click.option(
         "--matching",
-        type=click.Choice(["auto", "mutual", "ratio", "nearest"]),
+        type=click.Choice(["auto", "mutual", "ratio", "nearest"], case_sensitive=False),
         default=defaults.MATCHING,
         show_default=True,
         help="Clouds: FPFH matches for RANSAC: mutual nearest, Lowe's ratio test, every nearest, or auto "
@@ -95,7 +95,7 @@ cloud_options = stack(
     ),
     click.option(
         "--fpfh",
-        type=click.Choice(["numpy", "open3d"]),
+        type=click.Choice(["numpy", "open3d"], case_sensitive=False),
         default=defaults.FPFH,
         show_default=True,
         help="Clouds: FPFH descriptors from pointalign's numpy code or Open3D's compute_fpfh_feature "
@@ -104,7 +104,7 @@ cloud_options = stack(
     click.option("--no-icp", "no_icp", is_flag=True, help="Clouds: stop after the global (feature) registration."),
     click.option(
         "--icp-method",
-        type=click.Choice(["plane", "point"]),
+        type=click.Choice(["plane", "point"], case_sensitive=False),
         default=defaults.ICP_METHOD,
         show_default=True,
         help="Clouds: ICP point-to-plane or point-to-point (a similarity and 2-D clouds use point-to-point).",
@@ -123,7 +123,7 @@ cloud_options = stack(
     ),
     click.option(
         "--icp-weighting",
-        type=click.Choice(["tukey", "huber", "trimmed", "none"]),
+        type=click.Choice(["tukey", "huber", "trimmed", "none"], case_sensitive=False),
         default=defaults.ICP_WEIGHTING,
         show_default=True,
         help="Clouds: robust weights of the ICP correspondences.",
@@ -145,7 +145,7 @@ cloud_options = stack(
 )
 precision_option = click.option(
     "--precision",
-    type=click.Choice(["auto", "double"]),
+    type=click.Choice(["auto", "double"], case_sensitive=False),
     default="auto",
     show_default=True,
     help="Coordinates of the moved cloud (PLY, PCD): auto keeps the input's float32 while it holds the moved "
@@ -173,7 +173,7 @@ survey_options = stack(
     ),
     click.option(
         "--robust",
-        type=click.Choice(["snooping"]),
+        type=click.Choice(["snooping"], case_sensitive=False),
         help="Pairs: Baarda's data snooping: remove the worst point while its w-test exceeds the critical value, "
         "refit, repeat (with --ransac: on RANSAC's inliers).",
     ),
@@ -186,7 +186,7 @@ survey_options = stack(
     ),
     click.option(
         "--helmert-convention",
-        type=click.Choice(["position_vector", "coordinate_frame"]),
+        type=click.Choice(["position_vector", "coordinate_frame"], case_sensitive=False),
         default=defaults.HELMERT_CONVENTION,
         show_default=True,
         help="Rotation sign convention of the PROJ Helmert step written by -t T.proj.",

@@ -27,7 +27,7 @@ class ByteSize(click.ParamType):
 out_of_core_options = stack(
     click.option(
         "--out-of-core",
-        type=click.Choice(["auto", "always", "never"]),
+        type=click.Choice(["auto", "always", "never"], case_sensitive=False),
         default="auto",
         show_default=True,
         help="Clouds larger than memory: read LAS/LAZ/COPC, binary PLY and binary PCD in chunks, voxelised while "

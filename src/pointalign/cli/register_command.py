@@ -14,16 +14,17 @@ from .options import DISTANCE, json_option, nan_option, overwrite_option, report
 REGISTER_EXAMPLES = """
 \b
 Examples:
-  pointalign register scans/*.ply -o merged.ply --poses-out poses/ --report r.html
-  pointalign register a.ply b.ply c.ply --reference b --poses-out poses.json --json
+  pointalign register scans/*.ply -o merged.ply --poses-out poses/
+  pointalign register a.ply b.ply c.ply --reference b --poses-out p.json
   pointalign register sweep/*.ply --pairs sequential --window 2 --jobs 2
-  pointalign register scans.csv --refine -o merged.las --voxel 0.005   # manifest: path,pose,fixed
+  pointalign register scans.csv --refine -o merged.las   # path,pose,fixed
 
 \b
-Each pose T_reference_scan maps the scan into the reference scan's frame (the first, or --reference).
-A manifest (.csv with a header, or .jsonl) lists path, optional name, pose (an initial pose file) and
-fixed (true: hold that pose). Exit codes as for align: 1 when a scan is reached by no verified edge
-(unless --allow-disconnected), 2 for bad input.
+Each pose T_reference_scan maps the scan into the reference scan's frame
+(the first, or --reference). A manifest (.csv with a header, or .jsonl)
+lists path, optional name, pose (an initial pose file) and fixed (true:
+hold that pose). Exit codes as for align: 1 when a scan is reached by no
+verified edge (unless --allow-disconnected), 2 for bad input.
 """
 
 
@@ -126,7 +127,7 @@ def _summary(document: dict[str, Any]) -> None:
 @click.option(
     "--pairs",
     "pair_mode",
-    type=click.Choice(["auto", "all", "sequential"]),
+    type=click.Choice(["auto", "all", "sequential"], case_sensitive=False),
     default="auto",
     show_default=True,
     help="Candidate pairs: every pair up to --max-pairs then nearest by shape (auto), every pair, or each scan "
@@ -161,7 +162,13 @@ def _summary(document: dict[str, Any]) -> None:
 @click.option(
     "--feature-voxel", type=DISTANCE, help="Pairwise registration voxel, D or P% (default: the reference's automatic)."
 )
-@click.option("--fpfh", type=click.Choice(["numpy", "open3d"]), default="numpy", show_default=True, help="FPFH engine.")
+@click.option(
+    "--fpfh",
+    type=click.Choice(["numpy", "open3d"], case_sensitive=False),
+    default="numpy",
+    show_default=True,
+    help="FPFH engine.",
+)
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="RANSAC seed.")
 @click.option(
     "--max-iterations", type=click.IntRange(min=1), default=100_000, show_default=True,

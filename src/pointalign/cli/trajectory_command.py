@@ -16,13 +16,15 @@ from .options import DISTANCE, stack
 
 TRAJECTORY_EXAMPLES = """
 \b
-Trajectories (TUM, KITTI, EuRoC; the estimate first, mapped onto the ground truth):
-  pointalign align estimate.txt groundtruth.txt                     # evo_ape tum groundtruth.txt estimate.txt -a
-  pointalign align orb.txt gt.txt --max-rmse 0.05 --max-rpe 0.01 --json -q          # a CI gate
-  pointalign align mono.txt gt.txt --model similarity --rpe-delta 1 --rpe-unit m
-  pointalign align est.csv data.csv --format euroc --t-offset 0.02 -o aligned.csv --residuals-out ape.csv
-  pointalign align 00_orb.txt 00_gt.txt --format kitti --ape-part rotation --report kitti.html
-  pointalign align vio.txt gt.txt --model yaw --up z          # VIO: gravity known, 4 DoF (yaw, x, y, z)
+Trajectories (TUM, KITTI, EuRoC; the estimate first, onto the ground truth):
+  pointalign align estimate.txt groundtruth.txt   # evo_ape tum gt est -a
+  pointalign align orb.txt gt.txt --max-rmse 0.05 --max-rpe 0.01 -q  # CI
+  pointalign align mono.txt gt.txt --model similarity --rpe-delta 1 \\
+      --rpe-unit m
+  pointalign align est.csv data.csv --format euroc --t-offset 0.02 \\
+      -o aligned.csv --residuals-out ape.csv
+  pointalign align 00.txt 00_gt.txt --format kitti --ape-part rotation
+  pointalign align vio.txt gt.txt --model yaw --up z   # VIO: 4 DoF
 """
 
 TRAJECTORY_FORMATS = ("tum", "kitti", "euroc")  # values of align's --format (the stdio option) for trajectories
@@ -56,7 +58,7 @@ trajectory_options = stack(
     ),
     click.option(
         "--ape-part",
-        type=click.Choice(["translation", "rotation", "rotation-chordal", "full"]),
+        type=click.Choice(["translation", "rotation", "rotation-chordal", "full"], case_sensitive=False),
         help="Trajectories: APE of the position (m, default), the rotation angle (deg), |R−I| or |E−I| (evo's "
         "trans_part, angle_deg, rot_part, full).",
     ),
@@ -65,7 +67,7 @@ trajectory_options = stack(
     ),
     click.option(
         "--rpe-unit",
-        type=click.Choice(["frames", "m"]),
+        type=click.Choice(["frames", "m"], case_sensitive=False),
         help="Trajectories: RPE step in poses or metres travelled  [default: frames]",
     ),
     click.option(
