@@ -227,7 +227,6 @@ def test_bad_option_values_exit_2(cli, pairs3d):
         (["--columns", "1,2,3,4,5,99"], "does not exist"),
         (["--weights-column", "nope"], "no column named 'nope'"),
         (["--pairing", "id"], "two files"),
-        (["--threshold", "0.1"], "add --ransac"),
         (["--ransac"], "needs --threshold"),
         (["--nan", "maybe"], "maybe"),
         (["--min-inlier-ratio", "1.5"], "1.5"),

@@ -8,7 +8,9 @@ from typing import Any
 import click
 
 from .. import defaults
+from ..errors import InputError
 from .e57_options import e57_options
+from .input_checks import is_cloud_only, require_inputs
 from .main import GateFailed, Session, cli
 from .options import (
     DISTANCE,
@@ -187,13 +189,16 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     session.json, session.verbose, session.quiet = opts["as_json"], opts["verbose"], opts["quiet"]
     if len(files) > 2:
         raise click.UsageError(f"align takes PAIRS or SOURCE TARGET, got {len(files)} files")
+    require_inputs(files)  # a missing file is the first thing to say, before any option's consistency
+    if len(files) == 1 and is_cloud_only(files[0]):
+        raise InputError(
+            f"{files[0]}: a cloud alone: align needs SOURCE TARGET (two clouds), or PAIRS (one file of matched pairs)"
+        )
     if is_trajectory_call(files, opts):
         run_trajectory(session, files, opts)
         return
-    if len(files) == 1 and opts["threshold"] is not None and not opts["ransac"]:
-        raise click.UsageError("--threshold is the RANSAC inlier distance: add --ransac")
-    if len(files) == 2 and opts["threshold"] is not None:
-        opts["ransac"] = True  # two files: a threshold means robust estimation, whatever the pairing
+    if opts["threshold"] is not None:
+        opts["ransac"] = True  # a threshold is RANSAC's inlier distance: it means robust estimation
     if opts["ransac"] and opts["threshold"] is None and len(files) == 1:
         raise click.UsageError("--ransac needs --threshold (a distance such as 0.05, or 1% of the target's diagonal)")
     if len(files) == 1 and opts["pairing"] != "auto":

@@ -76,8 +76,11 @@ def apply_command(
     session.verbose, session.quiet = verbose, quiet
     from ..io.writers.atomic import check_outputs, write_outputs
     from ..pipeline.apply import apply_transform
+    from .input_checks import refuse_swapped, require_inputs
     from .outputs import note, warn_unwritten
 
+    require_inputs([transform, input_path])
+    refuse_swapped(transform, input_path)
     check_stdio([transform, input_path], {"-o/--output": output}, None)
     set_stdin_format(stdio_format)
     check_outputs([output], overwrite, stdout=True, inputs=[transform, input_path])

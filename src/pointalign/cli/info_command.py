@@ -27,7 +27,7 @@ from .stdio_options import format_option, set_stdin_format
 def info_command(
     session: Session, file: str, nan: str, stdio_format: str | None, as_json: bool, verbose: int, quiet: bool
 ) -> None:
-    """Describe FILE: a correspondence file (pairs) or a cloud (any format align reads)."""
+    """Describe FILE: a correspondence file (pairs), a cloud (any format align reads), a trajectory or an image."""
     session.json, session.verbose, session.quiet = as_json, verbose, quiet
     from ..pipeline.info import describe
 
@@ -60,9 +60,22 @@ def _text(value: object) -> str:
             for v in value
         )
     if isinstance(value, dict):
-        return "; ".join(f"{k} {_text(v)}" for k, v in value.items())
+        return "; ".join(_entry(k, v) for k, v in value.items())
     if isinstance(value, list):
         return "(" + ", ".join(_text(v) for v in value) + ")" if value else "none"
+    if isinstance(value, bool):  # a reader's words, not Python's True
+        return "yes" if value else "no"
     if isinstance(value, float):
         return f"{value:.10g}"
     return "n/a" if value is None else str(value)
+
+
+_UNITS = {"_s": "s", "_hz": "Hz", "_m": "m"}
+
+
+def _entry(key: str, value: object) -> str:
+    """``duration_s: 9.97`` as ``duration 9.97 s``: the document's key in words, its unit after the value."""
+    for suffix, unit in _UNITS.items():
+        if key.endswith(suffix):
+            return f"{key[: -len(suffix)].replace('_', ' ')} {_text(value)} {unit}"
+    return f"{key.replace('_', ' ')} {_text(value)}"

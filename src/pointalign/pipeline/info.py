@@ -10,6 +10,7 @@ from ..core.spacing import median_spacing
 from ..errors import InputError, NotPairsLayoutError
 from ..io.clouds.formats import read_cloud
 from ..io.files import extension
+from ..io.image import is_image, read_image
 from ..io.pairs.correspondences import read_pairs
 
 
@@ -38,6 +39,19 @@ def describe(path: str, nan: str = "error") -> dict[str, Any]:
     trajectory = describe_trajectory(path, nan)  # TUM, KITTI, EuRoC: poses, not points
     if trajectory is not None:
         return trajectory
+    if is_image(path):  # what --pairing phase registers: pixels, not points
+        image = read_image(path)
+        rows, columns = image.pixels.shape
+        return {
+            "path": path,
+            "kind": "image",
+            "format": image.info.format,
+            "pixels": image.info.points,
+            "width": int(columns),
+            "height": int(rows),
+            "intensity": {"min": float(image.pixels.min()), "max": float(image.pixels.max())},
+            "sha256": image.info.sha256,
+        }
     pairs_error: InputError | None = None
     if extension(path) in ("csv", "txt", "tsv", "npy"):
         try:
