@@ -48,6 +48,8 @@ def align_clouds(
     if x.shape[1] != y.shape[1]:  # name the files: which one is not what the user thinks
         a, b = inputs
         raise InputError(f"the clouds' dimensions differ: {a.path} is {x.shape[1]}-D, {b.path} {y.shape[1]}-D")
+    if opts.estimation.model not in ("similarity", "yaw-similarity"):
+        refuse_other_units(x, y, diagonal, inputs)
     from .registration import SpanError
 
     viewed = _with_viewpoints(opts, inputs)
@@ -99,6 +101,31 @@ def align_clouds(
         pairing_rule=rule,
         verification=verification,
     )
+
+
+# Clouds whose sizes and point spacings both differ this much are in different units (mm and m: 1000x, cm and
+# m: 100x): a scan and the map it lies in differ in size, not in the spacing of their points.
+OTHER_UNITS = 50.0
+
+
+def refuse_other_units(source: np.ndarray, target: np.ndarray, diagonal: float, inputs: tuple[InputInfo, ...]) -> None:
+    """InputError when the clouds look like one scene in two units: no rigid pose can relate them."""
+    size = bounding_diagonal(source)
+    if not (size > 0 and diagonal > 0) or max(size / diagonal, diagonal / size) < OTHER_UNITS:
+        return
+    from ...core.spacing import median_spacing
+
+    spacing = (median_spacing(source, sample=2000), median_spacing(target, sample=2000))
+    if not (spacing[0] > 0 and spacing[1] > 0):
+        return
+    ratio, spaced = size / diagonal, spacing[0] / spacing[1]
+    if min(ratio, spaced) >= OTHER_UNITS or max(ratio, spaced) <= 1.0 / OTHER_UNITS:
+        a, b = inputs
+        raise InputError(
+            f"{a.path}, {b.path}: the clouds' point spacings differ {max(spaced, 1 / spaced):.0f}x ({spacing[0]:.3g} "
+            f"and {spacing[1]:.3g}) and their sizes {max(ratio, 1 / ratio):.0f}x ({size:.4g} and {diagonal:.4g}): "
+            "different units? rescale one (pointalign apply with a scale matrix) or use --model similarity"
+        )
 
 
 def cloud_conditioning(source: np.ndarray, target: np.ndarray, model: str) -> Conditioning:
