@@ -184,10 +184,11 @@ def print_check_summary(document: dict[str, Any]) -> None:
     if r["count"] == 0:
         table.add_row("residuals", "no overlap: no source point lies within the inlier distance")
     else:
+        to = "the mesh's surface (cloud-to-mesh)" if document.get("measured_to") == "surface" else "the nearest points"
         table.add_row(
             "residuals",
             f"rmse {_number(r['rmse'])}  median {_number(r['median'])}  p95 {_number(r['p95'])}  "
-            f"max {_number(r['max'])}  (over {r['count']} inlier points)",
+            f"max {_number(r['max'])}  (over {r['count']} inlier points, to {to})",
         )
     table.add_row(
         "fitness",

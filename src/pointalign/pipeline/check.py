@@ -27,7 +27,7 @@ from .result import SCHEMA, transform_block
 @dataclass(frozen=True)
 class CheckResult:
     transform: Transform
-    residuals: np.ndarray  # per source point: distance to the nearest target point
+    residuals: np.ndarray  # per source point: distance to the nearest target point (or a mesh's surface)
     inlier_mask: np.ndarray
     inlier_distance: float
     stats: ResidualStats
@@ -38,6 +38,7 @@ class CheckResult:
     target_cloud: Cloud | None = None
     warnings: tuple[str, ...] = ()  # a --transform projected onto the nearest rotation, say
     verification: Any = None  # pipeline.verify.verification.Verification of the transform on the data
+    measured_to: str = "points"  # "surface": to a mesh's triangles; "points": to the nearest target point
 
     @property
     def status(self) -> str:
@@ -71,6 +72,7 @@ class CheckResult:
             "ransac": None,
             "icp": None,
             "verification": None if self.verification is None else self.verification.to_dict(),
+            "measured_to": self.measured_to,
             "gates": [g.to_dict() for g in self.gates],
             "inputs": [i.to_dict() for i in self.inputs],
             "timing_s": dict(self.timing),
@@ -115,7 +117,11 @@ def check(
 
         tree = NearestTree(dst.points)  # one tree: the default inlier distance and the residuals
         distance = inlier_distance.resolve(diagonal) if inlier_distance else 3.0 * median_spacing(dst.points, tree=tree)
-        residuals = nearest_distances(tree, t.apply(src.points), distance)
+        on_surface = dst.faces is not None and dst.dimension == 3 and dst.faces.shape[0] > 0
+        if on_surface:  # a mesh: to its triangles (cloud-to-mesh, as CloudCompare's C2M), not its vertices
+            residuals = surface_distances(dst.points, dst.faces, t.apply(src.points))
+        else:
+            residuals = nearest_distances(tree, t.apply(src.points), distance)
         inliers = residuals <= distance
         stats = residual_stats(residuals[inliers])
         views = (source_viewpoint, target_viewpoint)
@@ -128,8 +134,36 @@ def check(
     }
     notes = (note,) if note else ()
     return CheckResult(
-        t, residuals, inliers, distance, stats, gates, (src.info, dst.info), timing, src, dst, notes, verification
+        t,
+        residuals,
+        inliers,
+        distance,
+        stats,
+        gates,
+        (src.info, dst.info),
+        timing,
+        src,
+        dst,
+        notes,
+        verification,
+        "surface" if on_surface else "points",
     )
+
+
+def surface_distances(vertices: np.ndarray, faces: np.ndarray, queries: np.ndarray) -> np.ndarray:
+    """Each query's distance to the nearest point of the triangles (Open3D's RaycastingScene, exact). Both
+    sides are shifted by the vertices' centre first: the scene works in float32, and UTM-sized coordinates
+    would lose their centimetres."""
+    import open3d as o3d
+
+    centre = vertices.mean(axis=0)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(np.ascontiguousarray(vertices - centre, dtype=np.float32)),
+        o3d.core.Tensor(np.ascontiguousarray(faces, dtype=np.uint32)),
+    )
+    found = scene.compute_distance(o3d.core.Tensor(np.ascontiguousarray(queries - centre, dtype=np.float32)))
+    return found.numpy().astype(np.float64)
 
 
 def _verification(
