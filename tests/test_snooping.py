@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from pointalign.core.snooping import critical_value, noncentrality, snoop
-from tests.conftest import write_pairs
+from tests.conftest import SAMPLE_DATA, write_pairs
 
 ALPHA0 = 0.001
 
@@ -127,7 +127,8 @@ def test_low_redundancy_points_are_named(cli, tmp_path, rng):
 
 
 def test_snooping_refuses_clouds(cli, tmp_path):
-    run = cli("align", "a.ply", "b.ply", "--pairing", "features", "--robust", "snooping")
+    clouds = [SAMPLE_DATA / "scan_a.ply", SAMPLE_DATA / "scan_b.ply"]  # files that exist: a missing one is said first
+    run = cli("align", *clouds, "--pairing", "features", "--robust", "snooping")
     assert run.code == 2 and "snooping" in run.err
 
 

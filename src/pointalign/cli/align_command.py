@@ -347,7 +347,7 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
             for line in output_notes:
                 note(line)
         print_summary(result, document, session.verbose)
-        if document.get("uncertainty") is not None:
+        if _surveyor_asked(document, opts, session.verbose):
             from .survey_render import print_survey
 
             print_survey(document, session.verbose)
@@ -357,3 +357,14 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         from ..pipeline.gates import gate_summary
 
         raise GateFailed(gate_summary(result.gates))
+
+
+def _surveyor_asked(document: dict[str, Any], opts: dict[str, Any], verbose: int) -> bool:
+    """The surveyor's block (sigma0, Helmert, the points worst first) is printed for those who asked for a
+    survey (--sigma or a sigma column, --robust, --require-global-test) or for more (-v); it is always in the
+    document."""
+    survey = document.get("uncertainty")
+    if survey is None:
+        return False
+    asked = opts["sigma"] is not None or opts["robust"] is not None or opts["require_global_test"]
+    return bool(asked or verbose or survey.get("sigma_apriori") is not None)

@@ -11,10 +11,13 @@ from rich.table import Table
 from .console import print_renderables
 
 _WORST_SHOWN = 10  # points listed without -v
+# Helmert's seven parameters are a datum shift's: rotations of seconds of arc. Beyond a degree the small-angle
+# parameters describe no rotation a geodesist would write down, so the line is left out (the document keeps it).
+HELMERT_MAX_DEG = 1.0
 
 
 def _n(value: float | None, digits: int = 4) -> str:
-    return "null" if value is None else f"{value:.{digits}g}"
+    return "–" if value is None else f"{value:.{digits}g}"
 
 
 def print_survey(document: dict[str, Any], verbose: int = 0) -> None:
@@ -37,7 +40,8 @@ def print_survey(document: dict[str, Any], verbose: int = 0) -> None:
     if u["std"] is not None:
         table.add_row("std", "  ".join(f"{k} {_n(v)}" for k, v in u["std"].items()) + "  (rotation in radians)")
     helmert = document.get("helmert")
-    if helmert is not None and helmert.get(helmert["convention"], {}).get("std") is not None:
+    small = document["transform"]["rotation_angle_deg"] <= HELMERT_MAX_DEG
+    if small and helmert is not None and helmert.get(helmert["convention"], {}).get("std") is not None:
         entry = helmert[helmert["convention"]]
         p, s = entry["parameters"], entry["std"]
 
@@ -66,11 +70,13 @@ def print_survey(document: dict[str, Any], verbose: int = 0) -> None:
         return
     rows = Table(title="points, worst first", title_justify="left", box=None, padding=(0, 1))
     d = document["dimension"]
-    for name in ("point", *(f"d{a}" for a in "xyz"[:d]), "horizontal", "vertical", "w", "redundancy", "flags"):
+    distances = ("horizontal", "vertical") if d == 3 else ("distance",)  # a 2-D fit has no vertical
+    for name in ("point", *(f"d{a}" for a in "xyz"[:d]), *distances, "w", "redundancy", "flags"):
         rows.add_column(name, justify="left" if name in ("point", "flags") else "right")
     for p in points:
         label = escape(p["id"]) if p["id"] is not None else str(p["index"])
-        cells = [label, *(f"{p[f'd{a}']:.4g}" for a in "xyz"[:d]), f"{p['horizontal']:.4g}", _n(p["vertical"])]
+        cells = [label, *(f"{p[f'd{a}']:.4g}" for a in "xyz"[:d]), f"{p['horizontal']:.4g}"]
+        cells += [_n(p["vertical"])] if d == 3 else []
         cells += [_n(p["w"], 3), _n(p["redundancy"], 2), ", ".join(p["flags"])]
         rows.add_row(*cells)
     print_renderables(rows)

@@ -11,7 +11,7 @@ _FLAG_STYLE = "background:#fdecea"  # rows with a flag
 
 def _n(value: Any, digits: int = 6) -> str:
     if value is None:
-        return "null"
+        return "–"  # not "null": a reader's page, not the document
     if isinstance(value, float):
         return f"{value:.{digits}g}"
     return escape(str(value))
@@ -68,13 +68,15 @@ def survey_section(doc: dict[str, Any]) -> str:
         rows.append(("warning", escape(warning)))
     table = "<table>" + "".join(f"<tr><th>{escape(k)}</th><td>{v}</td></tr>" for k, v in rows) + "</table>"
     d = doc.get("dimension", 3)
-    columns = ["point", *(f"d{a}" for a in "xyz"[:d]), "horizontal", "vertical", "w", "redundancy", "MDB", "flags"]
+    distances = ["horizontal", "vertical"] if d == 3 else ["distance"]  # a 2-D fit has no vertical
+    columns = ["point", *(f"d{a}" for a in "xyz"[:d]), *distances, "w", "redundancy", "MDB", "flags"]
     header = "<tr>" + "".join(f"<th>{c}</th>" for c in columns) + "</tr>"
     lines = []
     for p in u.get("points", []):
         label = p["id"] if p["id"] is not None else p["index"]
         cells = [escape(str(label)), *(_n(p[f"d{a}"], 4) for a in "xyz"[:d]), _n(p["horizontal"], 4)]
-        cells += [_n(p["vertical"], 4), _n(p["w"], 3), _n(p["redundancy"], 2), _n(p["mdb"], 3)]
+        cells += [_n(p["vertical"], 4)] if d == 3 else []
+        cells += [_n(p["w"], 3), _n(p["redundancy"], 2), _n(p["mdb"], 3)]
         cells.append(escape(", ".join(p["flags"])))
         style = f' style="{_FLAG_STYLE}"' if p["flags"] else ""
         lines.append(f"<tr{style}>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
