@@ -157,7 +157,8 @@ survey_options = stack(
         "--sigma",
         type=click.FloatRange(min=0.0, min_open=True),
         help="Pairs: a-priori standard deviation of a target coordinate (data units); enables the chi-square "
-        "global test. A per-pair 'sigma' column weights the pairs by (S/sigma_i)^2.",
+        "global test. A per-pair 'sigma' column weights the pairs by (S/sigma_i)^2; sigma_x/y/z, sigma_h/v "
+        "or cov_xx..cov_zz columns by the inverse of each target point's covariance.",
     ),
     click.option(
         "--alpha",
@@ -182,7 +183,9 @@ survey_options = stack(
         type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True),
         default=defaults.ALPHA0,
         show_default=True,
-        help="Data snooping: significance level of each w-test (Baarda's B-method default).",
+        help="Data snooping: significance level per w-test (Baarda's B-method default), not for the network: "
+        "one pass makes n = d x pairs tests, so a blunder-free network loses a point with the familywise "
+        "rate 1-(1-alpha0)^n (20 3-D points: 5.8 %), shown in the survey summary.",
     ),
     click.option(
         "--helmert-convention",

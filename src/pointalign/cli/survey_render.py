@@ -17,6 +17,11 @@ def _n(value: float | None, digits: int = 4) -> str:
     return "null" if value is None else f"{value:.{digits}g}"
 
 
+def _familywise(snooping: dict[str, Any]) -> str:
+    rate = snooping.get("familywise_alpha")
+    return "null" if rate is None else f"{100 * rate:.2g} %"
+
+
 def print_survey(document: dict[str, Any], verbose: int = 0) -> None:
     u = document["uncertainty"]
     table = Table(title="uncertainty (Gauss-Markov)", show_header=False, title_justify="left", box=None, padding=(0, 2))
@@ -57,7 +62,8 @@ def print_survey(document: dict[str, Any], verbose: int = 0) -> None:
         )
         table.add_row(
             "snooping",
-            f"{snooping['statistic']}-test, alpha0 {snooping['alpha0']}, critical {_n(snooping['critical'])}: "
+            f"{snooping['statistic']}-test, alpha0 {snooping['alpha0']} per test (familywise "
+            f"{_familywise(snooping)} over {snooping.get('tests', 0)} tests), critical {_n(snooping['critical'])}: "
             + (f"removed {len(removed)}: {names}" if removed else "no point removed"),
         )
     print_renderables(table)  # the block's warnings are the result's, printed with the summary above

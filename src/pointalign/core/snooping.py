@@ -26,7 +26,9 @@ from ..errors import DegenerateError
 from .closed_form import Estimate, estimate
 from .conditioning import minimal_pairs
 from .constrained import planar_equivalent
-from .uncertainty import Adjustment, adjust, standardized
+from .transform import Transform
+from .uncertainty import _CONTROLLED, Adjustment, adjust
+from .whitened import adjust_blocks, fit_generalised, scalar_weights
 
 DEFAULT_ALPHA0 = 0.001
 DEFAULT_POWER = 0.80
@@ -54,6 +56,7 @@ class SnoopingResult:
     statistic: str  # "w" (a-priori sigma) or "tau" (sigma0)
     adjustment: Adjustment  # of the final fit
     stopped: str  # "no_blunder", "no_redundancy" or "degenerate"
+    tests: int = 0  # w-tests of the first pass (controlled coordinates): the familywise rate is 1 - (1 - alpha0)^tests
 
 
 def critical_value(alpha0: float, redundancy: int, known_sigma: bool) -> float | None:
@@ -68,6 +71,11 @@ def critical_value(alpha0: float, redundancy: int, known_sigma: bool) -> float |
     return math.sqrt(redundancy) * tc / math.sqrt(redundancy - 1 + tc * tc)
 
 
+def familywise(alpha0: float, tests: int) -> float:
+    """The chance that at least one of ``tests`` independent w-tests at ``alpha0`` rejects a blunder-free network."""
+    return -math.expm1(tests * math.log1p(-alpha0))
+
+
 def noncentrality(alpha0: float = DEFAULT_ALPHA0, power: float = DEFAULT_POWER) -> float:
     """Baarda's lambda0 = (k_{1-alpha0/2} + k_{power})^2."""
     return (_NORMAL.inv_cdf(1.0 - alpha0 / 2.0) + _NORMAL.inv_cdf(power)) ** 2
@@ -78,12 +86,8 @@ def point_statistics(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per pair (of ``rows`` only, when given): the largest |w| over its coordinates (NaN when none is
     controlled) and the redundancy number of that coordinate."""
-    if rows is None:
-        numbers = adjustment.redundancy_numbers
-        w = np.abs(adjustment.standardized(sigma))
-    else:
-        numbers = adjustment.numbers_at(rows)
-        w = np.abs(standardized(adjustment.residuals[rows], numbers, adjustment.weights[rows], sigma))
+    numbers = adjustment.redundancy_numbers if rows is None else adjustment.numbers_at(rows)
+    w = np.abs(adjustment.standardized_rows(rows, sigma))
     filled = np.where(np.isnan(w), -1.0, w)  # |w| >= 0: -1 marks an untested coordinate
     columns = np.argmax(filled, axis=1)
     at = np.arange(w.shape[0])
@@ -103,8 +107,10 @@ def snoop(
     alpha0: float = DEFAULT_ALPHA0,
     used: np.ndarray | None = None,
     method: str = "svd",
+    information: np.ndarray | None = None,
 ) -> SnoopingResult:
-    """Remove blunders one at a time (worst w first) from the ``used`` pairs until none exceeds the critical value."""
+    """Remove blunders one at a time (worst w first) from the ``used`` pairs until none exceeds the critical value.
+    ``information``: (N, d, d) weight matrices (per-axis sigmas or covariances, core.whitened) instead of weights."""
     n, d = source.shape
     kept = np.ones(n, dtype=bool) if used is None else np.asarray(used, dtype=bool).copy()
     if weights is not None:
@@ -112,16 +118,32 @@ def snoop(
     solved = planar_equivalent(model, d, up)
     smallest = minimal_pairs(solved, d)
     removed: list[Removal] = []
-    fit = estimate(source[kept], target[kept], model, None if weights is None else weights[kept], method, up)
+
+    def refit(mask: np.ndarray) -> Estimate:
+        if information is None:
+            return estimate(source[mask], target[mask], model, None if weights is None else weights[mask], method, up)
+        start = estimate(source[mask], target[mask], model, scalar_weights(information[mask]), method, up)
+        transform = fit_generalised(source, target, model, information, up, mask, start.transform, method)
+        return Estimate(transform, start.conditioning)
+
+    def adjusted(transform: Transform, mask: np.ndarray) -> Adjustment:
+        if information is None:
+            return adjust(transform, source, target, model, weights, up, sigma_apriori, mask)
+        return adjust_blocks(transform, source, target, model, information, up, sigma_apriori, mask)
+
+    fit = refit(kept)
     stopped = "no_blunder"
+    tests = -1
     while True:
-        adjustment = adjust(fit.transform, source, target, model, weights, up, sigma_apriori, kept)
+        adjustment = adjusted(fit.transform, kept)
         sigma = sigma_apriori if sigma_apriori is not None else adjustment.sigma0
         critical = critical_value(alpha0, adjustment.redundancy, sigma_apriori is not None)
         if sigma is None or critical is None or sigma == 0.0:
             stopped = "no_redundancy"
             break
         worst, number = point_statistics(adjustment, sigma)
+        if tests < 0:
+            tests = int(np.count_nonzero(adjustment.redundancy_numbers[kept] > _CONTROLLED))
         worst = np.where(kept, worst, np.nan)
         if np.all(np.isnan(worst)):
             break
@@ -134,14 +156,12 @@ def snoop(
         trial = kept.copy()
         trial[i] = False
         try:
-            refit = estimate(
-                source[trial], target[trial], model, None if weights is None else weights[trial], method, up
-            )
+            trial_fit = refit(trial)
         except DegenerateError:
             stopped = "degenerate"
             break
         removed.append(Removal(i, float(worst[i]), float(number[i]), len(removed) + 1))
-        kept, fit = trial, refit
+        kept, fit = trial, trial_fit
     final_critical = critical if critical is not None else math.nan
     return SnoopingResult(
         fit=fit,
@@ -152,4 +172,5 @@ def snoop(
         statistic="w" if sigma_apriori is not None else "tau",
         adjustment=adjustment,
         stopped=stopped,
+        tests=max(tests, 0),
     )

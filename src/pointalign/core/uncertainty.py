@@ -53,6 +53,9 @@ class Adjustment:
     weights: FloatArray  # (N,) p_i (0 for unused)
     leverage: Leverage  # the redundancy numbers, row by row on demand
     squares: FloatArray  # (N,) |v_i|^2 of every pair
+    # (N, d, d) weight matrix of each pair when the pairs carry per-axis sigmas or a covariance (core.whitened);
+    # None when one weight per pair (``weights``) is the whole stochastic model
+    information: FloatArray | None = None
 
     @cached_property
     def redundancy_numbers(self) -> FloatArray:
@@ -89,7 +92,24 @@ class Adjustment:
 
     def standardized(self, sigma: float) -> FloatArray:
         """Baarda's w (N, d): ``v_j / (sigma sqrt(q_vv,jj))``; NaN where the redundancy number is ~0 or unused."""
-        return standardized(self.residuals, self.redundancy_numbers, self.weights, sigma)
+        return self.standardized_rows(None, sigma)
+
+    def standardized_rows(self, rows: np.ndarray | None, sigma: float) -> FloatArray:
+        """Baarda's w of the pairs ``rows`` (every pair when None), each from its own variance."""
+        numbers = self.redundancy_numbers if rows is None else self.numbers_at(rows)
+        residuals = self.residuals if rows is None else self.residuals[rows]
+        if self.information is not None:
+            blocks = self.information if rows is None else self.information[rows]
+            return standardized_blocks(residuals, numbers, blocks, sigma)
+        return standardized(residuals, numbers, self.weights if rows is None else self.weights[rows], sigma)
+
+    def tested_weights(self, rows: np.ndarray | None = None) -> FloatArray:
+        """(M, d): the weight of each coordinate's w-test, P_jj (p_i on every axis for one weight per pair)."""
+        if self.information is not None:
+            blocks = self.information if rows is None else self.information[rows]
+            return np.einsum("nii->ni", blocks)
+        weights = self.weights if rows is None else self.weights[rows]
+        return np.broadcast_to(weights[:, None], (weights.shape[0], self.residuals.shape[1]))
 
 
 def standardized(residuals: FloatArray, numbers: FloatArray, weights: FloatArray, sigma: float) -> FloatArray:
@@ -97,6 +117,16 @@ def standardized(residuals: FloatArray, numbers: FloatArray, weights: FloatArray
     qvv = numbers / np.where(weights > 0, weights, np.nan)[:, None]
     with np.errstate(invalid="ignore", divide="ignore"):
         w = residuals / (sigma * np.sqrt(qvv))
+    return np.where(numbers > _CONTROLLED, w, np.nan)
+
+
+def standardized_blocks(residuals: FloatArray, numbers: FloatArray, blocks: FloatArray, sigma: float) -> FloatArray:
+    """w (M, d) with a weight matrix per pair: ``(P v)_j / (sigma sqrt(P_jj r_j))`` (core.whitened's r_j);
+    NaN where r_j is ~0 or the pair unused."""
+    pv = np.einsum("nij,nj->ni", blocks, residuals)
+    diagonal = np.einsum("nii->ni", blocks)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w = pv / (sigma * np.sqrt(diagonal * numbers))
     return np.where(numbers > _CONTROLLED, w, np.nan)
 
 

@@ -14,6 +14,7 @@ from ..npy import load_npy
 from ..text_table import PolarsParse, Table, read_table_or
 from .csv_columns import pairs_from_parse, plain_layout
 from .npy_blocks import read_npy_pairs
+from .precision import PairPrecision, precision_columns, read_precision
 
 _AXES = ("x", "y", "z")
 _SOURCE_PREFIXES = ("s", "src_", "source_")
@@ -31,6 +32,7 @@ class PairSet:
     dropped: int
     info: InputInfo
     sigmas: np.ndarray | None = None  # a-priori sigma of each pair's coordinates (a ``sigma`` column)
+    precision: PairPrecision | None = None  # per-axis sigmas or a covariance of the target coordinates
 
 
 def _named_layout(names: list[str]) -> list[int] | None:
@@ -175,8 +177,16 @@ def read_pairs(
     if d not in (2, 3):  # --columns or an .npy can name any even count: only 2-D and 3-D pairs are fitted
         raise InputError(f"{path}: {len(coords)} coordinate columns make {d}-D pairs; pairs are 2-D or 3-D")
     sigma_index = None if table.names is None else find_named(lower_names(table) or [], ["sigma"])
+    precision_at = precision_columns(lower_names(table), d, path)
+    if precision_at is not None and (sigma_index is not None or weight_index is not None):
+        other = "sigma" if sigma_index is not None else "weight"
+        raise InputError(
+            f"{path}: a {other} column and {precision_at[0].replace('_', '/')} precision columns both weight the "
+            "pairs: give one of them"
+        )
     used = coords + ([weight_index] if weight_index is not None else [])
     used += [sigma_index] if sigma_index is not None else []
+    used += precision_at[1] if precision_at is not None else []
     keep, dropped = (None, 0) if _all_finite(table.numeric) else finite_rows(table, used, nan)
     numeric = table.numeric if keep is None else table.numeric[keep]
     if numeric.shape[0] == 0:
@@ -203,6 +213,9 @@ def read_pairs(
             raise InputError(
                 f"{path}: {where}, {table.column_label(sigma_index)}: a sigma must be > 0, found {sigmas[row]!r}"
             )
+    precision = None
+    if precision_at is not None:
+        precision = read_precision(table, numeric, precision_at[0], precision_at[1], keep is None)
     ids = None
     id_index = None if table.names is None else find_named(lower_names(table) or [], ["id"])
     if id_index is not None and id_index in table.text:
@@ -213,4 +226,4 @@ def read_pairs(
     target = _columns(numeric, coords[d:])
     _check_pair_magnitude(path, source, target)
     info = InputInfo(path=path, format=fmt, points=int(source.shape[0]), sha256=digest.hexdigest())
-    return PairSet(source, target, weights, ids, dropped, info, sigmas)
+    return PairSet(source, target, weights, ids, dropped, info, sigmas, precision)

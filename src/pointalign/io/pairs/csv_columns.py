@@ -2,7 +2,7 @@
 from each column's chunks, with no (rows, columns) copy of the table and no copy of either side.
 
 Only a file with a header naming source and target coordinates and nothing else that read_pairs uses (no
-weight, sigma or id column) is taken here; its numeric columns must all be finite (as io.text_table requires
+weight, sigma, precision or id column) is taken here; its numeric columns must all be finite (as io.text_table requires
 of a polars parse) and the coordinates within COORDINATE_LIMIT. Anything else returns None, and the same
 parse goes the general way (io.text_table's Table), so errors, ``--nan`` and every layout behave as before.
 """
@@ -51,4 +51,6 @@ def pairs_from_parse(parse: PolarsParse, layout: list[int]) -> tuple[np.ndarray,
 
 def plain_layout(lower: list[str]) -> bool:
     """True when the header names no column beyond the coordinates that read_pairs would use."""
-    return all(find_named(lower, names) is None for names in (["weight", "w"], ["sigma"], ["id"]))
+    from .precision import PRECISION_NAMES
+
+    return all(find_named(lower, names) is None for names in (["weight", "w"], ["sigma"], ["id"], PRECISION_NAMES))

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,7 +22,11 @@ from ..alignment import Start, gates_of, points_result, timing_of
 from ..options import AlignOptions, uses_percent
 from ..result import AlignResult, RansacInfo
 from .pairing import Paired, index_misfit, require_rows_correspond
-from .survey import global_test_gate, pair_weights, survey_fit
+from .stochastic import stochastic_model
+from .survey import global_test_gate, survey_fit
+
+if TYPE_CHECKING:
+    from ...io.pairs.precision import PairPrecision
 
 
 @dataclass(frozen=True)
@@ -37,6 +41,7 @@ class MatchedPairs:
     weights: np.ndarray | None = None
     ids: list[str] | None = None
     sigmas: np.ndarray | None = None
+    precision: PairPrecision | None = None  # per-axis sigmas or covariances of the target coordinates
     dropped: int = 0
     detail: dict[str, Any] | None = None
     clouds: tuple[Cloud, Cloud] | None = None  # the two point files, when the rows were paired from them
@@ -57,6 +62,7 @@ def read_pairs_input(source: Any, options: AlignOptions) -> MatchedPairs:
             weights=pairs.weights,
             ids=pairs.ids,
             sigmas=pairs.sigmas,
+            precision=pairs.precision,
             dropped=pairs.dropped,
         )
     array = np.asarray(source, dtype=np.float64)
@@ -87,13 +93,21 @@ def align_pairs(pairs: MatchedPairs, opts: AlignOptions, start: Start) -> AlignR
     read_done = time.perf_counter()
     report("estimating", pairs.pairing)
     x, y = pairs.source, pairs.target
-    w, sigma_unit = pair_weights(pairs.weights, pairs.sigmas, opts.survey.sigma, pairs.inputs[0].path)
+    model = stochastic_model(
+        pairs.weights, pairs.sigmas, pairs.precision, opts.survey.sigma, opts.estimation.up, pairs.inputs[0].path
+    )
+    w, sigma_unit, blocks = model.weights, model.unit, model.blocks
     if opts.survey.require_global_test and sigma_unit is None:
         raise InputError("--require-global-test needs the a-priori sigma: --sigma S or a sigma column")
     diagonal = bounding_diagonal(y) if uses_percent(opts) else np.nan
     unit = ones(x.shape[0]) if w is None else None  # held: the fit and the adjustment share it
     transform, inliers, conditioning, threshold, ransac_info = _estimate(x, y, w, opts, diagonal)
-    transform, inliers, survey = survey_fit(transform, x, y, w, inliers, opts, sigma_unit)
+    if blocks is not None:  # the closed form (one weight per pair) starts the fit with a weight matrix per pair
+        from ...core.whitened import fit_generalised
+
+        est = opts.estimation
+        transform = fit_generalised(x, y, est.model, blocks, est.up, inliers, transform, est.method)
+    transform, inliers, survey = survey_fit(transform, x, y, w, inliers, opts, sigma_unit, blocks, model.kind)
     del unit
     warnings = survey.warnings
     residuals = np.sqrt(survey.adjustment.squares)  # |target - T(source)|: the same bits as pair_residuals

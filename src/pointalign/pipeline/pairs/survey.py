@@ -35,6 +35,8 @@ class Survey:
     critical: float | None  # the w / tau critical value (snooping)
     statistic: str  # "w" or "tau"
     warnings: tuple[str, ...]
+    stochastic: str = "unit"  # pipeline.pairs.stochastic's kind: unit, weights, sigma, axes, ...
+    tests: int = 0  # the w-tests of snooping's first pass (controlled coordinates), for the familywise rate
 
     @property
     def sigma(self) -> float | None:
@@ -64,21 +66,26 @@ def survey_fit(
     used: np.ndarray,
     options: Any,
     sigma: float | None,
+    blocks: np.ndarray | None = None,
+    stochastic: str = "unit",
 ) -> tuple[Transform, np.ndarray, Survey]:
     """Snooping (when asked) on the ``used`` pairs, then the adjustment of the final fit.
     Returns the (possibly refitted) transform, the final inlier mask and the Survey."""
     from ...core.snooping import LOW_REDUNDANCY, snoop
     from ...core.uncertainty import adjust, global_test
+    from ...core.whitened import adjust_blocks
 
     model, up = options.estimation.model, options.estimation.up
     removed: tuple[Removal, ...] = ()
+    tests = 0
     critical = None
     statistic = "w" if sigma is not None else "tau"
     warnings: list[str] = []
     if options.survey.robust == "snooping":
         snooped = snoop(
-            source, target, model, weights, up, sigma, options.survey.alpha0, used, options.estimation.method
+            source, target, model, weights, up, sigma, options.survey.alpha0, used, options.estimation.method, blocks
         )
+        tests = snooped.tests
         transform, used, adjustment = snooped.fit.transform, snooped.kept, snooped.adjustment
         removed, critical, statistic = snooped.removed, snooped.critical, snooped.statistic
         if snooped.stopped == "no_redundancy" and snooped.removed:
@@ -89,6 +96,8 @@ def survey_fit(
                 f"data snooping removed {len(removed)} of {total} pairs: that many blunders suggests a wrong model "
                 "(a scale or a tilt it lacks) or too small a --sigma; gross contamination is --ransac's job"
             )
+    elif blocks is not None:
+        adjustment = adjust_blocks(transform, source, target, model, blocks, up, sigma, used)
     else:
         adjustment = adjust(transform, source, target, model, weights, up, sigma, used)
     test = global_test(adjustment, sigma, options.survey.alpha) if sigma is not None else None
@@ -113,6 +122,8 @@ def survey_fit(
         critical,
         statistic,
         tuple(warnings),
+        stochastic,
+        tests,
     )
     return transform, used, survey
 
@@ -167,7 +178,11 @@ def point_table(survey: Survey, inliers: np.ndarray, rows: np.ndarray | None = N
             removed[at] = True
     weakest = np.where(used, np.min(np.where(used[:, None], numbers, 1.0), axis=1), np.nan)
     mdb = np.full(n, np.nan)
-    if sigma is not None:
+    if sigma is not None and adj.information is not None:  # the weakest test: smallest P_jj r_j of the pair
+        tested = np.where(used[:, None], adj.tested_weights(rows) * numbers, np.inf).min(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mdb = np.where(used & (tested > 0), sigma * np.sqrt(noncentrality(survey.alpha0) / tested), np.nan)
+    elif sigma is not None:
         with np.errstate(divide="ignore", invalid="ignore"):
             mdb = np.where(weakest > 0, sigma * np.sqrt(noncentrality(survey.alpha0) / (weights * weakest)), np.nan)
     above = np.isfinite(w) & (w > survey.critical) if survey.critical is not None else np.zeros(n, dtype=bool)
@@ -245,7 +260,7 @@ def survey_blocks(
 
 
 def uncertainty_block(survey: Survey, ids: list[str] | None, inliers: np.ndarray) -> dict[str, Any]:
-    from ...core.snooping import noncentrality
+    from ...core.snooping import familywise, noncentrality
 
     adj = survey.adjustment
     cov = adj.covariance
@@ -260,6 +275,7 @@ def uncertainty_block(survey: Survey, ids: list[str] | None, inliers: np.ndarray
         "redundancy": adj.redundancy,
         "sigma0": adj.sigma0,
         "sigma_apriori": adj.sigma_apriori,
+        "stochastic_model": survey.stochastic,
         "covariance_scaled_by": None if cov is None else ("a_priori" if adj.sigma_apriori is not None else "sigma0"),
         "covariance": None if cov is None else cov.tolist(),
         "std": None if std is None else dict(zip(adj.parameters, (float(s) for s in std), strict=True)),
@@ -280,6 +296,8 @@ def uncertainty_block(survey: Survey, ids: list[str] | None, inliers: np.ndarray
             "alpha0": survey.alpha0,
             "critical": _null(survey.critical),
             "noncentrality": noncentrality(survey.alpha0),
+            "tests": survey.tests,
+            "familywise_alpha": familywise(survey.alpha0, survey.tests),
             "removed": [
                 {"index": r.index, "id": None if ids is None else ids[r.index], "w": r.w, "redundancy": r.redundancy}
                 for r in survey.removed

@@ -33,6 +33,8 @@ def candidates(survey: Any, limit: int) -> np.ndarray | None:
     sigma = survey.sigma
     if n < BOUNDED_FROM or n <= limit or sigma is None or not (math.isfinite(sigma) and sigma > 0):
         return None
+    if adj.information is not None:  # a weight matrix per pair: the bound below is for one weight per pair
+        return None
     smallest = adj.leverage.smallest_number()
     if smallest < _SMALLEST_NUMBER:
         return None
