@@ -286,3 +286,45 @@ def test_equal_axis_sigmas_reduce_to_the_one_sigma_column(cli, tmp_path, model, 
         assert p["w"] == pytest.approx(by_id[p["index"]]["w"], rel=1e-5, abs=1e-9)
         assert p["mdb"] == pytest.approx(by_id[p["index"]]["mdb"], rel=1e-5)
         assert p["redundancy"] == pytest.approx(by_id[p["index"]]["redundancy"], rel=1e-5, abs=1e-9)
+
+
+def test_ransac_then_the_per_axis_fit_of_its_inliers(cli, tmp_path):
+    source, target, _, _ = _network(seed=4, n=15)
+    target[2] += [5.0, -3.0, 2.0]  # gross: RANSAC's
+    n = source.shape[0]
+    extra = {"sigma_h": np.full(n, SIGMA_H), "sigma_v": np.full(n, SIGMA_V)}
+    path = _write(tmp_path / "r.csv", source, target, extra)
+    document = _document(cli, path, "--ransac", "--threshold", "0.5")
+    assert document["inliers"]["count"] == n - 1
+    keep = np.arange(n) != 2
+    clean = _document(
+        cli, _write(tmp_path / "c.csv", source[keep], target[keep], {k: v[keep] for k, v in extra.items()})
+    )
+    assert np.allclose(document["transform"]["matrix"], clean["transform"]["matrix"], rtol=0, atol=1e-9)
+    assert document["uncertainty"]["sigma0"] == pytest.approx(clean["uncertainty"]["sigma0"], rel=1e-9)
+
+
+def test_two_dimensional_precision(cli, tmp_path):
+    rng = np.random.default_rng(2)
+    source = rng.uniform(-100, 100, (8, 2))
+    target = source + [3.0, 4.0] + rng.normal(size=(8, 2)) * 0.01
+    rows = ["sx,sy,tx,ty,sigma_h"] + [
+        ",".join(repr(float(v)) for v in (*s, *t, 0.01)) for s, t in zip(source, target, strict=True)
+    ]
+    (tmp_path / "h.csv").write_text("\n".join(rows) + "\n")
+    u = _document(cli, tmp_path / "h.csv")["uncertainty"]
+    assert u["stochastic_model"] == "horizontal_vertical" and u["sigma_apriori"] == pytest.approx(0.01)
+    rows = ["sx,sy,tx,ty,cov_xx,cov_xy,cov_yy"] + [
+        ",".join(repr(float(v)) for v in (*s, *t, 1e-4, 0.0, 1e-4)) for s, t in zip(source, target, strict=True)
+    ]
+    (tmp_path / "c.csv").write_text("\n".join(rows) + "\n")
+    c = _document(cli, tmp_path / "c.csv")["uncertainty"]
+    assert np.allclose(c["covariance"], u["covariance"], rtol=1e-9, atol=0)
+    rows[0] = "sx,sy,tx,ty,sigma_x,sigma_y,sigma_z"
+    rows[1:] = [
+        r + ",0.01,0.01"
+        for r in (",".join(repr(float(v)) for v in (*s, *t)) for s, t in zip(source, target, strict=True))
+    ]
+    (tmp_path / "z.csv").write_text("\n".join(rows) + "\n")
+    run = cli("align", tmp_path / "z.csv")
+    assert run.code == 2 and "column sigma_z does not apply to 2-D pairs" in run.err
