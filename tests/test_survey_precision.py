@@ -322,7 +322,7 @@ def test_two_dimensional_precision(cli, tmp_path):
     assert np.allclose(c["covariance"], u["covariance"], rtol=1e-9, atol=0)
     rows[0] = "sx,sy,tx,ty,sigma_x,sigma_y,sigma_z"
     rows[1:] = [
-        r + ",0.01,0.01"
+        r + ",0.01,0.01,0.01"
         for r in (",".join(repr(float(v)) for v in (*s, *t)) for s, t in zip(source, target, strict=True))
     ]
     (tmp_path / "z.csv").write_text("\n".join(rows) + "\n")
