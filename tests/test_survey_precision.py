@@ -328,3 +328,26 @@ def test_two_dimensional_precision(cli, tmp_path):
     (tmp_path / "z.csv").write_text("\n".join(rows) + "\n")
     run = cli("align", tmp_path / "z.csv")
     assert run.code == 2 and "column sigma_z does not apply to 2-D pairs" in run.err
+
+
+@pytest.mark.parametrize("model", ["rigid", "similarity"])
+def test_small_network_at_geocentric_coordinates_converges(cli, tmp_path, model):
+    """40 m of control points 6378 km from the origin: Gauss-Newton stops at the target's rounding (1e-9 m),
+    and with equal sigmas gives the one-sigma fit."""
+    rng = np.random.default_rng(3)
+    n = 10
+    up = np.array([np.cos(0.84) * np.cos(0.19), np.cos(0.84) * np.sin(0.19), np.sin(0.84)])
+    source = 6378137.0 * up + rng.uniform(-20, 20, (n, 3))
+    rotation = Rotation.from_rotvec([1e-6, 2e-6, -1.5e-6])
+    target = rotation.apply(source) * (1.00001 if model == "similarity" else 1.0) + [-100.0, 50.0, 80.0]
+    target += rng.normal(size=(n, 3)) * 0.01
+    sigmas = np.full(n, 0.01)
+    per_axis = {"sigma_x": sigmas, "sigma_y": sigmas * 1.2, "sigma_z": sigmas * 1.5}
+    anisotropic = _document(cli, _write(tmp_path / "a.csv", source, target, per_axis), "--model", model)
+    assert anisotropic["uncertainty"]["stochastic_model"] == "axes"
+    equal = {"sigma_x": sigmas, "sigma_y": sigmas, "sigma_z": sigmas}
+    a = _document(cli, _write(tmp_path / "e.csv", source, target, equal), "--model", model)
+    b = _document(cli, _write(tmp_path / "o.csv", source, target, {"sigma": sigmas}), "--model", model)
+    ma, mb = np.array(a["transform"]["matrix"]), np.array(b["transform"]["matrix"])
+    assert np.abs(ma[:3, :3] - mb[:3, :3]).max() < 1e-9  # the translation is far away: compare the moved points
+    assert np.abs((source @ ma[:3, :3].T + ma[:3, 3]) - (source @ mb[:3, :3].T + mb[:3, 3])).max() < 1e-6

@@ -32,6 +32,7 @@ from .uncertainty import Adjustment, _centred_to_document, design, parameter_nam
 _MAX_STEPS = 50
 # A step below this (radians, and relative to the network's size for lengths) is rounding: converged.
 _STEP = 1e-13
+_ROUNDING = 64 * np.finfo(float).eps
 
 
 def weight_blocks(covariances: FloatArray, unit: float) -> FloatArray:
@@ -118,6 +119,8 @@ def fit_generalised(
     centre = x.mean(axis=0)
     points = x - centre
     size = max(float(np.abs(points).max()), 1e-300)
+    # the target's rounding (ECEF: 1e-9 m at 6e6 m) moves the step by about eps |y| / size: converged there too
+    tolerance = max(_STEP, _ROUNDING * float(np.abs(y).max()) / size)
     factors = np.transpose(np.linalg.cholesky(p), (0, 2, 1))  # L_i^T
     centred = _centred(start, centre)
     for _ in range(_MAX_STEPS):
@@ -128,7 +131,7 @@ def fit_generalised(
         rotation_step = max((abs(step[k]) for k, n in enumerate(names) if n.startswith("r")), default=0.0)
         length_step = max((abs(step[k]) for k, n in enumerate(names) if n.startswith("t")), default=0.0) / size
         scale_step = abs(step[names.index("s")]) if "s" in names else 0.0
-        if max(rotation_step, length_step, scale_step) <= _STEP:
+        if max(rotation_step, length_step, scale_step) <= tolerance:
             break
     else:
         raise NotConvergedError(
