@@ -13,7 +13,7 @@ from pointalign.core.closed_form import estimate
 from pointalign.core.uncertainty import adjust, global_test
 from pointalign.core.whitened import adjust_blocks, fit_generalised, weight_blocks
 
-pytestmark = pytest.mark.slow  # 500 adjustments: a few seconds of CPU
+pytestmark = pytest.mark.slow  # 500 adjustments: about 2 s of CPU, more on a busy machine
 
 SETS = 500
 POINTS = 10
@@ -85,4 +85,4 @@ def test_one_sigma_per_point_fails_the_same_data(replicas):
     reported = replicas["one_sigma_std"].mean(axis=0)
     for name in TILT_AND_HEIGHT:  # and tilt and height look at least twice as good as they are
         k = names.index(name)
-        assert reported[k] / spread[k] < 0.5, (name, reported[k], spread[k])
+        assert reported[k] / spread[k] < 0.5, (name, reported[k], spread[k])  # measured 0.34, 0.34, 0.32
