@@ -323,6 +323,17 @@ class Series:
     dashed: bool = False
 
 
+def _finite_runs(x: Sequence[float], y: Sequence[float]) -> list[list[tuple[float, float]]]:
+    """The stretches of (x, y) between non-finite values: each is drawn as one line."""
+    runs: list[list[tuple[float, float]]] = [[]]
+    for a, b in zip(x, y, strict=True):
+        if math.isfinite(float(b)):
+            runs[-1].append((float(a), float(b)))
+        elif runs[-1]:
+            runs.append([])
+    return [run for run in runs if run]
+
+
 def line_chart(
     series: Sequence[Series],
     title: str,
@@ -334,13 +345,18 @@ def line_chart(
     legend_extra: Sequence[tuple[str, str]] = (),
     width: int = 560,
     height: int = 300,
+    levels: Sequence[tuple[float, str, str]] = (),
+    band: tuple[float, float, str, str] | None = None,
 ) -> str:
-    """Lines on a shared x axis and one or two y axes; ``markers`` are labelled vertical lines (x, text)."""
+    """Lines on a shared x axis and one or two y axes; ``markers`` are labelled vertical lines (x, text),
+    ``levels`` labelled horizontal lines on the left axis (y, colour, label), ``band`` a shaded stripe (low,
+    high, colour, label). A NaN in a series' y breaks its line: a gap is drawn as a gap."""
     xs = [float(v) for s in series for v in s.x]
     if not xs:
         return _svg(width, height, f'<text x="10" y="40" font-size="12" fill="{TEXT}">no steps</text>', title)
-    left_values = [float(v) for s in series if s.axis == "left" for v in s.y]
-    right_values = [float(v) for s in series if s.axis == "right" for v in s.y]
+    left_values = [float(v) for s in series if s.axis == "left" for v in s.y if math.isfinite(float(v))]
+    left_values += [y for y, _, _ in levels] + ([band[1]] if band is not None else [])
+    right_values = [float(v) for s in series if s.axis == "right" for v in s.y if math.isfinite(float(v))]
     lo_l, hi_l = (0.0, max(left_values)) if left_values else (0.0, 1.0)
     hi_l = hi_l if hi_l > lo_l else lo_l + 1.0
     yticks = nice_ticks(lo_l, hi_l, 4)
@@ -384,11 +400,24 @@ def line_chart(
             f'<line x1="{px:.1f}" y1="{y0:.1f}" x2="{px:.1f}" y2="{y1:.1f}" stroke="#555" stroke-dasharray="4 3"/>'
             f'<text x="{px:.1f}" y="{y0 - 4:.1f}" font-size="10" fill="#555" text-anchor="middle">{escape(text)}</text>'
         )
+    if band is not None:
+        low, high = max(band[0], lo_l), min(band[1], hi_l)
+        if high > low:
+            body.append(
+                f'<rect x="{x0:.1f}" y="{to_y(high):.1f}" width="{x1 - x0:.1f}" height="{to_y(low) - to_y(high):.1f}" '
+                f'fill="{band[2]}" fill-opacity="0.18"/>'
+            )
+    for y, colour, _ in levels:
+        body.append(
+            f'<line x1="{x0:.1f}" y1="{to_y(y):.1f}" x2="{x1:.1f}" y2="{to_y(y):.1f}" stroke="{colour}" '
+            'stroke-width="1.2" stroke-dasharray="6 3"/>'
+        )
     for s in series:
         project = to_r if s.axis == "right" else to_y
-        path = " ".join(f"{to_x(float(a)):.1f},{project(float(b)):.1f}" for a, b in zip(s.x, s.y, strict=True))
         dash = ' stroke-dasharray="5 3"' if s.dashed else ""
-        body.append(f'<polyline fill="none" stroke="{s.colour}" stroke-width="1.8"{dash} points="{path}"/>')
+        for run in _finite_runs(s.x, s.y):
+            path = " ".join(f"{to_x(a):.1f},{project(b):.1f}" for a, b in run)
+            body.append(f'<polyline fill="none" stroke="{s.colour}" stroke-width="1.8"{dash} points="{path}"/>')
         if len(s.x) == 1:
             body.append(
                 f'<circle cx="{to_x(float(s.x[0])):.1f}" cy="{project(float(s.y[0])):.1f}" r="2.5" fill="{s.colour}"/>'
@@ -402,7 +431,10 @@ def line_chart(
     seen: dict[str, str] = {}
     for s in series:
         seen.setdefault(s.label, s.colour)
-    items = [(f"line:{c}", label) for label, c in seen.items()] + list(legend_extra)
+    items = [(f"line:{c}", label) for label, c in seen.items()]
+    items += [(f"line:{colour}", label) for _, colour, label in levels]
+    items += [(band[2], band[3])] if band is not None else []
+    items += list(legend_extra)
     legend, used = _legend(items, x0, y1 + 48, width - 10)
     body.append(legend)
     return _svg(width, int(height + used - 16), "".join(body), title)

@@ -142,12 +142,13 @@ def _numbers(doc: dict[str, Any]) -> list[tuple[str, str]]:
                 f"{short(gate.get('value'))} (limit {short(gate.get('limit'))}) {verdict}{reason}",
             )
         )
+    counted = "poses" if "trajectory" in doc else "points"  # a trajectory's rows are poses
     for item in doc.get("inputs", []):
         sha = str(item.get("sha256") or "")
         pairs.append(
             (
                 "input",
-                f"{cell(item.get('path'))} ({cell(item.get('points'))} points, {cell(item.get('format'))}"
+                f"{cell(item.get('path'))} ({cell(item.get('points'))} {counted}, {cell(item.get('format'))}"
                 + (f", sha256 <code>{escape(sha[:16])}…</code>" if sha else "")
                 + ")",
             )
