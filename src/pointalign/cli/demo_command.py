@@ -91,9 +91,9 @@ def demo_command(session: Session, out_dir: str | None, overwrite: bool, quiet: 
         truth = read_transform(str(data / f"{name}_truth.txt"))
         angle = rotation_difference_deg(result.transform, truth)
         shift = float(abs(result.transform.translation - truth.translation).max())
-        outliers = [str(i) for i in range(len(result.inlier_mask)) if not result.inlier_mask[i]]
+        outliers = _outliers(result)
         console.print(
-            f"[bold]look at:[/] the {len(outliers)} outliers RANSAC set aside (rows {', '.join(outliers)}), "
+            f"[bold]look at:[/] the {len(outliers)} outliers RANSAC set aside ({', '.join(outliers)}), "
             f"rmse {result.stats.rmse:.4g} over the inliers; against the known truth the rotation is off by "
             f"{angle:.2e}° and the translation by {shift:.2e}."
         )
@@ -134,8 +134,20 @@ def demo_command(session: Session, out_dir: str | None, overwrite: bool, quiet: 
     )
     console.print("Next: `pointalign align --help`, and the README's examples.")
     click.echo(format_matrix(read_transform(str(out / "control_points_3d_T.json")).matrix), nl=False)
+    if quiet:  # the one line -q promises: the verdict and where the outputs are
+        verdict = f"failed for {', '.join(failures)}" if failures else f"{len(jobs) + 1} jobs within their known truths"
+        click.echo(f"pointalign demo: {verdict}; outputs in {out}", err=True)
     if failures:
         raise GateFailed(f"demo gates failed for {', '.join(failures)}")
+
+
+def _outliers(result: object) -> list[str]:
+    """The pairs RANSAC set aside, by their id when the file has one (CP011), else by data row (from 1)."""
+    mask, ids = result.inlier_mask, result.ids  # type: ignore[attr-defined]
+    rows = [i for i in range(len(mask)) if not mask[i]]
+    if ids is not None:
+        return [str(ids[i]) for i in rows]
+    return [f"row {i + 1}" for i in rows]  # counted from 1, as the sample files' comments count them
 
 
 def _short(path: Path) -> str:
