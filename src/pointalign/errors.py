@@ -90,3 +90,11 @@ def one_line(message: str) -> str:
     return re.sub(
         "[\x00-\x1f\x7f]", lambda m: _ESCAPES.get(m.group(), f"\\x{ord(m.group()):02x}"), message.strip()
     )
+
+
+def suggestion(name: str, known: list[str] | tuple[str, ...]) -> str:
+    """`` (did you mean 'max_iterations'?)`` for a name close to a known one, else an empty string."""
+    import difflib
+
+    close = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""

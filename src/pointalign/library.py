@@ -10,7 +10,6 @@ original exception chained.
 
 from __future__ import annotations
 
-import difflib
 import functools
 import inspect
 import os
@@ -21,7 +20,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import numpy as np
 
 from . import defaults
-from .errors import InputError, InternalError, PointAlignError
+from .errors import InputError, InternalError, PointAlignError, suggestion
 
 if TYPE_CHECKING:
     from .core.ransac import RansacResult
@@ -61,12 +60,6 @@ def in_keywords(message: str) -> str:
         return (f"{name}=True" if types[name] == "bool" else f"{name}=") + rest
 
     return _FLAG.sub(keyword, message)
-
-
-def suggestion(name: str, known: list[str]) -> str:
-    """`` (did you mean 'max_iterations'?)`` for a name close to a known one, else an empty string."""
-    close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def unknown_keyword(function: str, name: str, known: list[str]) -> InputError:

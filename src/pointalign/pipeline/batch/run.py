@@ -11,7 +11,15 @@ import os
 import traceback
 from typing import Any
 
-from ...errors import DegenerateError, InputError, NoConsensusError, NotConvergedError, PointAlignError, one_line
+from ...errors import (
+    DegenerateError,
+    InputError,
+    NoConsensusError,
+    NotConvergedError,
+    PointAlignError,
+    one_line,
+    suggestion,
+)
 from ...io.manifest import Row
 from ..options import AlignOptions, Distance
 
@@ -80,7 +88,8 @@ def row_options(row: Row, base: str, defaults: dict[str, Any]) -> tuple[dict[str
         elif key == "no_icp":
             settings["icp"] = not _option("icp", value)
         elif value not in ("", None):
-            raise InputError(f"row {row.index} ({row.name}): unknown field {key!r}")
+            known = [*PATH_FIELDS, *_OPTION_TYPES, "name", "no_icp"]
+            raise InputError(f"row {row.index} ({row.name}): unknown field {key!r}{suggestion(key, known)}")
     for key in ("init", "expect"):
         if key in paths:
             settings[key] = paths.pop(key)

@@ -9,7 +9,7 @@ from itertools import combinations
 import numpy as np
 
 from ...core.transform import Transform
-from ...errors import InputError
+from ...errors import InputError, suggestion
 from ...io.clouds.cloud import Cloud
 from ...io.clouds.formats import read_cloud
 
@@ -68,7 +68,8 @@ def read_scan_manifest(path: str, nan: str = "error") -> list[Scan]:
         flag = str(values.pop("fixed", "") or "").strip().lower()
         unknown = [k for k, v in values.items() if v not in ("", None)]
         if unknown:
-            raise InputError(f"{where}: unknown field {unknown[0]!r} (expected path, name, pose, fixed)")
+            hint = suggestion(unknown[0], ("path", "name", "pose", "fixed"))
+            raise InputError(f"{where}: unknown field {unknown[0]!r}{hint} (expected path, name, pose, fixed)")
         if flag not in ("", "true", "false", "yes", "no", "1", "0"):
             raise InputError(f"{where}: fixed: expected true or false, got {flag!r}")
         is_fixed = flag in ("true", "yes", "1")
