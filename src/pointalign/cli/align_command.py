@@ -320,15 +320,16 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         from ..report import result_report
 
         title = "pointalign align " + " ".join(files)
-        page = result_report(
-            document,
-            result.source_points,
-            result.target_points,
-            result.residuals,
-            title,
-            inliers=result.inlier_mask,
-            ids=result.ids,
-        )
+        with progress_line(session.quiet):  # "writing report": on a big cloud it is a stage of its own
+            page = result_report(
+                document,
+                result.source_points,
+                result.target_points,
+                result.residuals,
+                title,
+                inliers=result.inlier_mask,
+                ids=result.ids,
+            )
         payloads[opts["report"]] = page.encode()
     write_outputs(payloads, opts["overwrite"])
 

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .charts import Layer, Series, histogram, line_chart, scatter, viridis
+from .charts import Layer, Series, histogram, line_chart, sample_index, scatter, viridis
 
 _STYLE = """
 body{font:14px/1.45 system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:24px auto;color:#222;max-width:1320px;
@@ -196,13 +196,15 @@ def _views(doc: dict[str, Any], source: np.ndarray, target: np.ndarray, residual
             parts.append(scatter(layers, (a, b), f"before · {name}"))
         parts.append("</div>")
     parts.append("<h2>After</h2>")
-    colours, top = None, 1.0
+    colours, top, drawn = None, 1.0, moved
     if residuals is not None and residuals.shape[0] == moved.shape[0] and residuals.size:
         threshold = (doc.get("inliers") or {}).get("threshold")
         finite = residuals[np.isfinite(residuals)]
         top = float(threshold) if threshold else float(np.percentile(finite, 95)) if finite.size else 1.0
         top = top if top > 0 else 1.0
-        colours = viridis(residuals / top)
+        shown = sample_index(moved.shape[0])  # the rows the view draws: a report costs what it draws
+        drawn = moved[shown]
+        colours = viridis(residuals[shown] / top)
     for a, b, name in projections:
         parts.append("<div class='views'>")
         layers = [Layer(target, _TARGET, "target"), Layer(moved, _MOVED, "moved source")]
@@ -210,7 +212,7 @@ def _views(doc: dict[str, Any], source: np.ndarray, target: np.ndarray, residual
         if colours is not None:
             layers = [
                 Layer(target, _TARGET_FAINT, "target", opacity=0.35),
-                Layer(moved, "#3b518b", "moved source, coloured by residual", colours=colours, opacity=0.85),
+                Layer(drawn, "#3b518b", "moved source, coloured by residual", colours=colours, opacity=0.85),
             ]
             bar = (0.0, top, f"residual ({unit})")
             parts.append(scatter(layers, (a, b), f"after · residuals · {name}", colour_bar=bar))
@@ -317,7 +319,11 @@ def result_report(
     ids: Sequence[str] | None = None,
 ) -> str:
     """The page for one alignment or check: the numbers, the matrix, views before and after (one coloured
-    by residual), the residual histogram, ICP's convergence and, for matched pairs, a table of every pair."""
+    by residual), the residual histogram, ICP's convergence and, for matched pairs, a table of every pair.
+    Its cost is what it draws (a strided sample of the points), whatever the clouds' size."""
+    from ..progress import report
+
+    report("writing report", title)
     unit = "data units"
     status = str(doc.get("status"))
     parts = [f"<h1>{escape(title)} <span class='status {escape(status)}'>{escape(status)}</span></h1>"]
