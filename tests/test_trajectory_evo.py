@@ -278,14 +278,14 @@ def test_association_is_evos_on_unsorted_stamps():
 
 
 def test_one_to_one_where_evo_pairs_twice():
-    """The documented difference: evo gives one ground-truth pose to two estimate poses; pointalign keeps the nearer."""
+    """--association one-to-one: where evo gives one ground-truth pose to two estimate poses, keep the nearer."""
     from pointalign.core.association import associate_by_time
 
     gt = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
     est = np.array([1.0, 2.004, 2.009, 4.0])  # 2.004 and 2.009 both nearest to 2.0
     _short, long_ = sync.matching_time_indices(est, gt, 0.01, 0.0)
     assert long_ == [1, 2, 2, 4]  # evo: ground-truth pose 2 used twice
-    ours = associate_by_time(gt, est, 0.01, 0.0)
+    ours = associate_by_time(gt, est, 0.01, 0.0, "one-to-one")
     assert ours.first.tolist() == [1, 2, 4] and ours.second.tolist() == [0, 1, 3] and ours.duplicates == 1
 
 
@@ -301,7 +301,8 @@ def test_one_to_one_where_evo_pairs_twice():
     shuffle=st.booleans(),
 )
 def test_association_is_evos_minus_its_duplicates(n_gt, n_est, rate, jitter, offset, max_diff, seed, shuffle):
-    """Random stamp sets: the pairs are evo's, except that a pose evo uses twice is kept once (the nearer)."""
+    """Random stamp sets: by default the pairs are evo's exactly; one-to-one, a pose evo uses twice is kept once
+    (the nearer)."""
     from pointalign.core.association import associate_by_time
 
     rng = np.random.default_rng(seed)
@@ -309,13 +310,16 @@ def test_association_is_evos_minus_its_duplicates(n_gt, n_est, rate, jitter, off
     est = 100.0 + np.sort(rng.uniform(0, n_est / rate, n_est)) + rng.uniform(-jitter, jitter, n_est)
     if shuffle:
         est = est[rng.permutation(n_est)]
-    ours = associate_by_time(gt, est, max_diff, offset)
+    default = associate_by_time(gt, est, max_diff, offset)
+    ours = associate_by_time(gt, est, max_diff, offset, "one-to-one")
     second_longer = n_est > n_gt
     short, long_ = (gt, est) if second_longer else (est, gt)
     i_short, i_long = sync.matching_time_indices(short, long_, max_diff, offset if second_longer else -offset)
     evo_pairs = (
         list(zip(i_long, i_short, strict=True)) if not second_longer else list(zip(i_short, i_long, strict=True))
     )
+    assert list(zip(default.first.tolist(), default.second.tolist(), strict=True)) == evo_pairs
+    assert default.duplicates == ours.duplicates
     ours_pairs = list(zip(ours.first.tolist(), ours.second.tolist(), strict=True))
     assert set(ours_pairs) <= set(evo_pairs)
     assert len(evo_pairs) - len(ours_pairs) == ours.duplicates

@@ -31,6 +31,7 @@ TRAJECTORY_FORMATS = ("tum", "kitti", "euroc")  # values of align's --format (th
 _TRAJECTORY_KEYS = (
     "t_max_diff",
     "t_offset",
+    "association",
     "align_first",
     "align_origin",
     "ape_part",
@@ -47,6 +48,12 @@ trajectory_options = stack(
     ),
     click.option(
         "--t-offset", type=float, help="Trajectories: seconds added to the estimate's stamps before matching."
+    ),
+    click.option(
+        "--association",
+        type=click.Choice(["evo", "one-to-one"], case_sensitive=False),
+        help="Trajectories: a pose that two stamps match (repeated stamps) is paired twice, as evo pairs it "
+        "(evo), or only with the nearer (one-to-one)  [default: evo]",
     ),
     click.option(
         "--align-first",
@@ -141,6 +148,8 @@ def trajectory_options_from(opts: dict[str, Any]) -> Any:
     for key in ("t_max_diff", "t_offset", "ape_part", "rpe_delta", "rpe_unit"):
         if opts.get(key) is not None:
             settings[key] = opts[key]
+    if opts.get("association") is not None:
+        settings["association"] = str(opts["association"]).lower()
     return TrajectoryOptions(**settings)
 
 

@@ -3,10 +3,10 @@
 By timestamp, as evo's ``sync.associate_trajectories`` (nearest time, ``max_diff`` 0.01 s, ``offset_2`` added
 to the second trajectory's stamps) does it, vectorised: the shorter trajectory's poses are each matched to the
 nearest stamp of the longer one (the later stamp only when it is strictly nearer), within ``max_diff``.
-One difference, on purpose: evo can give one pose of the longer trajectory to two poses of the shorter one
-(when the shorter is locally denser); here the pairs are one-to-one, the nearer of the two keeps the pose
-(the earlier on a tie) and the other is counted in ``duplicates``. Whenever evo's pairs are already
-one-to-one (always, when neither trajectory has two stamps within 2·max_diff) the pairs are evo's.
+evo can give one pose of the longer trajectory to two poses of the shorter one (repeated stamps, or a shorter
+trajectory locally denser): by default (``POLICIES[0]``, "evo") those pairs are kept, as evo keeps them, so that
+every figure is evo's. The "one-to-one" policy keeps the nearer of the two (the earlier on a tie) and drops the
+other. Either way ``duplicates`` counts the pairs that share a pose with a nearer pair.
 """
 
 from __future__ import annotations
@@ -15,9 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from .transform import FloatArray
 
 _LINEAR_CHUNK = 2048  # rows of the stamp-difference matrix per step on unsorted stamps
+POLICIES = ("evo", "one-to-one")  # what to do with a pose that two poses of the other trajectory match
 
 
 @dataclass(frozen=True)
@@ -26,7 +28,7 @@ class Association:
 
     first: np.ndarray
     second: np.ndarray
-    duplicates: int  # pairs evo would have made that share a pose with a nearer pair
+    duplicates: int  # pairs that share a pose with a nearer pair (kept by "evo", dropped by "one-to-one")
     sorted_stamps: bool  # False: the longer trajectory's stamps were unsorted (evo's linear search)
 
     @property
@@ -65,9 +67,14 @@ def matching_time_indices(
 
 
 def associate_by_time(
-    stamps_1: FloatArray, stamps_2: FloatArray, max_diff: float = 0.01, offset_2: float = 0.0
+    stamps_1: FloatArray,
+    stamps_2: FloatArray,
+    max_diff: float = 0.01,
+    offset_2: float = 0.0,
+    policy: str = "evo",
 ) -> Association:
-    """evo's ``associate_trajectories(traj_1, traj_2, max_diff, offset_2)`` (nearest_time), one-to-one.
+    """evo's ``associate_trajectories(traj_1, traj_2, max_diff, offset_2)`` (nearest_time); ``policy``
+    "one-to-one" drops a pair whose pose a nearer pair already has.
 
     As in evo the search starts from the trajectory with fewer poses (the second when they are equal),
     and the offset is added to the second trajectory's stamps (subtracted from the first's when the first
@@ -80,15 +87,16 @@ def associate_by_time(
         short, long_, offset = s1, s2, offset_2
     else:
         short, long_, offset = s2, s1, -offset_2
+    if policy not in POLICIES:
+        raise InputError(f"--association must be one of {', '.join(POLICIES)}, got {policy!r}")
     index_short, index_long, is_sorted = matching_time_indices(short, long_, max_diff, offset)
-    duplicates = 0
-    if index_long.size:
+    duplicates = int(index_long.size - np.unique(index_long).size)
+    if duplicates and policy == "one-to-one":
         delta = np.abs((long_[index_long] + offset) - short[index_short])
         order = np.lexsort((index_short, delta, index_long))  # by long pose, then nearest, then earliest
         first_of_each = np.ones(order.size, dtype=bool)
         first_of_each[1:] = index_long[order][1:] != index_long[order][:-1]
         kept = np.sort(order[first_of_each])
-        duplicates = int(index_long.size - kept.size)
         index_short, index_long = index_short[kept], index_long[kept]
     if second_longer:
         return Association(index_short, index_long, duplicates, is_sorted)

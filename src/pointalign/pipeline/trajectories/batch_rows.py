@@ -1,6 +1,6 @@
 """Batch rows whose source and target are trajectories (an estimate and its ground truth).
 
-A row is a trajectory row when it names a trajectory field (``format``, ``t_max_diff``, ``t_offset``,
+A row is a trajectory row when it names a trajectory field (``format``, ``t_max_diff``, ``t_offset``, ``association``,
 ``align_first``, ``align_origin``, ``ape_part``, ``rpe_delta``, ``rpe_unit``, ``max_rpe``, or ``model`` none)
 or when either of its files is sniffed as a trajectory. ``source`` is the estimate, ``target`` the ground truth;
 ``output`` gets the aligned estimate in its own format, ``residuals_out`` the per-pose errors.
@@ -19,6 +19,7 @@ TRAJECTORY_FIELDS = (
     "format",
     "t_max_diff",
     "t_offset",
+    "association",
     "align_first",
     "align_origin",
     "ape_part",

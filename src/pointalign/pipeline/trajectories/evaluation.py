@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ...core.association import Association, associate_by_index, associate_by_time
+from ...core.association import POLICIES, Association, associate_by_index, associate_by_time
 from ...core.closed_form import estimate
 from ...core.conditioning import measure
 from ...core.metrics import residual_stats
@@ -69,6 +69,7 @@ class TrajectoryOptions:
     up: str = "z"  # the vertical axis of yaw, yaw-similarity, planar (VIO: gravity is observable)
     t_max_diff: float = 0.01  # seconds, evo's default
     t_offset: float = 0.0  # seconds added to the estimate's stamps
+    association: str = "evo"  # evo: a pose two stamps match is paired twice, as evo pairs it; or one-to-one
     align_first: int | None = None  # fit on the first N matched poses (evo's --n_to_align)
     align_origin: bool = False  # first poses made equal, no fit (evo's --align_origin)
     ape_part: str = "translation"
@@ -92,6 +93,8 @@ class TrajectoryOptions:
             raise InputError(f"--up must be x, y or z, got {self.up!r}")
         if not (self.t_max_diff >= 0 and np.isfinite(self.t_max_diff)):
             raise InputError(f"--t-max-diff must be a number >= 0 (seconds), got {self.t_max_diff}")
+        if self.association not in POLICIES:
+            raise InputError(f"--association must be one of {', '.join(POLICIES)}, got {self.association!r}")
         if not np.isfinite(self.t_offset):
             raise InputError(f"--t-offset must be a finite number of seconds, got {self.t_offset}")
         if self.align_first is not None and self.align_first < 1:
@@ -161,13 +164,15 @@ class TrajectoryResult:
             "formats": {"estimate": self.estimate.format, "groundtruth": self.groundtruth.format},
             "association": {
                 "method": "timestamp" if timed else "index",
+                "policy": o.association if timed else None,
                 "t_max_diff": o.t_max_diff if timed else None,
                 "t_offset": o.t_offset if timed else None,
                 "estimate_poses": self.estimate.count,
                 "groundtruth_poses": self.groundtruth.count,
                 "matched": a.count,
-                "dropped_estimate": self.estimate.count - a.count,
-                "dropped_groundtruth": self.groundtruth.count - a.count,
+                # poses in no pair (a pose paired twice is one pose used)
+                "dropped_estimate": self.estimate.count - int(np.unique(a.second).size),
+                "dropped_groundtruth": self.groundtruth.count - int(np.unique(a.first).size),
                 "duplicates": a.duplicates,
                 "max_time_difference": self._max_time_difference(),
             },
@@ -232,7 +237,7 @@ def _associate(est: Trajectory, ref: Trajectory, opts: TrajectoryOptions) -> Ass
             )
         return associate_by_index(est.count, ref.count)
     # evo: associate_trajectories(traj_ref, traj_est, max_diff, offset_2=t_offset)
-    association = associate_by_time(ref.timestamps, est.timestamps, opts.t_max_diff, opts.t_offset)
+    association = associate_by_time(ref.timestamps, est.timestamps, opts.t_max_diff, opts.t_offset, opts.association)
     if association.count == 0:
         raise DegenerateError(
             f"no poses matched: no estimate stamp (+ --t-offset {opts.t_offset:g} s) is within --t-max-diff "
@@ -240,6 +245,21 @@ def _associate(est: Trajectory, ref: Trajectory, opts: TrajectoryOptions) -> Ass
             f"{est.timestamps.max():.6f} s, ground truth {ref.timestamps.min():.6f}–{ref.timestamps.max():.6f} s)"
         )
     return association
+
+
+def _duplicate_warning(duplicates: int, policy: str) -> list[str]:
+    """Poses paired twice (repeated stamps, or one trajectory locally denser): say what was done and the other way."""
+    if not duplicates:
+        return []
+    if policy == "one-to-one":
+        return [
+            f"{duplicates} poses matched a pose that a nearer stamp had already taken; --association one-to-one "
+            "leaves them out (evo, and the default --association evo, pair them twice)"
+        ]
+    return [
+        f"{duplicates} poses share their matched pose with another (repeated or close stamps): paired twice, as "
+        "evo pairs them; --association one-to-one keeps only the nearer"
+    ]
 
 
 def _fit(
@@ -322,11 +342,7 @@ def align_trajectories(
     expect_gates = evaluate_gates(limits, stats, np.ones(distances.shape[0], bool), diagonal, transform)
     all_gates = tuple(g for g in gates if g is not None) + expect_gates
     warnings: list[str] = []
-    if association.duplicates:
-        warnings.append(
-            f"{association.duplicates} poses matched a pose that a nearer stamp had already taken (evo would pair "
-            "them twice); they are left out"
-        )
+    warnings.extend(_duplicate_warning(association.duplicates, opts.association))
     if pairs.shape[0] == 0:
         warnings.append(f"--rpe-delta {opts.rpe_delta:g} {opts.rpe_unit} gives no pose pairs: RPE is over nothing")
     timing = {"read": read_done - started, "estimate": estimated - read_done, "total": time.perf_counter() - started}
