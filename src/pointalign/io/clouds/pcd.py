@@ -298,7 +298,9 @@ def pcd_holds(values: np.ndarray) -> bool:
 
 
 def pcd_bytes(cloud: Cloud) -> bytes:
-    """Binary PCD with x, y, z and every numeric attribute."""
+    """PCD with x, y, z and every numeric attribute: binary, except when the coordinates are float64, which are
+    written ``DATA ascii`` (shortest round-trip text), the one float64 layout that Open3D's legacy reader
+    (``open3d.io.read_point_cloud``, 0.20) reads: it returns binary and binary_compressed float64 PCD as zeros."""
     coordinate = cloud.coordinate_dtype if cloud.coordinate_dtype.kind == "f" else np.dtype(np.float64)
     spec = [(a, "<" + coordinate.str[1:]) for a in ("x", "y", "z")]
     kept = {k: v for k, v in cloud.attributes.items() if pcd_holds(v)}
@@ -324,6 +326,27 @@ def pcd_bytes(cloud: Cloud) -> bytes:
     header = (
         "# .PCD v0.7 - Point Cloud Data file format (written by pointalign)\nVERSION 0.7\n"
         f"FIELDS {' '.join(fields)}\nSIZE {' '.join(sizes)}\nTYPE {' '.join(types)}\nCOUNT {' '.join(counts)}\n"
-        f"WIDTH {cloud.count}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {cloud.count}\nDATA binary\n"
+        f"WIDTH {cloud.count}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {cloud.count}\n"
     )
-    return header.encode() + records.tobytes()
+    if coordinate.itemsize == 8:
+        return header.encode() + b"DATA ascii\n" + _ascii_body(records)
+    return header.encode() + b"DATA binary\n" + records.tobytes()
+
+
+def _ascii_body(records: np.ndarray) -> bytes:
+    """One line a point, fields in header order, each number in the shortest text that reads back to it."""
+    import io
+
+    import polars as pl
+
+    columns: dict[str, np.ndarray] = {}
+    for name in records.dtype.names:  # type: ignore[union-attr]
+        values = records[name]
+        if values.ndim == 1:
+            columns[name] = values
+        else:
+            for k in range(values.shape[1]):
+                columns[f"{name}_{k}"] = values[:, k]
+    buffer = io.BytesIO()
+    pl.DataFrame(columns).write_csv(buffer, separator=" ", include_header=False)
+    return buffer.getvalue()

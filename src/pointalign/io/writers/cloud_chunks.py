@@ -72,7 +72,8 @@ class ChunkWriter:
         if self.ext == "ply":
             encoded, marker = ply_bytes(chunk), b"end_header\n"
         elif self.ext == "pcd":
-            encoded, marker = pcd_bytes(chunk), b"\nDATA binary\n"
+            encoded = pcd_bytes(chunk)
+            marker = b"\nDATA ascii\n" if b"\nDATA ascii\n" in encoded[:4096] else b"\nDATA binary\n"
         else:
             encoded = text_cloud_bytes(chunk, self.ext)
             marker = b"\n" if self.ext == "csv" else b""

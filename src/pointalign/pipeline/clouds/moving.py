@@ -38,11 +38,29 @@ def _resolution(points: np.ndarray, dtype: np.dtype) -> float:
 
 def move_cloud(cloud: Cloud, transform: Transform, output_path: str, precision: str = "auto") -> Moved:
     """``cloud`` moved by ``transform`` (normals turned), with the coordinate type its output should have."""
+    moved = _typed(cloud, transform, output_path, precision)
+    note = pcd_layout_note(moved.cloud.coordinate_dtype, output_path)
+    return Moved(moved.cloud, (*moved.notes, note)) if note else moved
+
+
+def pcd_layout_note(coordinate: np.dtype, output_path: str) -> str | None:
+    """A float64 PCD is written ascii (io.clouds.pcd): say why, since a user may expect binary."""
+    if extension(output_path) != "pcd" or (coordinate.kind == "f" and coordinate.itemsize < 8):
+        return None
+    return (
+        f"{output_path}: float64 coordinates written as ascii PCD, which Open3D's legacy and tensor readers both read "
+        "(Open3D 0.20's legacy open3d.io.read_point_cloud reads binary and binary_compressed float64 PCD "
+        "as all zeros); write .ply or .las for a binary file that keeps them"
+    )
+
+
+def _typed(cloud: Cloud, transform: Transform, output_path: str, precision: str) -> Moved:
     if precision not in PRECISIONS:
         raise InputError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     points = transform.apply(cloud.points)
     moved = cloud.moved(points, transform.rotation)
     crs = _crs_notes(cloud, transform, output_path) + _single_precision_note(cloud.points, points, output_path)
+    crs += _faceless_obj_note(cloud, output_path)
     dtype = cloud.coordinate_dtype
     if dtype.kind != "f" or dtype.itemsize >= 8 or extension(output_path) not in _TYPED_COORDINATES:
         return Moved(moved, crs)
@@ -60,19 +78,42 @@ def move_cloud(cloud: Cloud, transform: Transform, output_path: str, precision: 
     return Moved(wide, (note, *crs))
 
 
+# Formats whose main readers hold the coordinates in float32 whatever the file holds, and who does so
+# (measured with Open3D 0.20 and trimesh 4: tests/test_interop.py).
+_FLOAT32_READERS = {
+    "obj": "Open3D's read_triangle_mesh reads OBJ vertices as float32",
+    "xyz": "Open3D's tensor reader (open3d.t.io) reads XYZ as float32",
+}
+
+
 def _single_precision_note(before: np.ndarray, after: np.ndarray, output_path: str) -> tuple[str, ...]:
-    """STL, GLB and glTF store float32 vertices whatever the input held: say so when the move makes float32
-    round the coordinates more coarsely than it would have rounded the input's."""
+    """STL, GLB and glTF store float32 vertices whatever the input held (and Open3D reads OBJ and XYZ as float32):
+    say so when the move makes float32 round the coordinates more coarsely than it would have rounded the input's."""
     ext = extension(output_path)
-    if ext not in _SINGLE_PRECISION:
+    if ext not in _SINGLE_PRECISION and ext not in _FLOAT32_READERS:
         return ()
     single = np.dtype(np.float32)
     held, needed = _resolution(before, single), _resolution(after, single)
     if needed <= held:
         return ()
+    if ext in _FLOAT32_READERS:
+        return (
+            f"{output_path}: written at full precision, but {_FLOAT32_READERS[ext]}, which rounds the moved "
+            f"coordinates by up to {needed / 2:.3g} (the input's by {held / 2:.3g}): write .ply or .las for "
+            "readers that keep them",
+        )
     return (
         f"{output_path}: {ext.upper()} stores float32 coordinates, which round the moved ones by up to "
         f"{needed / 2:.3g} (the input's by {held / 2:.3g}): write .ply or .pcd to keep them",
+    )
+
+
+def _faceless_obj_note(cloud: Cloud, output_path: str) -> tuple[str, ...]:
+    if extension(output_path) != "obj" or cloud.faces is not None:
+        return ()
+    return (
+        f"{output_path}: an OBJ of vertices without faces: trimesh reads it, Open3D's read_triangle_mesh reads "
+        "no vertices from it; write .ply for both",
     )
 
 

@@ -18,7 +18,14 @@ from ...io.clouds.cloud import Cloud
 from ...io.clouds.streaming_types import CloudStream
 from ...io.files import extension
 from ...io.writers.cloud_chunks import ChunkWriter
-from ..clouds.moving import _TYPED_COORDINATES, PRECISIONS, _crs_notes, _resolution, _single_precision_note
+from ..clouds.moving import (
+    _TYPED_COORDINATES,
+    PRECISIONS,
+    _crs_notes,
+    _resolution,
+    _single_precision_note,
+    pcd_layout_note,
+)
 
 
 class StreamedOutput:
@@ -55,7 +62,8 @@ class StreamedOutput:
                     "--precision double always writes float64",
                     *notes,
                 )
-        self.notes: tuple[str, ...] = notes
+        layout = pcd_layout_note(self.coordinate, path)
+        self.notes: tuple[str, ...] = (*notes, layout) if layout else notes
         self.template = replace(template, coordinate_dtype=self.coordinate)
 
     def write_to(self, handle: BinaryIO) -> None:
