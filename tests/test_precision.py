@@ -76,3 +76,34 @@ def test_float32_only_mesh_formats_say_what_they_round(cli, tmp_path, rng):
     run = cli("apply", t_path, SAMPLE_DATA / "scan_a.ply", "-o", out)
     assert run.code == 0, run.err
     assert "GLB stores float32 coordinates" in run.err and "write .ply or .pcd" in run.err
+
+
+def test_the_readmes_align_keeps_float32_for_a_small_change(cli, tmp_path):
+    """Issue #24: the README's third command moved scan_a from ±0.18 m to ±0.35 m, float32's step went from
+    1.5e-8 to 3e-8 m, and the file was widened to float64 (twice the size). Twice the input's own resolution
+    is not a loss worth doubling the file for: float32 is kept, and no note."""
+    out = tmp_path / "scan_a_moved.ply"
+    run = cli("align", SAMPLE_DATA / "scan_a.ply", SAMPLE_DATA / "scan_b.ply", "-o", out, "-t", tmp_path / "T.txt")
+    assert run.code == 0, run.err
+    assert "property float x" in _header(out) and "float64" not in run.err
+    assert out.stat().st_size < 0.6 * (SAMPLE_DATA / "scan_a.ply").stat().st_size * 2
+
+
+def _shifted(tmp_path, x):
+    m = np.eye(4)
+    m[0, 3] = x
+    path = tmp_path / f"shift_{x}.txt"
+    np.savetxt(path, m, fmt="%.17g")
+    return path
+
+
+def test_widening_starts_past_four_times_the_inputs_resolution(cli, tmp_path):
+    """scan_a's largest coordinate is 0.176 (float32 step 1.49e-8): moved to ~0.67 the step is 4x (kept), to ~1.4
+    it is 8x (widened to float64, and the note gives both steps)."""
+    source = SAMPLE_DATA / "scan_a.ply"
+    kept, widened = tmp_path / "kept.ply", tmp_path / "widened.ply"
+    run = cli("apply", _shifted(tmp_path, 0.5), source, "-o", kept)
+    assert run.code == 0 and "float64" not in run.err and "property float x" in _header(kept)
+    run = cli("apply", _shifted(tmp_path, 1.2), source, "-o", widened)
+    assert run.code == 0 and "property double x" in _header(widened)
+    assert "float32 would round the moved coordinates by up to 5.96e-08 (the input held them to 7.45e-09)" in run.err

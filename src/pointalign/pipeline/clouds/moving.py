@@ -1,9 +1,11 @@
 """Moving a cloud by a transform for output, without losing the precision its file held.
 
 A float32 cloud in local coordinates (a scan around the origin, spacing ~1e-6 at 100 m) moved into UTM or ECEF
-(4e6 m) would, written back as float32, be rounded to a quarter of a metre. The moved cloud keeps float32 only
-while float32 holds the moved coordinates as finely as it held the input's; otherwise (or when asked with
-``--precision double``) it is written in float64, and a note says so.
+(4e6 m) would, written back as float32, be rounded to a quarter of a metre. The input's own resolution is the
+float32 step at its largest coordinate (the finest the file could hold it); the moved cloud keeps float32 unless
+float32 would round the moved coordinates more than ``WIDEN_FACTOR`` times as coarsely (a move from ±0.2 m to
+±0.35 m doubles the step, 1.5e-8 m: kept; a move into UTM multiplies it by 2^25: widened). Widened (or asked with
+``--precision double``), it is written in float64, and a note says so.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from ...io.clouds.cloud import Cloud
 from ...io.files import extension
 
 PRECISIONS = ("auto", "double")
+WIDEN_FACTOR = 4  # float32 steps are powers of two: 2 and 4 times the input's step keep float32, 8 widens
 # Formats whose writers store the coordinates in the cloud's coordinate_dtype (the others write float64,
 # full-precision text, or LAS integers at a scale chosen for the extent).
 _TYPED_COORDINATES = ("ply", "pcd")
@@ -34,6 +37,12 @@ def _resolution(points: np.ndarray, dtype: np.dtype) -> float:
     """The spacing of ``dtype`` numbers at the cloud's largest coordinate: the finest step it can store there."""
     largest = float(np.max(np.abs(points))) if points.size else 0.0
     return float(np.spacing(dtype.type(largest)))
+
+
+def coarser(held: float, needed: float) -> bool:
+    """Whether ``needed`` (the float32 step at the moved coordinates) loses more than the input's own resolution
+    ``held`` several times over: the rule for widening to float64 and for the float32-format notes."""
+    return needed > WIDEN_FACTOR * held
 
 
 def move_cloud(cloud: Cloud, transform: Transform, output_path: str, precision: str = "auto") -> Moved:
@@ -68,7 +77,7 @@ def _typed(cloud: Cloud, transform: Transform, output_path: str, precision: str)
     if precision == "double":
         return Moved(wide, (f"{output_path}: coordinates written as float64 (--precision double)", *crs))
     held, needed = _resolution(cloud.points, dtype), _resolution(points, dtype)
-    if needed <= held:
+    if not coarser(held, needed):
         return Moved(moved, crs)
     note = (
         f"{output_path}: coordinates written as float64, not the input's {dtype.name}: {dtype.name} would round "
@@ -94,7 +103,7 @@ def _single_precision_note(before: np.ndarray, after: np.ndarray, output_path: s
         return ()
     single = np.dtype(np.float32)
     held, needed = _resolution(before, single), _resolution(after, single)
-    if needed <= held:
+    if not coarser(held, needed):
         return ()
     if ext in _FLOAT32_READERS:
         return (

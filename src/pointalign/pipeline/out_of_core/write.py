@@ -24,6 +24,7 @@ from ..clouds.moving import (
     _crs_notes,
     _resolution,
     _single_precision_note,
+    coarser,
     pcd_layout_note,
 )
 
@@ -53,7 +54,7 @@ class StreamedOutput:
             if precision == "double":
                 self.coordinate = np.dtype(np.float64)
                 notes = (f"{path}: coordinates written as float64 (--precision double)", *notes)
-            elif _resolution(extremes[1], dtype) > _resolution(extremes[0], dtype):
+            elif coarser(_resolution(extremes[0], dtype), _resolution(extremes[1], dtype)):
                 self.coordinate = np.dtype(np.float64)
                 step, before = _resolution(extremes[1], dtype), _resolution(extremes[0], dtype)
                 notes = (
