@@ -6,7 +6,8 @@ import hashlib
 import os
 import stat
 import threading
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 from ..errors import InputError
 
@@ -19,9 +20,14 @@ class InputInfo:
     format: str
     points: int
     sha256: str
+    # the CRS the file declares (LAS/LAZ/COPC: io.clouds.las_crs), in the document only when there is one
+    crs: dict[str, Any] | None = field(default=None, hash=False, compare=False)
 
     def to_dict(self) -> dict[str, object]:
-        return asdict(self)
+        document = asdict(self)
+        if self.crs is None:
+            del document["crs"]
+        return document
 
 
 class Digest:

@@ -72,10 +72,13 @@ def timing_of(start: Start, read_done: float, estimated: float) -> dict[str, flo
 
 def points_result(opts: AlignOptions, start: Start, warnings: tuple[str, ...], **fields: Any) -> AlignResult:
     """The result of an alignment of points (pairs or clouds): the options' own fields filled in once."""
+    from ..io.clouds.las_crs import different_crs_warning
+
+    crs = different_crs_warning(fields.get("inputs", ()))
     return AlignResult(
         model=opts.estimation.model,
         method=opts.estimation.method,
-        warnings=(*start.notes, *warnings),
+        warnings=(*start.notes, *((crs,) if crs else ()), *warnings),
         up=opts.estimation.up if opts.estimation.model in ("yaw", "yaw-similarity", "planar") else None,
         helmert_convention=opts.survey.helmert_convention,
         **fields,

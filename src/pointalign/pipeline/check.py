@@ -132,7 +132,9 @@ def check(
         "estimate": time.perf_counter() - read_done,
         "total": time.perf_counter() - started,
     }
-    notes = (note,) if note else ()
+    from ..io.clouds.las_crs import different_crs_warning
+
+    notes = tuple(n for n in (note, different_crs_warning((src.info, dst.info))) if n)
     return CheckResult(
         t,
         residuals,

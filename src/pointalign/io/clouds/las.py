@@ -9,6 +9,7 @@ import numpy as np
 from ...errors import InputError, MissingDependencyError
 from ..files import InputInfo
 from .cloud import Cloud
+from .las_crs import crs_label, declared_crs
 from .las_guard import check_las_header, decompress_laz, is_compressed
 
 
@@ -37,8 +38,23 @@ def read_las(path: str, data: bytes, digest: str, extension: str) -> Cloud:
     attributes = {
         name: np.asarray(las[name]).copy() for name in las.point_format.dimension_names if name not in ("X", "Y", "Z")
     }
-    info = InputInfo(path, extension, int(points.shape[0]), digest)
-    return Cloud(points, attributes, None, info, np.dtype(np.float64), {"las_header": las.header})
+    crs = declared_crs(las.header)
+    info = InputInfo(path, extension, int(points.shape[0]), digest, crs)
+    extras = {"las_header": las.header, "info": las_info(las.header, crs)}
+    return Cloud(points, attributes, None, info, np.dtype(np.float64), extras)
+
+
+def las_info(header, crs: dict | None) -> dict:  # type: ignore[no-untyped-def,type-arg]
+    """What ``info`` shows of a LAS header: the CRS, the point format and version, the scales and offsets."""
+    return {
+        "crs": None if crs is None else {"label": crs_label(crs), **crs},
+        "las": {
+            "point_format": int(header.point_format.id),
+            "version": str(header.version),
+            "scale": [float(v) for v in header.scales],
+            "offset": [float(v) for v in header.offsets],
+        },
+    }
 
 
 def _header(laspy, cloud: Cloud):  # type: ignore[no-untyped-def]

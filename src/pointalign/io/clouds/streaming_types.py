@@ -72,7 +72,11 @@ class CloudStream:
     dropped: int = 0  # non-finite points dropped so far under --nan drop
 
     def info(self) -> InputInfo:
-        return InputInfo(self.path, self.format, self.count, self.digest.hexdigest())
+        from .las_crs import declared_crs
+
+        header = self.extras.get("las_header")
+        crs = declared_crs(header) if header is not None else None
+        return InputInfo(self.path, self.format, self.count, self.digest.hexdigest(), crs)
 
     def raw_chunks(self, size: int) -> Iterator[Cloud]:  # pragma: no cover - each format's own
         raise NotImplementedError
