@@ -162,9 +162,9 @@ def _precision(path: Path, expected: np.ndarray) -> float:
 def _cases():
     for scale in ("unit", "utm"):
         for ext in READERS:
-            kinds = ("float32", "float64") if ext not in ("obj", "stl") else ("mesh",)
-            if ext == "obj":
-                kinds = ("float32", "mesh")
+            # the source's coordinate type decides the layout of PLY and PCD only
+            kinds = ("float32", "float64") if ext in ("ply", "pcd") else ("float32",)
+            kinds = {"obj": ("float32", "mesh"), "stl": ("mesh",)}.get(ext, kinds)
             for kind in kinds:
                 yield pytest.param(scale, kind, ext, id=f"{scale}-{kind}-{ext}")
 
