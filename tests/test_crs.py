@@ -89,3 +89,29 @@ def test_same_or_undeclared_crs_do_not_warn(cli, scans):
         assert "coordinate reference systems" not in run.err
     doc = json.loads(cli("check", SAMPLE_DATA / "scan_a.ply", SAMPLE_DATA / "scan_b.ply", "--json", "-q").out)
     assert all("crs" not in i for i in doc["inputs"])  # the key is there only when a file declares one
+
+
+def _e57_with_crs(path, points, crs_text, monkeypatch):
+    """pye57 writes an empty coordinateMetadata: give it ``crs_text`` (a WKT or an EPSG code, E57 8.4.1)."""
+    pye57 = pytest.importorskip("pye57")
+    from pye57 import e57 as pye57_module
+
+    real = pye57_module.libe57.StringNode
+    with monkeypatch.context() as patch:
+        patch.setattr(pye57_module.libe57, "StringNode", lambda imf, value: real(imf, value or crs_text))
+        e57 = pye57.E57(str(path), mode="w")
+        columns = {f"cartesian{a}": np.ascontiguousarray(points[:, k]) for k, a in enumerate("XYZ")}
+        e57.write_scan_raw(columns, name="scan")
+        e57.close()
+    return path
+
+
+def test_e57_coordinate_metadata_is_its_crs(cli, scans, tmp_path, monkeypatch):
+    points = read_cloud(str(SAMPLE_DATA / "scan_b.ply")).points
+    e57 = _e57_with_crs(tmp_path / "b.e57", points, "EPSG:25833", monkeypatch)
+    doc = json.loads(cli("info", e57, "--json").out)
+    assert doc["crs"]["epsg"] == 25833 and doc["crs"]["source"] == "e57"
+    run = cli("check", scans["a_utm33"], e57, "--json")
+    assert run.code in (0, 3), run.err
+    assert "different coordinate reference systems" in run.err
+    assert json.loads(run.out)["inputs"][1]["crs"]["epsg"] == 25833

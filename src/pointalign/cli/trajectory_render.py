@@ -38,7 +38,7 @@ def print_trajectory_summary(result: Any, document: dict[str, Any], verbose: int
     table.add_row(
         "matched",
         f"{a['matched']} poses {how}; dropped {a['dropped_estimate']} estimate, "
-        f"{a['dropped_groundtruth']} ground truth" + (f", {a['duplicates']} duplicates" if a["duplicates"] else ""),
+        f"{a['dropped_groundtruth']} ground truth" + _shared(a),
     )
     if result.base.dropped_rows:
         table.add_row("dropped rows", f"{result.base.dropped_rows} (NaN/Inf, --nan drop)")
@@ -77,3 +77,11 @@ def print_trajectory_summary(result: Any, document: dict[str, Any], verbose: int
     from .console import print_renderables  # one line per row off a terminal, as the other summaries
 
     print_renderables(table)
+
+
+def _shared(association: dict) -> str:  # type: ignore[type-arg]
+    """Pairs that share a pose: kept under evo's association, dropped under one-to-one."""
+    if not association["duplicates"]:
+        return ""
+    done = "dropped (one-to-one)" if association.get("policy") == "one-to-one" else "paired twice, as evo does"
+    return f", {association['duplicates']} sharing a pose {done}"

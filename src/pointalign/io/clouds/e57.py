@@ -25,6 +25,7 @@ import numpy as np
 from ...errors import InputError, MissingDependencyError
 from ..files import InputInfo
 from .cloud import Cloud
+from .las_crs import crs_label, text_crs
 
 POSES = ("apply", "keep")
 _options: dict[str, Any] = {"pose": "apply", "scan": None}
@@ -164,7 +165,19 @@ def _read_scans(path: str, e57: Any, digest: str) -> Cloud:
         "e57_pose": _options["pose"],
         "info": {"scans": [{k: s[k] for k in ("name", "points")} for s in scans], "e57_pose": _options["pose"]},
     }
-    return Cloud(points, attributes, None, InputInfo(path, "e57", int(points.shape[0]), digest), extras=extras)
+    crs = _declared_crs(e57)
+    extras["info"]["crs"] = None if crs is None else {"label": crs_label(crs), **crs}
+    info = InputInfo(path, "e57", int(points.shape[0]), digest, crs)
+    return Cloud(points, attributes, None, info, extras=extras)
+
+
+def _declared_crs(e57: Any) -> dict[str, Any] | None:
+    """The file's ``coordinateMetadata`` (E57 standard 8.4.1: WKT or an EPSG code), when it says anything."""
+    try:
+        text = str(e57.root["coordinateMetadata"].value())
+    except Exception:  # an optional element: absent in many files
+        return None
+    return text_crs(text, "e57")
 
 
 def e57_holds(values: np.ndarray) -> bool:

@@ -1,5 +1,5 @@
 """The coordinate reference system a LAS/LAZ/COPC file declares, without pyproj: the OGC WKT record's name and its
-top-level EPSG code, or the GeoTIFF keys' EPSG codes (LAS 1.4 R15, section 2.5).
+top-level EPSG code, or the GeoTIFF keys' EPSG codes (LAS 1.4 R15, section 2.5); E57's ``coordinateMetadata``.
 
 The result is a small dict for the result document's ``inputs[].crs`` and for ``info``:
 ``{"name": ..., "epsg": 32633 or None, "source": "wkt" | "geotiff"}``."""
@@ -51,6 +51,17 @@ def declared_crs(header: Any) -> dict[str, Any] | None:
     if keys is not None:
         return _geotiff_crs(keys)
     return None
+
+
+def text_crs(text: str, source: str) -> dict[str, Any] | None:
+    """A CRS given as text (E57's ``coordinateMetadata``): WKT, or ``EPSG:32633``; None when empty."""
+    text = text.strip()
+    if not text:
+        return None
+    if "[" in text:
+        return {**_wkt_crs(text), "source": source}
+    code = re.fullmatch(r"EPSG:\s*(\d+)", text, re.IGNORECASE)
+    return {"name": text, "epsg": int(code.group(1)) if code else None, "source": source}
 
 
 def crs_label(crs: dict[str, Any]) -> str:
