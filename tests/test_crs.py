@@ -51,7 +51,7 @@ def test_info_shows_the_crs_scale_offset_and_point_format(cli, scans):
     assert doc["las"]["point_format"] == 6 and doc["las"]["version"] == "1.4"
     assert doc["las"]["scale"] == [1e-6] * 3 and len(doc["las"]["offset"]) == 3
     text = cli("info", scans["a_utm33"])
-    assert text.code == 0 and "EPSG:32633" in text.out and "point_format 6" in text.out and "1e-06" in text.out
+    assert text.code == 0 and "EPSG:32633" in text.out and "point format 6" in text.out and "1e-06" in text.out
 
 
 def test_info_reads_geotiff_keys(cli, scans):

@@ -88,7 +88,7 @@ def _typed(cloud: Cloud, transform: Transform, output_path: str, precision: str)
 
 
 # Formats whose main readers hold the coordinates in float32 whatever the file holds, and who does so
-# (measured with Open3D 0.20 and trimesh 4: tests/test_interop.py).
+# (measured with Open3D 0.20: tests/test_interop.py).
 _FLOAT32_READERS = {
     "obj": "Open3D's read_triangle_mesh reads OBJ vertices as float32",
     "xyz": "Open3D's tensor reader (open3d.t.io) reads XYZ as float32",
