@@ -135,3 +135,18 @@ def test_default_pairs_are_evos_pairs_exactly():
     assert ours.first.tolist() == long_ == [1, 2, 2, 4] and ours.second.tolist() == short
     assert ours.duplicates == 1
     _close(float(len(short)), ours.count)
+
+
+def test_a_batch_row_names_its_association(cli, tmp_path):
+    gt, est = _repeated(4)
+    est_path, gt_path = _files(tmp_path, gt, est)
+    manifest = tmp_path / "m.csv"
+    manifest.write_text(
+        f"name,source,target,association\nevo,{est_path},{gt_path},\nnearer,{est_path},{gt_path},one-to-one\n"
+    )
+    results = tmp_path / "r.jsonl"
+    run = cli("batch", manifest, "--results", results, "-q")
+    assert run.code == 0, run.err
+    by_name = {r["name"]: r["trajectory"]["association"] for r in map(json.loads, results.read_text().splitlines())}
+    assert by_name["evo"]["policy"] == "evo" and by_name["evo"]["matched"] == est[0].size
+    assert by_name["nearer"]["policy"] == "one-to-one" and by_name["nearer"]["matched"] == est[0].size - 4
