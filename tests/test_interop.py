@@ -89,8 +89,11 @@ def _trimesh(path: Path) -> np.ndarray:
     return np.asarray(loaded.vertices, dtype=np.float64)
 
 
-def _plyfile(path: Path) -> np.ndarray:
-    plyfile = pytest.importorskip("plyfile")
+def _plyfile(path: Path) -> np.ndarray | None:
+    try:
+        import plyfile
+    except ImportError:  # the test extra installs it; without it this one reader is left out
+        return None
     vertex = plyfile.PlyData.read(str(path))["vertex"]
     return np.column_stack([vertex[a] for a in "xyz"]).astype(np.float64)
 
@@ -179,6 +182,8 @@ def test_every_reader_reads_the_points_written(cli, sources, tmp_path, scale, ki
     tolerance = _precision(out, moved)
     for reader in READERS[ext]:
         read, limit = reader(out), tolerance
+        if read is None:
+            continue
         if ext == "obj" and kind != "mesh" and reader is _open3d_legacy:
             # Open3D reads no vertices from a face-less OBJ: pointalign says so
             assert read.shape[0] == 0 and "no vertices" in run.err
