@@ -72,7 +72,17 @@ SECTIONS = (  # the help's sections: one concern each, as AlignOptions' groups (
     ("Outputs", ("transform_out", "output", "precision", "residuals_out", "report", "as_json", "overwrite")),
     (
         "Trajectories (TUM, KITTI, EuRoC)",
-        ("t_max_diff", "t_offset", "align_first", "align_origin", "ape_part", "rpe_delta", "rpe_unit", "max_rpe"),
+        (
+            "t_max_diff",
+            "t_offset",
+            "association",
+            "align_first",
+            "align_origin",
+            "ape_part",
+            "rpe_delta",
+            "rpe_unit",
+            "max_rpe",
+        ),
     ),
     ("Input and output streams", ("stdio_format", "pose", "scan")),
     ("General", ("verbose", "quiet", "help")),

@@ -18,7 +18,15 @@ from ...io.clouds.cloud import Cloud
 from ...io.clouds.streaming_types import CloudStream
 from ...io.files import extension
 from ...io.writers.cloud_chunks import ChunkWriter
-from ..clouds.moving import _TYPED_COORDINATES, PRECISIONS, _crs_notes, _resolution, _single_precision_note
+from ..clouds.moving import (
+    _TYPED_COORDINATES,
+    PRECISIONS,
+    _crs_notes,
+    _resolution,
+    _single_precision_note,
+    coarser,
+    pcd_layout_note,
+)
 
 
 class StreamedOutput:
@@ -46,7 +54,7 @@ class StreamedOutput:
             if precision == "double":
                 self.coordinate = np.dtype(np.float64)
                 notes = (f"{path}: coordinates written as float64 (--precision double)", *notes)
-            elif _resolution(extremes[1], dtype) > _resolution(extremes[0], dtype):
+            elif coarser(_resolution(extremes[0], dtype), _resolution(extremes[1], dtype)):
                 self.coordinate = np.dtype(np.float64)
                 step, before = _resolution(extremes[1], dtype), _resolution(extremes[0], dtype)
                 notes = (
@@ -55,7 +63,8 @@ class StreamedOutput:
                     "--precision double always writes float64",
                     *notes,
                 )
-        self.notes: tuple[str, ...] = notes
+        layout = pcd_layout_note(self.coordinate, path)
+        self.notes: tuple[str, ...] = (*notes, layout) if layout else notes
         self.template = replace(template, coordinate_dtype=self.coordinate)
 
     def write_to(self, handle: BinaryIO) -> None:
