@@ -41,3 +41,22 @@ def test_only_the_drawn_points_are_coloured(monkeypatch):
         html = page_module.result_report(_document(), source, source + 0.01, residuals, "big")
     assert sizes and max(sizes) <= MAX_POINTS
     assert "after · residuals" in html and stages[:1] == ["writing report"]
+
+
+def test_the_batch_page_shows_status_and_message_beside_the_name():
+    rows = [
+        {"row": 1, "name": "good", "status": "ok", "result": {"residuals": {"rmse": 0.001}, "inliers": {}}},
+        {
+            "row": 2,
+            "name": "broken",
+            "status": "error",
+            "result": {"error": {"kind": "bad_input", "message": "b.ply: no such file"}},
+        },
+    ]
+    html = page_module.batch_report(rows, "batch")
+    header = html[html.index("<tr><th>") : html.index("</tr>", html.index("<tr><th>"))]
+    names = [cell.split("</th>")[0] for cell in header.split("<th>")[1:]]
+    assert names[:4] == ["row", "name", "status", "message"]
+    broken = html[html.index(">broken<") :]
+    assert broken.index("error") < broken.index("b.ply: no such file") < broken.index("</tr>")
+    assert ">null<" not in html and ">None<" not in html

@@ -390,7 +390,8 @@ def batch_report(
     for row in rows:
         counts[row["status"]] = counts.get(row["status"], 0) + 1
     values = {getattr(m, "index", None): dict(getattr(m, "values", {}) or {}) for m in manifest or []}
-    columns = ("row", "name", "status", "rmse", "inliers", "rotation (°)", "time (s)", "inputs", "outputs", "message")
+    # status and message beside the name: what a reader looks for first, before the numbers and the files
+    columns = ("row", "name", "status", "message", "rmse", "inliers", "rotation (°)", "time (s)", "inputs", "outputs")
     header = "<tr>" + "".join(f"<th>{c}</th>" for c in columns) + "</tr>"
     lines = []
     for row in rows:
@@ -420,14 +421,14 @@ def batch_report(
         lines.append(
             f"<tr><td class='num'>{cell(row.get('row'))}</td><td>{cell(row.get('name'))}</td>"
             f"<td><span class='status {escape(status)}'>{escape(status)}</span></td>"
+            f"<td>{escape(message) or '—'}"
+            f"<details><summary>document</summary><pre>{escape(json.dumps(doc, indent=2))}</pre></details></td>"
             f"<td class='num'>{short(res.get('rmse'))}</td>"
             f"<td class='num'>{f'{ratio:.1%}' if isinstance(ratio, float) else '—'}</td>"
             f"<td class='num'>{short(t.get('rotation_angle_deg'))}</td>"
             f"<td class='num'>{f'{timing:.3f}' if isinstance(timing, float) else '—'}</td>"
             f"<td>{'<br>'.join(escape(p) for p in inputs) or '—'}</td>"
-            f"<td>{'<br>'.join(links) or '—'}</td>"
-            f"<td>{escape(message) or '—'}"
-            f"<details><summary>document</summary><pre>{escape(json.dumps(doc, indent=2))}</pre></details></td></tr>"
+            f"<td>{'<br>'.join(links) or '—'}</td></tr>"
         )
     summary = " · ".join(f"{escape(k)}: {v}" for k, v in sorted(counts.items()))
     body = (
