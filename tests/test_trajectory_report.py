@@ -60,3 +60,12 @@ def test_poses_are_called_poses(cli, tmp_path):
     page = page[: page.index("<h2>Result document</h2>")]
     assert re.search(r"over \d+ poses\)", page) and re.search(r"over \d+ pose pairs\)", page)
     assert not re.search(r"\bpoints\b(?!=)", page) and ">null<" not in page  # points= is SVG's attribute
+
+
+def test_a_denser_estimate_gets_a_hint_that_the_files_are_swapped(cli):
+    from .conftest import SAMPLE_DATA
+
+    gt, est = SAMPLE_DATA / "trajectory_groundtruth.txt", SAMPLE_DATA / "trajectory_estimate.txt"
+    swapped = cli("align", gt, est)
+    assert swapped.code == 0 and "denser than the ground truth" in swapped.err and "swapped?" in swapped.err
+    assert "swapped?" not in cli("align", est, gt).err

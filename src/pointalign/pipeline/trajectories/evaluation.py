@@ -247,6 +247,31 @@ def _associate(est: Trajectory, ref: Trajectory, opts: TrajectoryOptions) -> Ass
     return association
 
 
+# A ground truth (motion capture, a survey-grade INS) is sampled faster than the estimate it checks: an estimate
+# this many times denser than its "ground truth" was most likely given second.
+SWAPPED_DENSITY = 2.0
+
+
+def _rate(trajectory: Trajectory) -> float | None:
+    stamps = trajectory.timestamps
+    if stamps is None or stamps.shape[0] < 2:
+        return None
+    span = float(np.max(stamps) - np.min(stamps))
+    return (stamps.shape[0] - 1) / span if span > 0 else None
+
+
+def _swapped_hint(est: Trajectory, ref: Trajectory, estimate_path: str, groundtruth_path: str) -> list[str]:
+    """A hint when the estimate is the denser file: align takes ESTIMATE GROUNDTRUTH, as evo_ape takes the
+    ground truth first (the usual slip between the two)."""
+    est_rate, ref_rate = _rate(est), _rate(ref)
+    if est_rate is None or ref_rate is None or est_rate < SWAPPED_DENSITY * ref_rate:
+        return []
+    return [
+        f"the estimate {estimate_path} ({est_rate:.3g} Hz) is denser than the ground truth {groundtruth_path} "
+        f"({ref_rate:.3g} Hz): align takes ESTIMATE GROUNDTRUTH (evo_ape takes the ground truth first); swapped?"
+    ]
+
+
 def _duplicate_warning(duplicates: int, policy: str) -> list[str]:
     """Poses paired twice (repeated stamps, or one trajectory locally denser): say what was done and the other way."""
     if not duplicates:
@@ -343,6 +368,7 @@ def align_trajectories(
     all_gates = tuple(g for g in gates if g is not None) + expect_gates
     warnings: list[str] = []
     warnings.extend(_duplicate_warning(association.duplicates, opts.association))
+    warnings.extend(_swapped_hint(est, ref, estimate_path, groundtruth_path))
     if pairs.shape[0] == 0:
         warnings.append(f"--rpe-delta {opts.rpe_delta:g} {opts.rpe_unit} gives no pose pairs: RPE is over nothing")
     timing = {"read": read_done - started, "estimate": estimated - read_done, "total": time.perf_counter() - started}
