@@ -48,7 +48,6 @@ def _init_poses(path: str, scans: list[Any]) -> list[Any]:
     """Initial poses from a folder of <name>.txt files or a register result document (poses.json)."""
     from dataclasses import replace
 
-    from ..core.transform import Transform
     from ..errors import InputError
     from ..io.transforms import read_transform
 
@@ -58,7 +57,11 @@ def _init_poses(path: str, scans: list[Any]) -> list[Any]:
             file = os.path.join(path, _file_name(scan.name))
             if not os.path.exists(file):
                 raise InputError(f"--init-poses {path}: no {os.path.basename(file)} for scan {scan.name}")
-            poses[scan.index] = read_transform(file)
+            try:
+                matrix = read_transform(file).matrix
+            except InputError as exc:
+                raise InputError(f"--init-poses: scan {scan.name}: {exc}") from None
+            poses[scan.index] = _rigid_pose(matrix, f"--init-poses {file}", scan.name)
     else:
         try:
             with open(path, encoding="utf-8") as handle:
@@ -66,13 +69,40 @@ def _init_poses(path: str, scans: list[Any]) -> list[Any]:
             given = {s["name"]: s["pose"] for s in document["scans"]}
         except FileNotFoundError:
             raise InputError(f"--init-poses {path}: no such file or folder") from None
+        except RecursionError:  # the parser's own stack: nested past Python's limit
+            raise InputError(f"--init-poses {path}: not a register result document (nested too deep)") from None
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise InputError(f"--init-poses {path}: not a register result document with scans[].pose ({exc})") from None
         for scan in scans:
             if given.get(scan.name) is None:
                 raise InputError(f"--init-poses {path}: no pose for scan {scan.name}")
-            poses[scan.index] = Transform.from_matrix(given[scan.name])
+            poses[scan.index] = _rigid_pose(given[scan.name], f"--init-poses {path}", scan.name)
     return [replace(s, init=poses[s.index]) for s in scans]
+
+
+def _rigid_pose(value: Any, where: str, scan: str) -> Any:
+    """The 4x4 rigid pose ``value`` of ``scan``, or bad input naming the file and the scan (a pose the graph
+    would start from must be a rotation and a translation, in finite numbers)."""
+    import numpy as np
+
+    from ..core.orthonormal import nearest_similarity
+    from ..errors import InputError
+
+    try:
+        matrix = np.asarray(value, dtype=np.float64)
+    except (ValueError, TypeError, OverflowError, RecursionError):
+        raise InputError(f"{where}: the pose of scan {scan} is not a matrix of numbers") from None
+    if matrix.shape != (4, 4):
+        raise InputError(f"{where}: the pose of scan {scan} is not a 4x4 matrix (found shape {matrix.shape})")
+    if not np.isfinite(matrix).all():
+        raise InputError(f"{where}: the pose of scan {scan} holds NaN or infinite values")
+    try:
+        transform = nearest_similarity(matrix).transform
+    except ValueError as exc:
+        raise InputError(f"{where}: the pose of scan {scan}: {exc}") from None
+    if abs(transform.scale - 1.0) > 1e-6:
+        raise InputError(f"{where}: the pose of scan {scan} scales by {transform.scale:.6g}: not a rigid pose")
+    return transform
 
 
 def _file_name(name: str) -> str:
@@ -185,7 +215,13 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
     from ..io.writers.atomic import check_outputs, write_outputs
     from ..pipeline.many_scans.outputs import merged_cloud, to_document
     from ..pipeline.many_scans.register import register_many, require_connected
-    from ..pipeline.many_scans.scan_set import candidate_pairs, read_pairs_file, read_scan_manifest, read_scans
+    from ..pipeline.many_scans.scan_set import (
+        candidate_pairs,
+        check_distinct_names,
+        read_pairs_file,
+        read_scan_manifest,
+        read_scans,
+    )
     from ..pipeline.options import AlignOptions
     from ..pipeline.parallel import DaskRunner, LocalRunner
 
@@ -193,10 +229,14 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
         raise click.UsageError("--jobs runs local processes and --scheduler a Dask cluster: choose one")
     poses_out = o["poses_out"]
     poses_json = poses_out is not None and poses_out.lower().endswith(".json")
-    check_outputs([o["output"], o["report"], poses_out if poses_json else None], o["overwrite"])
+    inputs = [*scans, o["init_poses"], o["pairs_file"]]  # never replaced, even with --overwrite
+    check_outputs([o["output"], o["report"], poses_out if poses_json else None], o["overwrite"], inputs=inputs)
     if poses_out is not None and not poses_json and os.path.exists(poses_out) and not os.path.isdir(poses_out):
         raise InputError(f"--poses-out {poses_out}: exists and is not a folder (name a folder or a .json file)")
     loaded = read_scan_manifest(scans[0], o["nan"]) if _is_manifest(scans) else read_scans(list(scans), o["nan"])
+    check_distinct_names(loaded, _file_name)
+    if o["output"] is not None:  # a manifest's scans are inputs too
+        check_outputs([o["output"]], o["overwrite"], inputs=[s.cloud.info.path for s in loaded])
     if o["init_poses"]:
         loaded = _init_poses(o["init_poses"], loaded)
     reference = _reference(loaded, o["reference"])
@@ -208,7 +248,7 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
     if poses_out is not None and not poses_json:
         files = [os.path.join(poses_out, _file_name(s.name)) for s in loaded]
         if os.path.isdir(poses_out):
-            check_outputs(files, o["overwrite"])
+            check_outputs(files, o["overwrite"], inputs=[*inputs, *(s.cloud.info.path for s in loaded)])
     options = AlignOptions(
         pairing="features", voxel=o["feature_voxel"], fpfh=o["fpfh"], seed=o["seed"], max_iterations=o["max_iterations"]
     )

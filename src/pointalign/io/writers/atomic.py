@@ -19,7 +19,8 @@ def check_outputs(
 ) -> None:
     """Fail before any work when an output exists (and may not be replaced) or cannot be created.
 
-    Never replaced, even with ``overwrite``: an input of the same run (its real path, after symlinks), and
+    Never replaced, even with ``overwrite``: an input of the same run (its real path, after symlinks, or
+    the same inode: a hard link), and
     an existing file that is not a regular file (a symlink, a device, a FIFO, a socket).
 
     ``make_folders`` creates missing folders (as ``mkdir -p``): a batch manifest names outputs like
@@ -30,6 +31,7 @@ def check_outputs(
     for name in (*inputs, *(p for p in paths if p)):
         check_name(name)
     read = {os.path.realpath(p) for p in inputs}
+    read_inodes = {_inode(p) for p in inputs} - {None}  # a hard link is the same file under another name
     for path in paths:
         if path is None:
             continue
@@ -46,7 +48,7 @@ def check_outputs(
         if real in seen:
             raise InputError(f"{path}: named for two outputs")
         seen.add(real)
-        if real in read:
+        if real in read or (_inode(path) in read_inodes):
             raise InputError(f"{path}: is also an input of this run; write the output to another file")
         if os.path.isdir(path):
             raise InputError(f"{path}: is a directory, expected a file name for an output")
@@ -65,6 +67,15 @@ def check_outputs(
                 raise InputError(f"{path}: cannot create the folder {folder} ({exc.strerror or exc})") from None
         if not os.path.isdir(folder):
             raise InputError(f"{path}: the folder {folder} does not exist")
+
+
+def _inode(path: str) -> tuple[int, int] | None:
+    """(device, inode) of an existing file, after symlinks; None when there is none to compare."""
+    try:
+        status = os.stat(path)
+    except (OSError, ValueError):
+        return None
+    return (status.st_dev, status.st_ino)
 
 
 def write_outputs(payloads: Mapping[str, bytes], overwrite: bool) -> None:

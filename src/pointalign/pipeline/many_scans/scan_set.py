@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import combinations
 
@@ -34,13 +35,37 @@ def _names(paths: list[str]) -> list[str]:
     return [stem if stems.count(stem) == 1 else p for stem, p in zip(stems, paths, strict=True)]
 
 
+def _identity(path: str) -> object:
+    """What makes two paths one file: the inode (a hard link, a symlink), else the real path."""
+    try:
+        status = os.stat(path)
+    except (OSError, ValueError):
+        return os.path.realpath(path)
+    return (status.st_dev, status.st_ino)
+
+
+def check_distinct_names(scans: list[Scan], file_name: Callable[[str], str]) -> None:
+    """Refuse two scans with one name (or whose names make one pose file): one pose would replace the
+    other in --poses-out, and --init-poses could not tell them apart."""
+    for key in (lambda scan: scan.name, lambda scan: file_name(scan.name)):
+        seen: dict[str, Scan] = {}
+        for scan in scans:
+            other = seen.setdefault(key(scan), scan)
+            if other is not scan:
+                clash = f"named {scan.name!r}" if other.name == scan.name else f"posed in one file {key(scan)!r}"
+                raise InputError(
+                    f"{other.cloud.info.path} and {scan.cloud.info.path}: both scans are {clash}; "
+                    "give each a distinct name (a manifest's name column)"
+                )
+
+
 def read_scans(paths: list[str], nan: str = "error") -> list[Scan]:
     if len(paths) < 2:
         raise InputError(f"register needs at least two scans, got {len(paths)}")
-    real = [os.path.realpath(p) for p in paths]
+    real = [_identity(p) for p in paths]
     for i, path in enumerate(real):
         if path in real[:i]:
-            raise InputError(f"{paths[i]}: named twice")
+            raise InputError(f"{paths[i]}: the same file as {paths[real.index(path)]} (a scan named twice)")
     scans = [Scan(i, name, read_cloud(p, nan)) for i, (p, name) in enumerate(zip(paths, _names(paths), strict=True))]
     for scan in scans:
         if scan.cloud.dimension != 3:
