@@ -109,3 +109,57 @@ def test_register_refuses_a_folder_pose_that_is_text(cli, tmp_path):
         (folder / f"{name}.txt").write_text("a pose\n")
     run = cli("register", *THREE, "--init-poses", folder, "-q")
     _one_line_error(run, "scan_0.txt", "scan scan_0")
+
+
+# --- Ctrl-C -----------------------------------------------------------------------------------------
+
+
+def _align_interrupted(folder, delay: float | None):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    args = [sys.executable, "-m", "pointalign", "align", *THREE[:2]]
+    args += ["-o", folder / "out.ply", "-q"]
+    restore = lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)  # noqa: E731  (a background shell ignores it)
+    process = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=restore)
+    if delay is not None:
+        time.sleep(delay)
+        process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=300)
+    return process.returncode, err.decode()
+
+
+def test_ctrl_c_during_align_exits_130_and_leaves_nothing(tmp_path):
+    import time
+
+    started = time.monotonic()
+    code, err = _align_interrupted(tmp_path, None)  # not interrupted: how long a run takes here
+    assert code == 0, err
+    whole = time.monotonic() - started
+    (tmp_path / "out.ply").unlink()
+    for fraction in (0.3, 0.5, 0.7, 0.9):  # the interpreter's state differs along the run
+        code, err = _align_interrupted(tmp_path, fraction * whole)
+        if code == 0:  # finished before the signal: a fast machine
+            (tmp_path / "out.ply").unlink()
+            continue
+        assert code == 130, (fraction, code, err)
+        assert "Traceback" not in err and os.listdir(tmp_path) == [], (fraction, err, os.listdir(tmp_path))
+
+
+def test_ctrl_c_inside_a_native_import_is_an_interruption_not_a_bug(cli, tmp_path, monkeypatch):
+    """Ctrl-C while pybind11 initialises a module (open3d) surfaces as ImportError("initialization failed")
+    caused by the KeyboardInterrupt: still an interruption (130), with nothing left."""
+    import pointalign.pipeline.clouds.global_registration as registration
+
+    def interrupted_import(first, second):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise ImportError("initialization failed") from exc
+
+    monkeypatch.setattr(registration, "_side_by_side", interrupted_import)
+    run = cli("align", *THREE[:2], "-o", tmp_path / "out.ply", "-q")
+    assert run.code == 130, run.err
+    assert "Traceback" not in run.err and os.listdir(tmp_path) == []

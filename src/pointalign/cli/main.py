@@ -129,11 +129,44 @@ def main(args: list[str] | None = None) -> None:
     except BrokenPipeError:
         code = EXIT_OK
     except Exception as exc:  # the boundary: nothing escapes as a bare traceback
-        code = _report(exc, session, argv)
+        if _interrupted(exc):  # Ctrl-C inside a native import or call, re-raised as another error
+            click.echo("pointalign: interrupted", err=True)
+            code = 130
+        else:
+            code = _report(exc, session, argv)
     finally:
         _on_sigterm(previous)
     _reset_io_state()  # a caller in the same process (a test, a notebook) starts from the defaults
+    if code == 130 and args is None:
+        _exit_now(code)
     sys.exit(code)
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is among the causes of ``exc`` (pybind11 turns one into ImportError)."""
+    seen = 0
+    cause: BaseException | None = exc
+    while cause is not None and seen < 100:
+        if isinstance(cause, KeyboardInterrupt):
+            return True
+        cause, seen = cause.__cause__ or cause.__context__, seen + 1
+    return False
+
+
+def _exit_now(code: int) -> None:
+    """End the process with ``code`` after the usual cleanups. CPython remembers a KeyboardInterrupt that
+    reached native code (open3d's import, a pybind11 call) even once it was handled, and then ends the
+    process by SIGINT (-2) at exit instead of with the code the contract documents (130)."""
+    import atexit
+    import os
+
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 def _reset_io_state() -> None:
