@@ -163,3 +163,159 @@ def test_ctrl_c_inside_a_native_import_is_an_interruption_not_a_bug(cli, tmp_pat
     run = cli("align", *THREE[:2], "-o", tmp_path / "out.ply", "-q")
     assert run.code == 130, run.err
     assert "Traceback" not in run.err and os.listdir(tmp_path) == []
+
+
+# --- batch: nothing finished is lost, no worker outlives the batch -------------------------------------
+
+
+def _batch_folder(folder, fast: int = 1, slow: int = 1):
+    """A manifest of ``fast`` rows that finish at once and ``slow`` rows that run for minutes (RANSAC on
+    pairs without consensus, to 1e8 iterations), in that order."""
+    rng = np.random.default_rng(0)
+    np.savetxt(folder / "slow.csv", rng.normal(size=(200, 6)), delimiter=",", header="sx,sy,sz,tx,ty,tz", comments="")
+    shutil.copy(SAMPLE_DATA / "control_points_3d.csv", folder / "fast.csv")
+    lines = ["pairs,name,ransac,threshold,max_iterations"]
+    lines += [f"fast.csv,fast{i},,," for i in range(fast)]
+    lines += [f"slow.csv,slow{i},true,0.0001,100000000" for i in range(slow)]
+    (folder / "m.csv").write_text("\n".join(lines) + "\n")
+    return folder / "m.csv"
+
+
+def _start_batch(batches, manifest, *options):
+    import subprocess
+    import sys
+
+    args = [sys.executable, "-m", "pointalign", "batch", manifest, *map(str, options)]
+    batch = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    batches.append(batch)
+    return batch
+
+
+def _wait_for(condition, timeout: float = 120.0) -> None:
+    import time
+
+    end = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < end, "timed out"
+        time.sleep(0.05)
+
+
+def _rows(path) -> list[str]:
+    return [json.loads(line)["name"] for line in path.read_text().splitlines()] if path.exists() else []
+
+
+def _children(pid: int) -> list[int]:
+    """The batch's worker processes (not multiprocessing's resource tracker)."""
+    import subprocess
+
+    found = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()
+    workers = []
+    for child in map(int, found):
+        try:
+            with open(f"/proc/{child}/cmdline", "rb") as handle:
+                if b"spawn_main" in handle.read():
+                    workers.append(child)
+        except FileNotFoundError:
+            pass
+    return workers
+
+
+@pytest.fixture
+def batches():
+    """Batches started by a test, killed at its end whatever happened (with their workers)."""
+    started = []
+    yield started
+    import signal
+
+    for batch in started:
+        workers = _children(batch.pid)
+        if batch.poll() is None:
+            batch.kill()
+            batch.communicate()
+        for worker in workers:
+            try:
+                os.kill(worker, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().split(")")[-1].split()[0] != "Z"  # a zombie has ended
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_batch_stopped_by_sigterm_keeps_its_finished_rows(batches, tmp_path, jobs):
+    import signal
+
+    manifest = _batch_folder(tmp_path, fast=2, slow=2)
+    results = tmp_path / "results.jsonl"
+    batch = _start_batch(batches, manifest, "--results", results, "--jobs", jobs)
+    _wait_for(lambda: len(_rows(tmp_path / "results.jsonl.partial")) == 2)  # the fast rows are on disk at once
+    batch.send_signal(signal.SIGTERM)
+    _, err = batch.communicate(timeout=120)
+    assert batch.returncode == 143, err
+    assert "Traceback" not in err and "2 of 4 rows had finished" in err, err
+    assert _rows(results) == ["fast0", "fast1"]
+    assert sorted(os.listdir(tmp_path)) == ["fast.csv", "m.csv", "results.jsonl", "slow.csv"]
+
+
+def test_batch_killed_by_sigkill_leaves_its_finished_rows_and_no_orphan_worker(batches, tmp_path):
+    manifest = _batch_folder(tmp_path, fast=1, slow=2)
+    batch = _start_batch(batches, manifest, "--results", tmp_path / "results.jsonl", "--jobs", 2)
+    _wait_for(lambda: len(_rows(tmp_path / "results.jsonl.partial")) == 1 and len(_children(batch.pid)) == 2)
+    workers = _children(batch.pid)
+    batch.kill()
+    batch.communicate(timeout=60)
+    _wait_for(lambda: not any(_alive(w) for w in workers), timeout=60)  # the kernel stops them with the parent
+    assert _rows(tmp_path / "results.jsonl.partial") == ["fast0"]
+
+
+def test_batch_a_worker_killed_mid_row_fails_that_row_and_the_batch_goes_on(batches, tmp_path):
+    import signal
+
+    manifest = _batch_folder(tmp_path, fast=0, slow=1)
+    with open(manifest, "a") as handle:
+        handle.write("fast.csv,after,,,\n")
+    results = tmp_path / "results.jsonl"
+    batch = _start_batch(batches, manifest, "--results", results, "--row-timeout", 100000)
+    _wait_for(lambda: len(_children(batch.pid)) == 1)
+    import time
+
+    time.sleep(2.0)  # the worker is into the slow row
+    os.kill(_children(batch.pid)[0], signal.SIGTERM)
+    _, err = batch.communicate(timeout=300)
+    assert batch.returncode == 70, err
+    assert "Traceback" not in err and "Terminated" not in err, err
+    records = [json.loads(line) for line in results.read_text().splitlines()]
+    assert [r["status"] for r in records] == ["error", "ok"]
+    assert "killed by SIGTERM" in records[0]["error"]["message"]
+
+
+@pytest.mark.parametrize("options", [["--jobs", "3"], ["--jobs", "2", "-q"], ["--row-timeout", "600", "-q"]])
+def test_batch_idle_workers_end_silently(batches, tmp_path, options):
+    manifest = _batch_folder(tmp_path, fast=4, slow=0)
+    for _ in range(3):  # the race with the last row's end is narrow: try it a few times
+        batch = _start_batch(batches, manifest, *options)
+        _, err = batch.communicate(timeout=300)
+        assert batch.returncode == 0, err
+        assert "Traceback" not in err and "Terminated" not in err, err
+
+
+def test_batch_a_row_whose_source_is_a_fifo_fails_without_holding_the_batch(tmp_path):
+    import subprocess
+    import sys
+
+    os.mkfifo(tmp_path / "stream.csv")
+    shutil.copy(THREE[0], tmp_path / "b.ply")
+    shutil.copy(SAMPLE_DATA / "control_points_3d.csv", tmp_path / "fast.csv")
+    (tmp_path / "m.csv").write_text("source,target,pairs\nstream.csv,b.ply,\n,,fast.csv\n")
+    args = [sys.executable, "-m", "pointalign", "batch", tmp_path / "m.csv", "--results", tmp_path / "r.jsonl"]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    records = [json.loads(line) for line in (tmp_path / "r.jsonl").read_text().splitlines()]
+    assert [r["status"] for r in records] == ["error", "ok"]
+    assert "stream.csv: not a regular file (FIFO)" in records[0]["error"]["message"]

@@ -107,8 +107,12 @@ def _summary(records: list[dict[str, Any]], quiet: bool) -> None:
     console.print(", ".join(f"{n} {status}" for status, n in sorted(counts.items())) + f" of {len(records)} rows")
 
 
+def _line(record: dict[str, Any]) -> str:
+    return json.dumps({"row": record["row"], "name": record["name"], **record["result"]})
+
+
 def _run(
-    runner: Callable[..., Iterator[tuple[int, dict[str, Any]]]], rows: list[Any], quiet: bool, *args: Any
+    runner: Callable[..., Iterator[tuple[int, dict[str, Any]]]], rows: list[Any], quiet: bool, log: Any, *args: Any
 ) -> list[dict[str, Any]]:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -125,13 +129,19 @@ def _run(
         task = progress.add_task("aligning", total=len(rows))
         for i, record in runner(rows, *args):
             records[i] = record
+            log.add(i, _line(record))  # on disk now: a batch killed later keeps this row
             progress.advance(task)
     return [r for r in records if r is not None]
 
 
 @cli.command("batch", epilog=BATCH_EXAMPLES, short_help="Many alignments from a CSV/JSONL manifest.")
 @click.argument("manifest", type=click.Path(dir_okay=False))
-@click.option("--results", type=click.Path(dir_okay=False), help="Write one result document per row (JSON Lines).")
+@click.option(
+    "--results",
+    type=click.Path(dir_okay=False),
+    help="Write one result document per row (JSON Lines). Each row is also appended to RESULTS.partial as it "
+    "finishes, so a killed batch keeps its finished rows (stopped by SIGTERM or Ctrl-C: they are in RESULTS).",
+)
 @click.option("--junit", type=click.Path(dir_okay=False), help="Write a JUnit XML file, one test case per row.")
 @report_option
 @click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True, help="Local worker processes.")
@@ -141,7 +151,8 @@ def _run(
     "--row-timeout",
     type=click.FloatRange(min=0.0, min_open=True, max=1e9),
     metavar="S",
-    help="Stop a row that runs longer than S seconds (its record says so, exit code 1); rows run in worker processes.",
+    help="Stop a row that runs longer than S seconds (its record says so, exit code 1); rows run in worker processes. "
+    "No default: without it a row that never ends (a hung network mount, a stuck sensor stream) holds the batch.",
 )
 @gate_options
 @overwrite_option
@@ -185,14 +196,24 @@ def batch_command(
         if v is not None
     }
     arguments = (os.path.dirname(os.path.abspath(manifest)), defaults, overwrite, skip_existing)
-    if scheduler:
-        records = _run(_dask, rows, quiet, arguments, scheduler)
-    else:
-        records = _run(_local, rows, quiet, arguments, jobs, row_timeout)
+    from ..errors import Terminated
+    from ..io.writers.results_log import ResultsLog
+
+    log = ResultsLog(results, overwrite)
+    try:
+        if scheduler:
+            records = _run(_dask, rows, quiet, log, arguments, scheduler)
+        else:
+            records = _run(_local, rows, quiet, log, arguments, jobs, row_timeout)
+    except (KeyboardInterrupt, Terminated):  # stopped: the rows that had finished are kept in --results
+        if results:
+            log.close(lambda: write_outputs({results: log.text()}, overwrite))
+            if not quiet:
+                click.echo(f"pointalign: {len(log.lines)} of {len(rows)} rows had finished: in {results}", err=True)
+        raise
     payloads: dict[str, bytes] = {}
     if results:
-        lines = [json.dumps({"row": r["row"], "name": r["name"], **r["result"]}) for r in records]
-        payloads[results] = ("\n".join(lines) + "\n").encode()
+        payloads[results] = log.text()
     if junit:
         payloads[junit] = junit_xml(records, os.path.basename(manifest))
     if report:
@@ -205,7 +226,7 @@ def batch_command(
             manifest_folder=arguments[0],
             report_folder=None if report == "-" else os.path.dirname(os.path.abspath(report)),
         ).encode()
-    write_outputs(payloads, overwrite)
+    log.close(lambda: write_outputs(payloads, overwrite))
     _summary(records, quiet)
     return max(records, key=lambda r: _SEVERITY[r["exit_code"]])["exit_code"]
 

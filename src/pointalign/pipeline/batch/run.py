@@ -116,6 +116,26 @@ def check_distinct_outputs(manifest: str, rows: list[Row], others: list[str | No
                 owners[real] = f"row {row.index} ({row.name})"
 
 
+def check_regular_inputs(row: Row, base: str) -> None:
+    """Refuse a row whose input is a FIFO, a device or a socket before anything opens it: reading one
+    blocks (a FIFO without a writer) or never ends, and would hold the whole batch."""
+    import stat
+
+    from ...io.files import special_kind
+
+    for key, value in row.values.items():
+        if key in PATH_FIELDS and key not in OUTPUT_FIELDS and isinstance(value, str) and value.strip():
+            text = os.path.expanduser(value.strip())
+            path = text if os.path.isabs(text) else os.path.join(base, text)
+            try:
+                mode = os.stat(path).st_mode
+            except (OSError, ValueError):
+                continue  # missing or unnamable: the reader says so
+            kind = None if stat.S_ISDIR(mode) else special_kind(mode)
+            if kind is not None:
+                raise InputError(f"{key} {path}: not a regular file ({kind})")
+
+
 def exit_code(exc: BaseException) -> int:
     if isinstance(exc, (DegenerateError, NoConsensusError, NotConvergedError)):
         return 1
@@ -139,6 +159,7 @@ def run_row(
     try:
         from ..trajectories.batch_rows import is_trajectory_row, run_trajectory_row
 
+        check_regular_inputs(row, base)
         if is_trajectory_row(row.values, base):  # an estimate and its ground truth (TUM, KITTI, EuRoC)
             return {**record, **run_trajectory_row(row.values, base, defaults, overwrite, skip_existing)}
         paths, options = row_options(row, base, defaults)

@@ -12,13 +12,15 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import os
 import signal
+import sys
 import time
 from collections.abc import Iterator
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
-from ...errors import raise_terminated
+from ...errors import Terminated, raise_terminated
 from ...io.manifest import Row
 from ..result import error_document
 from .run import run_row
@@ -26,6 +28,7 @@ from .run import run_row
 EXIT_TIMEOUT = 1  # the row's alignment did not finish: a failed alignment, not bad input
 EXIT_DIED = 70  # nothing should kill a worker: a bug (or the machine's memory ran out)
 _GRACE_S = 2.0
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
 _STARTED = "started"
 
 
@@ -43,9 +46,18 @@ _ROW_MODULES = (
 )
 
 
-def _worker(connection: Connection) -> None:
+def _worker(connection: Connection, parent: int) -> None:
     signal.signal(signal.SIGTERM, raise_terminated)  # a stopped row still removes its temporary files
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    try:
+        _die_with(parent)
+        _serve(connection)
+    except Terminated:  # stopped (by the parent, or from outside): cleaned up, and no traceback
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        os.kill(os.getpid(), signal.SIGTERM)  # end by the signal, so the parent's record names it
+
+
+def _serve(connection: Connection) -> None:
     import importlib
 
     for module in _ROW_MODULES:
@@ -53,13 +65,27 @@ def _worker(connection: Connection) -> None:
     while True:
         try:
             task = connection.recv()
-        except EOFError:
+        except (EOFError, OSError):
             return
         if task is None:
             return
         row, arguments = task
         connection.send(_STARTED)  # the row's clock starts now, not while the worker was importing
         connection.send(run_row(row, *arguments))
+
+
+def _die_with(parent: int) -> None:
+    """Have the kernel stop this worker when the batch dies, even by SIGKILL (Linux: PR_SET_PDEATHSIG),
+    so that no orphan keeps aligning. SIGTERM, so that the row's temporary files are removed."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # the parent died before the request took effect
+        raise Terminated()
 
 
 def failure_record(row: Row, kind: str, message: str, code: int) -> dict[str, Any]:
@@ -72,7 +98,7 @@ class _Slot:
 
     def __init__(self, context: Any) -> None:
         self.connection, child = context.Pipe()
-        self.process = context.Process(target=_worker, args=(child,), daemon=True)
+        self.process = context.Process(target=_worker, args=(child, os.getpid()), daemon=True)
         self.process.start()
         child.close()
         self.task: tuple[int, Row, float] | None = None
@@ -81,7 +107,8 @@ class _Slot:
         self.connection.send((row, arguments))
         self.task = (index, row, math.inf)  # started when the worker says so
 
-    def stop(self) -> None:
+    def stop(self, grace: float = 0.0) -> None:
+        self.process.join(grace)  # an idle worker told to quit (None) ends on its own, silently
         if self.process.is_alive():
             self.process.terminate()
             self.process.join(_GRACE_S)
@@ -160,7 +187,7 @@ def run_in_workers(
                     slot.connection.send(None)
                 except OSError:
                     pass
-            slot.stop()
+            slot.stop(_GRACE_S if slot.task is None else 0.0)
 
 
 def _idle(slot: _Slot) -> _Slot:
