@@ -319,3 +319,42 @@ def test_batch_a_row_whose_source_is_a_fifo_fails_without_holding_the_batch(tmp_
     records = [json.loads(line) for line in (tmp_path / "r.jsonl").read_text().splitlines()]
     assert [r["status"] for r in records] == ["error", "ok"]
     assert "stream.csv: not a regular file (FIFO)" in records[0]["error"]["message"]
+
+
+# --- a full disk ----------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def full_disk(monkeypatch, tmp_path):
+    """Every temporary file (beside an output, or pye57's own in TMPDIR) lands on /dev/full: each write fails
+    with ENOSPC, as on a full disk. Returns the temporary folder, to check that nothing is left there."""
+    import tempfile
+
+    if not os.path.exists("/dev/full"):
+        pytest.skip("no /dev/full here")
+    real = tempfile.mkstemp
+    folder = tmp_path / "tmp"
+    folder.mkdir()
+
+    def on_full_disk(*args, **kwargs):
+        fd, path = real(*args, **kwargs)
+        os.close(fd)
+        os.unlink(path)
+        os.symlink("/dev/full", path)
+        return os.open(path, os.O_WRONLY), path
+
+    monkeypatch.setattr(tempfile, "tempdir", str(folder))
+    monkeypatch.setattr(tempfile, "mkstemp", on_full_disk)
+    return folder
+
+
+@pytest.mark.parametrize("name", ["out.e57", "out.ply", "out.las", "out.pcd", "out.xyz"])
+def test_a_write_to_a_full_disk_is_exit_2_with_nothing_left(cli, tmp_path, full_disk, name):
+    if name.endswith(".las"):
+        pytest.importorskip("laspy")
+    (tmp_path / "T.txt").write_text("1 0 0 1\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    run = cli("apply", tmp_path / "T.txt", THREE[0], "-o", out / name)
+    _one_line_error(run, name, "cannot write")
+    assert os.listdir(out) == [] and os.listdir(full_disk) == []

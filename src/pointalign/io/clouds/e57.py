@@ -18,11 +18,12 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from ...errors import InputError, MissingDependencyError
+from ...errors import InputError, MissingDependencyError, one_line
 from ..files import InputInfo
 from .cloud import Cloud
 
@@ -193,39 +194,64 @@ def e57_bytes(cloud: Cloud) -> bytes:
     fd, temporary = tempfile.mkstemp(suffix=".e57", prefix=".pointalign-")
     os.close(fd)
     try:
+        return _write_through(pye57, temporary, lambda e57: _write_scans(e57, cloud, scans, keep, groups, values))
+    finally:
+        if os.path.lexists(temporary):  # pye57 removes it itself when its writer fails to start
+            os.unlink(temporary)
+
+
+def _write_through(pye57: Any, temporary: str, write: Callable[[Any], None]) -> bytes:
+    """The bytes of an E57 file that ``write`` fills, made by libE57Format in ``temporary``. Its failure (a
+    full disk, a full temporary folder, no permission) is the user's to fix: bad input naming the folder,
+    never a truncated file, and no "Exception ignored" from pye57's destructor closing the file again."""
+    failure = (pye57.libe57.E57Exception, OSError)
+    try:
         e57 = pye57.E57(temporary, mode="w")
         try:
-            for value in values:
-                mask = slice(None) if value is None else groups == value
-                points = cloud.points[mask]
-                original = scans.get(value if value is not None else next(iter(scans), -1), {})
-                rotation, translation = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
-                if keep and original:  # the scan's own frame: its coordinates as read, its pose as it was
-                    rotation = _matrix_quaternion(np.array(original["pose"]["rotation"]))
-                    translation = np.array(original["pose"]["translation"])
-                elif points.size:  # the common frame: local coordinates, the offset in the pose
-                    translation = np.round((points.min(axis=0) + points.max(axis=0)) / 2)
-                    points = points - translation
-                data: dict[str, np.ndarray] = {
-                    "cartesianX": np.ascontiguousarray(points[:, 0], dtype=np.float64),
-                    "cartesianY": np.ascontiguousarray(points[:, 1], dtype=np.float64),
-                    "cartesianZ": np.ascontiguousarray(points[:, 2], dtype=np.float64),
-                }
-                for field, name in _FIELDS.items():
-                    column = cloud.attributes.get(name)
-                    if column is not None and e57_holds(column):
-                        data[field] = np.ascontiguousarray(column[mask])
-                if not {"colorRed", "colorGreen", "colorBlue"} <= set(data):
-                    for field in ("colorRed", "colorGreen", "colorBlue"):
-                        data.pop(field, None)
-                if not {"rowIndex", "columnIndex"} <= set(data):
-                    data.pop("rowIndex", None)
-                    data.pop("columnIndex", None)
-                name = str(original.get("name", f"pointalign scan {value or 0}"))
-                e57.write_scan_raw(data, name=name, rotation=rotation, translation=translation)
+            write(e57)
         finally:
-            e57.close()
+            try:
+                e57.close()
+            finally:
+                e57.__dict__.pop("image_file", None)  # closed or broken: never closed again
         with open(temporary, "rb") as handle:
             return handle.read()
-    finally:
-        os.unlink(temporary)
+    except failure as exc:
+        reason = one_line(str(exc)).split("\\n")[0].split("****")[0].strip()
+        raise InputError(
+            f"cannot write the E57 file through the temporary folder {os.path.dirname(temporary)} ({reason}); "
+            "is that disk full? (TMPDIR chooses the folder)"
+        ) from None
+
+
+def _write_scans(
+    e57: Any, cloud: Cloud, scans: dict[int, Any], keep: bool, groups: Any, values: list[int | None]
+) -> None:
+    for value in values:
+        mask = slice(None) if value is None else groups == value
+        points = cloud.points[mask]
+        original = scans.get(value if value is not None else next(iter(scans), -1), {})
+        rotation, translation = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
+        if keep and original:  # the scan's own frame: its coordinates as read, its pose as it was
+            rotation = _matrix_quaternion(np.array(original["pose"]["rotation"]))
+            translation = np.array(original["pose"]["translation"])
+        elif points.size:  # the common frame: local coordinates, the offset in the pose
+            translation = np.round((points.min(axis=0) + points.max(axis=0)) / 2)
+            points = points - translation
+        data: dict[str, np.ndarray] = {
+            "cartesianX": np.ascontiguousarray(points[:, 0], dtype=np.float64),
+            "cartesianY": np.ascontiguousarray(points[:, 1], dtype=np.float64),
+            "cartesianZ": np.ascontiguousarray(points[:, 2], dtype=np.float64),
+        }
+        for field, name in _FIELDS.items():
+            column = cloud.attributes.get(name)
+            if column is not None and e57_holds(column):
+                data[field] = np.ascontiguousarray(column[mask])
+        if not {"colorRed", "colorGreen", "colorBlue"} <= set(data):
+            for field in ("colorRed", "colorGreen", "colorBlue"):
+                data.pop(field, None)
+        if not {"rowIndex", "columnIndex"} <= set(data):
+            data.pop("rowIndex", None)
+            data.pop("columnIndex", None)
+        name = str(original.get("name", f"pointalign scan {value or 0}"))
+        e57.write_scan_raw(data, name=name, rotation=rotation, translation=translation)

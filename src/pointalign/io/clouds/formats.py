@@ -108,7 +108,10 @@ def cloud_bytes(path: str, cloud: Cloud) -> bytes:
     if ext == "e57":
         from .e57 import e57_bytes
 
-        return e57_bytes(cloud)
+        try:
+            return e57_bytes(cloud)
+        except InputError as exc:  # name the output the problem is about
+            raise exc if str(exc).startswith(path) else InputError(f"{path}: {exc}") from None
     raise _unsupported(path, ext)
 
 
