@@ -358,3 +358,107 @@ def test_a_write_to_a_full_disk_is_exit_2_with_nothing_left(cli, tmp_path, full_
     run = cli("apply", tmp_path / "T.txt", THREE[0], "-o", out / name)
     _one_line_error(run, name, "cannot write")
     assert os.listdir(out) == [] and os.listdir(full_disk) == []
+
+
+# --- COPC hierarchies and LAZ headers that lie ------------------------------------------------------------
+
+
+def _run_limited(args, address_space: int | None = None, timeout: float = 120.0):
+    """``python -m pointalign ARGS`` in a child, optionally under an address-space limit (soft and hard, so
+    that the decoders it starts get no more); a hang is a failure, not a stuck test."""
+    import resource
+    import subprocess
+    import sys
+
+    def limit() -> None:
+        if address_space is not None:
+            resource.setrlimit(resource.RLIMIT_AS, (address_space, address_space))
+
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "pointalign", *map(str, args)],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            preexec_fn=limit,
+        )
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"pointalign {args[0]} still running after {timeout:g} s")
+    return done
+
+
+def _copc_pair(folder):
+    pytest.importorskip("lazrs")
+    from pointalign.io.clouds.formats import read_cloud
+    from tests.copc_writer import write_copc
+
+    paths = []
+    for name in ("scan_a", "scan_b"):
+        path = folder / f"{name}.copc.laz"
+        write_copc(path, read_cloud(str(SAMPLE_DATA / f"{name}.ply")).points)
+        paths.append(path)
+    return paths
+
+
+def _hierarchy(path):
+    """(bytes, offset of the COPC info record, offset of the root page's first entry)."""
+    import struct
+
+    data = bytearray(path.read_bytes())
+    info = struct.unpack_from("<H", data, 94)[0] + 54
+    root = struct.unpack_from("<3d2d2Q", data, info)[5]
+    return data, info, root
+
+
+def _mutate_copc(path, how: str) -> None:
+    import struct
+
+    data, info, root = _hierarchy(path)
+    size = struct.unpack_from("<Q", data, info + 48)[0]
+    if how == "cycle":  # the last node's entry points back at the root page
+        struct.pack_into("<Qii", data, root + size - 16, root, size, -1)
+    elif how == "huge page":  # a child page of 2 GB
+        struct.pack_into("<Qii", data, root + size - 16, root + 32, 2**31 - 32, -1)
+    elif how == "huge root":  # the root page claims 2 GB
+        struct.pack_into("<Q", data, info + 48, 2**31)
+    elif how == "empty root":  # the root node holds no points
+        struct.pack_into("<i", data, root + 28, 0)
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize(
+    "how, fragment",
+    [("cycle", "reached twice"), ("huge page", "does not fit"), ("huge root", "does not fit"), ("empty root", None)],
+)
+def test_a_copc_hierarchy_that_lies_is_refused_without_hanging_or_allocating(tmp_path, how, fragment):
+    source, target = _copc_pair(tmp_path)
+    _mutate_copc(source, how)
+    args = ["align", source, target, "--memory-budget", "12M", "--out-of-core", "always", "--chunk-points", "3000"]
+    done = _run_limited([*args, "-q"], address_space=3 << 30)
+    assert "Traceback" not in done.stderr and "internal error" not in done.stderr, done.stderr
+    if fragment is None:  # a root without points is still a LAZ file: read as one
+        assert done.returncode == 0, done.stderr
+        return
+    assert done.returncode == 2, done.stderr
+    assert fragment in done.stderr and "scan_a.copc.laz: COPC hierarchy" in done.stderr, done.stderr
+
+
+def test_a_laz_header_claiming_3e8_points_is_refused_before_decoding(tmp_path):
+    import struct
+
+    laspy = pytest.importorskip("laspy")
+    pytest.importorskip("lazrs")
+    from pointalign.io.clouds.formats import read_cloud
+
+    points = read_cloud(str(SAMPLE_DATA / "scan_a.ply")).points
+    header = laspy.LasHeader(point_format=3, version="1.2")
+    header.scales, header.offsets = np.full(3, 0.001), np.floor(points.min(axis=0))
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = points.T
+    las.write(str(tmp_path / "a.laz"))
+    data = bytearray((tmp_path / "a.laz").read_bytes())
+    struct.pack_into("<I", data, 107, 300_000_000)  # the legacy point count of a LAS 1.2 header
+    (tmp_path / "lie.laz").write_bytes(bytes(data))
+    done = _run_limited(["info", tmp_path / "lie.laz"], address_space=3 << 30)
+    assert done.returncode == 2, done.stderr
+    assert "lie.laz: LAZ header: 300000000 points, but its chunk table holds at most" in done.stderr, done.stderr

@@ -60,6 +60,11 @@ def check_las_header(path: str, data: bytes, kind: str) -> tuple[int, int]:
         raise InputError(f"{path}: truncated: the header promises {points} points, the file holds {held}")
     if compressed:
         _check_chunk_table(path, data, offset, kind)
+        capacity = _chunk_capacity(data, header_size, offset, vlrs)
+        if capacity is not None and points > capacity:
+            raise InputError(
+                f"{path}: {kind} header: {points} points, but its chunk table holds at most {capacity}"
+            )
     return points, points * record
 
 
@@ -81,6 +86,62 @@ def _check_chunk_table(path: str, data: bytes, offset: int, kind: str) -> None:
     chunks = struct.unpack_from("<I", data, table + 4)[0]
     if chunks > table - offset - 8 + 1:
         raise InputError(f"{path}: {kind} chunk table declares {chunks} chunks in {table - offset - 8} bytes of points")
+
+
+class _View:
+    """A file-like window on bytes or an mmap, read without copying the whole file (for lazrs)."""
+
+    def __init__(self, data: bytes) -> None:
+        self.data, self.position = memoryview(data), 0
+
+    def seek(self, position: int, whence: int = 0) -> int:
+        base = (0, self.position, len(self.data))[whence]
+        self.position = max(0, base + position)
+        return self.position
+
+    def tell(self) -> int:
+        return self.position
+
+    def read(self, size: int = -1) -> bytes:
+        end = len(self.data) if size is None or size < 0 else min(len(self.data), self.position + size)
+        block = bytes(self.data[self.position : end])
+        self.position = max(self.position, end)
+        return block
+
+    def readinto(self, buffer) -> int:  # type: ignore[no-untyped-def]
+        block = self.read(len(buffer))
+        buffer[: len(block)] = block
+        return len(block)
+
+
+def _chunk_capacity(data: bytes, header_size: int, offset: int, vlrs: int) -> int | None:
+    """The most points the LAZ chunk table can hold (its chunks' point counts; a fixed-size chunk counts
+    as full), so that a header claiming 3e8 points in a small file is refused before a decoder allocates
+    them; None when the table cannot be read here (it is then the decoder's to refuse)."""
+    try:
+        import lazrs
+    except ImportError:
+        return None
+    position, laszip = header_size, None
+    for _ in range(vlrs):
+        if position + 54 > offset:
+            break
+        user, record_id, length = struct.unpack_from("<2x16sHH", data, position)
+        if user.rstrip(b"\0") == b"laszip encoded" and record_id == 22204:
+            laszip = bytes(data[position + 54 : position + 54 + length])
+            break
+        position += 54 + length
+    if laszip is None:
+        return None
+    try:
+        view = _View(data)
+        view.seek(offset)
+        table = lazrs.read_chunk_table(view, lazrs.LazVlr(laszip))
+    except Exception:  # lazrs's own errors on a damaged table: left to the decoder, which names them
+        return None
+    if table is None:
+        return None
+    return int(sum(int(count) for count, _ in table))
 
 
 def _limit(address_space: int):  # type: ignore[no-untyped-def]

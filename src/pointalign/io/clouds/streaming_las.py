@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import mmap
 import os
+import struct
 import subprocess
 import sys
 import tempfile
@@ -149,20 +150,60 @@ def open_las_stream(path: str) -> LasStream:
 def copc_levels(stream: LasStream, limit: int) -> tuple[int, int]:
     """(levels, points): the most octree levels of a COPC file whose points number at most ``limit``
     (at least the root's), read from its hierarchy pages."""
-    laspy = _laspy()
-    from laspy.copc import load_octree_for_query
-
-    try:
-        with laspy.CopcReader.open(stream.path) as reader:
-            nodes = load_octree_for_query(reader.source, reader.copc_info, reader.root_page, None, range(0, 64))
-    except Exception as exc:  # a damaged hierarchy: laspy's and struct's errors
-        raise InputError(f"{stream.path}: cannot read the COPC hierarchy ({type(exc).__name__}: {exc})") from None
-    per_level: dict[int, int] = {}
-    for node in nodes:
-        per_level[node.key.level] = per_level.get(node.key.level, 0) + int(node.point_count)
+    per_level = copc_hierarchy(stream.path)
     levels, total = 0, 0
     for level in sorted(per_level):
         if levels and total + per_level[level] > limit:
             break
         levels, total = level + 1, total + per_level[level]
     return levels, total
+
+
+_ENTRY = struct.Struct("<4iQii")  # COPC 1.0 hierarchy entry: key (level, x, y, z), offset, byte size, point count
+_PAGE_BLOCK = 1 << 20
+
+
+def copc_hierarchy(path: str) -> dict[int, int]:
+    """Points per octree level, from a walk of the COPC hierarchy pages that trusts none of their numbers:
+    each page lies inside the file and is read in blocks (a page claiming 2 GB allocates nothing), a
+    page reached twice is a cycle, and there are no more entries than the file has room for. (laspy's
+    walk follows a cycle for ever and reads a page whole.)"""
+    size = os.path.getsize(path)
+    per_level: dict[int, int] = {}
+    with open(path, "rb") as handle:
+        header = handle.read(96)
+        if len(header) < 96:
+            raise InputError(f"{path}: COPC: truncated header")
+        header_size = struct.unpack_from("<H", header, 94)[0]
+        handle.seek(header_size + 54)  # the COPC info VLR's data: the first VLR, after its 54-byte header
+        info = handle.read(72)
+        if len(info) < 72:
+            raise InputError(f"{path}: COPC: truncated info record")
+        root = struct.unpack_from("<3d2d2Q", info)[5:7]
+        pages, seen, budget = [(int(root[0]), int(root[1]), "the root page")], set(), size // _ENTRY.size
+        while pages:
+            offset, length, what = pages.pop()
+            if offset in seen:
+                raise InputError(f"{path}: COPC hierarchy: {what} at byte {offset} is reached twice (a cycle)")
+            seen.add(offset)
+            if length <= 0 or length % _ENTRY.size or offset < header_size or offset + length > size:
+                raise InputError(
+                    f"{path}: COPC hierarchy: {what} of {length} bytes at byte {offset} does not fit in the "
+                    f"{size}-byte file (or is not a whole number of {_ENTRY.size}-byte entries)"
+                )
+            budget -= length // _ENTRY.size
+            if budget < 0:
+                raise InputError(f"{path}: COPC hierarchy: more entries than the {size}-byte file can hold")
+            handle.seek(offset)
+            for start in range(0, length, _PAGE_BLOCK):
+                block = handle.read(min(_PAGE_BLOCK, length - start))
+                for level, x, y, z, at, bytes_, count in _ENTRY.iter_unpack(block):
+                    if not 0 <= level < 64:
+                        raise InputError(f"{path}: COPC hierarchy: node level {level} (expected 0 to 63)")
+                    if count == -1:
+                        pages.append((at, bytes_, f"the page of node {level}-{x}-{y}-{z}"))
+                    elif count < 0:
+                        raise InputError(f"{path}: COPC hierarchy: node {level}-{x}-{y}-{z} holds {count} points")
+                    else:
+                        per_level[level] = per_level.get(level, 0) + count
+    return per_level

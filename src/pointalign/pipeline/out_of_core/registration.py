@@ -136,7 +136,7 @@ def keep(stream: CloudStream, limit: int, chunk: int) -> Kept:
         from ...io.clouds.streaming_las import copc_levels
 
         levels, count = copc_levels(stream, limit)  # type: ignore[arg-type]
-        if count <= limit:
+        if 0 < count <= limit:  # a root without points: read as any other LAZ
             cloud = stream._finite(stream.level_points(levels, count), 0)  # type: ignore[attr-defined]
             return Kept(cloud.points, "copc_levels", levels=levels)
     grid: StreamingGrid | None = None
