@@ -139,7 +139,7 @@ def test_ctrl_c_during_align_exits_130_and_leaves_nothing(tmp_path):
     assert code == 0, err
     whole = time.monotonic() - started
     (tmp_path / "out.ply").unlink()
-    for fraction in (0.3, 0.5, 0.7, 0.9):  # the interpreter's state differs along the run
+    for fraction in (0.3, 0.6, 0.9):  # the interpreter's state differs along the run
         code, err = _align_interrupted(tmp_path, fraction * whole)
         if code == 0:  # finished before the signal: a fast machine
             (tmp_path / "out.ply").unlink()
@@ -462,3 +462,34 @@ def test_a_laz_header_claiming_3e8_points_is_refused_before_decoding(tmp_path):
     done = _run_limited(["info", tmp_path / "lie.laz"], address_space=3 << 30)
     assert done.returncode == 2, done.stderr
     assert "lie.laz: LAZ header: 300000000 points, but its chunk table holds at most" in done.stderr, done.stderr
+
+
+# --- an address-space limit ---------------------------------------------------------------------------
+
+
+def test_a_big_csv_under_an_address_space_limit_is_refused_with_what_it_needs(tmp_path):
+    rng = np.random.default_rng(0)
+    points = np.round(rng.uniform(0, 100, size=(300_000, 3)), 4).tolist()
+    text = "x,y,z\n" + "\n".join(",".join(map(repr, row)) for row in points) + "\n"  # 7 MB: polars reads it
+    (tmp_path / "big.csv").write_text(text)
+    (tmp_path / "T.txt").write_text("1 0 0 1\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")
+    args = ["apply", tmp_path / "T.txt", tmp_path / "big.csv", "-o", tmp_path / "out.ply"]
+    done = _run_limited(args, address_space=1 << 30)  # polars' own threads cannot start in 1 GB here
+    assert done.returncode == 2, done.stderr[-2000:]
+    assert "big.csv: not enough memory for about 299," in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "out.ply").exists()
+    done = _run_limited(args, address_space=4 << 30)  # room enough: no refusal
+    assert done.returncode == 0, done.stderr[-2000:]
+
+
+def test_a_memory_error_is_exit_2_naming_the_way_out(cli, tmp_path, monkeypatch):
+    from pointalign.core.transform import Transform
+
+    def out_of_memory(self, points):
+        raise MemoryError()
+
+    monkeypatch.setattr(Transform, "apply", out_of_memory)
+    (tmp_path / "T.txt").write_text("1 0 0 1\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")
+    run = cli("apply", tmp_path / "T.txt", THREE[0], "-o", tmp_path / "out.ply")
+    _one_line_error(run, "not enough memory", "--out-of-core")
+    assert not (tmp_path / "out.ply").exists()

@@ -74,6 +74,12 @@ class Terminated(BaseException):
     cleanups run (no temporary output is left), and the command exits 143."""
 
 
+NOT_ENOUGH_MEMORY = (
+    "not enough memory to finish (MemoryError); raise the limit (ulimit -v), or use --out-of-core / "
+    "a smaller --chunk-points"
+)
+
+
 def raise_terminated(signum: int, frame: object) -> None:
     """A SIGTERM handler: raise Terminated in the main thread."""
     raise Terminated()

@@ -128,6 +128,10 @@ def main(args: list[str] | None = None) -> None:
         code = 143
     except BrokenPipeError:
         code = EXIT_OK
+    except MemoryError:  # the machine's (or ulimit -v's) limit, not a bug: the user's to raise or work around
+        from ..errors import NOT_ENOUGH_MEMORY, InputError
+
+        code = _report(InputError(NOT_ENOUGH_MEMORY), session, argv)
     except Exception as exc:  # the boundary: nothing escapes as a bare traceback
         if _interrupted(exc):  # Ctrl-C inside a native import or call, re-raised as another error
             click.echo("pointalign: interrupted", err=True)

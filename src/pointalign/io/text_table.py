@@ -191,6 +191,10 @@ def _polars_frame(path: str, data: bytes, text_columns: set[str]) -> PolarsParse
         return None
     text_idx = {i for i, n in enumerate(columns) if has_header and n.lower() in text_columns}
     schema = {n: (pl.String if i in text_idx else pl.Float64) for i, n in enumerate(columns)}
+    from .memory import check_table_fits
+
+    lines = [line for line in head[:-1] if line.strip()] or head  # the last may be cut at 64 KiB
+    check_table_fits(path, len(data), sum(len(line) + 1 for line in lines) / len(lines), width)  # before polars
     try:
         frame = pl.read_csv(
             data,

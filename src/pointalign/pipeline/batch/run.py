@@ -11,7 +11,15 @@ import os
 import traceback
 from typing import Any
 
-from ...errors import DegenerateError, InputError, NoConsensusError, NotConvergedError, PointAlignError, one_line
+from ...errors import (
+    NOT_ENOUGH_MEMORY,
+    DegenerateError,
+    InputError,
+    NoConsensusError,
+    NotConvergedError,
+    PointAlignError,
+    one_line,
+)
 from ...io.manifest import Row
 from ..options import AlignOptions, Distance
 
@@ -139,7 +147,7 @@ def check_regular_inputs(row: Row, base: str) -> None:
 def exit_code(exc: BaseException) -> int:
     if isinstance(exc, (DegenerateError, NoConsensusError, NotConvergedError)):
         return 1
-    if isinstance(exc, PointAlignError):
+    if isinstance(exc, (PointAlignError, MemoryError)):  # out of memory: the machine's limit, not a bug
         return 2
     return 70
 
@@ -198,6 +206,8 @@ def run_row(
         failed_gate = not all(g.passed for g in result.gates)
         return {**record, "status": status, "exit_code": 3 if failed_gate else 0, "result": document}
     except Exception as exc:  # one bad row never stops the others: every failure is a record
+        if isinstance(exc, MemoryError):
+            exc = InputError(NOT_ENOUGH_MEMORY)
         kind = getattr(exc, "kind", "internal")
         message = one_line(str(exc))
         document = error_document(kind, message)
