@@ -197,19 +197,23 @@ def batch_command(
     }
     arguments = (os.path.dirname(os.path.abspath(manifest)), defaults, overwrite, skip_existing)
     from ..errors import Terminated
-    from ..io.writers.results_log import ResultsLog
+    from ..io.writers.results_log import ResultsLog, partial_path
 
+    if partial_path(results):  # the rows' file while the batch runs: checked as any output
+        check_outputs([partial_path(results)], overwrite, inputs=[manifest])
     log = ResultsLog(results, overwrite)
     try:
         if scheduler:
             records = _run(_dask, rows, quiet, log, arguments, scheduler)
         else:
             records = _run(_local, rows, quiet, log, arguments, jobs, row_timeout)
-    except (KeyboardInterrupt, Terminated):  # stopped: the rows that had finished are kept in --results
-        if results:
+    except BaseException as exc:  # stopped (SIGTERM, Ctrl-C) or failed: the rows that had finished are kept
+        if results and log.lines:
             log.close(lambda: write_outputs({results: log.text()}, overwrite))
-            if not quiet:
+            if not quiet and isinstance(exc, (KeyboardInterrupt, Terminated)):
                 click.echo(f"pointalign: {len(log.lines)} of {len(rows)} rows had finished: in {results}", err=True)
+        else:
+            log.close()
         raise
     payloads: dict[str, bytes] = {}
     if results:

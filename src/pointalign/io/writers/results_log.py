@@ -16,12 +16,17 @@ from ...errors import InputError, OutputExistsError
 PARTIAL_SUFFIX = ".partial"
 
 
+def partial_path(results: str | None) -> str | None:
+    """Where the rows of ``--results`` are kept while the batch runs (None for no file, or standard output)."""
+    return None if results in (None, "-") else f"{results}{PARTIAL_SUFFIX}"
+
+
 class ResultsLog:
     def __init__(self, path: str | None, overwrite: bool) -> None:
         """``path``: the --results file (None or ``-``: nothing kept on disk until the end)."""
         self.lines: dict[int, str] = {}
         self._handle = None
-        self.partial = None if path in (None, "-") else path + PARTIAL_SUFFIX  # type: ignore[operator]
+        self.partial = partial_path(path)
         if self.partial is None:
             return
         if os.path.lexists(self.partial) and not overwrite:
@@ -29,8 +34,9 @@ class ResultsLog:
                 f"{self.partial}: already exists (the finished rows of an earlier batch that was killed?); "
                 "use --overwrite to replace it"
             )
-        try:
-            self._handle = open(self.partial, "w", encoding="utf-8")  # kept open for the batch's life
+        try:  # never through a symlink (the batch checked the name as an output; this closes the race)
+            fd = os.open(self.partial, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0), 0o666)
+            self._handle = os.fdopen(fd, "w", encoding="utf-8")  # kept open for the batch's life
         except OSError as exc:
             raise InputError(f"{self.partial}: cannot write ({exc.strerror or exc})") from None
 
