@@ -158,9 +158,10 @@ def _interrupted(exc: BaseException) -> bool:
 
 
 def _exit_now(code: int) -> None:
-    """End the process with ``code`` after the usual cleanups. CPython remembers a KeyboardInterrupt that
-    reached native code (open3d's import, a pybind11 call) even once it was handled, and then ends the
-    process by SIGINT (-2) at exit instead of with the code the contract documents (130)."""
+    """End the process with ``code`` after the usual cleanups (atexit, flushed streams). An interrupted run
+    was seen ending by SIGINT (-2) after this handler had printed its message and asked for 130 (a
+    Ctrl-C during the features of `align`; not reproducible at will): the interpreter's own shutdown, after
+    a KeyboardInterrupt, is skipped, so the code the contract documents is the one the shell sees."""
     import atexit
     import os
 
