@@ -85,7 +85,8 @@ def _rigid_pose(value: Any, where: str, scan: str) -> Any:
     would start from must be a rotation and a translation, in finite numbers)."""
     import numpy as np
 
-    from ..core.orthonormal import nearest_similarity
+    from ..core.orthonormal import ORTHONORMAL_TOLERANCE, nearest_similarity
+    from ..core.transform import Transform
     from ..errors import InputError
 
     try:
@@ -100,9 +101,9 @@ def _rigid_pose(value: Any, where: str, scan: str) -> Any:
         transform = nearest_similarity(matrix).transform
     except ValueError as exc:
         raise InputError(f"{where}: the pose of scan {scan}: {exc}") from None
-    if abs(transform.scale - 1.0) > 1e-6:
+    if abs(transform.scale - 1.0) > ORTHONORMAL_TOLERANCE:
         raise InputError(f"{where}: the pose of scan {scan} scales by {transform.scale:.6g}: not a rigid pose")
-    return transform
+    return Transform(transform.rotation, transform.translation, 1.0)  # published to a few digits: rigid
 
 
 def _file_name(name: str) -> str:
