@@ -76,8 +76,11 @@ def apply_command(
     session.verbose, session.quiet = verbose, quiet
     from ..io.writers.atomic import check_outputs, write_outputs
     from ..pipeline.apply import apply_transform
+    from .input_checks import refuse_swapped, require_inputs
     from .outputs import note, warn_unwritten
 
+    require_inputs([transform, input_path])
+    refuse_swapped(transform, input_path)
     check_stdio([transform, input_path], {"-o/--output": output}, None)
     set_stdin_format(stdio_format)
     check_outputs([output], overwrite, stdout=True, inputs=[transform, input_path])
@@ -98,7 +101,7 @@ def apply_command(
     "check",
     short_help="Measure how well SOURCE (moved by --transform) lies on TARGET; no estimation.",
     epilog="\b\nExamples:\n  pointalign check scan.ply ref.ply --transform T.txt --max-rmse 0.002\n"
-    "  pointalign check moved.ply ref.ply --inlier-distance 1% --min-inlier-ratio 0.6 --json\n"
+    "  pointalign check moved.ply ref.ply --inlier-distance 1% --json\n"
     "  pointalign check scan.ply ref.ply --transform T.json --report check.html",
 )
 @click.argument("source", type=click.Path(dir_okay=False))
