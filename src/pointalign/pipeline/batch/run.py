@@ -12,6 +12,7 @@ import traceback
 from typing import Any
 
 from ...errors import (
+    NOT_ENOUGH_MEMORY,
     DegenerateError,
     InputError,
     NoConsensusError,
@@ -125,10 +126,30 @@ def check_distinct_outputs(manifest: str, rows: list[Row], others: list[str | No
                 owners[real] = f"row {row.index} ({row.name})"
 
 
+def check_regular_inputs(row: Row, base: str) -> None:
+    """Refuse a row whose input is a FIFO, a device or a socket before anything opens it: reading one
+    blocks (a FIFO without a writer) or never ends, and would hold the whole batch."""
+    import stat
+
+    from ...io.files import special_kind
+
+    for key, value in row.values.items():
+        if key in PATH_FIELDS and key not in OUTPUT_FIELDS and isinstance(value, str) and value.strip():
+            text = os.path.expanduser(value.strip())
+            path = text if os.path.isabs(text) else os.path.join(base, text)
+            try:
+                mode = os.stat(path).st_mode
+            except (OSError, ValueError):
+                continue  # missing or unnamable: the reader says so
+            kind = None if stat.S_ISDIR(mode) else special_kind(mode)
+            if kind is not None:
+                raise InputError(f"{key} {path}: not a regular file ({kind})")
+
+
 def exit_code(exc: BaseException) -> int:
     if isinstance(exc, (DegenerateError, NoConsensusError, NotConvergedError)):
         return 1
-    if isinstance(exc, PointAlignError):
+    if isinstance(exc, (PointAlignError, MemoryError)):  # out of memory: the machine's limit, not a bug
         return 2
     return 70
 
@@ -148,6 +169,7 @@ def run_row(
     try:
         from ..trajectories.batch_rows import is_trajectory_row, run_trajectory_row
 
+        check_regular_inputs(row, base)
         if is_trajectory_row(row.values, base):  # an estimate and its ground truth (TUM, KITTI, EuRoC)
             return {**record, **run_trajectory_row(row.values, base, defaults, overwrite, skip_existing)}
         paths, options = row_options(row, base, defaults)
@@ -186,6 +208,8 @@ def run_row(
         failed_gate = not all(g.passed for g in result.gates)
         return {**record, "status": status, "exit_code": 3 if failed_gate else 0, "result": document}
     except Exception as exc:  # one bad row never stops the others: every failure is a record
+        if isinstance(exc, MemoryError):
+            exc = InputError(NOT_ENOUGH_MEMORY)
         kind = getattr(exc, "kind", "internal")
         message = one_line(str(exc))
         document = error_document(kind, message)
