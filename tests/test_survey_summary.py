@@ -28,7 +28,7 @@ def test_two_dimensional_fits_have_no_vertical(cli, tmp_path):
     run = cli("align", SAMPLE_DATA / "control_points_2d.csv", "-v", "--report", tmp_path / "r.html")
     assert run.code == 0, run.err
     table = run.err[run.err.index("points, worst first") :]
-    assert "vertical" not in table and "distance" in table
+    assert "vert" not in table and " dist " in table
     page = (tmp_path / "r.html").read_text()
     survey = page[page.index("Points, worst first") :]
     assert "<th>vertical</th>" not in survey and "<th>distance</th>" in survey
@@ -41,3 +41,29 @@ def test_no_null_in_a_cell(cli, tmp_path):
     page = (tmp_path / "r.html").read_text()
     for cell in ("<td>null</td>", "<td>None</td>", "> null<", ">None<"):
         assert cell not in page, cell
+
+
+def test_no_number_is_cut_at_80_columns(monkeypatch):
+    """On an 80-column terminal the points table keeps every number whole (rich cut them with an ellipsis)."""
+    import io
+    import json
+    import sys
+
+    from pointalign import align
+    from pointalign.cli.survey_render import print_survey
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    document = align(SAMPLE_DATA / "control_points_survey.csv", sigma=0.005, robust="snooping").to_dict()
+    document = json.loads(json.dumps(document))
+    screen = Terminal()
+    monkeypatch.setattr(sys, "stderr", screen)
+    monkeypatch.setenv("COLUMNS", "80")
+    print_survey(document)
+    import re
+
+    text = re.sub(r"\x1b\[[0-9;?]*[a-zA-Z]", "", screen.getvalue())  # the terminal's colours
+    assert "…" not in text and "CP011" in text
+    assert max(len(line) for line in text.splitlines()) <= 80

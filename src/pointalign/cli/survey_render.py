@@ -74,16 +74,31 @@ def print_survey(document: dict[str, Any], verbose: int = 0) -> None:
     points = u["points"] if verbose else u["points"][:_WORST_SHOWN]
     if not points:
         return
-    rows = Table(title="points, worst first", title_justify="left", box=None, padding=(0, 1))
     d = document["dimension"]
-    distances = ("horizontal", "vertical") if d == 3 else ("distance",)  # a 2-D fit has no vertical
-    for name in ("point", *(f"d{a}" for a in "xyz"[:d]), *distances, "w", "redundancy", "flags"):
-        rows.add_column(name, justify="left" if name in ("point", "flags") else "right")
+    distances = ("horiz", "vert") if d == 3 else ("dist",)  # a 2-D fit has no vertical
+    names = ("point", *(f"d{a}" for a in "xyz"[:d]), *distances, "w", "r", "flags")
+    table_rows = []
     for p in points:
         label = escape(p["id"]) if p["id"] is not None else str(p["index"])
         cells = [label, *(f"{p[f'd{a}']:.4g}" for a in "xyz"[:d]), f"{p['horizontal']:.4g}"]
         cells += [_n(p["vertical"])] if d == 3 else []
         cells += [_n(p["w"], 3), _n(p["redundancy"], 2), ", ".join(p["flags"])]
+        table_rows.append(cells)
+    rows = Table(
+        title="points, worst first ("
+        + ("horiz/vert: residual components" if d == 3 else "dist: the residual")
+        + ", w: w-test, r: redundancy)",
+        title_justify="left",
+        box=None,
+        padding=(0, 1),
+        collapse_padding=True,
+    )
+    for i, name in enumerate(names):
+        numeric = name not in ("point", "flags")
+        # a number is never cut: its column is as wide as its widest cell; only the flags' words wrap
+        widest = max([len(name), *(len(r[i]) for r in table_rows)]) if numeric or name == "point" else None
+        rows.add_column(name, justify="right" if numeric else "left", min_width=widest, no_wrap=widest is not None)
+    for cells in table_rows:
         rows.add_row(*cells)
     print_renderables(rows)
     if not verbose and len(u["points"]) > _WORST_SHOWN:
