@@ -87,5 +87,5 @@ def survey_section(doc: dict[str, Any]) -> str:
         + table
         + "<h2>Points, worst first</h2>"
         + note
-        + f"<table>{header}{''.join(lines)}</table>"
+        + f"<div class='scroll'><table>{header}{''.join(lines)}</table></div>"  # narrow windows scroll the table
     )
