@@ -156,7 +156,7 @@ def test_unexpected_failures_arrive_as_internal_errors(monkeypatch, rng):
 
 def test_align_result_has_a_short_repr(rng):
     x, y, _ = _rigid(rng)
-    text = repr(pointalign.align(x, y))
+    text = repr(pointalign.align(x, y, pairing="index"))
     assert text.startswith("AlignResult(status='ok', model='rigid'") and "rmse=" in text and "inliers=60/60" in text
     assert "rotation_deg=" in text and "array(" not in text and len(text) < 200
 

@@ -1,4 +1,4 @@
-"""``--pairing auto`` (the contract's rule): ids, then tables of points by row, else features; never clouds by row."""
+"""``--pairing auto`` (the contract's rule): ids, else features; rows never paired by index unless asked."""
 
 from __future__ import annotations
 
@@ -46,30 +46,26 @@ def _table(path, points, header="x,y,z"):
     return path
 
 
-def test_two_tables_with_equal_counts_are_paired_by_row(cli, tmp_path, rng):
+def test_two_tables_with_equal_counts_are_not_paired_by_row(cli, tmp_path, rng):
+    """Control points in the same order, without ids: still clouds under auto; --pairing index pairs them."""
     x = rng.uniform(-50, 50, (12, 3))
     r = random_rotation(rng, 3)
     y = x @ r.T + [10.0, -3.0, 2.0] + rng.normal(0, 0.001, (12, 3))
-    run = cli("align", _table(tmp_path / "a.csv", x), _table(tmp_path / "b.csv", y), "--json")
+    a, b = _table(tmp_path / "a.csv", x), _table(tmp_path / "b.csv", y)
+    run = cli("align", a, b, "--json")
+    assert run.code == 1  # twelve points are too few to register
+    assert json.loads(run.out)["status"] == "error"
+    run = cli("align", a, b, "--pairing", "index", "--json")
     assert run.code == 0, run.err
     doc = json.loads(run.out)
-    assert doc["pairing"] == "index" and doc["pairing_rule"] == "tables_equal_counts"
+    assert doc["pairing"] == "index" and doc["pairing_rule"] == "requested"
     assert np.allclose(doc["transform"]["rotation"], r, atol=1e-4)
-    assert "tables_equal_counts" in run.err
 
 
-def test_two_tables_whose_rows_do_not_correspond_fail_with_exit_1(cli, tmp_path, rng):
+def test_rows_paired_by_index_that_do_not_correspond_are_reported_with_a_warning(cli, tmp_path, rng):
     x = rng.uniform(-50, 50, (40, 3))
     y = (x @ random_rotation(rng, 3).T + 5.0)[rng.permutation(40)]
     a, b = _table(tmp_path / "a.csv", x), _table(tmp_path / "b.csv", y)
-    out = tmp_path / "T.txt"
-    run = cli("align", a, b, "-t", out)
-    assert run.code == 1, run.err
-    assert "do not correspond" in run.err and "--pairing features" in run.err and "id column" in run.err
-    assert len(run.err.strip().splitlines()) == 1 and not out.exists()
-    doc = json.loads(cli("align", a, b, "--json").out)
-    assert doc["status"] == "error" and doc["error"]["kind"] == "rows_do_not_correspond"
-    # Asked for explicitly, index stays allowed: the fit is reported, with a warning.
     run = cli("align", a, b, "--pairing", "index", "--json")
     assert run.code == 0
     doc = json.loads(run.out)
@@ -93,12 +89,14 @@ def test_ids_win_and_pairs_files_say_so(cli, tmp_path, rng):
     assert doc["pairing"] == "pairs" and doc["pairing_rule"] == "pairs_file"
 
 
-def test_tables_of_different_lengths_and_headerless_text_go_to_features(tmp_path, rng):
+@pytest.mark.parametrize("count", [10, 9])
+def test_tables_of_any_length_and_headerless_text_go_to_features(tmp_path, rng, count):
     from pointalign.pipeline.pairs.pairing import pairing_rule
 
     x = rng.uniform(0, 1, (10, 3))
-    a, b = _table(tmp_path / "a.csv", x), _table(tmp_path / "b.csv", x[:9])
-    assert pairing_rule("auto", read_cloud(str(a)), read_cloud(str(b))).rule == "counts_differ"
+    a, b = _table(tmp_path / "a.csv", x), _table(tmp_path / "b.csv", x[:count])
+    choice = pairing_rule("auto", read_cloud(str(a)), read_cloud(str(b)))
+    assert (choice.pairing, choice.rule) == ("features", "tables_without_ids")
     plain = tmp_path / "c.txt"
     plain.write_text("\n".join(" ".join(repr(float(v)) for v in p) for p in x))
     choice = pairing_rule("auto", read_cloud(str(plain)), read_cloud(str(a)))

@@ -32,7 +32,7 @@ class DegenerateError(PointAlignError):
 
 
 class RowsDoNotCorrespondError(DegenerateError):
-    """Two tables paired by row (``--pairing auto``) whose fit shows the rows are not matched (exit 1)."""
+    """Kept for imports: ``auto`` no longer pairs tables by row, so nothing raises it (issue #22; exit 1)."""
 
     kind = "rows_do_not_correspond"
 

@@ -21,7 +21,7 @@ from ...progress import report
 from ..alignment import Start, gates_of, points_result, timing_of
 from ..options import AlignOptions, uses_percent
 from ..result import AlignResult, RansacInfo
-from .pairing import Paired, index_misfit, require_rows_correspond
+from .pairing import Paired, index_misfit
 from .survey import global_test_gate, pair_weights, survey_fit
 
 
@@ -100,10 +100,7 @@ def align_pairs(pairs: MatchedPairs, opts: AlignOptions, start: Start) -> AlignR
     stats = residual_stats(residuals if inliers.all() else residuals[inliers])
     if pairs.pairing == "index" and not opts.consensus.ransac:
         assert pairs.clouds is not None
-        if pairs.rule == "tables_equal_counts":
-            require_rows_correspond(stats.rmse, *pairs.clouds)
-        else:
-            warnings = warnings + _index_pairing_warning(stats.rmse, y)
+        warnings = warnings + _index_pairing_warning(stats.rmse, y)
     estimated = time.perf_counter()
     gates = gates_of(opts, start, stats, inliers, diagonal, transform)
     if opts.survey.require_global_test:

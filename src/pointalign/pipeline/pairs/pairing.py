@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from ...errors import InputError, RowsDoNotCorrespondError
+from ...errors import InputError
 from ...io.clouds.cloud import Cloud
 
 _LISTED_IDS = 20
@@ -27,16 +27,16 @@ PAIRING_RULES = {
     "requested": "asked for with --pairing",
     "pairs_file": "one file of matched pairs",
     "id_columns": "both files carry an id column",
-    "tables_equal_counts": "two tables of points (named columns) with equal counts: row i matches row i",
     "cloud_format": "clouds without ids are registered, never paired by row",
-    "counts_differ": "the point counts differ",
+    "tables_without_ids": "tables or arrays of points without ids are clouds: registered, never paired by row",
 }
-# Tables of points: delimited text whose header names the columns (two lists of control points, say), and
-# arrays handed to the library. XYZ, PTS and ASC are scanners' formats: clouds, as PLY and LAS are.
+# Tables of points: delimited text whose header names the columns, and arrays handed to the library. Without
+# ids they are clouds too (the contract's "Pairing"): equal counts are the rule for sensor frames, not a sign
+# that rows correspond. The rule's name only says which kind of input it saw.
 TABLE_FORMATS = ("csv", "txt", "tsv", "array")
-# Rows paired by index whose fit leaves an rmse above this fraction of the target's RMS spread about its
-# centroid do not correspond: matched control points leave noise, far below it; unrelated rows of six or
-# more points leave half the spread or more, whatever the model (a similarity shrinks towards the centroid).
+# Rows paired by index (--pairing index) whose fit leaves an rmse above this fraction of the target's RMS
+# spread about its centroid probably do not correspond: matched control points leave noise, far below it;
+# unrelated rows of six or more points leave half the spread or more (a similarity shrinks towards the centroid).
 ROWS_DO_NOT_CORRESPOND = 0.2
 
 
@@ -57,18 +57,15 @@ def is_table_of_points(cloud: Cloud) -> bool:
 
 
 def pairing_rule(requested: str, source: Cloud, target: Cloud, model: str = "rigid") -> PairingChoice:
-    """The contract's ``auto``: id when both files carry ids; index for two tables of points with equal
-    counts; else a registration without correspondences (cloud formats whatever their counts, and tables
-    of different lengths): ``global_pairing``."""
+    """The contract's ``auto``: id when both files carry ids; else a registration without correspondences
+    (``global_pairing``), whatever the format and the counts: rows are paired by index only when asked."""
     if requested != "auto":
         return PairingChoice(requested, "requested")
     if "id" in source.attributes and "id" in target.attributes:
         return PairingChoice("id", "id_columns")
     if not (is_table_of_points(source) and is_table_of_points(target)):
         return PairingChoice(global_pairing(source.dimension, model), "cloud_format")
-    if source.count == target.count:
-        return PairingChoice("index", "tables_equal_counts")
-    return PairingChoice(global_pairing(source.dimension, model), "counts_differ")
+    return PairingChoice(global_pairing(source.dimension, model), "tables_without_ids")
 
 
 def global_pairing(dimension: int, model: str) -> str:
@@ -89,18 +86,6 @@ def index_misfit(rmse: float | None, target: np.ndarray) -> float | None:
     if spread > 0 and np.isfinite(rmse) and rmse > ROWS_DO_NOT_CORRESPOND * spread:
         return rmse / spread
     return None
-
-
-def require_rows_correspond(rmse: float | None, source: Cloud, target: Cloud) -> None:
-    """``auto`` paired two tables by row: refuse the fit when its residuals say the rows are not matched."""
-    ratio = index_misfit(rmse, target.points)
-    if ratio is not None:
-        raise RowsDoNotCorrespondError(
-            f"{source.info.path} and {target.info.path} have {source.count} rows each and were paired by row "
-            f"(--pairing auto), but the fit's rmse {rmse:.6g} is {ratio:.0%} of the target's spread: the rows do "
-            "not correspond. Use --pairing features for scans, an id column in both files, or --pairing index "
-            "to keep this fit"
-        )
 
 
 def _id_positions(points: Cloud) -> dict[str, int]:
