@@ -168,10 +168,11 @@ def main() -> int:
         shares: list[float] = []
         header = (
             "| case | refuse? | pointalign verdict | exit | rot err | trans err | time s | pointalign | "
-            "Open3D rot err | Open3D trans err | Open3D time s | Open3D |"
+            "Open3D rot err | Open3D trans err | Open3D time s | Open3D | symmetric rival (fitness ratio, "
+            "sharpness gap, degrees) |"
         )
         print(header)
-        print("|" + "---|" * 12)
+        print("|" + "---|" * 13)
         for case in cases:
             source, target = _points(case.source), _points(case.target)
             extent = bounding_diagonal(target)
@@ -200,13 +201,18 @@ def main() -> int:
                 return ("-", "-") if e is None else (f"{e[0]:.2f}", f"{e[1]:.3g}")
 
             e1, e2 = fmt(err), fmt(o3d_err)
+            rival = verdict.get("symmetric_rival")
+            turned = "-"
+            if rival:
+                turned = f"{rival['fitness_ratio']:.3f}, {rival['sharpness_gap']:+.3f}, {rival['degrees']:.0f}"
             print(
                 f"| {case.name} | {'yes' if case.refuse or case.truth is None else 'no'} | {verdict_text} | {code} | "
-                f"{e1[0]} | {e1[1]} | {seconds:.1f} | {ours} | {e2[0]} | {e2[1]} | {o3d_seconds:.1f} | {theirs} |",
+                f"{e1[0]} | {e1[1]} | {seconds:.1f} | {ours} | {e2[0]} | {e2[1]} | {o3d_seconds:.1f} | {theirs} | "
+                f"{turned} |",
                 flush=True,
             )
             if code == 1:
-                print(f"|  | | {reason[:200]} | | | | | | | | | |", flush=True)
+                print(f"|  | | {reason[:200]} | | | | | | | | | | |", flush=True)
         for tool, index in (("pointalign", 1), ("Open3D", 2)):
             judged = [r[index] for r in rows if r[index] != "-"]
             print(

@@ -22,7 +22,7 @@ REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
 @dataclass(frozen=True)
 class Control:
     name: str
-    kind: str  # disjoint, different_scenes, flat, mirror, low_overlap
+    kind: str  # disjoint, different_scenes, flat, mirror, low_overlap, symmetric
     source: np.ndarray
     target: np.ndarray
     truth: np.ndarray | None = None  # T_target_source where one exists (low-overlap crops)
@@ -155,12 +155,72 @@ def low_overlap_series(fractions: tuple[float, ...] = (0.5, 0.3, 0.2, 0.1, 0.05)
     return [overlap_crop(source, target, truth, f, "bun045_bun000") for f in fractions]
 
 
+def _surface(kind: str, count: int, rng: np.random.Generator) -> np.ndarray:
+    """``count`` points sampled on a symmetric surface (metres), with 5 mm of noise: a 10 x 8 m plane (and a
+    rough one, swelling and noisy as a real floor, whose basin curvature a flatness test may pass); a
+    corridor (floor and two 2.5 m walls, 2 m apart, 16 m long); an open cylinder (radius 1 m, 6 m long);
+    a room (floor and four 3 m walls of a 6 x 4 m box, no ceiling: symmetric under a half turn about its
+    vertical axis)."""
+    u, v = rng.uniform(0, 1, count), rng.uniform(0, 1, count)
+    if kind == "plane":
+        points = np.column_stack([10 * u, 8 * v, np.zeros(count)])
+    elif kind == "rough_plane":  # a real floor: 3 cm swells of about 3 m, 1 cm of noise on top of the 5 mm
+        swell = 0.03 * np.sin(2.1 * 10 * u) * np.cos(1.7 * 8 * v)
+        points = np.column_stack([10 * u, 8 * v, swell + rng.normal(0, 0.01, count)])
+    elif kind == "corridor":
+        face = rng.integers(0, 3, count)  # 0 floor, 1 and 2 the walls
+        x = 16 * u
+        y = np.where(face == 0, 2 * v, np.where(face == 1, 0.0, 2.0))
+        z = np.where(face == 0, 0.0, 2.5 * v)
+        points = np.column_stack([x, y, z])
+    elif kind == "cylinder":
+        a = 2 * np.pi * u
+        points = np.column_stack([np.cos(a), np.sin(a), 6 * v])
+    elif kind == "room":
+        sizes = np.array([6.0, 4.0, 3.0])
+        areas = np.array([24.0, 18.0, 18.0, 12.0, 12.0])  # floor, walls y=0 and y=4, walls x=0 and x=6
+        face = rng.choice(5, count, p=areas / areas.sum())
+        x, y, z = 6 * u, 4 * u, 3 * v
+        points = np.column_stack([x, 4 * v, np.zeros(count)])
+        walls_y = (face == 1) | (face == 2)
+        points[walls_y] = np.column_stack([x, np.where(face == 2, sizes[1], 0.0), z])[walls_y]
+        walls_x = (face == 3) | (face == 4)
+        points[walls_x] = np.column_stack([np.where(face == 4, sizes[0], 0.0), y, z])[walls_x]
+    else:
+        raise ValueError(kind)
+    return points + rng.normal(0, 0.005, points.shape)
+
+
+SYMMETRIC = ("plane", "rough_plane", "corridor", "cylinder", "room")
+
+
+def symmetric_scene(kind: str, overlap: float = 1.0, count: int = 20_000) -> Control:
+    """Two independent samplings of one symmetric surface (``_surface``), the target turned 20 degrees about
+    z and shifted, each cut to ``overlap`` of the surface's longest extent (the source from one end, the
+    target from the other): its own half-turned copy fits as well, so the only right answer is a refusal."""
+    rng = np.random.default_rng(SYMMETRIC.index(kind) + 11)
+    source, target = _surface(kind, count, rng), _surface(kind, count, rng)
+    if overlap < 1.0:
+        axis = int(np.argmax(np.ptp(source, axis=0)))
+        low, high = source[:, axis].min(), source[:, axis].max()
+        share = (1.0 + overlap) / 2.0  # each keeps this share: they overlap by ``overlap``
+        source = source[source[:, axis] <= low + share * (high - low)]
+        target = target[target[:, axis] >= high - share * (high - low)]
+    name = f"symmetric_{kind}" + ("" if overlap >= 1.0 else f"_overlap{round(100 * overlap):02d}")
+    return Control(name, "symmetric", source, _moved(target, 20.0, np.array([0.5, -0.3, 0.2])))
+
+
+def symmetric_scenes(count: int = 8000) -> list[Control]:
+    return [symmetric_scene(kind, overlap, count) for kind in SYMMETRIC for overlap in (1.0, 0.5)]
+
+
 BUILDERS: dict[str, Callable[[], Control | list[Control]]] = {
     "disjoint": disjoint_halves,
     "different_scenes": different_scenes,
     "flat": flat_terrain,
     "mirror": mirror_image,
     "low_overlap": low_overlap_series,
+    "symmetric": symmetric_scenes,
 }
 
 

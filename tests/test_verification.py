@@ -74,7 +74,7 @@ def test_align_result_carries_a_confident_verification(cli):
     assert run.code == 0, run.err
     block = json.loads(run.out)["verification"]
     assert block["verdict"] == "confident" and block["reasons"] == []
-    assert set(block["signals"]) == SIGNALS
+    assert set(block["signals"]) == SIGNALS | {"symmetric_rival"}  # the half-turned rivals: registrations only
     for name, signal in block["signals"].items():
         assert set(signal) == {"value", "threshold", "passed"}
         assert signal["passed"] is (None if name == "free_space" else True), name  # no viewpoint: not measured

@@ -16,7 +16,7 @@ from ...core.transform import Transform
 from ...errors import DegenerateError, InputError, NotConvergedError, UnverifiedError
 from ...progress import report
 from ..options import DISTANCE_RANGE, AlignOptions, parse_viewpoint
-from ..verify.verification import Evidence, Verification, ransac_consensus, verify
+from ..verify.verification import AMBIGUOUS, CONFIDENT, Evidence, Verification, ransac_consensus, verify
 from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback
 from .refine import coarse_icp, fine_icp, icp_plan
 from .residual_pass import MovedSource
@@ -158,6 +158,11 @@ def register(
             transform, inlier_distance = refined.transform, refined.max_distance
             in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
             detail.update(chosen_pose=rank, match_inliers=int(robust.inliers.sum()))
+    # The symmetry's rivals: on a confident pose, and on one only a flat basin or a rival calls ambiguous (so the
+    # reason names the turned pose that ties, which holds where a noisy plane's curvature passes).
+    turnable = plan is not None and options.refinement.icp and source.shape[1] == 3
+    if turnable and verification.verdict in (CONFIDENT, AMBIGUOUS):
+        verification = _symmetry(source, transform, target_tree, inlier_distance, grids, plan, options, verification)
     if not verification.confident and not options.verification.accept_unverified:
         raise UnverifiedError(f"unverified registration: {verification.summary()}")
     if not verification.confident:
@@ -173,6 +178,25 @@ def register(
         tuple(warnings),
         verification,
     )
+
+
+def _symmetry(source, transform, tree, distance, grids, plan, options, checked):  # type: ignore[no-untyped-def]
+    """The verdict with the scene's symmetry tried: turned rivals of the final pose, each refined by the
+    same two ICP levels (pipeline/verify/symmetry.py)."""
+    import time
+
+    from ..verify.symmetry import closest_rival
+    from ..verify.verification import with_symmetry
+
+    started = time.perf_counter()
+    report("verification", "the poses the scene's symmetry allows")
+
+    def refine(start: Transform) -> Transform:
+        return fine_icp(grids, coarse_icp(grids, start, plan, options), plan, options, tree).transform
+
+    rival = closest_rival(source, transform, tree, distance, refine, options.estimation.up)
+    made = with_symmetry(checked, rival)
+    return replace(made, seconds=made.seconds + time.perf_counter() - started)
 
 
 class _Tries:

@@ -66,11 +66,14 @@ class Verification:
         return "; ".join(self.reasons) if self.reasons else "every signal passed"
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        block = {
             "verdict": self.verdict,
             "signals": {name: s.to_dict() for name, s in self.signals.items()},
             "reasons": list(self.reasons),
         }
+        if "symmetric_rival" in self.detail:  # the closest half-turned rival: which axis, how far, how close
+            block["symmetric_rival"] = self.detail["symmetric_rival"]
+        return block
 
 
 @dataclass(frozen=True)
@@ -329,3 +332,34 @@ def ransac_consensus(ransac: Any, target_down: np.ndarray, model: str) -> tuple[
     m = minimal_pairs(model, target_down.shape[1])
     p_chance = chance_inlier_probability(target_down, ransac.threshold)
     return int(np.count_nonzero(ransac.inliers)), int(ransac.inliers.shape[0]), m, int(ransac.hypotheses), p_chance
+
+
+def with_symmetry(checked: Verification, rival: Any) -> Verification:
+    """``checked`` with the ``symmetric_rival`` signal of ``symmetry.closest_rival`` (None: no rival made):
+    a turned rival that ties makes the verdict ``ambiguous``, its angle in the reason."""
+    from .symmetry import MAX_SHARPNESS_GAP, MIN_RIVAL_FITNESS
+
+    if rival is None:
+        signal = Signal(None, MIN_RIVAL_FITNESS, None)
+    else:
+        reason = (
+            f"ambiguous registration: the pose turned {rival.degrees:.0f} degrees (a half turn about the overlap's "
+            f"{rival.axis} axis, refined by ICP) fits about as well ({rival.fitness_ratio:.0%} of the best fitness, "
+            f"at least {MIN_RIVAL_FITNESS:.0%}; residual sharpness {rival.sharpness_gap:+.2f}, at most "
+            f"+{MAX_SHARPNESS_GAP}): the scene's symmetry does not fix the pose; give matched points or "
+            "--pairing nearest --init"
+        )
+        signal = Signal(rival.fitness_ratio, MIN_RIVAL_FITNESS, not rival.ties, "" if not rival.ties else reason)
+    signals = {**checked.signals, "symmetric_rival": signal}
+    detail = dict(checked.detail)
+    if rival is not None:
+        detail["symmetric_rival"] = {
+            "fitness_ratio": rival.fitness_ratio,
+            "sharpness_gap": rival.sharpness_gap,
+            "degrees": rival.degrees,
+            "axis": rival.axis,
+        }
+    if signal.passed is not False:
+        return Verification(checked.verdict, signals, checked.reasons, checked.seconds, detail)
+    verdict = AMBIGUOUS if checked.verdict in (CONFIDENT, AMBIGUOUS) else checked.verdict
+    return Verification(verdict, signals, (*checked.reasons, signal.reason), checked.seconds, detail)

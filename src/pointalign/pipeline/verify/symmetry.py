@@ -1,0 +1,106 @@
+"""Ambiguity by construction: the poses the scene's symmetry allows, tried after ICP.
+
+Every confident wrong answer of issue #22 was a pose about 180 degrees from the truth, and the true pose was
+never among the hypotheses the feature search produced: a plane, a corridor, a cylinder or a nearly symmetric
+room lies on itself turned half a turn about one of its principal axes, so nothing the search visits says so.
+Here the rivals are made instead of waited for: the final pose composed with a 180-degree turn about each
+principal axis of the overlap (through its centroid) and about ``--up``, each refined by the same two ICP
+levels. A rival that lands away from the final pose (more than ``DISTINCT_DEG``) and fits about as well
+(fitness at least ``MIN_RIVAL_FITNESS`` of the best's, residual sharpness within ``MAX_SHARPNESS_GAP``) makes
+the verdict ``ambiguous``. docs/verification.md: how the bounds were measured on right poses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ...core.constrained import axes as up_axes
+from ...core.transform import Transform, rotation_difference_deg
+from ...core.verification_signals import overlap, residual_sharpness
+
+MIN_RIVAL_FITNESS = 0.80  # a turned rival fitting at least this share of the best's fitness ties with it
+MAX_SHARPNESS_GAP = 0.05  # ... with a median residual (over the inlier distance) at most this much larger
+DISTINCT_DEG = 20.0  # a rival that ICP brings back within this of the final pose is the final pose
+_PROBES = 6000  # source points each pose is measured on (strided: deterministic)
+_MIN_OVERLAP_POINTS = 30
+
+
+@dataclass(frozen=True)
+class SymmetryRival:
+    """The closest turned rival: its fitness over the best's, its sharpness minus the best's, the angle."""
+
+    fitness_ratio: float
+    sharpness_gap: float
+    degrees: float
+    axis: str  # "principal 1..3" or "up"
+
+    @property
+    def ties(self) -> bool:
+        return self.fitness_ratio >= MIN_RIVAL_FITNESS and self.sharpness_gap <= MAX_SHARPNESS_GAP
+
+
+def half_turn(axis: np.ndarray, centre: np.ndarray) -> Transform:
+    """The 180-degree turn about ``axis`` (a unit vector) through ``centre``: R = 2 a a^T - I."""
+    rotation = 2.0 * np.outer(axis, axis) - np.eye(3)
+    return Transform(rotation, centre - rotation @ centre, 1.0)
+
+
+def turn_axes(overlap_points: np.ndarray, up: str) -> list[tuple[str, np.ndarray]]:
+    """The overlap's principal axes (largest spread first) and the ``up`` axis unless it is one of them."""
+    centred = overlap_points - overlap_points.mean(axis=0)
+    _, _, vh = np.linalg.svd(centred, full_matrices=False)
+    found = [(f"principal {k + 1}", vh[k]) for k in range(3)]
+    vertical = np.zeros(3)
+    vertical[up_axes(up)[2]] = 1.0
+    if all(abs(float(axis @ vertical)) < np.cos(np.radians(DISTINCT_DEG)) for _, axis in found):
+        found.append(("up", vertical))
+    return found
+
+
+def _measure(probe: np.ndarray, pose: Transform, tree: Any, distance: float) -> tuple[float, float | None]:
+    """(fitness, residual sharpness) of ``pose`` on the source probes at the inlier distance."""
+    found = tree.nearest(pose.apply(probe), distance)[0]
+    return overlap(found, distance) or 0.0, residual_sharpness(found, distance)
+
+
+def closest_rival(
+    source: np.ndarray,
+    transform: Transform,
+    target_tree: Any,
+    distance: float,
+    refine: Any,
+    up: str,
+) -> SymmetryRival | None:
+    """The turned rival of ``transform`` closest to tying with it, or None (no overlap to turn about, or
+    every rival ICP brought back to the final pose). ``refine(start) -> Transform`` is the pipeline's ICP."""
+    probe = source[:: max(1, -(-source.shape[0] // _PROBES))]
+    moved = transform.apply(probe)
+    near = np.isfinite(target_tree.nearest(moved, distance)[0])
+    if int(near.sum()) < _MIN_OVERLAP_POINTS:
+        return None
+    best_fitness, best_sharpness = _measure(probe, transform, target_tree, distance)
+    if best_fitness <= 0 or best_sharpness is None:
+        return None
+    inside = moved[near]
+    centre = inside.mean(axis=0)
+    closest: SymmetryRival | None = None
+    for name, axis in turn_axes(inside, up):
+        rival = refine(half_turn(axis, centre).compose(transform))
+        degrees = rotation_difference_deg(rival, transform)
+        if degrees <= DISTINCT_DEG:
+            continue
+        fitness, sharpness = _measure(probe, rival, target_tree, distance)
+        if sharpness is None:
+            continue
+        found = SymmetryRival(fitness / best_fitness, sharpness - best_sharpness, degrees, name)
+        if closest is None or _closer(found, closest):
+            closest = found
+    return closest
+
+
+def _closer(a: SymmetryRival, b: SymmetryRival) -> bool:
+    """A tying rival before one that does not; then the higher fitness."""
+    return (a.ties, a.fitness_ratio) > (b.ties, b.fitness_ratio)
