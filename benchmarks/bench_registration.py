@@ -204,7 +204,8 @@ def main() -> int:
             rival = verdict.get("symmetric_rival")
             turned = "-"
             if rival:
-                turned = f"{rival['fitness_ratio']:.3f}, {rival['sharpness_gap']:+.3f}, {rival['degrees']:.0f}"
+                gap = "coarse" if rival["sharpness_gap"] is None else f"{rival['sharpness_gap']:+.3f}"
+                turned = f"{rival['fitness_ratio']:.3f}, {gap}, {rival['degrees']:.0f}"
             print(
                 f"| {case.name} | {'yes' if case.refuse or case.truth is None else 'no'} | {verdict_text} | {code} | "
                 f"{e1[0]} | {e1[1]} | {seconds:.1f} | {ours} | {e2[0]} | {e2[1]} | {o3d_seconds:.1f} | {theirs} | "

@@ -191,12 +191,33 @@ def _symmetry(source, transform, tree, distance, grids, plan, options, checked):
     started = time.perf_counter()
     report("verification", "the poses the scene's symmetry allows")
 
-    def refine(start: Transform) -> Transform:
-        return fine_icp(grids, coarse_icp(grids, start, plan, options), plan, options, tree).transform
-
-    rival = closest_rival(source, transform, tree, distance, refine, options.estimation.up)
+    rival = closest_rival(
+        source, transform, tree, distance, _RivalIcp(grids, plan, options, tree), options.estimation.up
+    )
     made = with_symmetry(checked, rival)
     return replace(made, seconds=made.seconds + time.perf_counter() - started)
+
+
+class _RivalIcp:
+    """The two ICP levels for the symmetry's rivals, and the fitness on the voxel grids that stops a hopeless
+    rival before the fine level (pipeline/verify/symmetry.py)."""
+
+    def __init__(self, grids: Grids, plan: Any, options: AlignOptions, tree: NearestTree) -> None:
+        self.grids, self.plan, self.options, self.tree = grids, plan, options, tree
+        self.source_grid = grids.get("source", plan.voxel)[0]
+        self.target_grid = NearestTree(grids.get("target", plan.voxel)[0])
+        self.reach = max(plan.voxel, plan.final_distance)  # where the coarse level settles
+
+    def grid_fitness(self, pose: Transform) -> float:
+        found = self.target_grid.nearest(pose.apply(self.source_grid), self.reach)[0]
+        return float(np.mean(np.isfinite(found))) if found.size else 0.0
+
+    def coarse(self, start: Transform) -> tuple[Transform, IcpResult]:
+        result = coarse_icp(self.grids, start, self.plan, self.options)
+        return result.transform, result
+
+    def fine(self, coarse: IcpResult) -> Transform:
+        return fine_icp(self.grids, coarse, self.plan, self.options, self.tree).transform
 
 
 class _Tries:

@@ -24,6 +24,10 @@ from ...core.verification_signals import overlap, residual_sharpness
 MIN_RIVAL_FITNESS = 0.80  # a turned rival fitting at least this share of the best's fitness ties with it
 MAX_SHARPNESS_GAP = 0.05  # ... with a median residual (over the inlier distance) at most this much larger
 DISTINCT_DEG = 20.0  # a rival that ICP brings back within this of the final pose is the final pose
+# After the coarse ICP level a rival whose grid fitness is below this share of the final pose's cannot tie
+# (0.80 at the fine level): it skips the fine level. On the real pairs most rivals stop here (0.2-0.65 fine),
+# which keeps the check at a fraction of the registration's time; the symmetric scenes measure 0.9-1.1.
+HOPELESS = 0.6
 _PROBES = 6000  # source points each pose is measured on (strided: deterministic)
 _MIN_OVERLAP_POINTS = 30
 
@@ -71,11 +75,12 @@ def closest_rival(
     transform: Transform,
     target_tree: Any,
     distance: float,
-    refine: Any,
+    icp: Any,
     up: str,
 ) -> SymmetryRival | None:
     """The turned rival of ``transform`` closest to tying with it, or None (no overlap to turn about, or
-    every rival ICP brought back to the final pose). ``refine(start) -> Transform`` is the pipeline's ICP."""
+    every rival ICP brought back to the final pose or found hopeless). ``icp`` is the pipeline's two levels:
+    ``icp.grid_fitness(pose)``, ``icp.coarse(start) -> (pose, state)``, ``icp.fine(state) -> Transform``."""
     probe = source[:: max(1, -(-source.shape[0] // _PROBES))]
     moved = transform.apply(probe)
     near = np.isfinite(target_tree.nearest(moved, distance)[0])
@@ -87,8 +92,17 @@ def closest_rival(
     inside = moved[near]
     centre = inside.mean(axis=0)
     closest: SymmetryRival | None = None
+    grid_best = icp.grid_fitness(transform)
     for name, axis in turn_axes(inside, up):
-        rival = refine(half_turn(axis, centre).compose(transform))
+        coarse, state = icp.coarse(half_turn(axis, centre).compose(transform))
+        if rotation_difference_deg(coarse, transform) <= DISTINCT_DEG:
+            continue
+        grid_ratio = icp.grid_fitness(coarse) / grid_best if grid_best > 0 else 0.0
+        if grid_ratio < HOPELESS:
+            found = SymmetryRival(grid_ratio, np.inf, rotation_difference_deg(coarse, transform), name)
+            closest = found if closest is None or _closer(found, closest) else closest
+            continue
+        rival = icp.fine(state)
         degrees = rotation_difference_deg(rival, transform)
         if degrees <= DISTINCT_DEG:
             continue

@@ -355,7 +355,7 @@ def with_symmetry(checked: Verification, rival: Any) -> Verification:
     if rival is not None:
         detail["symmetric_rival"] = {
             "fitness_ratio": rival.fitness_ratio,
-            "sharpness_gap": rival.sharpness_gap,
+            "sharpness_gap": rival.sharpness_gap if np.isfinite(rival.sharpness_gap) else None,  # None: stopped coarse
             "degrees": rival.degrees,
             "axis": rival.axis,
         }
