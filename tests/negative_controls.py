@@ -35,8 +35,8 @@ class Control:
         from pointalign.io.clouds.formats import cloud_bytes
 
         folder.mkdir(parents=True, exist_ok=True)
-        # Equal counts would make `--pairing auto` pair rows by index (pipeline/pairs/pairing.py, today even for
-        # clouds): one point fewer keeps every control on the registration path a user of two scans gets.
+        # One point fewer when the counts are equal: written when `--pairing auto` still paired equal counts by
+        # row; kept so that the controls, and the benchmark's figures, stay those measured before.
         target_points = self.target if len(self.target) != len(self.source) else self.target[:-1]
         source, target = folder / f"{self.name}_source.ply", folder / f"{self.name}_target.ply"
         source.write_bytes(cloud_bytes(str(source), Cloud(np.ascontiguousarray(self.source))))
