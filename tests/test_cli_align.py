@@ -302,12 +302,13 @@ def test_two_point_files_by_id_and_index(cli, tmp_path, rng):
     assert doc["pairing"] == "id" and np.allclose(doc["transform"]["rotation"], r, atol=1e-12)
     assert doc["pairing_detail"]["matched"] == 13 and doc["pairing_detail"]["unmatched_source"] == 2
     assert doc["pairing_detail"]["unmatched_target_ids"] == ["Q9"]
-    plain_src = tmp_path / "a.csv"  # tables of points (named columns): auto pairs equal counts by row
+    plain_src = tmp_path / "a.csv"  # tables of points without ids: clouds under auto, by row with --pairing index
     plain_dst = tmp_path / "b.csv"
     plain_src.write_text("x,y,z\n" + "\n".join(",".join(repr(float(v)) for v in p) for p in x))
     plain_dst.write_text("x,y,z\n" + "\n".join(",".join(repr(float(v)) for v in p) for p in y))
-    doc = json.loads(cli("align", plain_src, plain_dst, "--json", "-q").out)
+    doc = json.loads(cli("align", plain_src, plain_dst, "--json", "-q", "--pairing", "index").out)
     assert doc["pairing"] == "index" and np.allclose(doc["transform"]["rotation"], r, atol=1e-12)
+    assert cli("align", plain_src, plain_dst, "-q").code == 1  # auto: features, too few points
     run = cli("align", plain_src, dst, "--pairing", "index")
     assert run.code == 2 and "same number of points" in run.err
     run = cli("align", plain_src, dst)  # auto: counts differ, no ids on both sides -> features, too few points

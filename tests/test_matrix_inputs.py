@@ -62,7 +62,7 @@ def test_published_ground_truth_rounded_to_1e5_is_accepted_and_projected(cli, tm
     assert np.abs(rotation @ rotation.T - np.eye(3)).max() < 1e-12 and np.linalg.det(rotation) > 0
     found = Transform.from_matrix(doc["transform"]["matrix"])
     assert rotation_difference_deg(found, Transform.from_matrix(exact)) < 1e-3
-    run = cli("align", cloud, moved, "--expect", truth, "--max-rotation-error", "0.01", "--json")
+    run = cli("align", cloud, moved, "--pairing", "index", "--expect", truth, "--max-rotation-error", "0.01", "--json")
     assert run.code == 0, run.err
     assert any("projected" in w and "gt.txt" in w for w in json.loads(run.out)["warnings"])
     run = cli("align", cloud, moved, "--pairing", "nearest", "--init", truth, "--json")
