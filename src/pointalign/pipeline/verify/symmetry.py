@@ -28,6 +28,10 @@ DISTINCT_DEG = 20.0  # a rival that ICP brings back within this of the final pos
 # (0.80 at the fine level): it skips the fine level. On the real pairs most rivals stop here (0.2-0.65 fine),
 # which keeps the check at a fraction of the registration's time; the symmetric scenes measure 0.9-1.1.
 HOPELESS = 0.6
+# Before any ICP: a half turn about an axis of symmetry lays the overlap on itself, so the turned pose's grid
+# fitness is already most of the final pose's; a turn that leaves less than this share cannot become a tie
+# (the symmetric scenes of tests/test_symmetry.py start at 0.5 or more), and its two ICP levels are not run.
+UNTURNED_HOPELESS = 0.3
 _PROBES = 6000  # source points each pose is measured on (strided: deterministic)
 _MIN_OVERLAP_POINTS = 30
 
@@ -94,7 +98,13 @@ def closest_rival(
     closest: SymmetryRival | None = None
     grid_best = icp.grid_fitness(transform)
     for name, axis in turn_axes(inside, up):
-        coarse, state = icp.coarse(half_turn(axis, centre).compose(transform))
+        start = half_turn(axis, centre).compose(transform)
+        start_ratio = icp.grid_fitness(start) / grid_best if grid_best > 0 else 0.0
+        if start_ratio < UNTURNED_HOPELESS:
+            found = SymmetryRival(start_ratio, np.inf, rotation_difference_deg(start, transform), name)
+            closest = found if closest is None or _closer(found, closest) else closest
+            continue
+        coarse, state = icp.coarse(start)
         if rotation_difference_deg(coarse, transform) <= DISTINCT_DEG:
             continue
         grid_ratio = icp.grid_fitness(coarse) / grid_best if grid_best > 0 else 0.0
