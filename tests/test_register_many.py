@@ -235,7 +235,7 @@ def test_pairs_file_and_all_pairs(cli, tmp_path):
     assert doc["pairs"]["rule"].startswith("from ")
     every = json.loads(cli("register", *THREE, "--pairs", "all", "--max-iterations", "20000", "--json", "-q").out)
     voxel = every["pairs"].pop("voxel")  # the reference's automatic voxel (as `align scan_k scan_0`)
-    assert every["pairs"] == {"rule": "all pairs", "candidates": 3, "suggested_by_poses": 0, "edges": 3}
+    assert every["pairs"] == {"rule": "all pairs", "candidates": 3, "bridging": 0, "suggested_by_poses": 0, "edges": 3}
     from pointalign.pipeline.many_scans.scan_features import scan_geometry
 
     assert voxel == scan_geometry(read_cloud(str(THREE[0])).points)[0]

@@ -46,3 +46,22 @@ def test_a_pair_is_still_registered_when_the_pairs_before_it_failed():
 def test_rounds_have_at_most_their_size():
     rounds, _ = _run(set(PAIRS), size=2)
     assert rounds == [[0, 1], [2, 3], [4]]
+
+
+def test_bridging_pairs_best_first_one_per_join_of_groups():
+    from pointalign.pipeline.many_scans.schedule import bridging_round
+
+    edges = [SimpleNamespace(source=1, target=0, edge=object()), SimpleNamespace(source=3, target=2, edge=object())]
+    untried = [(2, 0), (3, 1), (2, 1), (4, 0)]
+    scores = {(2, 0): 0.1, (3, 1): 0.3, (2, 1): 0.2, (4, 0): 0.05}
+    # groups {0, 1}, {2, 3}, {4}: the best pair joining the first two, then 4's only pair
+    assert bridging_round(5, edges, untried, scores.__getitem__, 6) == [(3, 1), (4, 0)]
+    assert bridging_round(5, edges, untried, scores.__getitem__, 1) == [(3, 1)]
+    failed = [*edges, SimpleNamespace(source=3, target=1, edge=None)]  # the best failed: the next best
+    assert bridging_round(5, failed, untried[:1] + untried[2:], scores.__getitem__, 6) == [(2, 1), (4, 0)]
+    joined = [
+        *edges,
+        SimpleNamespace(source=2, target=1, edge=object()),
+        SimpleNamespace(source=4, target=0, edge=object()),
+    ]
+    assert bridging_round(5, joined, untried, scores.__getitem__, 6) == []  # connected: nothing to bridge

@@ -29,7 +29,8 @@ def edge_line(count: int, total: int, outcome: Any, source: Any, target: Any) ->
             what += ", from the initial poses"
     else:
         what = f"skipped ({outcome.kind})"
-    where = f"{count}/{total}" if count <= total else f"{count}, a loop closure the poses suggest"
+    beyond = "a pair that joins two groups of scans" if getattr(outcome, "stage", "") == "bridge" else ""
+    where = f"{count}/{total}" if count <= total else f"{count}, {beyond or 'a loop closure the poses suggest'}"
     return f"[{where}] {source.name} -> {target.name}: {what} ({outcome.seconds:.1f} s)"
 
 

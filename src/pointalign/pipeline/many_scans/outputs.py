@@ -84,6 +84,7 @@ def to_document(result: ManyResult, status: str = "ok") -> dict[str, Any]:
     edges = []
     measured = sum(1 for o in result.outcomes if o.edge is not None)  # the priors of fixed scans follow
     starts = [o.start for o in result.outcomes if o.edge is not None]
+    stages = [o.stage for o in result.outcomes if o.edge is not None]
     for k, e in enumerate(result.edges):
         prior = k >= measured
         edges.append(
@@ -97,6 +98,7 @@ def to_document(result: ManyResult, status: str = "ok") -> dict[str, Any]:
                 "rmse": None if prior else e.rmse,
                 "icp_distance": None if prior else e.max_distance,
                 "start": None if prior else starts[k],
+                "stage": "prior" if prior else stages[k],
                 "pruned": k in graph.pruned,
                 "pruned_reason": graph.pruned.get(k),
                 "last_icp": e.last_icp,
@@ -113,6 +115,7 @@ def to_document(result: ManyResult, status: str = "ok") -> dict[str, Any]:
             "target": result.scans[o.target].name,
             "kind": o.kind,
             "reason": o.skipped,
+            "stage": o.stage,
         }
         for o in result.outcomes
         if o.edge is None
@@ -126,7 +129,8 @@ def to_document(result: ManyResult, status: str = "ok") -> dict[str, Any]:
         "pairs": {
             "rule": result.pair_rule,
             "candidates": result.planned,
-            "suggested_by_poses": len(result.outcomes) - result.planned,
+            "bridging": result.bridging,
+            "suggested_by_poses": len(result.outcomes) - result.planned - result.bridging,
             "edges": len(result.edges),
             "voxel": result.voxel,
         },

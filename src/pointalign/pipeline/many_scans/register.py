@@ -69,6 +69,7 @@ class EdgeOutcome:
     kind: str | None  # the error kind, or "low_overlap" / "unverified"
     seconds: float
     start: str = "features"  # how the edge was found: "features", or "init" (ICP from the initial poses)
+    stage: str = "candidate"  # why the pair was registered: "candidate", "bridge" (joins two groups), "loop"
 
 
 def register_edge(job: EdgeJob) -> EdgeOutcome:
@@ -201,6 +202,7 @@ class ManyResult:
     timing: dict[str, float] = field(default_factory=dict)
     planned: int = 0  # outcomes of the candidate pairs; those after them are pairs the poses suggested
     voxel: float | None = None  # the pairs' registration voxel (pipeline/many_scans/scan_features.py)
+    bridging: int = 0  # outcomes after the candidates': pairs tried to join groups of scans not connected
 
     @property
     def poses(self) -> dict[int, np.ndarray]:
@@ -255,9 +257,10 @@ def register_many(
     adaptive: bool = False,
     more: list[tuple[int, int]] | None = None,
 ) -> ManyResult:
-    """Register every candidate pair (``adaptive``: but those the poses found so far show apart), then
-    those of ``more`` that these poses show overlapping by at least ``min_overlap``; solve the pose graph,
-    optionally refine each scan on the others."""
+    """Register every candidate pair (``adaptive``: but those the poses found so far show apart); then
+    (``adaptive``), while their edges leave the scans in groups, the pairs of ``more`` that would join two,
+    most shared features first; then those of ``more`` that the poses show overlapping by at least
+    ``min_overlap``; solve the pose graph, optionally refine each scan on the others."""
     from .pair import order_by_shared_features, pair_options, prepare_scans
 
     started = time.perf_counter()
@@ -268,6 +271,8 @@ def register_many(
     if adaptive:  # the pairs most likely to overlap first: their edges' poses rule out the others
         pairs, matches = order_by_shared_features(pairs, prepared)
         pair_rule += "; registered in the order of their shared FPFH features (mutual matches), most first"
+    if adaptive and more:
+        pair_rule += "; while they leave groups of scans apart, the other pairs that would join two, most shared first"
 
     def job(s: int, t: int) -> EdgeJob:
         init = None
@@ -297,6 +302,36 @@ def register_many(
             outcomes[batch[k]] = outcome
             if progress is not None:
                 progress(outcome, scans[outcome.source], scans[outcome.target])
+
+    def register_batch(batch: list[EdgeJob], stage: str) -> None:
+        results: list[EdgeOutcome | None] = [None] * len(batch)
+        for k, outcome in runner(register_edge, batch):
+            results[k] = outcome = replace(outcome, stage=stage)
+            if progress is not None:
+                progress(outcome, scans[outcome.source], scans[outcome.target])
+        outcomes.extend(results)  # in the batch's order, whatever order they finished in
+
+    bridging = 0
+    if adaptive and more:  # the candidates left groups apart: the untried pairs that would join them
+        from .pair import shared_features
+        from .schedule import bridging_round
+
+        untried = list(more)
+        scores: dict[tuple[int, int], float] = {}
+
+        def score(pair: tuple[int, int]) -> float:
+            if pair not in scores:
+                found = shared_features(prepared[pair[0]], prepared[pair[1]])
+                scores[pair] = found[0] if found is not None else 0.0
+                if found is not None:
+                    matches[pair] = found[1]
+            return scores[pair]
+
+        while chosen_bridges := bridging_round(len(scans), outcomes, untried, score, ROUND):
+            register_batch([job(s, t) for s, t in chosen_bridges], "bridge")
+            bridging += len(chosen_bridges)
+            untried = [p for p in untried if p not in chosen_bridges]
+        more = untried
     if more:  # past the budget: the pairs the poses found so far show overlapping (loop closures)
         extra = [job(s, t) for s, t in more]
         found = [o.edge for o in outcomes if o is not None and o.edge is not None]
@@ -305,13 +340,7 @@ def register_many(
             (i for i, v in enumerate(predicted) if v is not None and v >= min_overlap), key=lambda i: (-predicted[i], i)
         )
         for start in range(0, len(chosen), ROUND):
-            batch = chosen[start : start + ROUND]
-            results: list[EdgeOutcome | None] = [None] * len(batch)
-            for k, outcome in runner(register_edge, [extra[i] for i in batch]):
-                results[k] = outcome
-                if progress is not None:
-                    progress(outcome, scans[outcome.source], scans[outcome.target])
-            outcomes.extend(results)  # in the chosen order, whatever order they finished in
+            register_batch([extra[i] for i in chosen[start : start + ROUND]], "loop")
     done = [o for o in outcomes if o is not None]
     edges_done = time.perf_counter()
     edges = [o.edge for o in done if o.edge is not None]
@@ -323,7 +352,7 @@ def register_many(
     finished = time.perf_counter()
     timing = {"edges": edges_done - started, "graph": finished - edges_done, "total": finished - started}
     timing["features"] = features_done - started  # part of "edges": every scan's grid, normals and FPFH
-    return ManyResult(scans, reference, pair_rule, done, edges, graph, refined, timing, len(jobs), voxel)
+    return ManyResult(scans, reference, pair_rule, done, edges, graph, refined, timing, len(jobs), voxel, bridging)
 
 
 def require_connected(result: ManyResult, allow: bool) -> None:

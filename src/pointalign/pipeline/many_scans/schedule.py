@@ -12,6 +12,11 @@ found so far connect its two scans, the poses they give tell whether it can over
   when either the round connected its scans (and the poses judge it) or it is still needed.
 Rounds have a fixed size, not the worker count, and depend only on the outcomes of the rounds before, so
 the pairs, the edges and every output are the same whatever ``--jobs`` or ``--scheduler``.
+
+When the candidate pairs are done and their edges leave the scans in more than one group, the pairs
+outside the candidate list that would join two groups are registered (``bridging_round``), most shared
+features first, the same Kruskal rule on each round, until the scans are connected or no such pair is
+left: a scan is only reported disconnected when no untried pair could reach it.
 """
 
 from __future__ import annotations
@@ -53,10 +58,7 @@ def adaptive_rounds(
     edges so far connect, still worth registering (False: it has been given its skipped outcome)."""
     pending = list(range(len(jobs)))
     while pending:
-        found = _Groups(count)
-        for outcome in outcomes:
-            if outcome is not None and outcome.edge is not None:
-                found.join(outcome.source, outcome.target)
+        found = groups_of(count, outcomes)
         assumed = found.copy()
         batch: list[int] = []
         later: list[int] = []
@@ -75,3 +77,38 @@ def adaptive_rounds(
         pending = later
         if batch:
             yield batch
+
+
+def groups_of(count: int, outcomes: list[Any]) -> _Groups:
+    """The scans the outcomes' edges connect."""
+    found = _Groups(count)
+    for outcome in outcomes:
+        if outcome is not None and outcome.edge is not None:
+            found.join(outcome.source, outcome.target)
+    return found
+
+
+def bridging_round(
+    count: int,
+    outcomes: list[Any],
+    untried: list[tuple[int, int]],
+    score: Callable[[tuple[int, int]], float],
+    size: int,
+) -> list[tuple[int, int]]:
+    """The next round of bridging pairs: of the untried pairs whose scans the edges so far leave in two
+    groups, best ``score`` first (ties: in ``untried``'s order), at most ``size``, and only one for each
+    join of groups (Kruskal's rule on the round: the second best waits until the best has failed). Empty:
+    the edges connect every scan, or no untried pair could join two groups."""
+    found = groups_of(count, outcomes)
+    bridges = [p for p in untried if found.root(p[0]) != found.root(p[1])]
+    ranked = sorted(range(len(bridges)), key=lambda k: (-score(bridges[k]), k))
+    assumed = found.copy()
+    batch: list[tuple[int, int]] = []
+    for k in ranked:
+        source, target = bridges[k]
+        if len(batch) == size:
+            break
+        if assumed.root(source) != assumed.root(target):
+            assumed.join(source, target)
+            batch.append(bridges[k])
+    return batch
