@@ -90,3 +90,12 @@ def test_another_object_is_tried_against_every_group_and_left_out_with_its_reaso
     stages = [s["stage"] for s in doc["skipped"] if "torus" in (s["source"], s["target"])]
     assert stages.count("candidate") == 1 and stages.count("bridge") == 3, stages  # all the others: bridges
     assert all(s["reason"] for s in doc["skipped"])
+
+
+def test_the_report_draws_the_graph_by_pose_with_the_refused_pairs_dashed(bridged):
+    doc, _, page = bridged
+    assert "torus (not connected)" in page
+    refused = [line for line in page.split("<line")[1:] if 'stroke="#c0504d" stroke-dasharray' in line]
+    assert sum("torus → " in line for line in refused) == 4  # each pair tried for it, with its reason
+    assert len(refused) == len([s for s in doc["skipped"] if s["kind"] != "no_predicted_overlap"])
+    assert "centroids under their poses" in page

@@ -32,55 +32,95 @@ def _colour(scan: int) -> str:
     return _PALETTE[scan % len(_PALETTE)]
 
 
-def _residual_colour(ratio: float | None) -> str:
-    """Green at no residual, through yellow, to red at the pruning limit (a ratio of 1) and past it."""
-    if ratio is None:
+def _fitness_colour(fitness: float | None) -> str:
+    """An edge's ICP fitness: red at the least an edge may have (0.25, --min-overlap's default), through
+    yellow, to green at 1."""
+    if fitness is None:
         return "#999999"
-    r = float(np.clip(ratio, 0.0, 1.0))
-    red, green = (int(255 * min(1.0, 2 * r)), int(200 * min(1.0, 2 * (1 - r))))
+    r = float(np.clip((fitness - 0.25) / 0.75, 0.0, 1.0))
+    red, green = (int(255 * min(1.0, 2 * (1 - r))), int(200 * min(1.0, 2 * r)))
     return f"#{red:02x}{green:02x}30"
 
 
-def _graph_svg(doc: dict[str, Any], width: int = 520, height: int = 420) -> str:
-    """Nodes on a circle in scan order; an edge's colour is its residual displacement relative to the
-    pruning limit (2 ICP distances), pruned edges dashed grey, tree edges thicker."""
-    from ..pipeline.many_scans.pose_graph import AGREEMENT
-
+def _node_places(doc: dict[str, Any], merged: Cloud | None, width: int, height: int) -> dict[str, tuple[float, float]]:
+    """Each posed scan at its centroid in the reference frame, seen along the centroids' least principal
+    axis (a turntable's or a walk's plane face on), fitted to the frame; scans without a pose in a column
+    on the right, where their refused pairs reach across to the others. Without the merged cloud (or fewer
+    than three posed scans), every scan on a circle in scan order."""
     scans = doc["scans"]
-    n = len(scans)
+    posed = [s for s in scans if s["connected"]]
+    places: dict[str, tuple[float, float]] = {}
+    right = width - 70
+    if merged is not None and merged.count and len(posed) >= 3:
+        index = merged.attributes["scan"]
+        centres = np.array([merged.points[index == s["index"]].mean(axis=0) for s in posed])
+        centred = centres - centres.mean(axis=0)
+        axes = np.linalg.svd(centred, full_matrices=False)[2][:2]  # the plane the centroids spread most in
+        flat = centred @ axes.T
+        span = np.maximum(flat.max(axis=0) - flat.min(axis=0), 1e-12)
+        box = (right - 90 - 40, height - 110)
+        scale = min(box[0] / span[0], box[1] / span[1])
+        middle = (flat.max(axis=0) + flat.min(axis=0)) / 2
+        for s, (x, y) in zip(posed, flat - middle, strict=True):
+            places[s["name"]] = (40 + box[0] / 2 + scale * x, 40 + box[1] / 2 - scale * y)
+        others = [s for s in scans if not s["connected"]]
+        for k, s in enumerate(others):
+            places[s["name"]] = (right, 50 + (height - 120) * (k + 0.5) / max(len(others), 1))
+        return places
     cx, cy, radius = width / 2, height / 2 + 8, min(width, height) / 2 - 60
-    angle = -np.pi / 2 + 2 * np.pi * np.arange(n) / max(n, 1)
-    xy = {s["name"]: (cx + radius * np.cos(a), cy + radius * np.sin(a)) for s, a in zip(scans, angle, strict=True)}
+    for k, s in enumerate(scans):
+        a = -np.pi / 2 + 2 * np.pi * k / max(len(scans), 1)
+        places[s["name"]] = (cx + radius * np.cos(a), cy + radius * np.sin(a))
+    return places
+
+
+def _graph_svg(doc: dict[str, Any], merged: Cloud | None = None, width: int = 620, height: int = 460) -> str:
+    """The pose graph: scans placed by their poses; an edge's colour is its ICP fitness, tree edges
+    thicker, pruned edges dotted grey; the pairs registered and refused (no edge) dashed, with their
+    reason as the tooltip, so a scan left out shows every pair that was tried for it."""
+    xy = _node_places(doc, merged, width, height)
     body = []
-    for edge in doc["edges"]:
-        (x1, y1), (x2, y2) = xy[edge["source"]], xy[edge["target"]]
-        shown = edge["residual"]["displacement"]
-        limit = (edge["icp_distance"] or 0.0) * AGREEMENT
-        ratio = shown / limit if shown is not None and limit > 0 else None
-        if edge["pruned"]:
-            style = 'stroke="#aaaaaa" stroke-dasharray="5,4" stroke-width="1.2"'
-        else:
-            w = 3.2 if edge["kind"] == "tree" else 1.6
-            style = f'stroke="{_residual_colour(ratio)}" stroke-width="{w}"'
-        tip = f"{edge['source']} → {edge['target']} ({edge['kind']}): residual {_number(shown)}"
+
+    def line(a: str, b: str, style: str, tip: str) -> None:
+        (x1, y1), (x2, y2) = xy[a], xy[b]
         body.append(
             f'<line x1="{x1:.1f}" y1="{y1:.1f}" x2="{x2:.1f}" y2="{y2:.1f}" {style}><title>{escape(tip)}</title></line>'
         )
-    for i, s in enumerate(scans):
+
+    for pair in doc["skipped"]:
+        if pair["kind"] == "no_predicted_overlap":  # never registered: the poses ruled it out
+            continue
+        tip = f"{pair['source']} → {pair['target']}: refused ({pair['kind']}): {pair['reason']}"
+        line(
+            pair["source"],
+            pair["target"],
+            'stroke="#c0504d" stroke-dasharray="5,4" stroke-width="1" opacity="0.6"',
+            tip,
+        )
+    for edge in doc["edges"]:
+        if edge["pruned"]:
+            style = 'stroke="#aaaaaa" stroke-dasharray="1,3" stroke-width="1.6"'
+        else:
+            w = 3.2 if edge["kind"] == "tree" else 1.6
+            style = f'stroke="{_fitness_colour(edge["fitness"])}" stroke-width="{w}"'
+        tip = f"{edge['source']} → {edge['target']} ({edge['kind']}): fitness {_number(edge['fitness'])}"
+        tip += f", residual {_number(edge['residual']['displacement'])}"
+        if edge["pruned"]:
+            tip += f"; pruned: {edge['pruned_reason']}"
+        line(edge["source"], edge["target"], style, tip)
+    for s in doc["scans"]:
         x, y = xy[s["name"]]
         fill = _colour(s["index"]) if s["connected"] else "#ffffff"
         body.append(f'<circle cx="{x:.1f}" cy="{y:.1f}" r="9" fill="{fill}" stroke="#333" stroke-width="1.2"/>')
-        dx = 14 if np.cos(angle[i]) >= 0 else -14
-        anchor = "start" if dx > 0 else "end"
         body.append(
-            f'<text x="{x + dx:.1f}" y="{y + 4:.1f}" font-size="11" text-anchor="{anchor}" fill="#222">'
-            f"{escape(s['name'])}</text>"
+            f'<text x="{x + 12:.1f}" y="{y - 8:.1f}" font-size="11" fill="#222">{escape(s["name"])}'
+            f"{'' if s['connected'] else ' (not connected)'}</text>"
         )
     body.append(
-        f'<text x="8" y="{height - 22}" font-size="11" fill="#555">colour: residual displacement, green 0 to red '
-        "at the pruning limit (2 ICP distances)</text>"
-        f'<text x="8" y="{height - 8}" font-size="11" fill="#555">thick: spanning tree · dashed: pruned · '
-        "white node: not connected</text>"
+        f'<text x="8" y="{height - 36}" font-size="11" fill="#555">nodes: scans at their centroids under their '
+        "poses (white, on the right: no pose) · colour: ICP fitness, red 0.25 to green 1</text>"
+        f'<text x="8" y="{height - 22}" font-size="11" fill="#555">thick: spanning tree · dotted grey: pruned '
+        "· dashed red: tried and refused (hover for the reason)</text>"
     )
     return _frame(width, height, "".join(body), "pose graph")
 
@@ -93,7 +133,7 @@ def _table(columns: tuple[str, ...], rows: list[list[str]]) -> str:
 def register_report(doc: dict[str, Any], merged: Cloud | None) -> str:
     title = f"pointalign register · {len(doc['scans'])} scans · reference {doc['reference']}"
     parts = [f"<h1>{escape(title)}</h1>", f"<p>{escape(doc['pairs']['rule'])}</p><div class='views'>"]
-    parts.append(_graph_svg(doc))
+    parts.append(_graph_svg(doc, merged))
     if merged is not None and merged.count:
         index = merged.attributes["scan"]
         layers = [

@@ -58,6 +58,7 @@ class EdgeJob:
     target_scan: Any = None
     init: np.ndarray | None = None  # the source's pose in the target's frame from the initial poses
     matches: Any = None  # the scans' FPFH descriptor matches, when the pair order computed them
+    screen: bool = True  # a cheap look for any overlapping pose first (pipeline/many_scans/screen.py)
 
 
 @dataclass(frozen=True)
@@ -95,6 +96,18 @@ def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float) -> Edg
     def skipped(reason: str, kind: str) -> EdgeOutcome:
         return EdgeOutcome(job.source, job.target, None, reason, kind, time.perf_counter() - started)
 
+    if init is None and job.screen:
+        from .screen import SCREEN_SAMPLES, SCREEN_SHARE, screened_overlap
+
+        limit = SCREEN_SHARE * job.min_overlap
+        overlap = screened_overlap(job.source_scan, job.target_scan, job.matches, job.options, limit)
+        if overlap is not None and overlap < limit:
+            return skipped(
+                f"screened out: the best of {SCREEN_SAMPLES} RANSAC samples on the feature matches puts "
+                f"{overlap:.1%} of the source grid near the target (below {SCREEN_SHARE:g} of --min-overlap "
+                f"{job.min_overlap:g}): no pose makes the scans overlap",
+                "screened",
+            )
     try:
         result = pair_registration(
             job.source_scan, job.target_scan, job.source_points, job.target_points, job.options, init, job.matches
