@@ -23,7 +23,7 @@ Examples:
 Each pose T_reference_scan maps the scan into the reference scan's frame (the first, or --reference).
 A manifest (.csv with a header, or .jsonl) lists path, optional name, pose (an initial pose file) and
 fixed (true: hold that pose). Exit codes as for align: 1 when a scan is reached by no verified edge
-(unless --allow-disconnected), 2 for bad input.
+after every pair that could join it was tried (unless --allow-disconnected), 2 for bad input.
 """
 
 
@@ -136,7 +136,11 @@ def _summary(document: dict[str, Any]) -> None:
     "--window", type=click.IntRange(min=1), default=3, show_default=True, help="Neighbours per scan (sequential, auto)."
 )
 @click.option(
-    "--max-pairs", type=click.IntRange(min=1), default=45, show_default=True, help="auto: all pairs up to this many."
+    "--max-pairs",
+    type=click.IntRange(min=1),
+    default=45,
+    show_default=True,
+    help="auto: all pairs up to this many; past it, nearest by shape, then pairs joining groups left apart.",
 )
 @click.option(
     "--pairs-file", type=click.Path(dir_okay=False), help="The candidate pairs: 'source target' (names) a line."

@@ -23,7 +23,7 @@ from ...errors import PointAlignError
 from ..options import AlignOptions
 
 SCREEN_SAMPLES = 5000  # RANSAC samples: a right pair's consensus stops the search long before
-SCREEN_SHARE = 0.5  # of --min-overlap: a pair whose screened overlap is below it is refused
+SCREEN_SHARE = 0.8  # of --min-overlap, as the predicted overlap of register.py: below it, refused
 _ICP_STEPS = 10
 _MIN_MATCHES = 30  # as global registration: fewer mutual matches, search the nearest ones
 
