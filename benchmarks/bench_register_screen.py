@@ -2,7 +2,8 @@
 bunny's ten scans and the dragon's five (../shared/realdata): each pair's screened overlap and time, and
 what the full two-cloud pipeline (no screen) makes of it, edge or not, and its time.
 
-A false rejection is a pair the full search makes an edge of and the screen refuses.
+A false rejection is a pair the full search makes an edge of and the screen refuses, in either order (the
+full search runs in one: the later scan onto the earlier).
 
     python benchmarks/bench_register_screen.py [--sets bunny,dragon] [--json OUT]
 """
@@ -21,7 +22,7 @@ sys.path.insert(0, str(REPO / "src"))
 from pointalign.io.clouds.formats import read_cloud
 from pointalign.pipeline.many_scans.pair import pair_options, prepare_scans, shared_features
 from pointalign.pipeline.many_scans.register import DEFAULT_MIN_OVERLAP, EdgeJob, register_edge, serial_runner
-from pointalign.pipeline.many_scans.screen import SCREEN_SHARE, screened_overlap
+from pointalign.pipeline.many_scans.screen import SCREEN_SHARE, screen_pair, screened_overlap
 from pointalign.pipeline.options import AlignOptions
 
 REALDATA = REPO.parent / "shared" / "realdata"
@@ -46,10 +47,13 @@ def run_set(name: str, known: dict[tuple[str, str], dict]) -> list[dict]:
                       prepared[s], prepared[t], None, matches, screen=False)  # fmt: skip
         started = time.perf_counter()
         limit = SCREEN_SHARE * DEFAULT_MIN_OVERLAP
-        overlap = screened_overlap(prepared[s], prepared[t], matches, pair, limit)
+        decided = screen_pair(prepared[s], prepared[t], matches, pair, limit)  # what register decides on
         screen_s = time.perf_counter() - started
+        overlap = screened_overlap(prepared[s], prepared[t], matches, pair, limit)
+        back = shared_features(prepared[t], prepared[s])  # the other way round (the pair given in the other order)
+        reversed_overlap = screened_overlap(prepared[t], prepared[s], back[1] if back else None, pair, limit)
         row = {"set": name, "source": paths[s].stem, "target": paths[t].stem, "screened_overlap": overlap,
-               "screen_s": screen_s}  # fmt: skip
+               "screen_s": screen_s, "screened_reversed": reversed_overlap, "screened_pair": decided}  # fmt: skip
         before = known.get((paths[s].stem, paths[t].stem))
         if before is not None:  # the full search of an earlier run (it does not depend on the screen)
             row.update({k: before[k] for k in ("full_edge", "full_kind", "full_fitness", "full_s")})
@@ -64,7 +68,9 @@ def run_set(name: str, known: dict[tuple[str, str], dict]) -> list[dict]:
 
 def summary(rows: list[dict]) -> None:
     limit = SCREEN_SHARE * DEFAULT_MIN_OVERLAP
-    refuse = [r for r in rows if r["screened_overlap"] is not None and r["screened_overlap"] < limit]
+    refuse = [r for r in rows if r["screened_pair"] is not None and r["screened_pair"] < limit]
+    one_way = [r for r in rows if min(r["screened_overlap"], r["screened_reversed"]) < limit]
+    print(f"one order only (either): screened out {len(one_way)}, false {sum(r['full_edge'] for r in one_way)}")
     edges = [r for r in rows if r["full_edge"]]
     false = [r for r in refuse if r["full_edge"]]
     good = sorted(r["full_s"] for r in edges)
@@ -76,7 +82,7 @@ def summary(rows: list[dict]) -> None:
               f"their full search median {sorted(r['full_s'] for r in refuse)[len(refuse) // 2]:.2f} s")  # fmt: skip
     for r in false:
         print("FALSE REJECTION", r)
-    lowest = min((r["screened_overlap"] for r in edges if r["screened_overlap"] is not None), default=None)
+    lowest = min((r["screened_pair"] for r in edges), default=None)
     print(f"lowest screened overlap of a full-search edge: {lowest}")
 
 

@@ -164,3 +164,37 @@ def test_sequential_sweep_with_a_wrong_initial_pose_is_corrected(cli, tmp_path):
     assert doc["pairs"]["rule"].startswith("sequential, window 1; ")
     for name, (degrees, metres) in _errors(doc, truth).items():
         assert degrees < 1.0 and metres < 0.002, name
+
+
+@pytest.mark.slow
+def test_shuffled_dragon_whose_candidates_miss_the_bridges_connects_and_a_bunny_scan_stays_out(cli):
+    """Issue #23's case in small: the candidates (each scan's nearest by shape) leave the dragon in two groups
+    ({0, 24, 48} and {72, 96}); a pair that joins them is registered before anything is called disconnected,
+    and the bunny scan among them (the negative control) is tried against every group and left out."""
+    order = ["dragonStandRight_72", "dragonStandRight_0", "dragonStandRight_96", "dragonStandRight_24"]
+    scans = [DRAGON / f"{n}.ply" for n in order[:3]] + [BUNNY / "bun000.ply"]
+    scans += [DRAGON / f"{n}.ply" for n in (*order[3:], "dragonStandRight_48")]
+    run = cli("register", *scans, "--reference", "dragonStandRight_0", "--max-pairs", "2", "--window", "1",
+              "--allow-disconnected", "--json", "-q")  # fmt: skip
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    groups = {s["name"]: {s["name"]} for s in doc["scans"]}
+    for edge in doc["edges"]:
+        if edge["stage"] == "candidate":
+            joined = groups[edge["source"]] | groups[edge["target"]]
+            for name in joined:
+                groups[name] = joined
+    assert groups["dragonStandRight_0"] != groups["dragonStandRight_72"]  # the candidates alone: two groups
+    assert any(e["stage"] == "bridge" for e in doc["edges"])
+    assert doc["disconnected"] == ["bun000"]
+    assert not any("bun000" in (e["source"], e["target"]) for e in doc["edges"])
+    tried = {
+        s["source"] if s["target"] == "bun000" else s["target"]
+        for s in doc["skipped"]
+        if "bun000" in (s["source"], s["target"])
+    }
+    assert groups["dragonStandRight_0"] & tried and groups["dragonStandRight_72"] & tried  # one of each group
+    for name, (degrees, metres) in _errors(
+        {**doc, "scans": [s for s in doc["scans"] if s["pose"] is not None]}, _dragon_truth()
+    ).items():
+        assert degrees < 1.0 and metres < 0.002, name

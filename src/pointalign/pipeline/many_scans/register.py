@@ -97,14 +97,14 @@ def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float) -> Edg
         return EdgeOutcome(job.source, job.target, None, reason, kind, time.perf_counter() - started)
 
     if init is None and job.screen:
-        from .screen import SCREEN_SAMPLES, SCREEN_SHARE, screened_overlap
+        from .screen import SCREEN_SAMPLES, SCREEN_SHARE, screen_pair
 
         limit = SCREEN_SHARE * job.min_overlap
-        overlap = screened_overlap(job.source_scan, job.target_scan, job.matches, job.options, limit)
+        overlap = screen_pair(job.source_scan, job.target_scan, job.matches, job.options, limit)
         if overlap is not None and overlap < limit:
             return skipped(
-                f"screened out: the best of {SCREEN_SAMPLES} RANSAC samples on the feature matches puts "
-                f"{overlap:.1%} of the source grid near the target (below {SCREEN_SHARE:g} of --min-overlap "
+                f"screened out: the best of {SCREEN_SAMPLES} RANSAC samples on the feature matches, either way "
+                f"round, puts {overlap:.1%} of a grid near the other (below {SCREEN_SHARE:g} of --min-overlap "
                 f"{job.min_overlap:g}): no pose makes the scans overlap",
                 "screened",
             )
