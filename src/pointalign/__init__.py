@@ -7,6 +7,7 @@
     c = pointalign.check("moved.ply", "scan_b.ply")               # CheckResult: how well one lies on the other
     cloud = pointalign.read_cloud("scan.las")                     # Cloud: .points, .attributes, .info
     moved = pointalign.apply(T, cloud)                            # the cloud moved, normals turned
+    many = pointalign.register("scans/")                          # .poses: name -> Transform
 
 Also: ``estimate`` (fit with its conditioning), ``AlignOptions`` (every option of ``align``), ``Transform``,
 ``read_transform``, ``align_trajectories`` / ``TrajectoryOptions`` / ``read_trajectory`` (evo's APE and RPE),
@@ -44,6 +45,7 @@ _EXPORTS = {
     "read_cloud": ("pointalign.library", "read_cloud"),
     "check": ("pointalign.library", "check"),
     "apply": ("pointalign.library", "apply"),
+    "register": ("pointalign.library", "register"),
 }
 
 _SUBPACKAGES = ("cli", "core", "io", "pipeline", "report", "samples")
@@ -72,6 +74,7 @@ __all__ = [
     "read_cloud",
     "read_trajectory",
     "read_transform",
+    "register",
 ]
 
 if TYPE_CHECKING:
@@ -89,7 +92,7 @@ if TYPE_CHECKING:
     )
     from .io.trajectories.formats import read_trajectory
     from .io.transforms import read_transform
-    from .library import align, apply, check, fit, ransac, read_cloud
+    from .library import align, apply, check, fit, ransac, read_cloud, register
     from .pipeline.options import AlignOptions
     from .pipeline.result import AlignResult
     from .pipeline.trajectories.evaluation import TrajectoryOptions, align_trajectories

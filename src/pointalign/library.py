@@ -294,3 +294,70 @@ def apply(transform: Any, source: Any, inverse: bool = False) -> Cloud:
     if cloud.dimension != moving.dimension:
         raise InputError(f"a {moving.dimension}-D transform cannot move {cloud.dimension}-D points")
     return cloud.moved(moving.apply(cloud.points), moving.rotation)  # type: ignore[no-any-return]
+
+
+class Registered:
+    """What :func:`register` returns: ``.poses`` (scan name -> ``Transform`` into the reference scan's frame;
+    a disconnected scan has none), ``.disconnected`` (their names), ``.result`` (the pipeline's record of
+    every edge) and ``.to_dict()`` (the document ``pointalign register --json`` prints)."""
+
+    def __init__(self, result: Any) -> None:
+        from .core.transform import Transform as TransformType
+
+        self.result = result
+        posed = [s for s in result.scans if s.index in result.poses]
+        self.poses = {s.name: TransformType.from_matrix(result.poses[s.index]) for s in posed}
+        self.disconnected = [s.name for s in result.disconnected]
+
+    def to_dict(self) -> dict[str, Any]:
+        from .pipeline.many_scans.outputs import to_document
+
+        return to_document(self.result)  # type: ignore[no-any-return]
+
+    def __repr__(self) -> str:
+        return f"Registered(scans={len(self.result.scans)}, posed={len(self.poses)}, disconnected={self.disconnected})"
+
+
+@_library_boundary
+def register(
+    scans: Any,
+    reference: str | None = None,
+    pairs: str = "auto",
+    window: int = 3,
+    max_pairs: int = 45,
+    min_overlap: float = 0.25,
+    refine: bool = False,
+    seed: int = defaults.SEED,
+    max_iterations: int = 100_000,
+    nan: str = defaults.NAN,
+) -> Registered:
+    """Many scans into one frame, as ``pointalign register`` does them: ``scans`` is a list of cloud files (or
+    one folder of them), registered pairwise with verification, joined by a pose graph; ``reference`` names the
+    scan whose frame the poses are in (default: the first). A scan no verified edge reaches is listed in
+    ``.disconnected`` without a pose (the CLI's exit 1 unless --allow-disconnected)."""
+    from .pipeline.many_scans.register import register_many
+    from .pipeline.many_scans.scan_set import candidate_pairs, read_scans, scans_in
+    from .pipeline.options import AlignOptions
+
+    paths = [os.fsdecode(scans)] if _is_path(scans) else [os.fsdecode(p) for p in scans]
+    loaded = read_scans(scans_in(paths), nan)
+    index = 0
+    if reference is not None:
+        named = [s.index for s in loaded if reference in (s.name, s.cloud.info.path)]
+        if not named:
+            raise InputError(f"reference={reference!r}: no such scan (scans: {', '.join(s.name for s in loaded)})")
+        index = int(named[0])
+    candidates, rule, more = candidate_pairs(loaded, pairs, window, max_pairs)
+    options = AlignOptions(pairing="features", seed=seed, max_iterations=max_iterations)
+    found = register_many(
+        loaded,
+        candidates,
+        rule,
+        options,
+        reference=index,
+        min_overlap=min_overlap,
+        refine=refine,
+        adaptive=pairs == "auto",
+        more=more,
+    )
+    return Registered(found)

@@ -148,7 +148,7 @@ def _summary(document: dict[str, Any]) -> None:
 
 
 @cli.command("register", epilog=REGISTER_EXAMPLES, short_help="Many scans into one frame (pose graph, merged cloud).")
-@click.argument("scans", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.argument("scans", nargs=-1, required=True, type=click.Path())
 @click.option("--reference", help="The scan whose frame the poses are in (name or path; default: the first).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the merged cloud (with a scan index).")
 @click.option(
@@ -234,6 +234,7 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
         read_pairs_file,
         read_scan_manifest,
         read_scans,
+        scans_in,
     )
     from ..pipeline.options import AlignOptions
     from ..pipeline.parallel import DaskRunner, LocalRunner
@@ -246,6 +247,7 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
     check_outputs([o["output"], o["report"], poses_out if poses_json else None], o["overwrite"], inputs=inputs)
     if poses_out is not None and not poses_json and os.path.exists(poses_out) and not os.path.isdir(poses_out):
         raise InputError(f"--poses-out {poses_out}: exists and is not a folder (name a folder or a .json file)")
+    scans = tuple(scans_in(list(scans)))  # a folder stands for the clouds it holds
     loaded = read_scan_manifest(scans[0], o["nan"]) if _is_manifest(scans) else read_scans(list(scans), o["nan"])
     check_distinct_names(loaded, _file_name)
     if o["output"] is not None:  # a manifest's scans are inputs too

@@ -59,6 +59,28 @@ def check_distinct_names(scans: list[Scan], file_name: Callable[[str], str]) -> 
                 )
 
 
+def scans_in(paths: list[str]) -> list[str]:
+    """``paths`` with each folder replaced by the cloud files it holds, in name order (``register scans/``
+    is ``register scans/*.ply``); a folder with none is refused naming it."""
+    from ...io.clouds.formats import CLOUD_EXTENSIONS
+    from ...io.files import extension
+
+    found: list[str] = []
+    for path in paths:
+        if not os.path.isdir(path):
+            found.append(path)
+            continue
+        clouds = sorted(
+            os.path.join(path, name)
+            for name in os.listdir(path)
+            if os.path.isfile(os.path.join(path, name)) and extension(name) in CLOUD_EXTENSIONS
+        )
+        if not clouds:
+            raise InputError(f"{path}: a folder with no cloud files ({', '.join(CLOUD_EXTENSIONS)})")
+        found.extend(clouds)
+    return found
+
+
 def read_scans(paths: list[str], nan: str = "error") -> list[Scan]:
     if len(paths) < 2:
         raise InputError(f"register needs at least two scans, got {len(paths)}")

@@ -1,0 +1,36 @@
+"""`register DIR` takes a folder of scans, and `pointalign.register` does from Python what the command does
+(issue #24)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import pointalign
+from pointalign.core.transform import Transform, rotation_difference_deg
+
+from .conftest import SAMPLE_DATA
+
+
+def test_register_takes_a_folder(cli, tmp_path):
+    run = cli("register", SAMPLE_DATA / "scans", "--poses-out", tmp_path / "poses.json", "-q")
+    assert run.code == 0, run.err
+    document = json.loads((tmp_path / "poses.json").read_text())
+    assert document["status"] == "ok" and len(document["scans"]) == 5
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    run = cli("register", empty)
+    assert run.code == 2 and "no cloud files" in run.err
+
+
+def test_the_library_registers_a_scan_set():
+    found = pointalign.register(SAMPLE_DATA / "scans")
+    assert found.disconnected == [] and sorted(found.poses) == [f"scan_{i}" for i in range(5)]
+    for name, pose in found.poses.items():
+        truth = Transform.from_matrix(np.loadtxt(SAMPLE_DATA / "scans_truth" / f"{name}.txt"))
+        assert rotation_difference_deg(pose, truth) < 0.5, name
+    assert found.to_dict()["status"] == "ok" and "Registered(scans=5" in repr(found)
+    with pytest.raises(pointalign.InputError, match="reference='nope'"):
+        pointalign.register(SAMPLE_DATA / "scans", reference="nope")
