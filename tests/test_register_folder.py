@@ -34,3 +34,17 @@ def test_the_library_registers_a_scan_set():
     assert found.to_dict()["status"] == "ok" and "Registered(scans=5" in repr(found)
     with pytest.raises(pointalign.InputError, match="reference='nope'"):
         pointalign.register(SAMPLE_DATA / "scans", reference="nope")
+
+
+def test_the_register_report_views_have_axes_and_a_colour_key(cli, tmp_path):
+    import re
+
+    run = cli("register", SAMPLE_DATA / "scans", "--report", tmp_path / "r.html", "-q")
+    assert run.code == 0, run.err
+    page = (tmp_path / "r.html").read_text()
+    for view in ("top view (x, y)", "side view (x, z)"):
+        svg = page[page.index(f"merged cloud · {view}") :]
+        svg = svg[: svg.index("</svg>")]
+        assert "x →" in svg and re.search(r'font-size="10"[^>]*>-?0\.\d', svg)  # an axis with its ticks
+        for i in range(5):  # a swatch and a label for every scan
+            assert re.search(rf'<rect [^>]*fill="#[0-9a-f]{{6}}"/><text [^>]*>scan_{i}</text>', svg), (view, i)

@@ -10,9 +10,10 @@ from typing import Any
 import numpy as np
 
 from ..io.clouds.cloud import Cloud
+from .charts import Layer, scatter
 from .page import _html
 from .page import short as _number
-from .svg import _frame, scatter
+from .svg import _frame
 
 _PALETTE = (
     "#4c78a8",
@@ -116,11 +117,14 @@ def _graph_svg(doc: dict[str, Any], merged: Cloud | None = None, width: int = 62
             f'<text x="{x + 12:.1f}" y="{y - 8:.1f}" font-size="11" fill="#222">{escape(s["name"])}'
             f"{'' if s['connected'] else ' (not connected)'}</text>"
         )
-    body.append(
-        f'<text x="8" y="{height - 36}" font-size="11" fill="#555">nodes: scans at their centroids under their '
-        "poses (white, on the right: no pose) · colour: ICP fitness, red 0.25 to green 1</text>"
-        f'<text x="8" y="{height - 22}" font-size="11" fill="#555">thick: spanning tree · dotted grey: pruned '
-        "· dashed red: tried and refused (hover for the reason)</text>"
+    key = (  # short lines: the frame is 620 px wide, and a line past it is cut
+        "nodes: scans at their centroids under their poses (white, right: no pose)",
+        "edges: ICP fitness, red 0.25 to green 1 · thick: spanning tree",
+        "dotted grey: pruned · dashed red: tried and refused (hover: why)",
+    )
+    body.extend(
+        f'<text x="8" y="{height - 50 + 14 * i}" font-size="11" fill="#555">{escape(line)}</text>'
+        for i, line in enumerate(key)
     )
     return _frame(width, height, "".join(body), "pose graph")
 
@@ -136,8 +140,10 @@ def register_report(doc: dict[str, Any], merged: Cloud | None) -> str:
     parts.append(_graph_svg(doc, merged))
     if merged is not None and merged.count:
         index = merged.attributes["scan"]
-        layers = [
-            (merged.points[index == s["index"]], _colour(s["index"]), s["name"]) for s in doc["scans"] if s["connected"]
+        layers = [  # the report's common view: axes in data units, ticks, and a colour key of the scans
+            Layer(merged.points[index == s["index"]], _colour(s["index"]), s["name"])
+            for s in doc["scans"]
+            if s["connected"]
         ]
         parts.append(scatter(layers, (0, 1), "merged cloud · top view (x, y) by scan", width=520, height=420))
         parts.append(scatter(layers, (0, 2), "merged cloud · side view (x, z) by scan", width=520, height=420))
