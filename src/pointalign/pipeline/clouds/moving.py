@@ -42,7 +42,11 @@ def move_cloud(cloud: Cloud, transform: Transform, output_path: str, precision: 
         raise InputError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     points = transform.apply(cloud.points)
     moved = cloud.moved(points, transform.rotation)
-    crs = _crs_notes(cloud, transform, output_path) + _single_precision_note(cloud.points, points, output_path)
+    crs = (
+        tuple(cloud.extras.get("notes", ()))  # what the reader had to say (a mesh's loose vertices)
+        + _crs_notes(cloud, transform, output_path)
+        + _single_precision_note(cloud.points, points, output_path)
+    )
     dtype = cloud.coordinate_dtype
     if dtype.kind != "f" or dtype.itemsize >= 8 or extension(output_path) not in _TYPED_COORDINATES:
         return Moved(moved, crs)
