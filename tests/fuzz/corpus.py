@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .surfaces import FIFO, e57_bytes, grey_images, mutate_e57, mutate_png, trajectory_files
+
 SAMPLE_DATA = Path(__file__).resolve().parents[2] / "sample_data"
 POINTS = 150  # a small cloud: each case reads in milliseconds
 
@@ -41,6 +43,30 @@ KINDS = {
     "T.npy": "transform",
     "manifest.csv": "manifest",
     "manifest.jsonl": "manifest",
+    "scan.e57": "cloud",
+    "traj_tum.txt": "trajectory",
+    "traj_kitti.txt": "trajectory",
+    "traj_euroc.csv": "trajectory",
+    "grey.png": "image",
+    FIFO: "fifo",
+}
+# The base files before issue #25: the cases found then are numbered over these names.
+ISSUE_11_NAMES = sorted(list(KINDS)[:23])
+# The surface each base file belongs to: the rows of ``make fuzz``'s table.
+SURFACES = {
+    **dict.fromkeys(("ascii.ply", "binary.ply", "big_endian.ply"), "PLY"),
+    **dict.fromkeys(("ascii.pcd", "binary.pcd", "compressed.pcd"), "PCD"),
+    **dict.fromkeys(("cloud.xyz", "cloud.csv"), "text cloud"),
+    "cloud.npy": "NPY cloud",
+    **dict.fromkeys(("mesh.ply", "mesh.obj", "mesh.off", "mesh.stl", "mesh.glb"), "mesh"),
+    **dict.fromkeys(("cloud.las", "cloud.laz"), "LAS/LAZ"),
+    **dict.fromkeys(("pairs.csv", "pairs.npy"), "pairs"),
+    **dict.fromkeys(("T.txt", "T.json", "T.npy"), "transform"),
+    **dict.fromkeys(("manifest.csv", "manifest.jsonl"), "manifest"),
+    "scan.e57": "E57",
+    **dict.fromkeys(("traj_tum.txt", "traj_kitti.txt", "traj_euroc.csv"), "trajectory"),
+    "grey.png": "image",
+    FIFO: "FIFO",
 }
 
 # Numbers that header edits put in place of a header's numbers.
@@ -141,13 +167,18 @@ def build_corpus(folder: Path) -> dict[str, Path]:
         + json.dumps({"name": "two", "pairs": "pairs.npy", "ransac": True, "threshold": "1%", "seed": 3})
         + "\n"
     ).encode()
+    files["scan.e57"] = e57_bytes(points)
+    files.update(trajectory_files())
+    files.update(grey_images())  # grey_shifted.png: the other image of a phase case, never mutated
+    files[FIFO] = b""  # a placeholder: the case makes a named pipe
     paths = {}
     for name, data in files.items():
         path = folder / name
         path.write_bytes(data)
         paths[name] = path
-    assert set(paths) == set(KINDS), set(KINDS) ^ set(paths)
-    return paths
+    companions = {"grey_shifted.png"}
+    assert set(paths) - companions == set(KINDS), set(KINDS) ^ (set(paths) - companions)
+    return {name: path for name, path in paths.items() if name not in companions}
 
 
 _NUMBER = re.compile(rb"-?[0-9]+(?:\.[0-9]+)?(?:[eE][-+]?[0-9]+)?")
@@ -196,5 +227,8 @@ def case_data(number: int, seed: int, names: list[str], corpus: dict[str, bytes]
     """(base name, mutated bytes, mutation) of case ``number``: the same for the same seed, whatever else runs."""
     rng = random.Random(f"{seed}:{number}")
     base = names[number % len(names)]
-    data, mutation = mutate(corpus[base], rng)
+    if base == FIFO:
+        return base, b"", "named pipe"
+    special = {"scan.e57": mutate_e57, "grey.png": mutate_png}.get(base)
+    data, mutation = special(corpus[base], rng, mutate) if special else mutate(corpus[base], rng)
     return base, data, mutation

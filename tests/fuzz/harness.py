@@ -27,12 +27,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .corpus import KINDS, build_corpus, case_data
+from .corpus import KINDS, SURFACES, build_corpus, case_data
 
 REPO = Path(__file__).resolve().parents[2]
 ADDRESS_SPACE = 3 << 30  # per worker: well above what any small case needs, well below the machine
 CASE_TIMEOUT_S = 60.0  # a hang, not a slow case: the slowest clean cases take a few seconds
+FIFO_TIMEOUT_S = 10.0  # a FIFO is refused at once (stat before open): waiting on one is a hang
 CLEAN_CODES = (0, 1, 2, 3)
+# Each verdict's kind of uncleanness, the columns of the table by surface.
+UNCLEAN_KINDS = ("exit 70 / traceback", "hang / timeout", "killed / memory", "wrong, exit 0", "valid refused", "other")
 
 
 @dataclass
@@ -44,10 +47,46 @@ class Outcome:
     verdict: str  # "clean" or what was wrong
     elapsed: float
     detail: str = ""
+    args: tuple[str, ...] = ()
+
+    @property
+    def surface(self) -> str:
+        return SURFACES[self.base]
+
+
+def unclean_kind(verdict: str) -> str:
+    """The column of ``verdict`` (not 'clean') in the table by surface."""
+    if verdict == "traceback" or verdict.startswith("exit ") and verdict[5:].isdigit():
+        return "exit 70 / traceback"
+    if verdict in ("hang", "slow"):
+        return "hang / timeout"
+    if verdict.startswith("worker died"):
+        return "killed / memory"
+    if verdict.startswith("wrong"):
+        return "wrong, exit 0"
+    if verdict == "valid input refused":
+        return "valid refused"
+    return "other"
+
+
+def timeout_of(kind: str) -> float:
+    return FIFO_TIMEOUT_S if kind == "fifo" else CASE_TIMEOUT_S
 
 
 def command(kind: str, number: int, path: Path, folder: Path, corpus: Path) -> tuple[list[str], list[Path]]:
     """(CLI arguments, output paths) of a case."""
+    if kind == "fifo":  # the named pipe given as a cloud to info, as a cloud to align, as a trajectory
+        if number % 3 == 0:
+            return ["info", str(path)], []
+        other = corpus / ("cloud.xyz" if number % 3 == 1 else "traj_tum.txt")
+        out = folder / "T_out.txt"
+        return ["align", str(path), str(other), "-t", str(out), "-q"], [out]
+    if kind == "trajectory":  # the mutated estimate against its unmutated self
+        out = folder / "T_out.json"
+        return ["align", str(path), str(corpus / path.name.removeprefix("fuzz_")), "-t", str(out), "-q"], [out]
+    if kind == "image":
+        out = folder / "T_out.txt"
+        return ["align", str(path), str(corpus / "grey_shifted.png"), "--pairing", "phase", "-t", str(out), "-q"], [out]
     if kind == "cloud":
         if number % 3 == 0:
             return ["info", "--json", str(path)], []
@@ -82,12 +121,21 @@ def run_in_process(args: list[str]) -> tuple[int, str, str]:
     return code, out.getvalue(), err.getvalue()
 
 
-def judge(kind: str, path: Path, folder: Path, outputs: list[Path], code: int, err: str, elapsed: float) -> str:
-    """'clean', or what the run did wrong."""
+def judge(
+    kind: str, path: Path, folder: Path, outputs: list[Path], code: int, err: str, elapsed: float, valid: bool = False
+) -> str:
+    """'clean', or what the run did wrong; ``valid``: the case's file is its unmutated seed (it must be read,
+    never refused as bad input)."""
     if code not in CLEAN_CODES:
         return f"exit {code}"
     if "Traceback" in err:
         return "traceback"
+    if valid and code == 2:  # exit 1 (a pair that does not register) reads the file and is right
+        return "valid input refused"
+    if kind == "fifo" and code != 2:
+        return f"wrong: a FIFO given, exit {code}"
+    if code == 0 and any(not o.exists() or o.stat().st_size == 0 for o in outputs):
+        return "wrong: exit 0 without its output"
     if code == 2 and kind != "manifest" and str(path) not in err and not any(str(o) in err for o in outputs):
         return "exit 2 without naming the file"
     left = [p for p in os.listdir(folder) if p.startswith(".pointalign-")]
@@ -95,24 +143,39 @@ def judge(kind: str, path: Path, folder: Path, outputs: list[Path], code: int, e
         return f"temporary file left: {left[0]}"
     if code not in (0, 3) and any(o.exists() for o in outputs):
         return "output left by a failed run"
-    if elapsed > CASE_TIMEOUT_S:
+    if elapsed > timeout_of(kind):
         return "slow"
     return "clean"
 
 
-def prepare(number: int, seed: int, names: list[str], corpus: dict[str, bytes], corpus_dir: Path, root: Path):
-    """Write case ``number``'s file into a folder of its own; (base, mutation, kind, path, folder, args, outputs)."""
+def prepare(
+    number: int, seed: int, names: list[str], corpus: dict[str, bytes], corpus_dir: Path, root: Path, mutated=True
+):
+    """Write case ``number``'s file into a folder of its own; (base, mutation, kind, path, folder, args, outputs).
+    Not ``mutated``: the base file as it is (its valid seed)."""
     base, data, mutation = case_data(number, seed, names, corpus)
+    if not mutated:
+        data, mutation = corpus[base], "none"
     folder = root / f"case{number}"
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / ("fuzz_" + base)
-    path.write_bytes(data)
     kind = KINDS[base]
+    if kind == "fifo":  # named as what each command expects: a cloud, a cloud, a trajectory
+        path = folder / ("fuzz_pipe" + (".ply", ".xyz", ".txt")[number % 3])
+        if not path.exists():
+            os.mkfifo(path)
+    else:
+        path = folder / ("fuzz_" + base)
+        path.write_bytes(data)
     if kind == "manifest":  # the rows' files, beside the manifest
         for name in ("pairs.csv", "pairs.npy"):
             shutil.copyfile(corpus_dir / name, folder / name)
     args, outputs = command(kind, number, path, folder, corpus_dir)
     return base, mutation, kind, path, folder, args, outputs
+
+
+def is_seed(base: str, data: bytes, corpus: dict[str, bytes]) -> bool:
+    """Whether a mutation left the file as it was (a FIFO never is a valid file)."""
+    return KINDS[base] != "fifo" and data == corpus[base]
 
 
 # -- the worker process -----------------------------------------------------------------------------------------
@@ -185,30 +248,36 @@ def run_cases(numbers: list[int], seed: int, root: Path, jobs: int = 1, progress
                     worker.process.stdin.flush()
                     busy[slot] = (number, prepared, time.monotonic())
             streams = {workers[s].process.stdout: s for s in busy}  # type: ignore[union-attr]
-            deadline = min(started + CASE_TIMEOUT_S for _, _, started in busy.values())
+            deadline = min(started + timeout_of(p[2]) for _, p, started in busy.values())
             ready, _, _ = select.select(list(streams), [], [], max(0.0, deadline - time.monotonic()))
             now = time.monotonic()
             for slot, (number, prepared, started) in list(busy.items()):
                 worker = workers[slot]
                 assert worker is not None and worker.process.stdout is not None
-                base, mutation, kind, path, folder, _, outputs = prepared
+                base, mutation, kind, path, folder, args, outputs = prepared
+                shown = tuple(a.replace(str(root), "$CASES") for a in args)
                 if worker.process.stdout in ready:
                     line = worker.process.stdout.readline()
                     if line:
                         answer = json.loads(line)
-                        verdict = judge(kind, path, folder, outputs, answer["code"], answer["err"], answer["elapsed"])
-                        detail = answer["err"].strip().splitlines()[-1][:300] if answer["err"].strip() else ""
+                        valid = is_seed(base, path.read_bytes() if kind != "fifo" else b"", corpus)
+                        verdict = judge(
+                            kind, path, folder, outputs, answer["code"], answer["err"], answer["elapsed"], valid
+                        )
+                        lines = answer["err"].strip().splitlines()
+                        detail = lines[0][:300] if lines else ""
                         outcomes[number] = Outcome(
-                            number, base, mutation, answer["code"], verdict, answer["elapsed"], detail
+                            number, base, mutation, answer["code"], verdict, answer["elapsed"], detail, shown
                         )
                     else:
                         code = worker.process.wait()
-                        outcomes[number] = Outcome(number, base, mutation, None, f"worker died ({code})", now - started)
+                        verdict = f"worker died ({code})"
+                        outcomes[number] = Outcome(number, base, mutation, None, verdict, now - started, "", shown)
                         workers[slot] = None
-                elif now - started >= CASE_TIMEOUT_S:
+                elif now - started >= timeout_of(kind):
                     worker.stop()
                     workers[slot] = None
-                    outcomes[number] = Outcome(number, base, mutation, None, "hang", now - started)
+                    outcomes[number] = Outcome(number, base, mutation, None, "hang", now - started, "", shown)
                 else:
                     continue
                 del busy[slot]
@@ -235,11 +304,28 @@ def table(outcomes: list[Outcome]) -> str:
         + (", ".join(f"{n} {v}" for v, n in other.most_common()) or "none")
         + " |"
     )
+    lines += ["", surface_table(outcomes)]
     by_base = Counter((o.base, o.verdict == "clean") for o in outcomes)
     lines += ["", "| base file | cases | clean |", "|---|---|---|"]
     for base in sorted({o.base for o in outcomes}):
         total = by_base[(base, True)] + by_base[(base, False)]
         lines.append(f"| {base} | {total} | {by_base[(base, True)]} |")
+    return "\n".join(lines)
+
+
+def surface_table(outcomes: list[Outcome]) -> str:
+    """Cases, clean and unclean by kind for each surface (the order of SURFACES), then the total."""
+    surfaces = list(dict.fromkeys(SURFACES.values()))
+    header = ["surface", "cases", "clean", *UNCLEAN_KINDS]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for name in [*surfaces, "total"]:
+        chosen = [o for o in outcomes if name in ("total", o.surface)]
+        if not chosen and name != "total":
+            continue
+        kinds = Counter(unclean_kind(o.verdict) for o in chosen if o.verdict != "clean")
+        clean = sum(o.verdict == "clean" for o in chosen)
+        cells = [name, str(len(chosen)), str(clean), *(str(kinds[k]) for k in UNCLEAN_KINDS)]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -27,9 +27,13 @@ def main() -> int:
     outcomes = run_cases(list(range(args.cases)), args.seed, root, args.jobs, progress=True)
     print(table(outcomes))
     unclean = [o for o in outcomes if o.verdict != "clean"]
-    for o in unclean[:50]:
-        print(f"case {o.number} ({o.base}, {o.mutation}): {o.verdict}; {o.detail}")
-    print(f"\n{len(outcomes)} cases in {time.monotonic() - start:.0f} s, seed {args.seed}; cases in {root}")
+    if unclean:
+        print("\nReproducers (the unclean cases stay in $CASES; rerun a command with pointalign):")
+    for o in unclean[:80]:
+        command = "pointalign " + " ".join(o.args)
+        print(f"- case {o.number} [{o.surface}] {o.base}, {o.mutation}: {o.verdict} (exit {o.code}); `{command}`")
+        print(f"  stderr: {o.detail or '(none)'}")
+    print(f"\n{len(outcomes)} cases in {time.monotonic() - start:.0f} s, seed {args.seed}; $CASES = {root}")
     return 1 if unclean else 0
 
 

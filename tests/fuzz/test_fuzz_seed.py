@@ -10,13 +10,14 @@ import signal
 
 import pytest
 
-from .corpus import KINDS, build_corpus
-from .harness import judge, prepare, run_cases
+from .corpus import ISSUE_11_NAMES, KINDS, SURFACES, build_corpus
+from .harness import judge, prepare, run_cases, surface_table
+from .surfaces import FIFO
 
 SEED = 0
 PER_BASE = 4
 NAMES = sorted(KINDS)
-# Cases that found defects once (seed, number): they stay in the quick set.
+# Cases that found defects once (seed, number), numbered over the base files of the time: they stay in the quick set.
 FOUND = [(0, 5), (0, 109), (0, 560), (1, 124), (1, 677), (23, 6092), (23, 6645), (23, 7911), (31, 2383)]
 
 
@@ -30,22 +31,50 @@ def _alarm(signum, frame):
     raise TimeoutError("the case ran past its alarm")
 
 
-@pytest.mark.parametrize(
-    ("seed", "number"), [(SEED, n) for n in range(PER_BASE * len(NAMES))] + FOUND, ids=lambda v: str(v)
-)
-def test_mutated_file_gives_a_clean_outcome(cli, corpus, tmp_path, monkeypatch, seed, number):
-    folder, data = corpus
-    base, mutation, kind, path, case_folder, args, outputs = prepare(number, seed, NAMES, data, folder, tmp_path)
+def _run(cli, case_folder, monkeypatch, args, seconds=60):
     monkeypatch.chdir(case_folder)
     previous = signal.signal(signal.SIGALRM, _alarm)
-    signal.alarm(60)
+    signal.alarm(seconds)
     try:
-        run = cli(*args)
+        return cli(*args)
     finally:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, previous)
+
+
+CASES = [(SEED, n, NAMES) for n in range(PER_BASE * len(NAMES))] + [(s, n, ISSUE_11_NAMES) for s, n in FOUND]
+
+
+@pytest.mark.parametrize(("seed", "number", "names"), CASES, ids=[f"{s}-{n}" for s, n, _ in CASES])
+def test_mutated_file_gives_a_clean_outcome(cli, corpus, tmp_path, monkeypatch, seed, number, names):
+    folder, data = corpus
+    base, mutation, kind, path, case_folder, args, outputs = prepare(number, seed, names, data, folder, tmp_path)
+    run = _run(cli, case_folder, monkeypatch, args)
     verdict = judge(kind, path, case_folder, outputs, run.code, run.err, 0.0)
     assert verdict == "clean", f"{base} ({mutation}): {verdict}: {run.err[-600:]}"
+
+
+@pytest.mark.parametrize("base", [n for n in NAMES if n != FIFO])
+def test_every_valid_seed_is_accepted(cli, corpus, tmp_path, monkeypatch, base):
+    """Each base file unmutated, through its case's command: read, not refused (exit 2 is 'valid input refused')."""
+    folder, data = corpus
+    number = NAMES.index(base)  # the first case of this base
+    prepared = prepare(number, SEED, NAMES, data, folder, tmp_path, mutated=False)
+    _, _, kind, path, case_folder, args, outputs = prepared
+    run = _run(cli, case_folder, monkeypatch, args)
+    verdict = judge(kind, path, case_folder, outputs, run.code, run.err, 0.0, valid=True)
+    assert verdict == "clean", f"{base}: {verdict}: {run.err[-600:]}"
+
+
+@pytest.mark.parametrize("use", [0, 1, 2], ids=["info", "align-cloud", "align-trajectory"])
+def test_a_fifo_case_is_refused_at_once(cli, corpus, tmp_path, monkeypatch, use):
+    folder, data = corpus
+    number = NAMES.index(FIFO) + use * len(NAMES)  # number % 3 picks the command; len(NAMES) is not a multiple of 3
+    number = next(n for n in range(number, number + 3 * len(NAMES), len(NAMES)) if n % 3 == use)
+    _, _, kind, path, case_folder, args, outputs = prepare(number, SEED, NAMES, data, folder, tmp_path)
+    run = _run(cli, case_folder, monkeypatch, args, seconds=20)
+    assert judge(kind, path, case_folder, outputs, run.code, run.err, 0.0) == "clean", run.err
+    assert "FIFO" in run.err, run.err
 
 
 def test_worker_processes_bound_memory_and_time(tmp_path):
@@ -54,6 +83,8 @@ def test_worker_processes_bound_memory_and_time(tmp_path):
     outcomes = run_cases(numbers, SEED, tmp_path, jobs=2)
     assert [o.verdict for o in outcomes] == ["clean"] * len(numbers), [o for o in outcomes if o.verdict != "clean"]
     assert not [p for p in os.listdir(tmp_path) if p.startswith("case")]  # clean cases leave nothing
+    rows = {line.split(" | ")[0].lstrip("| ") for line in surface_table(outcomes).splitlines()[2:]}
+    assert rows == {*SURFACES.values(), "total"}  # every surface by name, E57, trajectory, image and FIFO with them
 
 
 def test_judge_flags_what_is_not_clean(tmp_path):
@@ -66,3 +97,11 @@ def test_judge_flags_what_is_not_clean(tmp_path):
     assert judge("cloud", path, tmp_path, [out], 2, f"{path}: bad", 0.1) == "output left by a failed run"
     (tmp_path / ".pointalign-abc").write_text("")
     assert judge("cloud", path, tmp_path, [], 0, "", 0.1).startswith("temporary file left")
+
+
+def test_judge_flags_a_valid_file_refused_and_a_silent_success(tmp_path):
+    path, out = tmp_path / "f.png", tmp_path / "T.txt"
+    assert judge("image", path, tmp_path, [out], 2, f"{path}: bad", 0.1, valid=True) == "valid input refused"
+    assert judge("image", path, tmp_path, [out], 0, "", 0.1) == "wrong: exit 0 without its output"
+    assert judge("fifo", path, tmp_path, [], 0, "", 0.1) == "wrong: a FIFO given, exit 0"
+    assert judge("fifo", path, tmp_path, [], 2, f"{path}: not a regular file (FIFO)", 11.0) == "slow"
