@@ -102,6 +102,13 @@ def open_regular(path: str):  # type: ignore[no-untyped-def]
     return os.fdopen(fd, "rb")
 
 
+def read_head(path: str, size: int) -> bytes:
+    """The first ``size`` bytes of the file at ``path``, with ``open_regular``'s refusals (a sniffer that read
+    a FIFO with ``open`` would block for ever, before any reader could refuse it)."""
+    with open_regular(path) as handle:
+        return handle.read(size)
+
+
 def read_bytes(path: str) -> tuple[bytes, Digest]:
     """The whole file and its SHA-256; InputError (naming the file) when it cannot be read or is not a
     regular file. ``-`` is standard input."""

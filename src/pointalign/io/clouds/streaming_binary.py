@@ -10,6 +10,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from ...errors import InputError
+from ..files import open_regular
 from . import pcd, ply
 from .cloud import Cloud
 from .streaming_types import CloudStream, FileDigest, NotStreamable
@@ -20,7 +21,7 @@ _HEAD_BYTES = 1 << 16
 def _head(path: str, ends: bytes) -> bytes:
     """The file's first bytes, up to and including the line that starts with ``ends`` (the header)."""
     size = 0
-    with open(path, "rb") as handle:
+    with open_regular(path) as handle:
         head = b""
         while True:
             block = handle.read(_HEAD_BYTES)

@@ -18,6 +18,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from ...errors import InputError
+from ..files import open_regular
 from .cloud import Cloud
 from .las import _laspy
 from .las_guard import _limit, check_las_header, is_compressed
@@ -116,7 +117,7 @@ def open_las_stream(path: str) -> LasStream:
     laspy = _laspy()
     kind = os.path.splitext(path)[1].lstrip(".").upper()
     size = os.path.getsize(path)
-    with open(path, "rb") as handle:
+    with open_regular(path) as handle:
         if size == 0:
             raise InputError(f"{path}: the file is empty")
         with mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ) as data:

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from ...errors import InputError
-from ..files import COORDINATE_LIMIT, InputInfo
+from ..files import COORDINATE_LIMIT, InputInfo, open_regular
 from .cloud import Cloud
 
 
@@ -26,7 +26,7 @@ class FileDigest:
     def __init__(self, path: str) -> None:
         self.path = path
         self._hexdigest: str | None = None
-        self._error: OSError | None = None
+        self._error: Exception | None = None
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._started = False
 
@@ -39,10 +39,13 @@ class FileDigest:
     def _run(self) -> None:
         digest = hashlib.sha256()
         try:
-            with open(self.path, "rb") as handle:
+            with open_regular(self.path) as handle:
                 while block := handle.read(self._BLOCK):
                     digest.update(block)
         except OSError as exc:
+            self._error = InputError(f"{self.path}: cannot read ({exc.strerror or exc})")
+            return
+        except InputError as exc:
             self._error = exc
             return
         self._hexdigest = digest.hexdigest()
@@ -51,7 +54,7 @@ class FileDigest:
         self.start()
         self._thread.join()
         if self._error is not None:
-            raise InputError(f"{self.path}: cannot read ({self._error.strerror or self._error})")
+            raise self._error
         assert self._hexdigest is not None
         return self._hexdigest
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from ...errors import InputError
+from ..files import read_head
+
 _HEADER_BYTES = 4096  # a PCD header is a dozen short lines
 
 
@@ -12,9 +15,8 @@ def pcd_viewpoint(path: str) -> str | None:
     if not str(path).lower().endswith(".pcd"):
         return None
     try:
-        with open(path, "rb") as handle:
-            head = handle.read(_HEADER_BYTES).decode("ascii", errors="replace")
-    except OSError:
+        head = read_head(path, _HEADER_BYTES).decode("ascii", errors="replace")
+    except InputError:
         return None
     for line in head.splitlines():
         parts = line.split()

@@ -20,7 +20,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ...errors import InputError
-from ..files import InputInfo, read_bytes
+from ..files import COORDINATE_LIMIT, InputInfo, read_bytes, read_head
+from ..text_table import MAX_COLUMNS
 from .extensions import TRAJECTORY_EXTENSIONS as _TRAJECTORY_EXTENSIONS
 
 FORMATS = ("tum", "kitti", "euroc")
@@ -32,6 +33,7 @@ LAYOUTS = {
 EUROC_HEADER = "#timestamp [ns],p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],q_RS_w [],q_RS_x [],q_RS_y [],q_RS_z []"
 _SNIFF_TOLERANCE = 1e-2  # a unit quaternion / orthonormal 3x3 as printed with a few digits
 _ROTATION_TOLERANCE = 1e-2  # KITTI rotation blocks further than this from orthonormal are refused
+MAX_LINE_BYTES = 1 << 20  # a pose line is a few hundred bytes; one of a megabyte is damage (or not a trajectory)
 
 
 @dataclass(frozen=True)
@@ -197,9 +199,8 @@ def sniff_trajectory(path: str) -> str | None:
     if ext not in _TRAJECTORY_EXTENSIONS:
         return None
     try:
-        with open(path, "rb") as handle:
-            head = handle.read(65536)
-    except OSError:
+        head = read_head(path, 65536)
+    except InputError:  # missing, or not a regular file: the reader that follows says so
         return None
     if b"\0" in head:
         return None
@@ -242,25 +243,68 @@ def _careful_table(
     expected: int | None,
     names: tuple[str, ...],
 ) -> np.ndarray:
-    """The table, cell by cell: the first wrong row count or cell is an InputError naming line and column."""
-    split = [_split(line, delimiter) for line in rows]
-    counts = np.fromiter((len(c) for c in split), dtype=np.int64, count=len(split))
+    """The table, line by line: the first wrong row count or cell is an InputError naming line and column
+    (one line's cells at a time, so that a damaged file costs no more than its table)."""
     width = len(LAYOUTS[fmt])
-    want = expected if expected is not None else (width if fmt != "euroc" else int(counts[0]))
+    want = expected if expected is not None else (width if fmt != "euroc" else len(_split(rows[0], delimiter)))
     if fmt == "euroc" and want < width:
         raise InputError(f"{path}: line {numbers[0]}: an EuRoC row has at least 8 values, found {want}")
-    wrong = np.flatnonzero(counts != want)
-    if wrong.size:
-        k = int(wrong[0])
-        what = "the header's" if expected is not None else ("the first row's" if fmt == "euroc" else fmt.upper())
-        detail = f": {' '.join(LAYOUTS[fmt])}" if fmt == "tum" and expected is None else ""
-        raise InputError(
-            f"{path}: line {numbers[k]}: expected {want} values ({what} layout{detail}), found {counts[k]}"
-        )
-    for number, cells in zip(numbers.tolist(), split, strict=True):
-        if _floats(cells) is None:
+    _check_width(path, int(numbers[0]), want)
+    table = np.empty((len(rows), want))
+    for k, (number, line) in enumerate(zip(numbers.tolist(), rows, strict=True)):
+        cells = _split(line, delimiter)
+        if len(cells) != want:
+            what = "the header's" if expected is not None else ("the first row's" if fmt == "euroc" else fmt.upper())
+            detail = f": {' '.join(LAYOUTS[fmt])}" if fmt == "tum" and expected is None else ""
+            raise InputError(
+                f"{path}: line {number}: expected {want} values ({what} layout{detail}), found {len(cells)}"
+            )
+        values = _floats(cells)
+        if values is None:
             raise _bad_cell(path, number, cells, names)
-    return np.array(split, dtype=np.float64)
+        table[k] = values
+    return table
+
+
+def _check_width(path: str, line: int, cells: int) -> None:
+    if cells > MAX_COLUMNS:
+        raise InputError(f"{path}: line {line}: {cells} values, more than the {MAX_COLUMNS} columns a table may have")
+
+
+def _check_line_lengths(path: str, data: bytes) -> None:
+    """Refuse a line longer than MAX_LINE_BYTES before the text is split into lines and cells (a 100 MB
+    line would cost gigabytes of cells before any row count is compared)."""
+    if len(data) <= MAX_LINE_BYTES:
+        return
+    ends = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n"))
+    lengths = np.diff(np.concatenate([[-1], ends, [len(data)]])) - 1
+    long = np.flatnonzero(lengths > MAX_LINE_BYTES)
+    if long.size:
+        raise InputError(
+            f"{path}: line {int(long[0]) + 1}: longer than {MAX_LINE_BYTES} bytes "
+            f"({int(lengths[long[0]])}): not a trajectory line"
+        )
+
+
+def _check_magnitudes(
+    path: str,
+    core: np.ndarray,
+    numbers: np.ndarray,
+    rows: list[str],
+    delimiter: str | None,
+    picked: list[int],
+    names: tuple[str, ...],
+) -> None:
+    """Refuse a value beyond ±COORDINATE_LIMIT, naming its line and column: a position of 1e200 overflows
+    every sum of squares (and a quaternion of 1e200 its norm), so it is damage, not data."""
+    big = np.abs(core) > COORDINATE_LIMIT
+    if not big.any():
+        return
+    k = int(np.flatnonzero(big.any(axis=1))[0])
+    column = picked[int(np.flatnonzero(big[k])[0])]
+    label = f"column {column + 1}" + (f" ({names[column]})" if column < len(names) else "")
+    cell = _split(rows[k], delimiter)[column]
+    raise InputError(f"{path}: line {numbers[k]}, {label}: {cell!r} is beyond ±{COORDINATE_LIMIT:g}: damaged data")
 
 
 def _bad_cell(path: str, line: int, cells: list[str], names: tuple[str, ...] | None) -> InputError:
@@ -333,9 +377,8 @@ def _resolve_columns(path: str, columns: tuple[str, ...], names: list[str], fmt:
 def header_names(path: str) -> list[str]:
     """The cells of the first non-empty line (a leading # removed), lower-cased; [] when unreadable."""
     try:
-        with open(path, "rb") as handle:
-            head = handle.read(65536).decode("utf-8-sig", errors="replace")
-    except OSError:
+        head = read_head(path, 65536).decode("utf-8-sig", errors="replace")
+    except InputError:
         return []
     first = next((line.strip() for line in head.splitlines() if line.strip()), "")
     return [c.strip().lower() for c in re.split(r"[,;\t]|\s+", first.lstrip("#").strip()) if c.strip()]
@@ -354,6 +397,7 @@ def read_trajectory(
     data, digest = read_bytes(path)
     if b"\0" in data[:65536]:
         raise InputError(f"{path}: not a text file (binary data)")
+    _check_line_lengths(path, data)
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -388,7 +432,12 @@ def read_trajectory(
         picked = list(range(width))
         expected = len(names) if names else None
     label_names = tuple(names) if names else layout
-    table = _fast_table(rows, delimiter, expected if expected is not None else (None if fmt == "euroc" else width))
+    fast = expected if expected is not None else (None if fmt == "euroc" else width)
+    # numpy's parser sizes its table by the first row: a first row of the wrong width (or of more than
+    # MAX_COLUMNS) goes to the careful path, which names it, before numpy allocates rows × its width
+    cells = len(_split(rows[0], delimiter))
+    wrong = cells != fast if fast is not None else cells > MAX_COLUMNS
+    table = None if wrong else _fast_table(rows, delimiter, fast)
     if table is None:
         table = _careful_table(path, fmt, rows, numbers, delimiter, expected, label_names)
     if fmt == "euroc" and table.shape[1] < width:
@@ -406,6 +455,7 @@ def read_trajectory(
         rows = [rows[i] for i in keep.tolist()]
         if core.shape[0] == 0:
             raise InputError(f"{path}: no poses left after dropping rows with NaN/Inf")
+    _check_magnitudes(path, core, numbers, rows, delimiter, picked, label_names)
     info = InputInfo(path, fmt, int(core.shape[0]), digest.hexdigest())
     if fmt == "kitti":
         matrices = core.reshape(-1, 3, 4)

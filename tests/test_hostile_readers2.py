@@ -1,0 +1,138 @@
+"""Hostile input II (issue #25), the readers: E57, trajectories, FIFOs, images, meshes and PTS, the library's
+arrays. Every case is exit 2 naming the file (and the line, column or scan), within bounded time and memory."""
+
+from __future__ import annotations
+
+import ast
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from .conftest import REPO, SAMPLE_DATA
+
+GROUNDTRUTH = SAMPLE_DATA / "trajectory_groundtruth.txt"
+ESTIMATE = SAMPLE_DATA / "trajectory_estimate.txt"
+
+
+def _process(*args: object, timeout: float = 60, limit_bytes: int | None = None) -> subprocess.CompletedProcess:
+    """``python -m pointalign`` in its own process, killed after ``timeout`` s (a regression that hangs fails
+    the test instead of hanging it), optionally under an address-space limit."""
+
+    def limit() -> None:
+        if limit_bytes is not None:
+            import resource
+
+            resource.setrlimit(resource.RLIMIT_AS, (limit_bytes, limit_bytes))
+
+    return subprocess.run(
+        [sys.executable, "-m", "pointalign", *[str(a) for a in args]],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        preexec_fn=limit,
+    )
+
+
+# -- FIFOs: one check where every reader opens a file -----------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "use",
+    ["trajectory", "trajectory-second", "cloud", "info"],
+)
+def test_a_fifo_is_refused_not_waited_on(tmp_path, use):
+    fifo = tmp_path / {"trajectory": "est.txt", "trajectory-second": "gt.tum", "cloud": "c.csv", "info": "f.txt"}[use]
+    os.mkfifo(fifo)  # no writer: a plain open() blocks for ever
+    args = {
+        "trajectory": ("align", fifo, GROUNDTRUTH),
+        "trajectory-second": ("align", ESTIMATE, fifo),
+        "cloud": ("align", fifo, SAMPLE_DATA / "scan_a.ply"),
+        "info": ("info", fifo),
+    }[use]
+    run = _process(*args, timeout=30)
+    assert run.returncode == 2, run.stderr
+    assert f"{fifo}: not a regular file (FIFO)" in run.stderr, run.stderr
+
+
+def test_no_reader_opens_an_input_with_plain_open():
+    """Inputs are opened by io.files.open_regular (through read_bytes, read_head): a builtin ``open`` for reading
+    elsewhere would block on a FIFO. Writers open their own temporary files, which is allowed."""
+    offenders = []
+    for path in (REPO / "src" / "pointalign").rglob("*.py"):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "open"):
+                continue
+            mode = node.args[1] if len(node.args) > 1 else next((k.value for k in node.keywords if k.arg == "mode"), None)
+            writes = isinstance(mode, ast.Constant) and any(c in str(mode.value) for c in "wax+")
+            own_temporary = isinstance(node.args[0], ast.Name) and node.args[0].id == "temporary"
+            if not writes and not own_temporary:
+                offenders.append(f"{path.relative_to(REPO)}:{node.lineno}")
+    known = {"src/pointalign/cli/register_command.py"}  # --init-poses: issue #25's companions half
+    assert [o for o in offenders if o.split(":")[0] not in known] == []
+
+
+# -- trajectories ----------------------------------------------------------------------------------------------
+
+
+def _edited(tmp_path: Path, name: str, row: int, column: int, value: str, source: Path = ESTIMATE) -> Path:
+    """``source`` with the cell at data row ``row`` (0-based), ``column`` (0-based) replaced by ``value``."""
+    lines = source.read_text().splitlines()
+    data = [k for k, line in enumerate(lines) if line.strip() and not line.startswith("#")]
+    cells = lines[data[row]].split()
+    cells[column] = value
+    lines[data[row]] = " ".join(cells)
+    path = tmp_path / name
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_a_100_mb_line_is_refused_before_it_is_split(tmp_path):
+    path = tmp_path / "long.txt"
+    first = GROUNDTRUTH.read_text().splitlines()[1]
+    with open(path, "w") as handle:
+        handle.write(first + "\n" + "1 " * 50_000_000 + "\n")
+    run = _process("align", path, GROUNDTRUTH, limit_bytes=1 << 30)  # today: 2 GB of cells
+    assert run.returncode == 2, run.stderr[-2000:]
+    assert f"{path}: line 2: longer than 1048576 bytes" in run.stderr, run.stderr[-2000:]
+
+
+@pytest.mark.parametrize(("column", "value", "label"), [(1, "1e308", "tx"), (3, "1e200", "tz"), (2, "-1e200", "ty")])
+def test_huge_positions_name_file_line_and_column(cli, tmp_path, column, value, label):
+    path = _edited(tmp_path, "est.txt", 4, column, value)
+    run = cli("align", path, GROUNDTRUTH)
+    assert run.code == 2, run.err
+    assert f"{path}: line 6, column {column + 1} ({label}): '{value}' is beyond" in run.err, run.err
+
+
+def test_huge_kitti_translation_names_file_line_and_column(cli, tmp_path):
+    rows = [[1, 0, 0, float(i), 0, 1, 0, 0.5 * i, 0, 0, 1, 0] for i in range(40)]
+    good = tmp_path / "gt.kitti"
+    good.write_text("\n".join(" ".join(repr(float(v)) for v in row) for row in rows) + "\n")
+    rows[25][7] = "1e308"  # type: ignore[call-overload]
+    bad = tmp_path / "est.kitti"
+    bad.write_text("\n".join(" ".join(str(v) for v in row) for row in rows) + "\n")
+    run = cli("align", bad, good)
+    assert run.code == 2, run.err
+    assert f"{bad}: line 26, column 8 (t1): '1e308' is beyond" in run.err, run.err
+
+
+def test_huge_quaternions_are_refused_without_overflow_warnings(tmp_path):
+    """Decided: a quaternion component beyond ±1e50 (the coordinates' limit) is damage, refused with its place,
+    rather than normalised into an orientation nobody wrote."""
+    path = _edited(tmp_path, "est.txt", 30, 5, "1e200")  # after the sniffed lines: the reader must catch it
+    for extra in ((), ("--format", "tum")):
+        run = _process("align", path, GROUNDTRUTH, "--ape-part", "rotation", *extra)
+        assert run.returncode == 2, run.stderr
+        assert f"{path}: line 32, column 6 (qy): '1e200' is beyond" in run.stderr, run.stderr
+        assert "Warning" not in run.stderr and "overflow" not in run.stderr, run.stderr
+
+
+def test_large_but_sane_values_still_read(cli, tmp_path):
+    path = _edited(tmp_path, "est.txt", 4, 1, "1e49")  # within the limit: read (and a poor fit, exit 0 or 3)
+    run = cli("info", path, "--json")
+    assert run.code == 0, run.err
