@@ -9,7 +9,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from .conftest import REPO, SAMPLE_DATA
@@ -67,7 +66,9 @@ def test_no_reader_opens_an_input_with_plain_open():
         for node in ast.walk(tree):
             if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "open"):
                 continue
-            mode = node.args[1] if len(node.args) > 1 else next((k.value for k in node.keywords if k.arg == "mode"), None)
+            mode = (
+                node.args[1] if len(node.args) > 1 else next((k.value for k in node.keywords if k.arg == "mode"), None)
+            )
             writes = isinstance(mode, ast.Constant) and any(c in str(mode.value) for c in "wax+")
             own_temporary = isinstance(node.args[0], ast.Name) and node.args[0].id == "temporary"
             if not writes and not own_temporary:
