@@ -4,11 +4,13 @@ arrays. Every case is exit 2 naming the file (and the line, column or scan), wit
 from __future__ import annotations
 
 import ast
+import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from .conftest import REPO, SAMPLE_DATA
@@ -137,3 +139,88 @@ def test_large_but_sane_values_still_read(cli, tmp_path):
     path = _edited(tmp_path, "est.txt", 4, 1, "1e49")  # within the limit: read (and a poor fit, exit 0 or 3)
     run = cli("info", path, "--json")
     assert run.code == 0, run.err
+
+
+# -- meshes and PTS --------------------------------------------------------------------------------------------
+
+_FOUR = b"0 0 0\n1 0 0\n0 1 0\n5 5 5\n"
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "fragment"),
+    [
+        ("zero.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n", "line 4: an OBJ index of 0"),
+        ("zero_uv.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/0 2/1 3/1\n", "line 5: an OBJ index of 0"),
+        ("many.off", b"OFF\n4 9 0\n" + _FOUR + b"3 0 1 2\n", "declare 4 vertices and 9 faces, the file holds 5"),
+        ("short.off", b"OFF\n4 1 0\n" + _FOUR + b"3 0 1\n", "line 7: an OFF face of 3 indices (found 2)"),
+        ("two.off", b"OFF\n4 1 0\n" + _FOUR + b"2 0 1\n", "line 7: an OFF face of 2 indices"),
+        ("word.off", b"OFF\n4 1 0\n" + _FOUR + b"x 0 1 2\n", "line 7: an OFF face starts with its count"),
+    ],
+)
+def test_damaged_meshes_exit_2(cli, tmp_path, name, content, fragment):
+    path = tmp_path / name
+    path.write_bytes(content)
+    run = cli("info", path)
+    assert run.code == 2, (run.code, run.out, run.err)
+    assert f"{path}: " in run.err and fragment in run.err, run.err
+
+
+@pytest.mark.parametrize("ext", ["obj", "off"])
+def test_loose_vertices_are_points_with_a_note(cli, tmp_path, rng, ext):
+    vertices = rng.uniform(-1, 1, size=(400, 3))
+    faces = np.arange(300).reshape(100, 3)
+    path = tmp_path / f"m.{ext}"
+    rows = [" ".join(repr(float(v)) for v in row) for row in vertices]
+    if ext == "obj":
+        text = "".join(f"v {r}\n" for r in rows) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in faces)
+    else:
+        text = "OFF\n400 100 0\n" + "".join(f"{r}\n" for r in rows) + "".join(f"3 {a} {b} {c}\n" for a, b, c in faces)
+    path.write_text(text)
+    info = cli("info", path, "--json")
+    assert info.code == 0, info.err
+    document = json.loads(info.out)
+    assert document["points"] == 400 and document["loose_vertices"] == 100  # OBJ: trimesh dropped them before
+    run = cli("align", path, path, "--pairing", "nearest", "--json")
+    assert run.code == 0, run.err
+    note = f"{path}: 100 of 400 vertices belong to no face: taken as points too"
+    assert note in json.loads(run.out)["warnings"]
+    moved = cli("apply", SAMPLE_DATA / "scan_b_from_a_truth.txt", path, "-o", tmp_path / "out.ply")
+    assert moved.code == 0 and note in moved.err, moved.err
+
+
+def _pts(*scans: tuple[int, int]) -> bytes:
+    """A PTS file of scans, each (the count its line says, the rows it holds)."""
+    out, k = [], 0
+    for said, rows in scans:
+        out.append(f"{said}")
+        for _ in range(rows):
+            out.append(f"{k} {k % 3} {k % 5} 7 10 20 30")
+            k += 1
+    return ("\n".join(out) + "\n").encode()
+
+
+@pytest.mark.parametrize(
+    ("scans", "fragment"),
+    [
+        (((3, 2), (2, 3)), "line 1: the PTS count of scan 1 of 2 says 3 points, found 2 rows before the next"),
+        (((2, 2), (4, 3)), "line 4: the PTS count of scan 2 of 2 says 4 points, found 3 rows before the end"),
+        (((5, 2),), "line 1: the PTS point count says 5 points, found 2 rows"),
+    ],
+)
+def test_pts_counts_that_lie_exit_2(cli, tmp_path, scans, fragment):
+    path = tmp_path / "lie.pts"
+    path.write_bytes(_pts(*scans))
+    run = cli("info", path)
+    assert run.code == 2, (run.code, run.out, run.err)
+    assert f"{path}: {fragment}" in run.err, run.err
+
+
+@pytest.mark.parametrize("newline", ["\n", "\r\n"])
+def test_pts_with_a_byte_order_mark_is_read(cli, tmp_path, newline):
+    path = tmp_path / "bom.pts"
+    path.write_bytes(b"\xef\xbb\xbf" + _pts((2, 2), (3, 3)).replace(b"\n", newline.encode()))
+    run = cli("info", path, "--json")
+    assert run.code == 0, run.err
+    document = json.loads(run.out)
+    assert document["points"] == 5
+    assert {a["name"] for a in document["attributes"]} == {"intensity", "red", "green", "blue"}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import os
+import re
 
 import numpy as np
 
@@ -26,7 +27,9 @@ def _geometries(trimesh, path: str, data: bytes, extension: str) -> list:  # typ
     """The meshes and point clouds in the file, placed by its scene graph (a GLB/GLTF scene may hold many)."""
     # A .gltf may keep its buffers in files beside it; a resolver finds them (a .glb embeds them).
     resolver = _regular_resolver(trimesh, path) if extension == "gltf" else None
-    loaded = trimesh.load(io.BytesIO(data), file_type=extension, process=False, resolver=resolver)
+    # maintain_order: an OBJ's vertices as written, the ones no face uses too (trimesh drops those otherwise)
+    extra = {"maintain_order": True} if extension == "obj" else {}
+    loaded = trimesh.load(io.BytesIO(data), file_type=extension, process=False, resolver=resolver, **extra)
     geometries = loaded.dump() if isinstance(loaded, trimesh.Scene) else [loaded]
     return [g for g in geometries if isinstance(g, trimesh.Trimesh | trimesh.PointCloud)]
 
@@ -50,19 +53,58 @@ def _regular_resolver(trimesh, path: str):  # type: ignore[no-untyped-def]
     return RegularFiles(path)
 
 
-def _check_off_counts(path: str, data: bytes) -> None:
-    """OFF's counts line (vertices, faces, edges) holds non-negative integers that the file can hold."""
-    lines = (line.split(b"#")[0].strip() for line in data[:4096].splitlines())
-    words = [w for line in lines if line for w in line.split()]
-    if words and words[0].endswith(b"OFF"):
-        words = words[1:]
+def _check_off(path: str, data: bytes) -> None:
+    """OFF as trimesh reads it (line by line, ``#`` comments and blank lines skipped): a counts line of
+    non-negative integers that the file can hold, then that many vertex lines and that many face lines, each
+    face ``n i1 ... in`` with n >= 3 and its n indices present. trimesh reads fewer faces than declared, or
+    a face cut short, as if all were well."""
+    lines = [
+        (number, words)
+        for number, line in enumerate(data.splitlines(), start=1)
+        if (words := line.split(b"#", 1)[0].split())
+    ]
+    if lines and lines[0][1][0].upper().endswith(b"OFF"):
+        lines[0] = (lines[0][0], lines[0][1][1:])
+        if not lines[0][1]:
+            lines.pop(0)
+    if not lines:
+        return  # trimesh names the problem
+    number, words = lines[0]
     try:
         counts = [int(w) for w in words[:3]]
     except ValueError:
-        return  # trimesh names the problem
-    if any(c < 0 for c in counts) or any(c > len(data) for c in counts):
+        return
+    if len(counts) < 2 or any(c < 0 for c in counts) or any(c > len(data) for c in counts):
         shown = " ".join(map(str, counts))
         raise InputError(f"{path}: OFF counts {shown} (expected non-negative counts that the file holds)")
+    vertices, faces = counts[:2]
+    if len(lines) - 1 < vertices + faces:
+        raise InputError(
+            f"{path}: line {number}: the OFF counts declare {vertices} vertices and {faces} faces, "
+            f"the file holds {len(lines) - 1} lines of them"
+        )
+    for number, words in lines[1 + vertices : 1 + vertices + faces]:
+        try:
+            size = int(words[0])
+        except ValueError:
+            raise InputError(f"{path}: line {number}: an OFF face starts with its count, found {words[0]!r}") from None
+        if size < 3 or len(words) < size + 1:
+            raise InputError(
+                f"{path}: line {number}: an OFF face of {size} indices "
+                f"({'a face has at least 3' if size < 3 else f'found {len(words) - 1}'})"
+            )
+
+
+_OBJ_ZERO_INDEX = re.compile(rb"(?m)^[ \t]*[fpl](?=[ \t])[^\n#]*?[ \t/][-+]?0+(?=[ \t/\r\n#]|$)")
+
+
+def _check_obj(path: str, data: bytes) -> None:
+    """OBJ indices are 1-based (negative ones count back from the last vertex): 0 is no vertex, and trimesh
+    would take it as the last one."""
+    zero = _OBJ_ZERO_INDEX.search(data)
+    if zero is not None:
+        line = data.count(b"\n", 0, zero.start()) + 1
+        raise InputError(f"{path}: line {line}: an OBJ index of 0 (indices count from 1)")
 
 
 def _vertex_colours(geometry) -> np.ndarray | None:  # type: ignore[no-untyped-def]
@@ -78,7 +120,9 @@ def read_mesh(path: str, data: bytes, digest: str, extension: str) -> Cloud:
     points only (as trimesh and pointalign write a cloud without faces) reads as a cloud."""
     trimesh = _trimesh()
     if extension == "off":
-        _check_off_counts(path, data)
+        _check_off(path, data)
+    elif extension == "obj":
+        _check_obj(path, data)
     try:
         geometries = _geometries(trimesh, path, data, extension)
         meshes = [g for g in geometries if hasattr(g, "faces")]
@@ -104,7 +148,14 @@ def read_mesh(path: str, data: bytes, digest: str, extension: str) -> Cloud:
         for i, name in enumerate(COLOUR_CHANNELS[: colours.shape[1]]):
             attributes[name] = colours[:, i].astype(np.uint8)
     info = InputInfo(path, extension, int(vertices.shape[0]), digest)
-    return Cloud(vertices, attributes, faces, info, np.dtype(np.float64))
+    cloud = Cloud(vertices, attributes, faces, info, np.dtype(np.float64))
+    if faces is not None:
+        loose = int(vertices.shape[0] - np.unique(faces).size)
+        if loose:
+            note = f"{path}: {loose} of {vertices.shape[0]} vertices belong to no face: taken as points too"
+            cloud.extras["notes"] = (note,)
+            cloud.extras["info"] = {"loose_vertices": loose}
+    return cloud
 
 
 def _off_points(points: np.ndarray) -> bytes:

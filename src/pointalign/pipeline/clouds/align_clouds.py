@@ -41,6 +41,7 @@ def align_clouds(
     if opts.survey.robust is not None:
         raise InputError("--robust snooping tests matched pairs; clouds registered without pairs have none")
     inputs, dropped = (src.info, dst.info), src.dropped + dst.dropped
+    notes = (*src.extras.get("notes", ()), *dst.extras.get("notes", ()))  # what the readers had to say
     x: np.ndarray | None = src.points
     y: np.ndarray | None = dst.points
     assert x is not None and y is not None
@@ -79,7 +80,7 @@ def align_clouds(
     return points_result(
         opts,
         start,
-        warnings,
+        (*notes, *warnings),
         transform=transform,
         pairing=pairing,
         residuals=residuals,

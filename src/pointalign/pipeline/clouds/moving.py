@@ -68,8 +68,12 @@ def _typed(cloud: Cloud, transform: Transform, output_path: str, precision: str)
         raise InputError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     points = transform.apply(cloud.points)
     moved = cloud.moved(points, transform.rotation)
-    crs = _crs_notes(cloud, transform, output_path) + _single_precision_note(cloud.points, points, output_path)
-    crs += _faceless_obj_note(cloud, output_path)
+    crs = (
+        tuple(cloud.extras.get("notes", ()))  # what the reader had to say (a mesh's loose vertices)
+        + _crs_notes(cloud, transform, output_path)
+        + _single_precision_note(cloud.points, points, output_path)
+        + _faceless_obj_note(cloud, output_path)
+    )
     dtype = cloud.coordinate_dtype
     if dtype.kind != "f" or dtype.itemsize >= 8 or extension(output_path) not in _TYPED_COORDINATES:
         return Moved(moved, crs)
