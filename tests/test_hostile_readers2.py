@@ -8,6 +8,7 @@ import json
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -224,3 +225,61 @@ def test_pts_with_a_byte_order_mark_is_read(cli, tmp_path, newline):
     document = json.loads(run.out)
     assert document["points"] == 5
     assert {a["name"] for a in document["attributes"]} == {"intensity", "red", "green", "blue"}
+
+
+# -- the library's arrays --------------------------------------------------------------------------------------
+
+
+def _pair(rng):
+    x = rng.normal(size=(30, 3))
+    return x, x + 1.0
+
+
+@pytest.mark.parametrize("which", ["source", "target", "weights"])
+@pytest.mark.parametrize("function", ["fit", "ransac"])
+def test_complex_arrays_are_refused_naming_the_argument(rng, which, function):
+    import pointalign
+
+    x, y = _pair(rng)
+    arguments = {"source": x, "target": y, "weights": np.ones(30)}
+    arguments[which] = arguments[which] + 1e-3j
+    extra = {"threshold": 0.1} if function == "ransac" else {}
+    with pytest.raises(pointalign.InputError, match=rf"^{which}: complex numbers"):
+        getattr(pointalign, function)(arguments["source"], arguments["target"], weights=arguments["weights"], **extra)
+
+
+@pytest.mark.parametrize("pairs", [False, True])
+def test_align_refuses_complex_arrays(rng, pairs):
+    import pointalign
+
+    x, y = _pair(rng)
+    with pytest.raises(pointalign.InputError, match=r"^source: complex numbers"):
+        if pairs:
+            pointalign.align(np.hstack([x, y]) * (1 + 0j))
+        else:
+            pointalign.align(x * (1 + 0j), y, pairing="index")
+
+
+@pytest.mark.parametrize("function", ["fit", "ransac"])
+def test_huge_weights_are_refused_as_weights(rng, function):
+    import pointalign
+
+    x, y = _pair(rng)
+    weights = np.ones(30)
+    weights[3] = 1e308
+    extra = {"threshold": 0.1} if function == "ransac" else {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an overflow warning on the way is a failure too
+        with pytest.raises(pointalign.InputError, match=r"^weight of pair 3 is 1e\+308: weights are relative"):
+            getattr(pointalign, function)(x, y, weights=weights, **extra)
+
+
+def test_huge_weights_in_a_file_name_line_and_column(cli, tmp_path, rng):
+    x, y = _pair(rng)
+    weights = np.ones(30)
+    weights[3] = 1e308
+    path = tmp_path / "pairs.csv"
+    np.savetxt(path, np.hstack([x, y, weights[:, None]]), delimiter=",", header="sx,sy,sz,tx,ty,tz,weight", comments="")
+    run = cli("align", path)
+    assert run.code == 2, run.err
+    assert f"{path}: line 5, column 7 (weight): weights must be >= 0 and at most 1e+100" in run.err, run.err

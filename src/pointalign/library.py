@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import numpy as np
 
 from . import defaults
+from .core.moments import real_array
 from .errors import InputError, InternalError, PointAlignError, suggestion
 
 if TYPE_CHECKING:
@@ -102,12 +103,12 @@ def _kind_of(value: Any) -> str:
     return module if module in ("open3d", "trimesh") else type(value).__name__
 
 
-def _object_points(value: Any) -> np.ndarray | None:
+def _object_points(value: Any, name: str) -> np.ndarray | None:
     """The (N, d) coordinates of a cloud or mesh object (Open3D, trimesh, or anything with .points/.vertices)."""
     for attribute in ("points", "vertices"):
         held = getattr(value, attribute, None)
         if held is not None and not callable(held):
-            return np.asarray(held, dtype=np.float64)
+            return real_array(held, name)
     return None
 
 
@@ -125,13 +126,13 @@ def as_cloud(value: Any, name: str, nan: str = defaults.NAN, any_dimension: bool
         return value
     if _is_path(value):
         return read_cloud(os.fsdecode(value), nan)
-    points = _object_points(value)
+    points = _object_points(value, name)
     if points is not None:
         described = f"<{name} {type(value).__name__}>"
         fmt = _kind_of(value)
     else:
         try:
-            points = np.asarray(value, dtype=np.float64)
+            points = real_array(value, name)
         except (TypeError, ValueError):
             raise InputError(
                 f"{name}: expected an (N, 2) or (N, 3) array, a path, or a cloud with .points or .vertices; "
@@ -237,7 +238,7 @@ def align(source: Any, target: Any = None, options: Any = None, **kwargs: Any) -
     if options is not None and kwargs:
         raise InputError("align(): give options= or keyword options, not both")
     if target is None:
-        pairs = source if _is_path(source) else np.asarray(source, dtype=np.float64)
+        pairs = source if _is_path(source) else real_array(source, "source")
         return pipeline_align(pairs, None, options, **kwargs)
     # Paths go through as they are: the pipeline reads them with the options' --nan policy.
     clouds = [
@@ -287,7 +288,7 @@ def apply(transform: Any, source: Any, inverse: bool = False) -> Cloud:
     elif _is_path(transform):
         moving = read_transform(os.fsdecode(transform))
     else:
-        moving = TransformType.from_matrix(np.asarray(transform, dtype=np.float64))
+        moving = TransformType.from_matrix(real_array(transform, "transform"))
     if inverse:
         moving = moving.inverse()
     cloud = as_cloud(source, "source")

@@ -36,12 +36,28 @@ class Moments:
     magnitude: float  # largest absolute coordinate, the scale that rounding errors are relative to
 
 
+# Weights are relative (only their ratios matter); beyond this one times a squared coordinate near the coordinates'
+# own limit (1e50) comes near float64's 1.8e308.
+WEIGHT_LIMIT = 1e100
+
+
+def real_array(values: object, name: str) -> FloatArray:
+    """``values`` as float64, refusing complex numbers (numpy would drop their imaginary parts, with only a
+    warning), naming the argument."""
+    array = np.asarray(values)
+    if array.dtype.kind == "c":
+        raise InputError(
+            f"{name}: complex numbers (dtype {array.dtype}), whose imaginary parts would be lost: give real ones"
+        )
+    return np.asarray(array, dtype=np.float64)
+
+
 def as_point_pairs(
     source: object, target: object, weights: object | None
 ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
     """Validate shapes and weights at the API boundary; return float64 arrays."""
-    x = np.asarray(source, dtype=np.float64)
-    y = np.asarray(target, dtype=np.float64)
+    x = real_array(source, "source")
+    y = real_array(target, "target")
     if x.ndim != 2 or y.ndim != 2:
         raise InputError(f"points must be (N, d) arrays, got shapes {x.shape} and {y.shape}")
     if x.shape != y.shape:
@@ -50,13 +66,20 @@ def as_point_pairs(
         raise InputError("points need at least one coordinate")
     w = None
     if weights is not None:
-        w = np.asarray(weights, dtype=np.float64).reshape(-1)
+        w = real_array(weights, "weights").reshape(-1)
         if w.shape[0] != x.shape[0]:
             raise InputError(f"expected {x.shape[0]} weights, got {w.shape[0]}")
         bad = ~(np.isfinite(w) & (w >= 0))
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise InputError(f"weight of pair {i} is {w[i]!r}: weights must be finite and >= 0")
+            raise InputError(f"weight of pair {i} is {float(w[i])!r}: weights must be finite and >= 0")
+        huge = w > WEIGHT_LIMIT
+        if huge.any():
+            i = int(np.flatnonzero(huge)[0])
+            raise InputError(
+                f"weight of pair {i} is {float(w[i])!r}: weights are relative, and one beyond {WEIGHT_LIMIT:g} "
+                "overflows the weighted sums (scale the weights down)"
+            )
     return x, y, w
 
 

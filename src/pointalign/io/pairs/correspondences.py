@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...core.moments import WEIGHT_LIMIT
 from ...errors import InputError, NotPairsLayoutError
 from ..columns import NAN_POLICIES, find_named, finite_rows, lower_names, resolve_column
 from ..files import COORDINATE_LIMIT, InputInfo, check_magnitude, extension, read_bytes
@@ -194,13 +195,15 @@ def read_pairs(
     weights = None
     if weight_index is not None:
         weights = numeric[:, weight_index]
-        negative = np.flatnonzero(weights < 0)
+        negative = np.flatnonzero((weights < 0) | (weights > WEIGHT_LIMIT))
         if negative.size:
             row = int(negative[0])
             line = table.line_of(row) if keep is None else None
             where = f"line {line}" if line is not None else f"pair {row + 1}"
+            wanted = f">= 0 and at most {WEIGHT_LIMIT:g} (they are relative)"
             raise InputError(
-                f"{path}: {where}, {table.column_label(weight_index)}: weights must be >= 0, found {weights[row]!r}"
+                f"{path}: {where}, {table.column_label(weight_index)}: weights must be {wanted}, "
+                f"found {float(weights[row])!r}"
             )
     sigmas = None
     if sigma_index is not None:
