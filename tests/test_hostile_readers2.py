@@ -283,3 +283,51 @@ def test_huge_weights_in_a_file_name_line_and_column(cli, tmp_path, rng):
     run = cli("align", path)
     assert run.code == 2, run.err
     assert f"{path}: line 5, column 7 (weight): weights must be >= 0 and at most 1e+100" in run.err, run.err
+
+
+# -- images (--pairing phase) ----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("shift", [(0, 0), (7, -4)])
+def test_an_image_against_itself_or_shifted_is_found_with_a_sharp_pulse(cli, tmp_path, shift):
+    from PIL import Image
+
+    pixels = np.asarray(Image.open(SAMPLE_DATA / "image_a.png"))
+    target = tmp_path / "moved.png"
+    Image.fromarray(np.roll(pixels, (shift[1], shift[0]), axis=(0, 1))).save(target)  # x = column, y = row
+    run = cli("align", SAMPLE_DATA / "image_a.png", target, "--pairing", "phase", "--json")
+    assert run.code == 0, run.err
+    document = json.loads(run.out)
+    assert document["pairing_detail"]["phase_peak"] > 0.99
+    np.testing.assert_allclose(document["transform"]["rotation"], np.eye(2), atol=1e-12)
+    np.testing.assert_allclose(document["transform"]["translation"], shift, atol=1e-3)
+
+
+def _truth(path: Path) -> np.ndarray:
+    return np.loadtxt(path)
+
+
+@pytest.mark.slow
+def test_two_8000_pixel_images_register_on_a_reduced_copy_in_bounded_memory(tmp_path):
+    from PIL import Image
+
+    size = 7999
+    scale = size / 256  # the sample images, enlarged: the truth scales with them (pixel centres at 0, 1, ...)
+    paths = []
+    for name in ("image_a", "image_b"):
+        path = tmp_path / f"big_{name}.png"
+        Image.open(SAMPLE_DATA / f"{name}.png").resize((size, size), Image.BILINEAR).save(path)
+        paths.append(path)
+    run = _process("align", *paths, "--pairing", "phase", "--json", timeout=300, limit_bytes=2 << 30)
+    assert run.returncode == 0, run.stderr[-2000:]
+    document = json.loads(run.stdout)
+    assert document["pairing_detail"]["phase_reduced_by"] == 16
+    assert any("reduced 16 times" in w and "262,144" in w for w in document["warnings"]), document["warnings"]
+    truth = _truth(SAMPLE_DATA / "image_b_from_a_truth.txt")
+    rotation, translation = truth[:2, :2], truth[:2, 2]
+    centre = np.full(2, (scale - 1) / 2)  # x_big = s (x + 1/2) - 1/2
+    expected = scale * translation + centre - rotation @ centre
+    found = np.array(document["transform"]["matrix"])
+    angle = np.degrees(np.arctan2(found[1, 0], found[0, 0]) - np.arctan2(rotation[1, 0], rotation[0, 0]))
+    assert abs(angle) < 0.5
+    assert np.linalg.norm(found[:2, 2] - expected) < 16, (found[:2, 2], expected)

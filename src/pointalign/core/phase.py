@@ -136,13 +136,17 @@ def search_rotation(
     targets: list[FloatArray],
     first_step: float,
     full_circle: bool = True,
+    unrotated: bool = False,
 ) -> RotationSearch:
     """Coarse-to-fine search over θ for the highest phase-correlation pulse.
 
     ``targets[k]`` is the target's raster at level k (coarse first); ``render(θ, k)`` is the source's,
     rotated by θ. Level 0 scans the whole circle at ``first_step``; each later level halves the cells and
     searches ±1.5 steps of the level above around each of the best ``_CANDIDATES`` rotations, at a third
-    of its step; a parabola through the last level's three best angles refines θ.
+    of its step; a parabola through the last level's three best angles refines θ. ``unrotated`` adds the
+    source as it is (θ = 0, scored on the finest level) to the hypotheses: a source rendered by resampling
+    (an image turned by interpolation) is blurred at every other angle, so an exact replica's pulse of 1 is
+    found only there, and the blur spreads the pulse's energy, which the search compares, above it.
     """
     windows = [tukey_window(t.shape) for t in targets]
     target_spectra = [spectrum(t, w) for t, w in zip(targets, windows, strict=True)]
@@ -180,6 +184,9 @@ def search_rotation(
         hypotheses.append(PhaseHypothesis(_wrap(best), found[0].shift, found[0].height))
         if len(found) > 1:
             hypotheses.append(PhaseHypothesis(_wrap(best), found[1].shift, found[1].height))
+    if unrotated:
+        found = score(0.0, last)
+        hypotheses.extend(PhaseHypothesis(0.0, pulse.shift, pulse.height) for pulse in found)
     hypotheses.sort(key=lambda h: -h.height)
     return RotationSearch(tuple(hypotheses), correlations)
 
@@ -208,4 +215,4 @@ def _distinct(angles: list[float], step: float) -> list[float]:
 
 def rotation_2d(angle: float) -> FloatArray:
     c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s], [s, c]])
+    return np.array([[c, -s], [s, c]]) + 0.0  # + 0.0: no -0 in the identity

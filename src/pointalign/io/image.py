@@ -17,18 +17,31 @@ MAX_PIXELS = 64_000_000  # a larger image is refused before it is decoded (a dec
 
 @dataclass(frozen=True)
 class GreyImage:
-    """Intensities (rows, columns) as float64 in 0..1, and what was read."""
+    """Intensities (rows, columns) as float64 in 0..1, and what was read: ``reduced`` > 1 when the pixels
+    are a copy reduced by that factor (each the mean of ``reduced`` x ``reduced`` pixels of the file)."""
 
     pixels: np.ndarray
     info: InputInfo
+    size: tuple[int, int] = (0, 0)  # the file's width and height
+    reduced: int = 1
+
+
+def reduction(width: int, height: int, pixels: int) -> int:
+    """The smallest power of two that reduces a ``width`` x ``height`` image to at most ``pixels`` pixels."""
+    factor = 1
+    while -(-width // factor) * -(-height // factor) > pixels:
+        factor *= 2
+    return factor
 
 
 def is_image(path: object) -> bool:
     return isinstance(path, (str, os.PathLike)) and extension(os.fspath(path)) in IMAGE_EXTENSIONS
 
 
-def read_image(path: str) -> GreyImage:
-    """A grey image; colour images are converted with ITU-R 601 luma (Pillow's "L" and "F" modes)."""
+def read_image(path: str, max_pixels: int | None = None) -> GreyImage:
+    """A grey image; colour images are converted with ITU-R 601 luma (Pillow's "L" and "F" modes). With
+    ``max_pixels``, a larger image is reduced (Pillow's box reduction, by a power of two) before its pixels
+    become float64."""
     try:
         from PIL import Image
     except ImportError:  # pragma: no cover - Pillow is a dependency
@@ -44,6 +57,9 @@ def read_image(path: str) -> GreyImage:
             if width < 8 or height < 8:
                 raise InputError(f"{path}: {width} x {height} pixels is too small to correlate (at least 8 x 8)")
             frame = image.convert("F") if image.mode in ("I", "I;16", "F") else image.convert("L")
+            factor = 1 if max_pixels is None else reduction(width, height, max_pixels)
+            if factor > 1:
+                frame = frame.reduce(factor)
             pixels = np.asarray(frame, dtype=np.float64)
     except InputError:
         raise
@@ -53,5 +69,5 @@ def read_image(path: str) -> GreyImage:
     scale = 255.0 if frame.mode == "L" else (top if top > 0 else 1.0)
     if not np.isfinite(pixels).all():
         raise InputError(f"{path}: the image holds non-finite values")
-    info = InputInfo(path, extension(path), int(pixels.size), digest.hexdigest())
-    return GreyImage(pixels / scale, info)
+    info = InputInfo(path, extension(path), int(width * height), digest.hexdigest())
+    return GreyImage(pixels / scale, info, (width, height), factor)

@@ -4,6 +4,7 @@ translation in pixels, x along the columns and y along the rows (origin at the f
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,9 @@ from ..result import AlignResult
 from .registration import chance_floor
 
 _LEVELS = 3
+# The search correlates a thousand rotated copies (a 512 x 512 pair takes about 20 s, a 1024 x 1024 one 100 s, two
+# 8000 x 8000 ones hours and gigabytes): larger images are registered on copies reduced to at most this many pixels.
+PHASE_PIXELS = 1 << 18
 _AMBIGUOUS_PULSE = 0.8  # a distinct pose whose pulse is within 20 % of the best: the image does not decide
 _SAME_POSE_DEG = 2.0
 _SAME_POSE_PIXELS = 3.0
@@ -36,10 +40,21 @@ def align_images(source: str, target: str, opts: AlignOptions, started: float) -
         raise InputError(
             f"two images are registered by a rotation and a translation: --model rigid, not {opts.estimation.model}"
         )
-    a, b = read_image(source), read_image(target)
+    a, b = read_image(source, PHASE_PIXELS), read_image(target, PHASE_PIXELS)
+    factor = max(a.reduced, b.reduced)
+    a, b = _reduced_to(a, factor), _reduced_to(b, factor)
     read_done = time.perf_counter()
     with threadpool_limits(limits=1, user_api="blas"):
         transform, detail = register_images(a, b)
+    warnings: tuple[str, ...] = ()
+    if factor > 1:
+        transform = _at_full_size(transform, factor)
+        detail["phase_reduced_by"] = factor
+        sizes = " and ".join(f"{w} x {h}" for w, h in (a.size, b.size))
+        warnings = (
+            f"{source}, {target}: registered on copies reduced {factor} times ({sizes} pixels; phase correlation "
+            f"works on at most {PHASE_PIXELS:,}): the translation is good to about {factor} pixels",
+        )
     estimated = time.perf_counter()
     empty = np.zeros(0)
     timing = {"read": read_done - started, "estimate": estimated - read_done, "total": time.perf_counter() - started}
@@ -56,7 +71,23 @@ def align_images(source: str, target: str, opts: AlignOptions, started: float) -
         inputs=(a.info, b.info),
         timing=timing,
         pairing_detail=detail,
+        warnings=warnings,
     )
+
+
+def _reduced_to(image: GreyImage, factor: int) -> GreyImage:
+    """``image`` reduced by ``factor`` in all (a power of two, at least the image's own reduction)."""
+    if image.reduced == factor:
+        return image
+    return replace(image, pixels=_reduce(image.pixels, factor // image.reduced), reduced=factor)
+
+
+def _at_full_size(transform: Transform, factor: int) -> Transform:
+    """The transform between images reduced by ``factor`` as one between the files' pixels: a reduced pixel
+    u covers the file's pixels f·u … f·u + f − 1, centred at x = f·u + c with c = (f − 1) / 2, so
+    x' = R x + f·t + (I − R) c."""
+    centre = np.full(2, (factor - 1) / 2.0)
+    return Transform(transform.rotation, factor * transform.translation + centre - transform.rotation @ centre)
 
 
 def _canvas(pixels: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -99,7 +130,7 @@ def register_images(source: GreyImage, target: GreyImage) -> tuple[Transform, di
 
     radius = 0.5 * float(np.hypot(*shape))
     first_step = float(np.clip(0.5 * factors[0] / radius, np.radians(0.25), np.radians(3.0)))
-    search = search_rotation(render, targets, first_step)
+    search = search_rotation(render, targets, first_step, unrotated=True)
     centre = (np.array(shape[::-1], dtype=np.float64) - 1.0) / 2.0
     poses = []
     for h in search.hypotheses:
