@@ -331,3 +331,156 @@ def test_two_8000_pixel_images_register_on_a_reduced_copy_in_bounded_memory(tmp_
     angle = np.degrees(np.arctan2(found[1, 0], found[0, 0]) - np.arctan2(rotation[1, 0], rotation[0, 0]))
     assert abs(angle) < 0.5
     assert np.linalg.norm(found[:2, 2] - expected) < 16, (found[:2, 2], expected)
+
+
+# -- E57 -------------------------------------------------------------------------------------------------------
+
+_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+@pytest.fixture
+def e57_base(tmp_path, rng) -> bytes:
+    pytest.importorskip("pye57")
+    from .e57_files import write_e57
+
+    points = rng.uniform(-1, 1, size=(200, 3))
+    return write_e57(tmp_path / "base.e57", [("north", points, _IDENTITY, np.array([1.0, 2.0, 3.0]))]).read_bytes()
+
+
+def _hostile(tmp_path: Path, base: bytes, name: str, old: str, new: str) -> Path:
+    from .e57_files import with_xml
+
+    def edit(xml: str) -> str:
+        assert old in xml, old
+        return xml.replace(old, new, 1)
+
+    path = tmp_path / name
+    path.write_bytes(with_xml(base, edit))
+    return path
+
+
+def test_a_rewritten_but_honest_e57_still_reads(cli, tmp_path, e57_base):
+    path = _hostile(tmp_path, e57_base, "same.e57", 'recordCount="200"', 'recordCount="200"')
+    run = cli("info", path, "--json")
+    assert run.code == 0, run.err
+    assert json.loads(run.out)["points"] == 200
+
+
+@pytest.mark.parametrize("declared", [201, 10**6, 10**7, 3 * 10**8, 10**9])
+def test_e57_point_counts_beyond_the_binary_section_exit_2(tmp_path, e57_base, declared):
+    path = _hostile(tmp_path, e57_base, "lie.e57", 'recordCount="200"', f'recordCount="{declared}"')
+    run = _process("info", path, limit_bytes=3 << 29)  # 1.5 GB: today 1e9 declared points take 7.5 GB
+    assert run.returncode == 2, run.stderr
+    assert f"{path}: scan 1 ('north')" in run.stderr, run.stderr
+    assert f"declares {declared} points" in run.stderr, run.stderr
+
+
+def test_e57_count_lie_of_a_second_scan_names_it(cli, tmp_path, rng):
+    pytest.importorskip("pye57")
+    from .e57_files import with_xml, write_e57
+
+    scans = [(n, rng.uniform(-1, 1, size=(150, 3)), _IDENTITY, np.zeros(3)) for n in ("north", "south")]
+    base = write_e57(tmp_path / "two.e57", scans).read_bytes()
+
+    def edit(xml: str) -> str:
+        first = xml.index('recordCount="150"')
+        second = xml.index('recordCount="150"', first + 1)
+        return xml[:second] + 'recordCount="151"' + xml[second + len('recordCount="150"') :]
+
+    path = tmp_path / "lie.e57"
+    path.write_bytes(with_xml(base, edit))
+    run = cli("info", path)
+    assert run.code == 2, run.err
+    assert f"{path}: scan 2 ('south'): the XML declares 151 points, its binary section holds 150" in run.err
+
+
+@pytest.mark.parametrize("value", ["inf", "INF", "-Infinity", "nan", "abc", "1e400"])
+def test_e57_pose_translations_that_are_not_finite_exit_2(cli, tmp_path, e57_base, value):
+    path = _hostile(tmp_path, e57_base, "pose.e57", '<x type="Float">1</x>', f'<x type="Float">{value}</x>')
+    run = cli("info", path)
+    assert run.code == 2, run.err
+    assert f"{path}: scan 1 ('north'): the pose's translation x is {value!r}, not a finite number" in run.err
+
+
+def test_e57_zero_quaternion_exit_2_and_nothing_written(cli, tmp_path, e57_base):
+    path = _hostile(tmp_path, e57_base, "zero.e57", '<w type="Float">1</w>', '<w type="Float"/>')
+    out = tmp_path / "out.e57"
+    run = cli("apply", SAMPLE_DATA / "scan_b_from_a_truth.txt", path, "-o", out)  # today: exit 70, LinAlgError
+    assert run.code == 2, run.err
+    assert f"{path}: scan 1 ('north'): the pose's rotation quaternion is zero" in run.err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("depth", [30_000, 100_000])
+def test_deeply_nested_e57_xml_is_refused_fast(tmp_path, e57_base, depth):
+    nested = '<a type="Structure">' * depth + "</a>" * depth
+    path = _hostile(tmp_path, e57_base, "deep.e57", '<coordinateMetadata type="String"/>', nested)
+    run = _process("info", path, timeout=30)  # today: 12 s at 30,000, no end at 100,000
+    assert run.returncode == 2, run.stderr
+    assert f"{path}: the E57 XML section nests more than 64 levels" in run.stderr
+
+
+def test_e57_xml_larger_than_the_bound_is_refused(cli, tmp_path, e57_base, monkeypatch):
+    from pointalign.io.clouds import e57_guard
+
+    path = tmp_path / "big.e57"
+    path.write_bytes(e57_base)
+    monkeypatch.setattr(e57_guard, "MAX_XML_BYTES", 2048)  # the base's XML is about 3 kB
+    run = cli("info", path)
+    assert run.code == 2, run.err
+    assert "the E57 XML section is" in run.err and "more than 2048 bytes" in run.err, run.err
+
+
+def test_e57_doctype_is_refused(cli, tmp_path, e57_base):
+    entities = '<!DOCTYPE e57Root [<!ENTITY a "aaaaaaaaaa">]>\n<e57Root'
+    path = _hostile(tmp_path, e57_base, "dtd.e57", "<e57Root", entities)
+    run = cli("info", path)
+    assert run.code == 2 and "declares a DTD or entities" in run.err, run.err
+
+
+def test_e57_count_lie_with_pairing_index_is_an_input_error(cli, tmp_path, e57_base):
+    """The harness's case: a scan read with fewer real points than it declares, given with --pairing index,
+    ended as exit 1 (too few points); the file is the problem (exit 2, the scan named)."""
+    honest = tmp_path / "honest.e57"
+    honest.write_bytes(e57_base)
+    lie = _hostile(tmp_path, e57_base, "lie.e57", 'recordCount="200"', 'recordCount="250"')
+    run = cli("align", lie, honest, "--pairing", "index")
+    assert run.code == 2, run.err
+    assert f"{lie}: scan 1 ('north'): the XML declares 250 points" in run.err
+
+
+def test_e57_fields_read_as_before(cli, tmp_path, rng):
+    """Intensity, colours, the scan grid and invalid points, read by pointalign's own buffers (with the
+    count check) as pye57's read_scan read them."""
+    pye57 = pytest.importorskip("pye57")
+    n = 120
+    points = rng.uniform(-1, 1, size=(n, 3))
+    invalid = np.zeros(n, dtype=np.int8)
+    invalid[::10] = 1
+    data = {f"cartesian{a}": np.ascontiguousarray(points[:, k]) for k, a in enumerate("XYZ")}
+    data.update(
+        intensity=rng.uniform(0, 1, n),
+        colorRed=rng.integers(0, 256, n).astype(np.uint8),
+        colorGreen=rng.integers(0, 256, n).astype(np.uint8),
+        colorBlue=rng.integers(0, 256, n).astype(np.uint8),
+        rowIndex=np.arange(n, dtype=np.uint16) // 10,
+        columnIndex=np.arange(n, dtype=np.uint16) % 10,
+        cartesianInvalidState=invalid,
+    )
+    path = tmp_path / "fields.e57"
+    e57 = pye57.E57(str(path), mode="w")
+    e57.write_scan_raw(data, name="fields", rotation=_IDENTITY, translation=np.zeros(3))
+    e57.close()
+    from pointalign.io.clouds.formats import read_cloud
+
+    cloud = read_cloud(str(path))
+    valid = invalid == 0
+    assert cloud.count == int(valid.sum())
+    np.testing.assert_allclose(cloud.points, points[valid], atol=1e-6)
+    for name, field in (
+        ("intensity", "intensity"),
+        ("red", "colorRed"),
+        ("row", "rowIndex"),
+        ("column", "columnIndex"),
+    ):
+        np.testing.assert_allclose(cloud.attributes[name], data[field][valid], atol=1e-6)

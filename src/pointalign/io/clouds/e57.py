@@ -26,10 +26,12 @@ import numpy as np
 from ...errors import InputError, MissingDependencyError, one_line
 from ..files import InputInfo
 from .cloud import Cloud
+from .e57_guard import ScanDeclared, check_e57, checked_count
 from .las_crs import crs_label, text_crs
 
 POSES = ("apply", "keep")
 _options: dict[str, Any] = {"pose": "apply", "scan": None}
+_SPHERICAL = ("Range", "Azimuth", "Elevation")
 _FIELDS = {  # E57 field -> attribute name
     "intensity": "intensity",
     "colorRed": "red",
@@ -79,6 +81,7 @@ def _quaternion_matrix(q: np.ndarray) -> np.ndarray:
 
 def read_e57(path: str, data: bytes, digest: str) -> Cloud:
     pye57 = _pye57()
+    declared = check_e57(path, data)  # before libE57Format parses the XML, and pye57 allocates its points
     disk, temporary = _on_disk(path, data)
     try:
         try:
@@ -86,7 +89,7 @@ def read_e57(path: str, data: bytes, digest: str) -> Cloud:
         except Exception as exc:  # libE57Format raises its own errors on damaged files
             raise InputError(f"{path}: cannot read the E57 file ({type(exc).__name__}: {exc})") from None
         try:
-            return _read_scans(path, e57, digest)
+            return _read_scans(path, e57, digest, declared)
         except InputError:
             raise
         except Exception as exc:
@@ -98,8 +101,10 @@ def read_e57(path: str, data: bytes, digest: str) -> Cloud:
             os.unlink(disk)
 
 
-def _read_scans(path: str, e57: Any, digest: str) -> Cloud:
+def _read_scans(path: str, e57: Any, digest: str, declared: list[ScanDeclared]) -> Cloud:
     count = e57.scan_count
+    if count != len(declared):  # libE57Format and the guard read one XML: a disagreement is a bug
+        raise InputError(f"{path}: the E57 XML declares {len(declared)} scans, libE57Format reads {count}")
     if count == 0:
         raise InputError(f"{path}: the E57 file holds no scans")
     wanted = _options["scan"]
@@ -116,15 +121,7 @@ def _read_scans(path: str, e57: Any, digest: str) -> Cloud:
     scans: list[dict[str, Any]] = []
     for index in indices:
         header = e57.get_header(index)
-        fields = set(header.point_fields)
-        scan = e57.read_scan(
-            index,
-            intensity="intensity" in fields,
-            colors={"colorRed", "colorGreen", "colorBlue"} <= fields,
-            row_column={"rowIndex", "columnIndex"} <= fields,
-            transform=False,
-            ignore_missing_fields=True,
-        )
+        scan = _read_points(path, e57, header, declared[index])
         if "cartesianX" in scan:
             xyz = np.column_stack([scan.pop("cartesianX"), scan.pop("cartesianY"), scan.pop("cartesianZ")])
         else:  # a spherical scan: range, azimuth, elevation
@@ -179,6 +176,35 @@ def _declared_crs(e57: Any) -> dict[str, Any] | None:
     except Exception:  # an optional element: absent in many files
         return None
     return text_crs(text, "e57")
+
+
+def _read_points(path: str, e57: Any, header: Any, declared: ScanDeclared) -> dict[str, np.ndarray]:
+    """The fields pointalign keeps of one scan (pye57's read_scan, without the transform), refused unless the
+    binary section held every point the XML declares (pye57 leaves the rest of its buffers uninitialised)."""
+    fields = set(header.point_fields)
+    cartesian = "cartesianX" in fields
+    wanted = [f"cartesian{a}" for a in "XYZ"] if cartesian else [f"spherical{a}" for a in _SPHERICAL]
+    wanted += [f for f in _FIELDS if f in fields]
+    if not {"colorRed", "colorGreen", "colorBlue"} <= fields:
+        wanted = [f for f in wanted if not f.startswith("color")]
+    if not {"rowIndex", "columnIndex"} <= fields:
+        wanted = [f for f in wanted if f not in ("rowIndex", "columnIndex")]
+    invalid = "cartesianInvalidState" if cartesian else "sphericalInvalidState"
+    wanted += [invalid] if invalid in fields else []
+    missing = [f for f in wanted[:3] if f not in fields]
+    if missing:
+        raise InputError(f"{path}: {declared.label} has no {', '.join(missing)} field")
+    data, buffers = e57.make_buffers(wanted, declared.points)
+    reader = header.points.reader(buffers)
+    try:
+        read = reader.read()
+    finally:
+        reader.close()
+    checked_count(path, declared, read)
+    if invalid in data:
+        valid = ~data.pop(invalid).astype(bool)
+        data = {name: values[valid] for name, values in data.items()}
+    return data
 
 
 def e57_holds(values: np.ndarray) -> bool:
