@@ -204,7 +204,7 @@ def _pts(*scans: tuple[int, int]) -> bytes:
     ("scans", "fragment"),
     [
         (((3, 2), (2, 3)), "line 1: the PTS count of scan 1 of 2 says 3 points, found 2 rows before the next"),
-        (((2, 2), (4, 3)), "line 4: the PTS count of scan 2 of 2 says 4 points, found 3 rows before the end"),
+        (((2, 2), (3, 2), (1, 2)), "line 4: the PTS count of scan 2 of 3 says 3 points, found 2 rows before the next"),
         (((5, 2),), "line 1: the PTS point count says 5 points, found 2 rows"),
     ],
 )

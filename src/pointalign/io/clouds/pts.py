@@ -19,13 +19,14 @@ _BOM = b"\xef\xbb\xbf"
 _EMPTY_LINE = re.compile(rb"(?m)^[ \t]*(?:#[^\r\n]*)?\r?\n")  # blank, or a comment: not a row
 
 
-def _rows(segment: bytes) -> int:
-    """The rows (lines neither blank nor comments) of whole lines of a PTS file."""
-    lines = segment.count(b"\n")
-    last = segment[segment.rfind(b"\n") + 1 :]
-    if last.split(b"#", 1)[0].strip():
+def _rows(data: bytes, start: int, end: int) -> int:
+    """The rows (lines neither blank nor comments) of the whole lines ``data[start:end]`` of a PTS file,
+    counted in place (a scan of a gigabyte is not copied)."""
+    lines = data.count(b"\n", start, end)
+    last = data.rfind(b"\n", start, end) + 1 if lines else start
+    if data[last:end].split(b"#", 1)[0].strip():
         lines += 1
-    return lines - len(_EMPTY_LINE.findall(segment))
+    return lines - sum(1 for _ in _EMPTY_LINE.finditer(data, start, end))
 
 
 def strip_counts(path: str, data: bytes) -> tuple[bytes, list[int]] | None:
@@ -37,16 +38,17 @@ def strip_counts(path: str, data: bytes) -> tuple[bytes, list[int]] | None:
     if data.startswith(_BOM):
         data = data[len(_BOM) :]
     matches = list(_COUNT_LINE.finditer(data))
-    for k, match in enumerate(matches):
-        end = matches[k + 1].start() if k + 1 < len(matches) else len(data)
-        rows, count = _rows(data[match.end() + 1 : end]), int(match.group(1))
-        if rows != count and len(matches) > 1:
+    ends = [m.start() for m in matches[1:]] + [len(data)]
+    rows = [_rows(data, m.end() + 1, end) for m, end in zip(matches, ends, strict=True)]
+    counts = [int(m.group(1)) for m in matches]
+    check_counts(path, counts, sum(rows))
+    for k, (match, count, found) in enumerate(zip(matches, counts, rows, strict=True)):
+        if found != count:  # the total is right, a scan's share is not (so not the last scan's)
             line = data.count(b"\n", 0, match.start()) + 1
             raise InputError(
                 f"{path}: line {line}: the PTS count of scan {k + 1} of {len(matches)} says {count} points, "
-                f"found {rows} rows before the {'next count line' if k + 1 < len(matches) else 'end'}"
+                f"found {found} rows before the next count line"
             )
-    counts = [int(m.group(1)) for m in matches]
     return _COUNT_LINE.sub(lambda m: b"#" + m.group(0), data), counts
 
 
