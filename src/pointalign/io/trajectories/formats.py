@@ -276,13 +276,15 @@ def _check_line_lengths(path: str, data: bytes) -> None:
     line would cost gigabytes of cells before any row count is compared)."""
     if len(data) <= MAX_LINE_BYTES:
         return
-    ends = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n"))
-    lengths = np.diff(np.concatenate([[-1], ends, [len(data)]])) - 1
+    codes = np.frombuffer(data, dtype=np.uint8)
+    ends = np.concatenate([[-1], np.flatnonzero((codes == 10) | (codes == 13)), [len(data)]])  # \n, \r, \r\n
+    lengths = np.diff(ends) - 1
     long = np.flatnonzero(lengths > MAX_LINE_BYTES)
     if long.size:
+        start = int(ends[long[0]]) + 1
+        line = len(data[:start].splitlines()) + 1  # as str.splitlines numbers the lines
         raise InputError(
-            f"{path}: line {int(long[0]) + 1}: longer than {MAX_LINE_BYTES} bytes "
-            f"({int(lengths[long[0]])}): not a trajectory line"
+            f"{path}: line {line}: longer than {MAX_LINE_BYTES} bytes ({int(lengths[long[0]])}): not a trajectory line"
         )
 
 
