@@ -288,7 +288,7 @@ def apply(transform: Any, source: Any, inverse: bool = False) -> Cloud:
     elif _is_path(transform):
         moving = read_transform(os.fsdecode(transform))
     else:
-        moving = TransformType.from_matrix(np.asarray(transform, dtype=np.float64))
+        moving = TransformType.from_matrix(real_array(transform, "transform"))
     if inverse:
         moving = moving.inverse()
     cloud = as_cloud(source, "source")
