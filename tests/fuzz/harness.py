@@ -56,7 +56,7 @@ class Outcome:
 
 def unclean_kind(verdict: str) -> str:
     """The column of ``verdict`` (not 'clean') in the table by surface."""
-    if verdict == "traceback" or verdict.startswith("exit ") and verdict[5:].isdigit():
+    if verdict == "traceback" or (verdict.startswith("exit ") and verdict[5:].isdigit()):
         return "exit 70 / traceback"
     if verdict in ("hang", "slow"):
         return "hang / timeout"
