@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .surfaces import FIFO, e57_bytes, grey_images, mutate_e57, mutate_png, trajectory_files
+from .surfaces import E57_POINTS, FIFO, e57_bytes, grey_images, mutate_e57, mutate_png, trajectory_files
 
 SAMPLE_DATA = Path(__file__).resolve().parents[2] / "sample_data"
 POINTS = 150  # a small cloud: each case reads in milliseconds
@@ -167,6 +167,7 @@ def build_corpus(folder: Path) -> dict[str, Path]:
         + json.dumps({"name": "two", "pairs": "pairs.npy", "ransac": True, "threshold": "1%", "seed": 3})
         + "\n"
     ).encode()
+    assert POINTS == E57_POINTS
     files["scan.e57"] = e57_bytes(points)
     files.update(trajectory_files())
     files.update(grey_images())  # grey_shifted.png: the other image of a phase case, never mutated

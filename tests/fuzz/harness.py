@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from .corpus import KINDS, SURFACES, build_corpus, case_data
+from .surfaces import E57_POINTS
 
 REPO = Path(__file__).resolve().parents[2]
 ADDRESS_SPACE = 3 << 30  # per worker: well above what any small case needs, well below the machine
@@ -122,10 +123,18 @@ def run_in_process(args: list[str]) -> tuple[int, str, str]:
 
 
 def judge(
-    kind: str, path: Path, folder: Path, outputs: list[Path], code: int, err: str, elapsed: float, valid: bool = False
+    kind: str,
+    path: Path,
+    folder: Path,
+    outputs: list[Path],
+    code: int,
+    err: str,
+    elapsed: float,
+    valid: bool = False,
+    points: int | None = None,
 ) -> str:
     """'clean', or what the run did wrong; ``valid``: the case's file is its unmutated seed (it must be read,
-    never refused as bad input)."""
+    never refused as bad input); ``points``: what ``info --json`` reported."""
     if code not in CLEAN_CODES:
         return f"exit {code}"
     if "Traceback" in err:
@@ -134,6 +143,8 @@ def judge(
         return "valid input refused"
     if kind == "fifo" and code != 2:
         return f"wrong: a FIFO given, exit {code}"
+    if code == 0 and points is not None and path.suffix == ".e57" and points > E57_POINTS:
+        return f"wrong: {points} points read, the binary section holds {E57_POINTS}"
     if code == 0 and any(not o.exists() or o.stat().st_size == 0 for o in outputs):
         return "wrong: exit 0 without its output"
     if code == 2 and kind != "manifest" and str(path) not in err and not any(str(o) in err for o in outputs):
@@ -181,6 +192,15 @@ def is_seed(base: str, data: bytes, corpus: dict[str, bytes]) -> bool:
 # -- the worker process -----------------------------------------------------------------------------------------
 
 
+def info_points(out: str) -> int | None:
+    """The point count ``info --json`` printed, if it printed one."""
+    try:
+        points = json.loads(out).get("points")
+    except (ValueError, AttributeError):
+        return None
+    return points if isinstance(points, int) else None
+
+
 def worker_main() -> None:
     """Read one JSON case a line on stdin, run it in-process, answer one JSON line on stdout."""
     protocol = os.fdopen(os.dup(1), "w")
@@ -192,8 +212,8 @@ def worker_main() -> None:
         task = json.loads(line)
         os.chdir(task["folder"])
         start = time.monotonic()
-        code, _, err = run_in_process(task["args"])
-        answer = {"code": code, "err": err[-4000:], "elapsed": time.monotonic() - start}
+        code, out, err = run_in_process(task["args"])
+        answer = {"code": code, "err": err[-4000:], "elapsed": time.monotonic() - start, "points": info_points(out)}
         protocol.write(json.dumps(answer) + "\n")
         protocol.flush()
 
@@ -262,7 +282,15 @@ def run_cases(numbers: list[int], seed: int, root: Path, jobs: int = 1, progress
                         answer = json.loads(line)
                         valid = is_seed(base, path.read_bytes() if kind != "fifo" else b"", corpus)
                         verdict = judge(
-                            kind, path, folder, outputs, answer["code"], answer["err"], answer["elapsed"], valid
+                            kind,
+                            path,
+                            folder,
+                            outputs,
+                            answer["code"],
+                            answer["err"],
+                            answer["elapsed"],
+                            valid,
+                            answer["points"],
                         )
                         lines = answer["err"].strip().splitlines()
                         detail = lines[0][:300] if lines else ""

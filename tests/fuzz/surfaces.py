@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import io
 import random
+import re
 import struct
 import tempfile
 import zlib
@@ -19,6 +20,9 @@ from ..e57_files import with_xml, write_e57
 SAMPLE_DATA = Path(__file__).resolve().parents[2] / "sample_data"
 POSES = 40  # a short trajectory: each case aligns it in milliseconds
 IMAGE_SIDE = 64
+
+# The most points the E57 seed's binary section holds (the corpus's cloud): reading more is a wrong answer.
+E57_POINTS = 150
 
 # The base name of the FIFO surface: no bytes, a named pipe made in the case's folder.
 FIFO = "pipe.fifo"
@@ -75,7 +79,8 @@ def mutate_e57(data: bytes, rng: random.Random, mutate: Callable) -> tuple[bytes
 
     def edit(xml: str) -> str:
         raw = xml.encode("utf-8")
-        start = rng.randrange(len(raw))
+        numbers = [m.start() for m in re.finditer(rb"[-+0-9.]+", raw)]  # counts, poses, limits: aim there mostly
+        start = rng.choice(numbers) if numbers and rng.random() < 0.7 else rng.randrange(len(raw))
         tail, how = mutate(raw[start:], rng)
         holder["how"] = f"xml@{start} {how}"
         return (raw[:start] + tail).decode("latin-1")  # any bytes become text; libE57Format reads it as UTF-8

@@ -11,7 +11,7 @@ import signal
 import pytest
 
 from .corpus import ISSUE_11_NAMES, KINDS, SURFACES, build_corpus
-from .harness import judge, prepare, run_cases, surface_table
+from .harness import info_points, judge, prepare, run_cases, surface_table
 from .surfaces import FIFO
 
 SEED = 0
@@ -50,7 +50,7 @@ def test_mutated_file_gives_a_clean_outcome(cli, corpus, tmp_path, monkeypatch, 
     folder, data = corpus
     base, mutation, kind, path, case_folder, args, outputs = prepare(number, seed, names, data, folder, tmp_path)
     run = _run(cli, case_folder, monkeypatch, args)
-    verdict = judge(kind, path, case_folder, outputs, run.code, run.err, 0.0)
+    verdict = judge(kind, path, case_folder, outputs, run.code, run.err, 0.0, points=info_points(run.out))
     assert verdict == "clean", f"{base} ({mutation}): {verdict}: {run.err[-600:]}"
 
 
@@ -62,7 +62,7 @@ def test_every_valid_seed_is_accepted(cli, corpus, tmp_path, monkeypatch, base):
     prepared = prepare(number, SEED, NAMES, data, folder, tmp_path, mutated=False)
     _, _, kind, path, case_folder, args, outputs = prepared
     run = _run(cli, case_folder, monkeypatch, args)
-    verdict = judge(kind, path, case_folder, outputs, run.code, run.err, 0.0, valid=True)
+    verdict = judge(kind, path, case_folder, outputs, run.code, run.err, 0.0, True, info_points(run.out))
     assert verdict == "clean", f"{base}: {verdict}: {run.err[-600:]}"
 
 
@@ -104,4 +104,7 @@ def test_judge_flags_a_valid_file_refused_and_a_silent_success(tmp_path):
     assert judge("image", path, tmp_path, [out], 2, f"{path}: bad", 0.1, valid=True) == "valid input refused"
     assert judge("image", path, tmp_path, [out], 0, "", 0.1) == "wrong: exit 0 without its output"
     assert judge("fifo", path, tmp_path, [], 0, "", 0.1) == "wrong: a FIFO given, exit 0"
+    e57 = tmp_path / "fuzz_scan.e57"
+    assert judge("cloud", e57, tmp_path, [], 0, "", 0.1, points=201).startswith("wrong: 201 points read")
+    assert judge("cloud", e57, tmp_path, [], 0, "", 0.1, points=150) == "clean"
     assert judge("fifo", path, tmp_path, [], 2, f"{path}: not a regular file (FIFO)", 11.0) == "slow"
