@@ -42,18 +42,20 @@ def _process(*args: object, timeout: float = 60, limit_bytes: int | None = None)
 # -- FIFOs: one check where every reader opens a file -----------------------------------------------------------
 
 
-@pytest.mark.parametrize(
-    "use",
-    ["trajectory", "trajectory-second", "cloud", "info"],
-)
+_FIFO_NAMES = {"trajectory": "est.txt", "trajectory-second": "gt.tum", "cloud": "c.csv", "info": "f.txt"}
+
+
+@pytest.mark.parametrize("use", [*_FIFO_NAMES, "init-poses"])
 def test_a_fifo_is_refused_not_waited_on(tmp_path, use):
-    fifo = tmp_path / {"trajectory": "est.txt", "trajectory-second": "gt.tum", "cloud": "c.csv", "info": "f.txt"}[use]
+    fifo = tmp_path / _FIFO_NAMES.get(use, "poses.json")
     os.mkfifo(fifo)  # no writer: a plain open() blocks for ever
+    scans = sorted((SAMPLE_DATA / "scans").glob("*.ply"))[:2]
     args = {
         "trajectory": ("align", fifo, GROUNDTRUTH),
         "trajectory-second": ("align", ESTIMATE, fifo),
         "cloud": ("align", fifo, SAMPLE_DATA / "scan_a.ply"),
         "info": ("info", fifo),
+        "init-poses": ("register", *scans, "--init-poses", fifo, "-o", tmp_path / "merged.ply"),
     }[use]
     run = _process(*args, timeout=30)
     assert run.returncode == 2, run.stderr
@@ -62,7 +64,7 @@ def test_a_fifo_is_refused_not_waited_on(tmp_path, use):
 
 def test_no_reader_opens_an_input_with_plain_open():
     """Inputs are opened by io.files.open_regular (through read_bytes, read_head): a builtin ``open`` for reading
-    elsewhere would block on a FIFO. Writers open their own temporary files, which is allowed."""
+    elsewhere would block on a FIFO. Writers open their own temporary files, and /proc is the kernel's."""
     offenders = []
     for path in (REPO / "src" / "pointalign").rglob("*.py"):
         tree = ast.parse(path.read_text())
@@ -73,11 +75,12 @@ def test_no_reader_opens_an_input_with_plain_open():
                 node.args[1] if len(node.args) > 1 else next((k.value for k in node.keywords if k.arg == "mode"), None)
             )
             writes = isinstance(mode, ast.Constant) and any(c in str(mode.value) for c in "wax+")
-            own_temporary = isinstance(node.args[0], ast.Name) and node.args[0].id == "temporary"
-            if not writes and not own_temporary:
+            first = node.args[0]
+            own_temporary = isinstance(first, ast.Name) and first.id == "temporary"
+            kernel = isinstance(first, ast.Constant) and str(first.value).startswith("/proc/")
+            if not writes and not own_temporary and not kernel:
                 offenders.append(f"{path.relative_to(REPO)}:{node.lineno}")
-    known = {"src/pointalign/cli/register_command.py"}  # --init-poses: issue #25's companions half
-    assert [o for o in offenders if o.split(":")[0] not in known] == []
+    assert offenders == []
 
 
 # -- trajectories ----------------------------------------------------------------------------------------------
@@ -484,3 +487,17 @@ def test_e57_fields_read_as_before(cli, tmp_path, rng):
         ("column", "columnIndex"),
     ):
         np.testing.assert_allclose(cloud.attributes[name], data[field][valid], atol=1e-6)
+
+
+@pytest.mark.parametrize("which", ["transform", "source"])
+def test_library_apply_refuses_complex_arrays(rng, which):
+    import pointalign
+
+    x, _ = _pair(rng)
+    transform, source = np.eye(4), x
+    if which == "transform":
+        transform = transform * (1 + 0j)
+    else:
+        source = source * (1 + 0j)
+    with pytest.raises(pointalign.InputError, match=rf"^{which}: complex numbers"):
+        pointalign.apply(transform, source)

@@ -50,6 +50,7 @@ def _init_poses(path: str, scans: list[Any]) -> list[Any]:
     from dataclasses import replace
 
     from ..errors import InputError
+    from ..io.files import read_bytes
     from ..io.transforms import read_transform
 
     poses = {}
@@ -64,12 +65,12 @@ def _init_poses(path: str, scans: list[Any]) -> list[Any]:
                 raise InputError(f"--init-poses: scan {scan.name}: {exc}") from None
             poses[scan.index] = _rigid_pose(matrix, f"--init-poses {file}", scan.name)
     else:
+        if not os.path.lexists(path):
+            raise InputError(f"--init-poses {path}: no such file or folder")
+        data, _ = read_bytes(path)  # a FIFO or a device refused, not waited on
         try:
-            with open(path, encoding="utf-8") as handle:
-                document = json.load(handle)
+            document = json.loads(data.decode("utf-8"))
             given = {s["name"]: s["pose"] for s in document["scans"]}
-        except FileNotFoundError:
-            raise InputError(f"--init-poses {path}: no such file or folder") from None
         except RecursionError:  # the parser's own stack: nested past Python's limit
             raise InputError(f"--init-poses {path}: not a register result document (nested too deep)") from None
         except (OSError, ValueError, KeyError, TypeError) as exc:

@@ -171,7 +171,7 @@ def copc_hierarchy(path: str) -> dict[int, int]:
     walk follows a cycle for ever and reads a page whole.)"""
     size = os.path.getsize(path)
     per_level: dict[int, int] = {}
-    with open(path, "rb") as handle:
+    with open_regular(path) as handle:
         header = handle.read(96)
         if len(header) < 96:
             raise InputError(f"{path}: COPC: truncated header")
