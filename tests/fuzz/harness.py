@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from .corpus import KINDS, SURFACES, build_corpus, case_data
-from .surfaces import E57_POINTS
+from .surfaces import E57_POINTS, must_refuse
 
 REPO = Path(__file__).resolve().parents[2]
 ADDRESS_SPACE = 3 << 30  # per worker: well above what any small case needs, well below the machine
@@ -132,9 +132,11 @@ def judge(
     elapsed: float,
     valid: bool = False,
     points: int | None = None,
+    lie: bool = False,
 ) -> str:
     """'clean', or what the run did wrong; ``valid``: the case's file is its unmutated seed (it must be read,
-    never refused as bad input); ``points``: what ``info --json`` reported."""
+    never refused as bad input); ``points``: what ``info --json`` reported; ``lie``: the
+    mutation made a file that must be refused (an E57 declaring more points than it holds, a pose not finite)."""
     if code not in CLEAN_CODES:
         return f"exit {code}"
     if "Traceback" in err:
@@ -143,6 +145,8 @@ def judge(
         return "valid input refused"
     if kind == "fifo" and code != 2:
         return f"wrong: a FIFO given, exit {code}"
+    if code == 0 and lie:
+        return "wrong: exit 0 on a file that must be refused"
     if code == 0 and points is not None and path.suffix == ".e57" and points > E57_POINTS:
         return f"wrong: {points} points read, the binary section holds {E57_POINTS}"
     if code == 0 and any(not o.exists() or o.stat().st_size == 0 for o in outputs):
@@ -291,6 +295,7 @@ def run_cases(numbers: list[int], seed: int, root: Path, jobs: int = 1, progress
                             answer["elapsed"],
                             valid,
                             answer["points"],
+                            must_refuse(mutation),
                         )
                         lines = answer["err"].strip().splitlines()
                         detail = lines[0][:300] if lines else ""

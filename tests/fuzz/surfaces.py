@@ -24,6 +24,13 @@ IMAGE_SIDE = 64
 # The most points the E57 seed's binary section holds (the corpus's cloud): reading more is a wrong answer.
 E57_POINTS = 150
 
+# What an E57's XML numbers become: counts beyond the binary section (the seed holds 150 points), poses not finite.
+E57_NUMBERS = [b"201", b"1000000", b"10000000", b"300000000", b"1000000000", b"-1", b"0", b"1e400"]
+E57_NUMBERS += [b"inf", b"INF", b"-inf", b"nan", b"3.5", b"18446744073709551615"]
+
+# Marks a mutation whose file must be refused: exit 0 on it is a wrong answer.
+MUST_REFUSE = " [must refuse]"
+
 # The base name of the FIFO surface: no bytes, a named pipe made in the case's folder.
 FIFO = "pipe.fifo"
 
@@ -32,7 +39,9 @@ def e57_bytes(points: np.ndarray) -> bytes:
     """A one-scan E57 file of ``points`` (pye57), read back as bytes."""
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "scan.e57"
-        write_e57(path, [("fuzz scan", points, np.array([1.0, 0, 0, 0]), np.zeros(3))])
+        write_e57(
+            path, [("fuzz scan", points, np.array([1.0, 0, 0, 0]), np.array([0.5, -0.25, 1.0]))]
+        )  # a pose to edit
         return path.read_bytes()
 
 
@@ -79,13 +88,41 @@ def mutate_e57(data: bytes, rng: random.Random, mutate: Callable) -> tuple[bytes
 
     def edit(xml: str) -> str:
         raw = xml.encode("utf-8")
-        numbers = [m.start() for m in re.finditer(rb"[-+0-9.]+", raw)]  # counts, poses, limits: aim there mostly
-        start = rng.choice(numbers) if numbers and rng.random() < 0.7 else rng.randrange(len(raw))
+        numbers = list(re.finditer(rb"-?[0-9][0-9.eE+-]*", raw))  # counts, poses, limits
+        pick = rng.random()
+        if numbers and pick < 0.5:  # one number replaced: a point count past the binary section, an inf pose
+            value = rng.choice(E57_NUMBERS)
+            key = [m for m in numbers if _a_lie(raw, m.start(), b"inf") or _a_lie(raw, m.start(), b"201")]
+            m = rng.choice(key if key and rng.random() < 0.5 else numbers)  # half at the counts and poses
+            holder["how"] = f"xml number@{m.start()} {m.group().decode()}->{value.decode()}"
+            holder["how"] += MUST_REFUSE if _a_lie(raw, m.start(), value) else ""
+            return (raw[: m.start()] + value + raw[m.end() :]).decode("latin-1")
+        if pick < 0.65:  # structures nested deep inside the root
+            depth = rng.choice((100, 1000, 30000))
+            at = raw.index(b">", raw.index(b"<e57Root")) + 1
+            nest = b'<n type="Structure">' * depth + b"</n>" * depth
+            holder["how"] = f"xml nested {depth} deep"
+            return (raw[:at] + nest + raw[at:]).decode("latin-1")
+        start = rng.randrange(len(raw))
         tail, how = mutate(raw[start:], rng)
         holder["how"] = f"xml@{start} {how}"
         return (raw[:start] + tail).decode("latin-1")  # any bytes become text; libE57Format reads it as UTF-8
 
     return with_xml(data, edit), holder["how"]
+
+
+def _a_lie(xml: bytes, at: int, value: bytes) -> bool:
+    """Whether ``value`` put at ``at`` makes the file one that must be refused: a point count past the binary
+    section's 150 points, or a pose coordinate that is not finite."""
+    before = xml[:at]
+    if before.endswith(b'recordCount="'):
+        return value.lstrip(b"-").isdigit() and int(value) > E57_POINTS
+    in_pose = any(before.rfind(b"<" + tag) > before.rfind(b"</" + tag) for tag in (b"translation", b"rotation"))
+    return in_pose and value.lower().lstrip(b"-") in (b"inf", b"nan", b"1e400")
+
+
+def must_refuse(mutation: str) -> bool:
+    return mutation.endswith(MUST_REFUSE)
 
 
 def mutate_png(data: bytes, rng: random.Random, mutate: Callable) -> tuple[bytes, str]:

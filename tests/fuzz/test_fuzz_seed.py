@@ -12,7 +12,7 @@ import pytest
 
 from .corpus import ISSUE_11_NAMES, KINDS, SURFACES, build_corpus
 from .harness import info_points, judge, prepare, run_cases, surface_table
-from .surfaces import FIFO
+from .surfaces import FIFO, must_refuse
 
 SEED = 0
 PER_BASE = 4
@@ -50,7 +50,8 @@ def test_mutated_file_gives_a_clean_outcome(cli, corpus, tmp_path, monkeypatch, 
     folder, data = corpus
     base, mutation, kind, path, case_folder, args, outputs = prepare(number, seed, names, data, folder, tmp_path)
     run = _run(cli, case_folder, monkeypatch, args)
-    verdict = judge(kind, path, case_folder, outputs, run.code, run.err, 0.0, points=info_points(run.out))
+    points, lie = info_points(run.out), must_refuse(mutation)
+    verdict = judge(kind, path, case_folder, outputs, run.code, run.err, 0.0, points=points, lie=lie)
     assert verdict == "clean", f"{base} ({mutation}): {verdict}: {run.err[-600:]}"
 
 
@@ -107,4 +108,6 @@ def test_judge_flags_a_valid_file_refused_and_a_silent_success(tmp_path):
     e57 = tmp_path / "fuzz_scan.e57"
     assert judge("cloud", e57, tmp_path, [], 0, "", 0.1, points=201).startswith("wrong: 201 points read")
     assert judge("cloud", e57, tmp_path, [], 0, "", 0.1, points=150) == "clean"
+    assert judge("cloud", e57, tmp_path, [], 0, "", 0.1, lie=True).startswith("wrong: exit 0 on a file")
+    assert judge("cloud", e57, tmp_path, [], 2, f"{e57}: bad", 0.1, lie=True) == "clean"
     assert judge("fifo", path, tmp_path, [], 2, f"{path}: not a regular file (FIFO)", 11.0) == "slow"
