@@ -42,10 +42,16 @@ def _run(cli, case_folder, monkeypatch, args, seconds=60):
         signal.signal(signal.SIGALRM, previous)
 
 
+# Found by the fuzz of issue #25 and open in a reader the fuzz does not fix (io/clouds/e57_guard.py: an XML
+# declaration's unknown encoding is a LookupError, exit 70): xfail until the reader refuses it, then in FOUND.
+OPEN = [pytest.param(0, 1069, NAMES, marks=pytest.mark.xfail(reason="e57_guard: unknown XML encoding, exit 70"))]
 CASES = [(SEED, n, NAMES) for n in range(PER_BASE * len(NAMES))] + [(s, n, ISSUE_11_NAMES) for s, n in FOUND]
+CASES += OPEN
 
 
-@pytest.mark.parametrize(("seed", "number", "names"), CASES, ids=[f"{s}-{n}" for s, n, _ in CASES])
+@pytest.mark.parametrize(
+    ("seed", "number", "names"), CASES, ids=lambda v: str(v) if isinstance(v, int) else f"of{len(v)}"
+)
 def test_mutated_file_gives_a_clean_outcome(cli, corpus, tmp_path, monkeypatch, seed, number, names):
     folder, data = corpus
     base, mutation, kind, path, case_folder, args, outputs = prepare(number, seed, names, data, folder, tmp_path)
