@@ -27,8 +27,12 @@ def corpus(tmp_path_factory):
     return folder, {name: path.read_bytes() for name, path in build_corpus(folder).items()}
 
 
+class CaseHung(BaseException):
+    """Not an OSError (TimeoutError is one): no reader's error handling can turn a hang into a clean exit 2."""
+
+
 def _alarm(signum, frame):
-    raise TimeoutError("the case ran past its alarm")
+    raise CaseHung("the case ran past its alarm")
 
 
 def _run(cli, case_folder, monkeypatch, args, seconds=60):
