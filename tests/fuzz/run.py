@@ -31,7 +31,8 @@ def main() -> int:
         print("\nReproducers (the unclean cases stay in $CASES; rerun a command with pointalign):")
     for o in unclean[:80]:
         command = "pointalign " + " ".join(o.args)
-        print(f"- case {o.number} [{o.surface}] {o.base}, {o.mutation}: {o.verdict} (exit {o.code}); `{command}`")
+        exit_code = "" if o.verdict.startswith("exit ") else f" (exit {o.code})"
+        print(f"- case {o.number} [{o.surface}] {o.base}, {o.mutation}: {o.verdict}{exit_code}; `{command}`")
         print(f"  stderr: {o.detail or '(none)'}")
     print(f"\n{len(outcomes)} cases in {time.monotonic() - start:.0f} s, seed {args.seed}; $CASES = {root}")
     return 1 if unclean else 0
