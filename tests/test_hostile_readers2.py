@@ -501,3 +501,23 @@ def test_library_apply_refuses_complex_arrays(rng, which):
         source = source * (1 + 0j)
     with pytest.raises(pointalign.InputError, match=rf"^{which}: complex numbers"):
         pointalign.apply(transform, source)
+
+
+def test_a_pcd_viewpoint_that_is_not_finite_names_the_file(cli, tmp_path):
+    """Found by the fuzz (VIEWPOINT 0 0 1e400 ...): the message blamed --source-viewpoint, an option never given."""
+    path = tmp_path / "vp.pcd"
+    path.write_text(
+        "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 3\nHEIGHT 1\n"
+        "VIEWPOINT 0 0 1e400 1 0 0 0\nPOINTS 3\nDATA ascii\n0 0 0\n1 0 0\n0 1 0\n"
+    )
+    run = cli("align", path, path, "--pairing", "nearest", "-q")
+    assert run.code == 2 and f"{path}: line 9: VIEWPOINT" in run.err and "--source-viewpoint" not in run.err
+
+
+def test_a_csv_header_naming_a_column_twice_is_refused(cli, tmp_path):
+    """Found by the fuzz (x,y,z,x): info said exit 0, apply to .ply exited 70 on the duplicate field."""
+    path = tmp_path / "dup.csv"
+    path.write_text("x,y,z,x\n1,2,3,4\n2,3,4,5\n3,1,2,3\n")
+    run = cli("apply", SAMPLE_DATA / "scan_b_from_a_truth.txt", path, "-o", tmp_path / "out.ply")
+    assert run.code == 2 and "line 1, column 4" in run.err and "'x' twice" in run.err
+    assert not (tmp_path / "out.ply").exists()

@@ -46,11 +46,11 @@ def _run(cli, case_folder, monkeypatch, args, seconds=60):
         signal.signal(signal.SIGALRM, previous)
 
 
-# Found by the fuzz of issue #25 and open in a reader the fuzz does not fix (io/clouds/e57_guard.py: an XML
-# declaration's unknown encoding is a LookupError, exit 70): xfail until the reader refuses it, then in FOUND.
-OPEN = [pytest.param(0, 1069, NAMES, marks=pytest.mark.xfail(reason="e57_guard: unknown XML encoding, exit 70"))]
+# Found by the fuzz of issue #25 over today's surfaces: an E57 XML declaration with an unknown encoding (was a
+# LookupError, exit 70; io/clouds/e57_guard.py now refuses it, exit 2).
+FOUND_25 = [(0, 1069)]
 CASES = [(SEED, n, NAMES) for n in range(PER_BASE * len(NAMES))] + [(s, n, ISSUE_11_NAMES) for s, n in FOUND]
-CASES += OPEN
+CASES += [(s, n, NAMES) for s, n in FOUND_25]
 
 
 @pytest.mark.parametrize(

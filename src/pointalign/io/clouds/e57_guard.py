@@ -86,6 +86,8 @@ def _xml(path: str, data: bytes) -> ElementTree.Element:
         parser.close()
     except ElementTree.ParseError as exc:
         raise InputError(f"{path}: the E57 XML section is not well-formed ({exc})") from None
+    except LookupError as exc:  # expat asks Python for the declaration's encoding: an unknown name
+        raise InputError(f"{path}: the E57 XML section declares an encoding Python does not know ({exc})") from None
     assert root is not None  # close() raised otherwise
     return root
 

@@ -20,6 +20,12 @@ def _coordinate_columns(table: Table) -> list[int]:
     names = lower_names(table)
     if names is not None:
         names = [n.lstrip("/") for n in names]  # CloudCompare writes "//X,Y,Z"
+        for column, name in enumerate(names):  # two columns of one name: which is the coordinate?
+            if name and name in names[:column]:
+                raise InputError(
+                    f"{table.path}: line 1, column {column + 1}: the header names {name!r} twice "
+                    f"(columns {names.index(name) + 1} and {column + 1})"
+                )
         xy = [find_named(names, [a]) for a in ("x", "y")]
         if None in xy:
             raise InputError(f"{table.path}: header has no x and y columns (found {', '.join(table.names or [])})")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from ...errors import InputError
 from ..files import read_head
 
@@ -18,7 +20,7 @@ def pcd_viewpoint(path: str) -> str | None:
         head = read_head(path, _HEADER_BYTES).decode("ascii", errors="replace")
     except InputError:
         return None
-    for line in head.splitlines():
+    for number, line in enumerate(head.splitlines(), start=1):
         parts = line.split()
         if parts and parts[0].upper() == "DATA":
             return None
@@ -27,6 +29,8 @@ def pcd_viewpoint(path: str) -> str | None:
                 values = [float(v) for v in parts[1:]]
             except ValueError:
                 return None
+            if not all(math.isfinite(v) for v in values):  # the file's fault, said as such: not the option's
+                raise InputError(f"{path}: line {number}: VIEWPOINT holds a value that is not a finite number")
             if values == [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]:
                 return None
             return ",".join(repr(v) for v in values[:3])
