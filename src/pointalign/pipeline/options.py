@@ -67,7 +67,8 @@ REGISTRATIONS = ("features", "nearest", "phase")  # pairings of two clouds witho
 
 
 def _distances(group: Any, *names: str) -> None:
-    """A group's distances as ``Distance``: the library may give a number (data units) or ``"P%"``."""
+    """A group's distances as ``Distance``: the library may give a number (data units) or ``"P%"`` (the fields'
+    annotations, ``Distance | float | str | None``, say what is taken; what is kept is always a ``Distance``)."""
     for name in names:
         value = getattr(group, name)
         if value is not None and not isinstance(value, Distance):
@@ -103,7 +104,7 @@ class ConsensusOptions:
     """Robust estimation: RANSAC on matched pairs (and on feature matches between clouds)."""
 
     ransac: bool = False
-    threshold: Distance | None = None
+    threshold: Distance | float | str | None = None
     confidence: float = defaults.CONFIDENCE
     max_iterations: int = defaults.MAX_ITERATIONS
     seed: int = defaults.SEED
@@ -116,7 +117,7 @@ class ConsensusOptions:
 class FeatureOptions:
     """Two clouds without correspondences: the voxel and the FPFH descriptor matches."""
 
-    voxel: Distance | None = None
+    voxel: Distance | float | str | None = None
     matching: str = defaults.MATCHING  # descriptor matches RANSAC searches: auto, mutual, ratio, nearest
     match_ratio: float = defaults.MATCH_RATIO  # Lowe's ratio for matching "ratio"
     fpfh: str = defaults.FPFH  # descriptors: core.features (numpy) or Open3D's compute_fpfh_feature
@@ -131,7 +132,7 @@ class RefinementOptions:
 
     icp: bool = True
     icp_method: str = defaults.ICP_METHOD
-    icp_max_distance: Distance | None = None
+    icp_max_distance: Distance | float | str | None = None
     icp_iterations: int = defaults.ICP_ITERATIONS
     icp_weighting: str = defaults.ICP_WEIGHTING
     require_converged: bool = False
@@ -158,11 +159,11 @@ class GateOptions:
     """CI gates: limits on the residuals and the inlier ratio, and the distance to an expected transform."""
 
     min_inlier_ratio: float | None = None
-    max_rmse: Distance | None = None
-    max_p95: Distance | None = None
+    max_rmse: Distance | float | str | None = None
+    max_p95: Distance | float | str | None = None
     expect: str | None = None  # path of the expected transform
     max_rotation_error: float | None = None  # degrees
-    max_translation_error: Distance | None = None
+    max_translation_error: Distance | float | str | None = None
 
     def __post_init__(self) -> None:
         _distances(self, "max_rmse", "max_p95", "max_translation_error")
@@ -184,7 +185,7 @@ class SurveyOptions:
 class PhaseOptions:
     """Phase correlation (``--pairing phase``): the finest raster's cell."""
 
-    phase_cell: Distance | None = None
+    phase_cell: Distance | float | str | None = None
 
     def __post_init__(self) -> None:
         _distances(self, "phase_cell")
