@@ -123,10 +123,13 @@ def test_pcl_reciprocal_correspondences_cli(cli):
 
 def test_pcl_bun4_transformed_by_t_ref_index_pairing(cli):
     derived = REALDATA / "pcl_test/derived"
-    run = cli("align", derived / "bun4.csv", derived / "bun4_transformed_by_T_ref.csv", "--json", "-q")
+    # Two tables of the same points without ids: clouds under --pairing auto (issue #22); row i matches row i
+    # only when asked, as here (the case is PCL's index-paired SVD test).
+    pair = [derived / "bun4.csv", derived / "bun4_transformed_by_T_ref.csv"]
+    run = cli("align", *pair, "--pairing", "index", "--json", "-q")
     assert run.code == 0, run.err
     doc = json.loads(run.out)
-    assert doc["pairing"] == "index"
+    assert doc["pairing"] == "index" and doc["pairing_rule"] == "requested"
     expected = read_transform(str(derived / "T_ref_bun4_to_transformed.txt"))
     assert np.abs(np.array(doc["transform"]["matrix"]) - expected.matrix).max() < 1e-6
     case = _by_id("pcl_TransformationEstimationSVD_bun4_T_ref")
