@@ -29,7 +29,13 @@ from .options import (
 from .outofcore_options import out_of_core_options
 from .sectioned_help import SectionedCommand
 from .stdio_options import check_stdio, format_option, named, set_stdin_format
-from .trajectory_command import TRAJECTORY_EXAMPLES, is_trajectory_call, run_trajectory, trajectory_options
+from .trajectory_command import (
+    TRAJECTORY_EXAMPLES,
+    TRAJECTORY_KEYS,
+    is_trajectory_call,
+    run_trajectory,
+    trajectory_options,
+)
 
 ALIGN_EXAMPLES = """
 \b
@@ -70,20 +76,7 @@ SECTIONS = (  # the help's sections: one concern each, as AlignOptions' groups (
         ("max_rmse", "max_p95", "min_inlier_ratio", "expect", "max_rotation_error", "max_translation_error"),
     ),
     ("Outputs", ("transform_out", "output", "precision", "residuals_out", "report", "as_json", "overwrite")),
-    (
-        "Trajectories (TUM, KITTI, EuRoC)",
-        (
-            "t_max_diff",
-            "t_offset",
-            "association",
-            "align_first",
-            "align_origin",
-            "ape_part",
-            "rpe_delta",
-            "rpe_unit",
-            "max_rpe",
-        ),
-    ),
+    ("Trajectories (TUM, KITTI, EuRoC)", TRAJECTORY_KEYS),
     ("Input and output streams", ("stdio_format", "pose", "scan")),
     ("General", ("verbose", "quiet", "help")),
 )

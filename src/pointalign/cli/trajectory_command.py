@@ -28,7 +28,7 @@ Trajectories (TUM, KITTI, EuRoC; the estimate first, onto the ground truth):
 """
 
 TRAJECTORY_FORMATS = ("tum", "kitti", "euroc")  # values of align's --format (the stdio option) for trajectories
-_TRAJECTORY_KEYS = (
+TRAJECTORY_KEYS = (
     "t_max_diff",
     "t_offset",
     "association",
@@ -85,7 +85,7 @@ trajectory_options = stack(
 
 def is_trajectory_call(files: tuple[str, ...], opts: dict[str, Any]) -> bool:
     """True when the two files are trajectories (``--format``, or either is sniffed as one)."""
-    given = [k for k in _TRAJECTORY_KEYS if opts.get(k) not in (None, False)]
+    given = [k for k in TRAJECTORY_KEYS if opts.get(k) not in (None, False)]
     fmt = opts.get("stdio_format")
     if fmt is not None and str(fmt).lower() in TRAJECTORY_FORMATS:
         if len(files) != 2:
