@@ -11,6 +11,7 @@ from typing import Any
 import click
 
 from ..io.trajectories.extensions import may_be_trajectory
+from ..pipeline.trajectories.option_names import TRAJECTORY_OPTIONS
 from .main import GateFailed, Session
 from .options import DISTANCE, stack
 
@@ -28,17 +29,7 @@ Trajectories (TUM, KITTI, EuRoC; the estimate first, onto the ground truth):
 """
 
 TRAJECTORY_FORMATS = ("tum", "kitti", "euroc")  # values of align's --format (the stdio option) for trajectories
-TRAJECTORY_KEYS = (
-    "t_max_diff",
-    "t_offset",
-    "association",
-    "align_first",
-    "align_origin",
-    "ape_part",
-    "rpe_delta",
-    "rpe_unit",
-    "max_rpe",
-)
+TRAJECTORY_KEYS = TRAJECTORY_OPTIONS  # the trajectory options' one list (batch rows read it too)
 
 trajectory_options = stack(
     click.option(

@@ -14,19 +14,9 @@ from typing import Any
 
 from ...errors import InputError
 from ..options import Distance
+from .option_names import TRAJECTORY_OPTIONS
 
-TRAJECTORY_FIELDS = (
-    "format",
-    "t_max_diff",
-    "t_offset",
-    "association",
-    "align_first",
-    "align_origin",
-    "ape_part",
-    "rpe_delta",
-    "rpe_unit",
-    "max_rpe",
-)
+TRAJECTORY_FIELDS = ("format", *TRAJECTORY_OPTIONS)
 _PATHS = ("source", "target", "output", "transform_out", "residuals_out", "expect")
 _TRUE = {"true", "yes", "1", "on"}
 _FALSE = {"false", "no", "0", "off", ""}
