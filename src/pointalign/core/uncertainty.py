@@ -202,6 +202,21 @@ def affine_design(transform: Transform, dimension: int, model: str, up: str = "z
     return a
 
 
+def cofactors(
+    normal: FloatArray, transform: Transform, centre: FloatArray, names: tuple[str, ...]
+) -> tuple[FloatArray, FloatArray]:
+    """(Q of the centred parameters, Q of the document's parameters) from the normal matrix N = A^T P A:
+    Q = N^-1 (a pseudo-inverse when N is singular), propagated by the centred-to-document Jacobian J as
+    J Q J^T. Shared by the scalar-weight and the block-weight adjustments."""
+    try:
+        q_centred = np.linalg.inv(normal)
+    except np.linalg.LinAlgError:
+        q_centred = np.linalg.pinv(normal)
+    q_centred = 0.5 * (q_centred + q_centred.T)  # symmetric up to rounding
+    jac = _centred_to_document(transform, centre, names)
+    return q_centred, jac @ q_centred @ jac.T
+
+
 def _centred_to_document(transform: Transform, centre: FloatArray, names: tuple[str, ...]) -> FloatArray:
     """Jacobian of the document parameters (omega, t, s) w.r.t. the centred ones (omega, t_c, s),
     from ``t = t_c - s R c``: dt/domega_k = -s e_k x (R c), dt/dt_c = I, dt/ds = -R c."""
@@ -292,13 +307,7 @@ def adjust(
     normal = np.einsum("mn,mji,njk->ik", moments, basis, basis)
     observations = int(mask.sum()) * d
     redundancy = observations - u
-    try:
-        q_centred = np.linalg.inv(normal)
-    except np.linalg.LinAlgError:
-        q_centred = np.linalg.pinv(normal)
-    q_centred = 0.5 * (q_centred + q_centred.T)
-    jac = _centred_to_document(transform, centre, names)
-    cofactor = jac @ q_centred @ jac.T
+    q_centred, cofactor = cofactors(normal, transform, centre, names)
     # redundancy numbers r_j = 1 - p_j a_j Q a_j^T (diagonal of Q_vv P): quadratic forms in [1, p]
     forms = np.einsum("mji,ik,njk->jmn", basis, q_centred, basis)  # (d, d+1, d+1)
     leverage = Leverage(np.asarray(source, dtype=np.float64), mask, w, centre, forms, unweighted, extent)

@@ -27,7 +27,7 @@ from ..errors import NotConvergedError
 from .closed_form import estimate
 from .constrained import axes, planar_equivalent
 from .transform import FloatArray, Transform
-from .uncertainty import Adjustment, _centred_to_document, design, parameter_names
+from .uncertainty import Adjustment, cofactors, design, parameter_names
 
 _MAX_STEPS = 50
 # A step below this (radians, and relative to the network's size for lengths) is rounding: converged.
@@ -182,13 +182,7 @@ def adjust_blocks(
     a = design(centred, points, model, up)  # (N, d, u)
     pa = np.einsum("nij,nju->niu", blocks, a)  # P_i A_i
     normal = np.einsum("niu,niv->uv", a[mask], pa[mask])
-    try:
-        q_centred = np.linalg.inv(normal)
-    except np.linalg.LinAlgError:
-        q_centred = np.linalg.pinv(normal)
-    q_centred = 0.5 * (q_centred + q_centred.T)
-    jac = _centred_to_document(transform, centre, names)
-    cofactor = jac @ q_centred @ jac.T
+    q_centred, cofactor = cofactors(normal, transform, centre, names)
     # diag(P Q_vv P)_i = diag(P_i) - diag(P_i A_i Q A_i^T P_i): the variance of each coordinate's w-test
     diagonal = np.einsum("nii->ni", blocks)
     tested = diagonal - np.einsum("niu,uv,niv->ni", pa, q_centred, pa)
