@@ -165,16 +165,22 @@ def test_two_rows_naming_one_output_are_refused_before_anything_runs(cli, tmp_pa
 
 
 def test_row_timeout_stops_a_long_row_and_the_others_finish(tmp_path):
-    # the long row (a whole registration) takes 0.6 s idle, the quick one (a fit of pairs) 0.012 s: 0.25 s
-    # stops the one and leaves the other 20 times its time, also on a loaded machine
+    # the long row (a registration of two 1M-point clouds) takes about 6 s idle, the quick one (a fit of
+    # pairs) 0.012 s: 2 s stops the one and leaves the other 100 times its time, also on a loaded machine
+    # (where a 0.25 s limit once stopped the quick row too)
+    rng = np.random.default_rng(0)
+    cloud = rng.random((1_000_000, 3))
+    np.save(tmp_path / "big_a.npy", cloud)
+    np.save(tmp_path / "big_b.npy", cloud[::-1] + 0.01)
     manifest = tmp_path / "m.jsonl"
     rows = [
-        {"name": "long", "source": str(SCAN_A), "target": str(SCAN_B), "transform_out": "long.txt"},
+        {"name": "long", "source": str(tmp_path / "big_a.npy"), "target": str(tmp_path / "big_b.npy"),
+         "transform_out": "long.txt"},
         {"name": "quick", "pairs": str(PAIRS), "transform_out": "quick.txt"},
     ]
     manifest.write_text("".join(json.dumps(r) + "\n" for r in rows))
     results, junit = tmp_path / "r.jsonl", tmp_path / "j.xml"
-    run = run_process("batch", manifest, "--row-timeout", "0.25", "--results", results, "--junit", junit)
+    run = run_process("batch", manifest, "--row-timeout", "2", "--results", results, "--junit", junit)
     records = {r["name"]: r for r in map(json.loads, results.read_text().splitlines())}
     assert records["long"]["status"] == "error" and records["long"]["error"]["kind"] == "timeout", records
     assert records["quick"]["status"] == "ok"
