@@ -18,9 +18,10 @@ every argument. The names load lazily, so that ``pointalign --help`` and the cor
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
-
 from .version import __version__
+
+TYPE_CHECKING = False  # typing's flag without importing typing: the console script's first 0.03 s, before
+# its Ctrl-C guard (cli/main.py), stay short; mypy reads any TYPE_CHECKING as true
 
 _EXPORTS = {
     "fit": ("pointalign.library", "fit"),
@@ -98,7 +99,7 @@ if TYPE_CHECKING:
     from .pipeline.trajectories.evaluation import TrajectoryOptions, align_trajectories
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     if name in _EXPORTS:
         import importlib
 

@@ -1,197 +1,48 @@
-"""The command group and the one error boundary that maps every failure to an exit code."""
+"""The console entry point (``pointalign = pointalign.cli.main:main``), kept light on purpose.
+
+The command group and the error boundary (``boundary.py``: click, rich, the exit codes) load inside
+``main``, within its ``try``: a Ctrl-C during that tenth of a second of imports is the contract's exit 130
+with nothing written, where it used to escape the console script's own import line and end the process by
+SIGINT (-2), with a traceback. ``from .main import cli, Session, GateFailed`` still works (``__getattr__``).
+"""
 
 from __future__ import annotations
 
-import json
 import sys
-import traceback
-from dataclasses import dataclass
 
-import click
-
-from ..version import __version__
-from .lazy_group import LazyGroup
-
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_GATE, EXIT_INTERNAL = 0, 1, 2, 3, 70
-
-
-@dataclass
-class Session:
-    """What the boundary needs to know about the running command."""
-
-    json: bool = False
-    verbose: int = 0
-    quiet: bool = False
-
-
-class GateFailed(Exception):
-    """Raised by a command after writing its outputs, when a gate failed (exit 3)."""
-
-
-@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
-@click.version_option(__version__, "--version", prog_name="pointalign")
-@click.option("-v", "--verbose", count=True, help="More detail on stderr, for every command (as the command's -v).")
-@click.option("-q", "--quiet", is_flag=True, help="Nothing on stderr but errors, for every command.")
-@click.pass_context
-def cli(ctx: click.Context, verbose: int, quiet: bool) -> None:
-    """Estimate the transform that maps a SOURCE point set onto a TARGET: target ~ s*R*source + t.
-
-    \b
-    Examples:
-      pointalign align pairs.csv                      # a file of matched pairs
-      pointalign align pairs.csv --ransac --threshold 0.05 -t T.txt
-      pointalign align source.csv target.csv --pairing id --json
-      pointalign info pairs.csv
-      pointalign demo
-
-    Exit codes: 0 ok, 1 alignment failed, 2 bad input or usage, 3 a gate failed, 70 internal error.
-    A file name '-' is standard input or output. Without a command, this help goes to stderr (exit 2).
-    """
-    from .group_options import pass_down
-
-    pass_down(ctx, verbose, quiet)
-
-
-def _exit_code(exc: BaseException) -> int:
-    from ..errors import DegenerateError, NoConsensusError, NotConvergedError, PointAlignError
-
-    if isinstance(exc, (DegenerateError, NoConsensusError, NotConvergedError)):
-        return EXIT_FAILED
-    if isinstance(exc, (PointAlignError, click.ClickException)):
-        return EXIT_USAGE
-    return EXIT_INTERNAL
-
-
-def _error_kind(exc: BaseException) -> str:
-    from ..errors import PointAlignError
-
-    if isinstance(exc, PointAlignError):
-        return exc.kind
-    if isinstance(exc, click.ClickException):
-        return "usage"
-    return "internal"
-
-
-def _report(exc: BaseException, session: Session, args: list[str]) -> int:
-    code = _exit_code(exc)
-    if isinstance(exc, click.exceptions.NoArgsIsHelpError):  # `pointalign` alone: the help, as click shows it
-        click.echo(exc.format_message(), err=True)
-        return EXIT_USAGE
-    message = exc.format_message() if isinstance(exc, click.ClickException) else str(exc)
-    from ..errors import one_line
-
-    message = one_line(message)  # one line, whatever the exception carried
-    if code == EXIT_INTERNAL:
-        message = f"internal error ({type(exc).__name__}: {message}); please report it" + (
-            "" if session.verbose else " (run with -v for the traceback)"
-        )
-        if session.verbose:
-            traceback.print_exception(exc, file=sys.stderr)
-    if session.json or "--json" in args:
-        from ..pipeline.result import error_document
-
-        click.echo(json.dumps(error_document(_error_kind(exc), message), indent=2))
-    if isinstance(exc, click.UsageError):  # click's "Try 'pointalign align --help' for help." survives
-        from .group_options import usage_hint
-
-        message += usage_hint(exc, message)
-    click.echo(f"pointalign: error: {message}", err=True)
-    return code
+EXIT_INTERRUPTED = 130
 
 
 def main(args: list[str] | None = None) -> None:
     """Console entry point: run the command, turn every outcome into an exit code."""
-    argv = list(sys.argv[1:] if args is None else args)
-    session = Session()
-    from ..errors import Terminated, raise_terminated
-    # each command's module is imported when the command is looked up (lazy_group.py)
-
-    _reset_io_state()
-
-    previous = _on_sigterm(raise_terminated)
     try:
-        code = cli.main(argv, prog_name="pointalign", standalone_mode=False, obj=session)
-        code = code if isinstance(code, int) else EXIT_OK
-    except GateFailed as exc:  # printed even with -q: like an error, it is what the exit code means
-        click.echo(f"pointalign: gate failed: {exc}", err=True)
-        code = EXIT_GATE
-    except click.exceptions.Exit as exc:
-        code = exc.exit_code
-    except click.exceptions.Abort:
-        click.echo("pointalign: aborted", err=True)
-        code = 130
-    except KeyboardInterrupt:
-        click.echo("pointalign: interrupted", err=True)
-        code = 130
-    except Terminated:  # SIGTERM (timeout, CI cancellation, docker stop): cleaned up as for Ctrl-C
-        click.echo("pointalign: terminated", err=True)
-        code = 143
-    except BrokenPipeError:
-        code = EXIT_OK
-    except MemoryError:  # the machine's (or ulimit -v's) limit, not a bug: the user's to raise or work around
-        from ..errors import NOT_ENOUGH_MEMORY, InputError
+        from .boundary import run
 
-        code = _report(InputError(NOT_ENOUGH_MEMORY), session, argv)
-    except Exception as exc:  # the boundary: nothing escapes as a bare traceback
-        if _interrupted(exc):  # Ctrl-C inside a native import or call, re-raised as another error
-            click.echo("pointalign: interrupted", err=True)
-            code = 130
-        else:
-            code = _report(exc, session, argv)
-    finally:
-        _on_sigterm(previous)
-    _reset_io_state()  # a caller in the same process (a test, a notebook) starts from the defaults
-    if code == 130 and args is None:
-        _exit_now(code)
-    sys.exit(code)
+        run(args)
+    except KeyboardInterrupt:  # before the boundary's handler was there to take it: nothing written yet
+        _interrupted(args)
 
 
-def _interrupted(exc: BaseException) -> bool:
-    """Whether a KeyboardInterrupt is among the causes of ``exc`` (pybind11 turns one into ImportError)."""
-    seen = 0
-    cause: BaseException | None = exc
-    while cause is not None and seen < 100:
-        if isinstance(cause, KeyboardInterrupt):
-            return True
-        cause, seen = cause.__cause__ or cause.__context__, seen + 1
-    return False
-
-
-def _exit_now(code: int) -> None:
-    """End the process with ``code`` after the usual cleanups (atexit, flushed streams). An interrupted run
-    was seen ending by SIGINT (-2) after this handler had printed its message and asked for 130 (a
-    Ctrl-C during the features of `align`; not reproducible at will): the interpreter's own shutdown, after
-    a KeyboardInterrupt, is skipped, so the code the contract documents is the one the shell sees."""
-    import atexit
+def _interrupted(args: list[str] | None) -> None:
     import os
-
-    atexit._run_exitfuncs()
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):
-            pass
-    os._exit(code)
-
-
-def _reset_io_state() -> None:
-    """Standard input and the E57 options are per run (set by the command's options)."""
-    from ..io import stdio
-
-    stdio.reset()
-    e57 = sys.modules.get("pointalign.io.clouds.e57")  # not imported yet: nothing to reset (and --help stays fast)
-    if e57 is not None:
-        e57.set_e57_options()
-
-
-def _on_sigterm(handler):  # type: ignore[no-untyped-def]
-    """Install ``handler`` for SIGTERM (in the main thread; elsewhere nothing) and return the one it replaced."""
     import signal
-    import threading
 
-    if handler is _NOT_INSTALLED or threading.current_thread() is not threading.main_thread():
-        return _NOT_INSTALLED
-    return signal.signal(signal.SIGTERM, signal.SIG_DFL if handler is None else handler)
+    if args is None:  # the console script: a second Ctrl-C must not end the process by the signal either
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        sys.stderr.write("pointalign: interrupted\n")
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
+    if args is None:
+        os._exit(EXIT_INTERRUPTED)
+    sys.exit(EXIT_INTERRUPTED)
 
 
-_NOT_INSTALLED = object()
+def __getattr__(name: str):  # type: ignore[no-untyped-def]
+    """The group and the boundary's names (``cli``, ``Session``, ``GateFailed``, the exit codes)."""
+    if name.startswith("__"):
+        raise AttributeError(name)
+    from . import boundary
+
+    return getattr(boundary, name)

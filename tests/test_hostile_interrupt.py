@@ -1,0 +1,92 @@
+"""Issue #25: Ctrl-C (SIGINT) at any moment of `align` is exit 130 with nothing left, never the process
+ended by the signal (-2) or a traceback. The moments that escaped were the console script's first tenth
+of a second, while the command line loads, before any handler of the boundary existed (cli/main.py)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from .conftest import REALDATA, SAMPLE_DATA, needs_realdata
+
+# The console script pip writes, saying when its import line is done: a signal before that is the
+# interpreter's own start and the import of a module of 40 lines, which no Python program can handle (an
+# uncaught KeyboardInterrupt ends the process by SIGINT; docs/hostile-input.md, "Signals").
+CONSOLE_SCRIPT = (
+    "import sys\n"
+    "from pointalign.cli.main import main\n"
+    "sys.stderr.write('started\\n'); sys.stderr.flush()\n"
+    "sys.exit(main())\n"
+)
+# A Ctrl-C while click loads, made to happen at will: the import of click raises KeyboardInterrupt.
+INTERRUPTED_IMPORT = (
+    "import sys\n"
+    "class Interrupt:\n"
+    "    def find_spec(self, name, path=None, target=None):\n"
+    "        if name == 'click':\n"
+    "            raise KeyboardInterrupt\n"
+    "sys.meta_path.insert(0, Interrupt())\n"
+    "from pointalign.cli.main import main\n"
+    "sys.exit(main())\n"
+)
+
+
+def _default_sigint() -> None:  # a background shell (or CI runner) may start the test with SIGINT ignored
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _start(script: str, *args: object) -> subprocess.Popen:
+    command = [sys.executable, "-c", script, *[str(a) for a in args]]
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=_default_sigint)
+
+
+def test_ctrl_c_while_the_command_line_loads_exits_130(tmp_path):
+    out = tmp_path / "out" / "moved.ply"
+    out.parent.mkdir()
+    process = _start(INTERRUPTED_IMPORT, "align", SAMPLE_DATA / "scan_a.ply", SAMPLE_DATA / "scan_b.ply", "-o", out)
+    _, err = process.communicate(timeout=120)
+    err = err.decode()
+    assert process.returncode == 130, (process.returncode, err)
+    assert "Traceback" not in err and "pointalign: interrupted" in err, err
+    assert os.listdir(out.parent) == []
+
+
+def _interrupted_run(pair, out, delay: float | None) -> tuple[int, str]:
+    process = _start(CONSOLE_SCRIPT, "align", *pair, "-o", out, "-q")
+    assert process.stderr is not None
+    assert process.stderr.readline() == b"started\n"
+    if delay is not None:
+        time.sleep(delay)
+        process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=600)
+    return process.returncode, err.decode()
+
+
+@pytest.mark.realdata
+@needs_realdata()
+def test_ctrl_c_at_any_moment_of_a_big_align_exits_130_and_leaves_nothing(tmp_path):
+    """small_gicp's LiDAR pair (70,000 points each, a few seconds): Ctrl-C while the command line loads,
+    while the clouds are read, during the features, RANSAC and ICP, and while the output is written."""
+    pair = (REALDATA / "small_gicp" / "source.ply", REALDATA / "small_gicp" / "target.ply")
+    out = tmp_path / "out" / "moved.ply"
+    out.parent.mkdir()
+    started = time.monotonic()
+    code, err = _interrupted_run(pair, out, None)  # how long a whole run takes on this machine now
+    assert code == 0, err
+    whole = time.monotonic() - started
+    out.unlink()
+    delays = [0.0, 0.02, 0.05, 0.1, 0.2] + [fraction * whole for fraction in (0.3, 0.5, 0.7, 0.9, 0.97)]
+    for delay in delays:
+        code, err = _interrupted_run(pair, out, delay)
+        if code == 0:  # the run ended before the signal
+            out.unlink()
+            continue
+        assert code == 130, (delay, code, err)
+        said = [line for line in err.splitlines() if line]  # click closes the terminal's ^C with a blank line
+        assert "Traceback" not in err and len(said) == 1, (delay, err)
+        assert os.listdir(out.parent) == [], (delay, os.listdir(out.parent))
