@@ -343,7 +343,7 @@ def test_laz_decoder_abort_in_its_child_is_an_input_error(tmp_path):
     from pointalign.io.clouds.las_guard import decompress_laz
 
     with pytest.raises(InputError, match="damaged"):
-        decompress_laz("bad.laz", _shifted_laz(tmp_path), 5000 * 30)
+        decompress_laz("bad.laz", _shifted_laz(tmp_path), 5000 * 30, 5000)
 
 
 def test_batch_survives_a_damaged_laz_row(cli, tmp_path):

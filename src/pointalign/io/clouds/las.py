@@ -23,9 +23,9 @@ def _laspy():  # type: ignore[no-untyped-def]
 
 def read_las(path: str, data: bytes, digest: str, extension: str) -> Cloud:
     laspy = _laspy()
-    _, uncompressed = check_las_header(path, data, extension.upper())
+    declared, uncompressed = check_las_header(path, data, extension.upper())
     if is_compressed(data):
-        data = decompress_laz(path, data, uncompressed)
+        data = decompress_laz(path, data, uncompressed, declared)
     try:
         las = laspy.read(io.BytesIO(data))
     except Exception as exc:  # laspy raises its own and numpy's errors on damaged files

@@ -14,17 +14,32 @@ import sys
 from ...errors import InputError
 
 _HEADER = struct.Struct("<4s20xBB68xHIIBHI20x3d3d")  # LAS 1.0-1.4 public header, fields used here
+# The records are decoded in chunks of DECODE_CHUNK points and written out as they come: a header and a
+# chunk table that agree on a lie (3e8 points, a chunk "of" 3e8 in a 6 KB file) cost the points the data
+# really hold, not the points claimed, and the decoder says how many it had when the data ran out.
 _DECODE = (
     "import io, sys, laspy\n"
-    "las = laspy.read(io.BytesIO(sys.stdin.buffer.read()))\n"
     "copc = ('CopcInfoVlr', 'CopcHierarchyVlr')\n"  # a COPC's octree records describe its LAZ chunks only
-    "las.header.vlrs = type(las.header.vlrs)(v for v in las.header.vlrs if type(v).__name__ not in copc)\n"
-    "if las.header.evlrs:\n"
-    "    las.header.evlrs = type(las.header.evlrs)(v for v in las.header.evlrs if type(v).__name__ not in copc)\n"
-    "out = io.BytesIO()\n"
-    "las.write(out, do_compress=False)\n"
-    "sys.stdout.buffer.write(out.getvalue())\n"
+    "def kept(records):\n"
+    "    return type(records)(v for v in records if type(v).__name__ not in copc)\n"
+    "out, decoded = io.BytesIO(), 0\n"
+    "with laspy.open(io.BytesIO(sys.stdin.buffer.read())) as reader:\n"
+    "    header = reader.header\n"
+    "    header.vlrs = kept(header.vlrs)\n"
+    "    if header.evlrs:\n"
+    "        header.evlrs = kept(header.evlrs)\n"
+    "    with laspy.open(out, mode='w', header=header, do_compress=False, closefd=False) as writer:\n"
+    "        try:\n"
+    "            for points in reader.chunk_iterator({CHUNK}):\n"
+    "                writer.write_points(points)\n"
+    "                decoded += len(points)\n"
+    "        except Exception:\n"
+    "            sys.stderr.write(f'{DECODED} {decoded}\\n')\n"
+    "            raise\n"
+    "sys.stdout.buffer.write(out.getbuffer())\n"
 )
+_DECODED = "pointalign-decoded-points"  # the child's last count before the data ran out, on its stderr
+DECODE_CHUNK = 65_536  # 2 MB of records or less at a time; laspy's per-chunk cost is negligible at this size
 _GIB = 1 << 30
 
 
@@ -153,13 +168,14 @@ def _limit(address_space: int):  # type: ignore[no-untyped-def]
     return apply
 
 
-def decompress_laz(path: str, data: bytes, uncompressed: int) -> bytes:
-    """The LAS bytes of a LAZ file, decoded by laspy/lazrs in a child process with a bounded address space."""
+def decompress_laz(path: str, data: bytes, uncompressed: int, declared: int) -> bytes:
+    """The LAS bytes of a LAZ file of ``declared`` points, decoded by laspy/lazrs in a child process with a
+    bounded address space."""
     # The decoder needs the records, laspy's arrays and a copy or two of them, plus the interpreter.
     address_space = max(2 * _GIB, 2 * _GIB + 6 * uncompressed + 2 * len(data))
     try:
         done = subprocess.run(
-            [sys.executable, "-c", _DECODE],
+            [sys.executable, "-c", _DECODE.replace("{DECODED}", _DECODED).replace("{CHUNK}", str(DECODE_CHUNK))],
             input=data,
             capture_output=True,
             preexec_fn=_limit(address_space),
@@ -168,9 +184,18 @@ def decompress_laz(path: str, data: bytes, uncompressed: int) -> bytes:
     except OSError as exc:
         raise InputError(f"{path}: cannot start the LAZ decoder ({exc.strerror or exc})") from None
     if done.returncode != 0:
-        lines = done.stderr.decode(errors="replace").strip().splitlines()
+        said = done.stderr.decode(errors="replace")
+        lines = [line for line in said.strip().splitlines() if not line.startswith(_DECODED)]
+        decoded = [int(line.split()[1]) for line in said.splitlines() if line.startswith(_DECODED + " ")]
+        if decoded and decoded[-1] < declared:  # a lie that header and chunk table told together
+            reason = lines[-1] if lines else "no message"
+            raise InputError(
+                f"{path}: LAZ header: {declared} points, but its compressed data end before that "
+                f"(after fewer than {decoded[-1] + DECODE_CHUNK}; {reason})"
+            )
         if done.returncode < 0 or not lines:
             reason = f"the decoder was killed by signal {-done.returncode}" if done.returncode < 0 else "no message"
+            reason += f"; the header declares {declared} points"
         else:
             reason = lines[-1]
             if "memory" in done.stderr.decode(errors="replace").lower():

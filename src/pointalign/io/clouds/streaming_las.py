@@ -105,9 +105,14 @@ class LasStream(CloudStream):
                 errors.seek(0)
                 lines = errors.read().decode(errors="replace").strip().splitlines()
                 if code < 0:
-                    reason = f"the decoder was killed by signal {-code}"
+                    reason = f"the decoder was killed by signal {-code}; the header declares {expected} points"
                 elif code:
                     reason = lines[-1] if lines else "no message"
+                    if script is _CHUNKS and received < expected:  # the header (and its chunk table) lied
+                        raise InputError(
+                            f"{self.path}: LAZ header: {expected} points, but its compressed data end before "
+                            f"that (after {received} or a few more; {reason})"
+                        )
                 else:
                     reason = f"it holds {received}{'+' if surplus else ''} points, the header says {expected}"
                 raise InputError(f"{self.path}: cannot read the LAZ file, it is damaged ({reason})")
