@@ -105,6 +105,14 @@ def _is_header(tokens: list[str]) -> bool:
     return all(token != "" and _number(token) is None for token in tokens)
 
 
+def _ends_a_row(tokens: list[str], width: int, names: list[str] | None, rows: list) -> bool:  # type: ignore[type-arg]
+    """Whether the empty last cell of ``tokens`` is a trailing delimiter rather than an empty column: on a
+    header line (``x,y,z,``: a name cannot be empty), or on the first row under a header one name shorter."""
+    if width < 0:
+        return _is_header(tokens[:-1])
+    return names is not None and not rows and len(tokens) == width + 1
+
+
 def parse_text(path: str, text: str, text_columns: set[str] = frozenset()) -> Table:  # type: ignore[assignment]
     """Parse ``text`` with Python alone. ``text_columns`` are header names kept as strings (``id``)."""
     lines = text.removeprefix("\ufeff").splitlines()
@@ -115,11 +123,17 @@ def parse_text(path: str, text: str, text_columns: set[str] = frozenset()) -> Ta
     rows: list[list[float]] = []
     texts: list[list[str]] = []
     data_lines: list[int] = []
+    trailing = False  # every line ends with the delimiter (some exporters write "1,2,3,"): not a column
     for number, raw in enumerate(lines, start=1):
         content = _content(raw)
         if not content:
             continue
         tokens = _split(content, delimiter)
+        if trailing and tokens[-1] == "":
+            tokens.pop()
+        elif delimiter != " " and len(tokens) > 1 and tokens[-1] == "" and _ends_a_row(tokens, width, names, rows):
+            trailing = True
+            tokens.pop()
         if width < 0:
             width = len(tokens)
             if _is_header(tokens):

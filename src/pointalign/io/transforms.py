@@ -58,19 +58,37 @@ def _geodetic_bytes(path: str, matrix: np.ndarray, document: dict[str, object] |
     return proj_bytes(transform, str(convention))
 
 
+def _json_rows(document: object) -> object:
+    """The matrix of a JSON transform: a result document's transform.matrix, an object's ``matrix`` (the
+    document's own transform block, or what a script writes), or the document itself when it is a list of
+    rows (``json.dump(T.tolist())``)."""
+    if isinstance(document, list):
+        return document
+    if isinstance(document, dict):
+        transform = document.get("transform")
+        if isinstance(transform, dict) and "matrix" in transform:
+            return transform["matrix"]
+        if "matrix" in document:
+            return document["matrix"]
+    raise KeyError("transform.matrix")
+
+
 def _json_matrix(path: str, data: bytes) -> np.ndarray:
-    """transform.matrix of a result document: rows of JSON numbers only (no null, string, boolean, NaN)."""
+    """The matrix of a JSON transform (``_json_rows``): rows of JSON numbers only (no null, string, boolean,
+    NaN)."""
 
     def refuse(constant: str) -> None:
         raise ValueError(f"{constant} is not a JSON number")
 
     try:
-        document = json.loads(data, parse_constant=refuse)
-        rows = document["transform"]["matrix"]
+        rows = _json_rows(json.loads(data, parse_constant=refuse))
     except RecursionError:
         raise InputError(f"{path}: not a pointalign result document (JSON nested too deeply)") from None
     except (ValueError, KeyError, TypeError) as exc:
-        raise InputError(f"{path}: not a pointalign result document with transform.matrix ({exc})") from None
+        raise InputError(
+            f"{path}: not a transform: expected a result document with transform.matrix, an object with "
+            f"'matrix', or a list of rows ({exc})"
+        ) from None
     if not isinstance(rows, list) or not all(isinstance(row, list) for row in rows):
         raise InputError(f"{path}: transform.matrix is not a list of rows")
     for i, row in enumerate(rows):
@@ -81,6 +99,17 @@ def _json_matrix(path: str, data: bytes) -> np.ndarray:
         return np.array(rows, dtype=np.float64)
     except (ValueError, OverflowError) as exc:
         raise InputError(f"{path}: transform.matrix is not a matrix of numbers ({exc})") from None
+
+
+# One line of row-major values (PDAL's ``filters.transformation`` matrix is such a string of 16; a KITTI
+# pose line holds 12): its width tells the shape, (d+1) x (d+1) or d x (d+1), for d = 2 or 3.
+_ONE_ROW_SHAPES = {16: (4, 4), 12: (3, 4), 9: (3, 3), 6: (2, 3)}
+
+
+def _one_row_as_matrix(matrix: np.ndarray) -> np.ndarray:
+    if matrix.ndim == 2 and matrix.shape[0] == 1 and matrix.shape[1] in _ONE_ROW_SHAPES:
+        return matrix.reshape(_ONE_ROW_SHAPES[matrix.shape[1]])
+    return matrix
 
 
 def read_transform(path: str) -> Transform:
@@ -113,7 +142,7 @@ def read_transform_noted(path: str) -> tuple[Transform, str | None]:
         from .text_table import read_table
 
         table = read_table(path, data)
-        matrix = table.numeric
+        matrix = _one_row_as_matrix(table.numeric)
     if not np.isfinite(matrix).all():
         raise InputError(f"{path}: the matrix holds NaN or infinite values")
     if matrix.ndim == 2 and matrix.shape[1] == matrix.shape[0] + 1:  # d x (d+1): the last row is implied
