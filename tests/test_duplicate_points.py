@@ -116,3 +116,42 @@ def test_a_real_room_pair_with_every_point_twice_registers(cli, tmp_path):
     found = Transform.from_matrix(json.loads(run.out)["transform"]["matrix"])
     assert rotation_difference_deg(found, truth) < 1.0
     assert np.linalg.norm(found.translation - truth.translation) < case["tolerance_distance"]
+
+
+def quantised_to_spacing(points: np.ndarray) -> np.ndarray:
+    """Rounded to 1/100 of the cloud's median spacing (a coarse export grid; copies may land together)."""
+    step = median_spacing(points) / 100
+    return np.round(points / step) * step
+
+
+# Every variant of a pair is compared with the same pair as read, each registered by the CLI.
+SAME_POSE_VARIANTS = {"doubled": doubled, "jittered": jittered, "quantised": quantised_to_spacing}
+# The real pairs that the registration tests use (test_realdata_clouds), every other point kept (fast).
+REAL_PAIRS = {
+    "bunny bun045 -> bun000": ("stanford_bunny_scans/bun045.ply", "stanford_bunny_scans/bun000.ply"),
+    "LiDAR small_gicp": ("small_gicp/source.ply", "small_gicp/target.ply"),
+}
+
+
+def _registered(cli, folder, pair, variant=None) -> Transform:
+    paths = []
+    for role, name in zip(("source", "target"), pair, strict=True):
+        points = read_cloud(str(REALDATA / name)).points[::2]
+        if variant is not None:
+            points = SAME_POSE_VARIANTS[variant](points)
+        path = folder / f"{role}_{variant}.ply"
+        path.write_bytes(cloud_bytes(str(path), Cloud(points)))
+        paths.append(path)
+    run = cli("align", *paths, "--json", "-q")
+    assert run.code == 0, (pair, variant, run.err)
+    return Transform.from_matrix(json.loads(run.out)["transform"]["matrix"])
+
+
+@pytest.mark.realdata
+@needs_realdata()
+@pytest.mark.parametrize("pair", REAL_PAIRS)
+def test_real_pairs_register_the_same_duplicated_jittered_and_quantised(cli, tmp_path, pair):
+    as_read = _registered(cli, tmp_path, REAL_PAIRS[pair])
+    for variant in SAME_POSE_VARIANTS:
+        found = _registered(cli, tmp_path, REAL_PAIRS[pair], variant)
+        assert rotation_difference_deg(found, as_read) < 0.1, (pair, variant)
