@@ -164,6 +164,13 @@ def test_two_rows_naming_one_output_are_refused_before_anything_runs(cli, tmp_pa
     assert not (tmp_path / "T.txt").exists()
 
 
+def test_batch_help_says_a_row_without_a_timeout_can_hold_the_batch(cli):
+    run = cli("batch", "--help")
+    assert run.code == 0
+    text = " ".join(run.out.split())
+    assert "--row-timeout" in text and "holds the batch" in text, text
+
+
 def test_row_timeout_stops_a_long_row_and_the_others_finish(tmp_path):
     # the long row (a whole registration) takes 0.6 s idle, the quick one (a fit of pairs) 0.012 s: 0.25 s
     # stops the one and leaves the other 20 times its time, also on a loaded machine
