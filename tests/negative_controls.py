@@ -191,6 +191,44 @@ def _surface(kind: str, count: int, rng: np.random.Generator) -> np.ndarray:
     return points + rng.normal(0, 0.005, points.shape)
 
 
+def _room_with_furniture(
+    sizes: tuple[float, float, float], furniture: list[tuple[tuple[float, ...], tuple[float, ...]]], count: int, rng
+) -> np.ndarray:
+    """``count`` points on a floor and four walls of a box room with its corner at the origin (x, y >= 0, no
+    ceiling), and on the five visible faces of each piece of furniture (an axis-aligned box ``(low, high)``),
+    sampled by area with 5 mm of noise."""
+    faces = [((0, 0, 0), (sizes[0], sizes[1], 0))]  # (low, high) corners of axis-aligned rectangles
+    faces += [((0, 0, 0), (sizes[0], 0, sizes[2])), ((0, sizes[1], 0), (sizes[0], sizes[1], sizes[2]))]
+    faces += [((0, 0, 0), (0, sizes[1], sizes[2])), ((sizes[0], 0, 0), (sizes[0], sizes[1], sizes[2]))]
+    for low, high in furniture:
+        (x0, y0, z0), (x1, y1, z1) = low, high
+        faces += [((x0, y0, z1), (x1, y1, z1)), ((x0, y0, z0), (x1, y0, z1)), ((x0, y1, z0), (x1, y1, z1))]
+        faces += [((x0, y0, z0), (x0, y1, z1)), ((x1, y0, z0), (x1, y1, z1))]
+    lows, highs = np.array([f[0] for f in faces], float), np.array([f[1] for f in faces], float)
+    spans = highs - lows
+    areas = np.prod(np.where(spans > 0, spans, 1.0), axis=1)
+    face = rng.choice(len(faces), count, p=areas / areas.sum())
+    points = lows[face] + rng.uniform(0, 1, (count, 3)) * spans[face]
+    return points + rng.normal(0, 0.005, points.shape)
+
+
+def shared_corner_rooms(count: int = 12_000) -> Control:
+    """Two different rooms (6 x 4 x 3 m with a table and a cupboard; 3.5 x 7 x 2.5 m with a bed and a
+    desk) whose floor-and-walls corner coincides, the target turned 20 degrees and shifted: the corner
+    fixes a pose, and that pose puts each room's far walls and furniture where the other room has nothing.
+    Two scenes, no right pose (issue #22: accepted at every voxel)."""
+    rng = np.random.default_rng(29)
+    first = _room_with_furniture(
+        (6.0, 4.0, 3.0), [((3.5, 1.0, 0.0), (4.7, 1.8, 0.75)), ((0.0, 3.4, 0.0), (1.2, 4.0, 2.0))], count, rng
+    )
+    second = _room_with_furniture(
+        (3.5, 7.0, 2.5), [((1.5, 4.5, 0.0), (3.5, 6.2, 0.5)), ((2.7, 0.0, 0.0), (3.5, 1.4, 0.8))], count, rng
+    )
+    return Control(
+        "scenes_shared_corner_rooms", "different_scenes", first, _moved(second, 20.0, np.array([0.5, -0.3, 0.2]))
+    )
+
+
 SYMMETRIC = ("plane", "rough_plane", "corridor", "cylinder", "room")
 
 
@@ -217,6 +255,7 @@ def symmetric_scenes(count: int = 8000) -> list[Control]:
 BUILDERS: dict[str, Callable[[], Control | list[Control]]] = {
     "disjoint": disjoint_halves,
     "different_scenes": different_scenes,
+    "shared_corner": shared_corner_rooms,
     "flat": flat_terrain,
     "mirror": mirror_image,
     "low_overlap": low_overlap_series,
