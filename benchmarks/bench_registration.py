@@ -2,8 +2,9 @@
 every negative control of tests/negative_controls.py, in the same run and the same table, with
 - pointalign: `pointalign align S T --json` with default settings, its own process;
 - Open3D's tutorial pipeline (voxel grid, FPFH, RANSAC on feature matches, point-to-plane ICP) and
-- KISS-Matcher (ICRA 2025, `kiss_matcher` 1.0.2) as its examples call it,
-both peers at pointalign's voxel (the document's `pairing_detail.voxel`, else the automatic voxel), each in
+- KISS-Matcher (ICRA 2025, `kiss_matcher` 1.0.2) as its examples call it, alone and refined by small_gicp's
+  GICP (the pairing issue #26 measures against),
+the peers at pointalign's voxel (the document's `pairing_detail.voxel`, else the automatic voxel), each in
 its own process (benchmarks/peers.py), so that a crash is recorded as `crashed`, not the end of the run.
 
 Per case and tool: the outcome (right / wrong / inexact / refused / crashed; judged by
@@ -12,7 +13,7 @@ median of ``--repeat`` runs taking turns). Totals per tool: confident wrong, neg
 solved, and the median ratio of pointalign's wall and CPU time to each peer's over the cases both ran.
 Open3D cannot refuse; KISS-Matcher refuses when its solution is not `valid` or has < 5 final inliers.
 
-    python benchmarks/bench_registration.py [--only NAME] [--peers open3d,kiss-matcher] [--repeat N]
+    python benchmarks/bench_registration.py [--only NAME] [--peers open3d,kiss-matcher,kiss-matcher+gicp] [--repeat N]
 """
 
 from __future__ import annotations
@@ -184,7 +185,7 @@ def totals(cases: list[Case], rows: list[dict[str, Outcome]], tools: list[str]) 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", help="run the cases whose name contains this")
-    parser.add_argument("--peers", default="open3d,kiss-matcher", help="comma-separated; '' for none")
+    parser.add_argument("--peers", default="open3d,kiss-matcher,kiss-matcher+gicp", help="comma-separated; '' for none")
     parser.add_argument("--repeat", type=int, default=1, help="runs per tool, taking turns (medians)")
     args = parser.parse_args()
     peers = [p for p in args.peers.split(",") if p]

@@ -1,7 +1,7 @@
 """The peers of benchmarks/bench_registration.py, each run in its own process so that a crash (KISS-Matcher
 segfaults on UTM-size coordinates, issue #22) is one case's outcome, not the end of the benchmark.
 
-    python benchmarks/peers.py open3d|kiss-matcher SOURCE TARGET VOXEL
+    python benchmarks/peers.py open3d|kiss-matcher|kiss-matcher+gicp SOURCE TARGET VOXEL
 
 prints one JSON line: {"matrix": 4x4 or null, "refused": bool, "reason": str, "timers": {stage: seconds}}.
 Both peers read the clouds with pointalign's reader (Open3D cannot read every format of ../shared/realdata).
@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -73,7 +74,35 @@ def kiss_matcher_pipeline(source: np.ndarray, target: np.ndarray, voxel: float) 
     return {"matrix": None if refused else matrix.tolist(), "refused": refused, "reason": reason, "timers": timers}
 
 
-PEERS = {"open3d": open3d_pipeline, "kiss-matcher": kiss_matcher_pipeline}
+def kiss_matcher_gicp_pipeline(source: np.ndarray, target: np.ndarray, voxel: float) -> dict:
+    """KISS-Matcher's pose refined by small_gicp's GICP (downsampled at the voxel, correspondences within two
+    voxels, as benchmarks/bench_scale.py runs it): the pairing issue #26 measures against."""
+    import os
+
+    import small_gicp
+
+    coarse = kiss_matcher_pipeline(source, target, voxel)
+    if coarse["refused"]:
+        return coarse
+    begin = time.perf_counter()
+    fine = small_gicp.align(
+        target,
+        source,
+        np.array(coarse["matrix"]),
+        registration_type="GICP",
+        downsampling_resolution=voxel,
+        max_correspondence_distance=2.0 * voxel,
+        num_threads=os.cpu_count() or 1,
+    )
+    coarse["timers"]["gicp"] = time.perf_counter() - begin
+    return {**coarse, "matrix": np.asarray(fine.T_target_source).tolist()}
+
+
+PEERS = {
+    "open3d": open3d_pipeline,
+    "kiss-matcher": kiss_matcher_pipeline,
+    "kiss-matcher+gicp": kiss_matcher_gicp_pipeline,
+}
 
 
 def main(argv: list[str]) -> int:
