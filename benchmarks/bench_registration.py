@@ -187,8 +187,9 @@ def main() -> int:
     parser.add_argument("--only", help="run the cases whose name contains this")
     parser.add_argument("--peers", default="open3d,kiss-matcher,kiss-matcher+gicp", help="comma-separated; '' for none")
     parser.add_argument("--repeat", type=int, default=1, help="runs per tool, taking turns (medians)")
+    parser.add_argument("--no-open3d", action="store_true", help="the peers without Open3D (as before --peers)")
     args = parser.parse_args()
-    peers = [p for p in args.peers.split(",") if p]
+    peers = [p for p in args.peers.split(",") if p and not (args.no_open3d and p == "open3d")]
     tools = ["pointalign", *peers]
     with tempfile.TemporaryDirectory() as folder:
         cases = real_cases() + control_cases(Path(folder))
