@@ -100,7 +100,11 @@ def run_peer(peer: str, case: Case, voxel: float) -> tuple[dict | None, str, flo
     if done.returncode != 0:
         last = done.stderr.strip().splitlines()[-1] if done.stderr.strip() else ""
         return None, f"error: {last[:120]}", wall, cpu
-    return json.loads(done.stdout), "", wall, cpu
+    # KISS-Matcher writes its warnings to stdout: the answer is peers.py's last line
+    answers = [line for line in done.stdout.splitlines() if line.startswith("{")]
+    if not answers:
+        return None, f"error: no answer on stdout ({done.stdout.strip()[-120:]!r})", wall, cpu
+    return json.loads(answers[-1]), "", wall, cpu
 
 
 def voxel_of(document: dict | None, target_points: np.ndarray) -> float:
