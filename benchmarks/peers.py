@@ -66,6 +66,7 @@ def kiss_matcher_pipeline(source: np.ndarray, target: np.ndarray, voxel: float) 
     refused = not solution.valid or inliers < KISS_MIN_INLIERS
     reason = f"valid={bool(solution.valid)}, final inliers {inliers}" + (f", clouds scaled x{scale:g}" * (scale != 1))
     timers = {
+        "voxelization": matcher.get_processing_time(),  # its print() calls this one "Voxelization"
         "extraction": matcher.get_extraction_time(),
         "matching": matcher.get_matching_time(),
         "rejection": matcher.get_rejection_time(),

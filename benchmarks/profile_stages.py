@@ -1,6 +1,8 @@
 """Where a registration's time goes, stage by stage (issue #26 item 1), beside KISS-Matcher's own stage timers
-on the same pairs: a solved bunny pair (bun045 -> bun000), the small_gicp LiDAR pair, and a refused negative
-control of the same size as the bunny pair (bun000's halves, tests/negative_controls.py).
+(get_processing_time, its "Voxelization", get_extraction_time, get_matching_time, get_rejection_time,
+get_solver_time; reading and imports are outside them) on the same pairs: a solved bunny pair (bun045 ->
+bun000), the small_gicp LiDAR pair, and a refused negative control of the same size as the bunny pair (bun000's
+halves, tests/negative_controls.py).
 
 The pipeline is not touched: this process wraps the pipeline's functions with timers from the outside (every
 module attribute bound to one of them, so `from .x import f` bindings are wrapped too) and runs the CLI's
@@ -56,7 +58,7 @@ STAGES = [
 SPANS = [("pointalign.pipeline.clouds.global_registration", "_side_by_side", "features of both clouds, two threads")]
 COMPOSITES = {"verification", "challenger search", "symmetric rivals", "fallback poses (ICP + verification)"}
 REST = "CLI, document, outputs"
-KISS_STAGES = ("extraction", "matching", "rejection", "solver")
+KISS_STAGES = ("voxelization", "extraction", "matching", "rejection", "solver")
 
 
 class Timers:
