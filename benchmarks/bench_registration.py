@@ -13,18 +13,21 @@ median of ``--repeat`` runs taking turns). Totals per tool: confident wrong, neg
 solved, and the median ratio of pointalign's wall and CPU time to each peer's over the cases both ran.
 Open3D cannot refuse; KISS-Matcher refuses when its solution is not `valid` or has < 5 final inliers.
 
-    python benchmarks/bench_registration.py [--only NAME] [--peers open3d,kiss-matcher,kiss-matcher+gicp] [--repeat N]
+    python benchmarks/bench_registration.py [--only NAME] [--peers open3d,kiss-matcher,kiss-matcher+gicp]
+        [--repeat N] [--jobs N]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import resource
+import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -55,17 +58,23 @@ class Outcome:
 
 
 def timed_process(command: list[str]) -> tuple[subprocess.CompletedProcess | None, float, float]:
-    """(the finished process or None on timeout, wall seconds, CPU seconds of it and its children)."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    begin = time.perf_counter()
-    try:
-        done = subprocess.run(command, capture_output=True, text=True, timeout=TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        done = None
-    wall = time.perf_counter() - begin
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return done, wall, cpu
+    """(the finished process or None on timeout, wall seconds, CPU seconds of it and the children it waited
+    for). ``os.wait4`` gives this child's own rusage, so cases may run side by side (``--jobs``)."""
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        begin = time.perf_counter()
+        child = subprocess.Popen(command, stdout=out, stderr=err, text=True)
+        killer = threading.Timer(TIMEOUT_S, child.kill)
+        killer.start()
+        _, status, usage = os.wait4(child.pid, 0)
+        killer.cancel()
+        child.returncode = os.waitstatus_to_exitcode(status)  # wait4 reaped it: Popen must not wait again
+        wall = time.perf_counter() - begin
+        out.seek(0)
+        err.seek(0)
+        done = subprocess.CompletedProcess(command, child.returncode, out.read(), err.read())
+    if wall >= TIMEOUT_S:
+        return None, wall, usage.ru_utime + usage.ru_stime
+    return done, wall, usage.ru_utime + usage.ru_stime
 
 
 def run_pointalign(case: Case) -> tuple[dict | None, str, float, float, int]:
@@ -191,6 +200,7 @@ def main() -> int:
     parser.add_argument("--only", help="run the cases whose name contains this")
     parser.add_argument("--peers", default="open3d,kiss-matcher,kiss-matcher+gicp", help="comma-separated; '' for none")
     parser.add_argument("--repeat", type=int, default=1, help="runs per tool, taking turns (medians)")
+    parser.add_argument("--jobs", type=int, default=1, help="cases side by side (each case's tools take turns)")
     parser.add_argument("--no-open3d", action="store_true", help="the peers without Open3D (as before --peers)")
     args = parser.parse_args()
     peers = [p for p in args.peers.split(",") if p and not (args.no_open3d and p == "open3d")]
@@ -203,14 +213,15 @@ def main() -> int:
         print(f"| case | negative? | {head} |")
         print("|---|---|" + "---|" * (5 * len(tools)))
         rows = []
-        for case in cases:
-            outcome = measure(case, peers, args.repeat)
-            rows.append(outcome)
-            cells = " | ".join(_cell(outcome[t]) for t in tools)
-            print(f"| {case.name} | {'yes' if case.negative else 'no'} | {cells} |", flush=True)
-            for tool in tools:
-                if outcome[tool].note and outcome[tool].judged not in ("right", "-"):
-                    print(f"<!-- {case.name} {tool}: {outcome[tool].note} -->", flush=True)
+        with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+            measured = pool.map(lambda case: measure(case, peers, args.repeat), cases)
+            for case, outcome in zip(cases, measured, strict=True):  # in order, each as soon as it is there
+                rows.append(outcome)
+                cells = " | ".join(_cell(outcome[t]) for t in tools)
+                print(f"| {case.name} | {'yes' if case.negative else 'no'} | {cells} |", flush=True)
+                for tool in tools:
+                    if outcome[tool].note and outcome[tool].judged not in ("right", "-"):
+                        print(f"<!-- {case.name} {tool}: {outcome[tool].note} -->", flush=True)
         print()
         for line in totals(cases, rows, tools):
             print(f"- {line}")
