@@ -109,11 +109,11 @@ def run_peer(peer: str, case: Case, voxel: float) -> tuple[dict | None, str, flo
     if done.returncode != 0:
         last = done.stderr.strip().splitlines()[-1] if done.stderr.strip() else ""
         return None, f"error: {last[:120]}", wall, cpu
-    # KISS-Matcher writes its warnings to stdout: the answer is peers.py's last line
-    answers = [line for line in done.stdout.splitlines() if line.startswith("{")]
-    if not answers:
+    # KISS-Matcher writes its warnings to stdout, without a last newline: the answer is what follows them
+    start = done.stdout.rfind('{"matrix"')
+    if start < 0:
         return None, f"error: no answer on stdout ({done.stdout.strip()[-120:]!r})", wall, cpu
-    return json.loads(answers[-1]), "", wall, cpu
+    return json.loads(done.stdout[start:]), "", wall, cpu
 
 
 def voxel_of(document: dict | None, target_points: np.ndarray) -> float:

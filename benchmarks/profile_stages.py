@@ -165,8 +165,9 @@ def _run_json(command: list[str]) -> tuple[dict | None, float]:
     began = time.perf_counter()
     done = subprocess.run(command, capture_output=True, text=True)
     wall = time.perf_counter() - began
-    lines = done.stdout.strip().splitlines()
-    return (json.loads(lines[-1]) if done.returncode == 0 and lines else None), wall
+    # the answer is the last JSON object: KISS-Matcher writes its warnings to stdout, without a last newline
+    start = max(done.stdout.rfind('{"matrix"'), done.stdout.rfind('{"stages"'))
+    return (json.loads(done.stdout[start:]) if done.returncode == 0 and start >= 0 else None), wall
 
 
 def main() -> int:
