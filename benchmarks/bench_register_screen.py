@@ -20,8 +20,9 @@ from common import REPO
 
 sys.path.insert(0, str(REPO / "src"))
 from pointalign.io.clouds.formats import read_cloud
+from pointalign.pipeline.many_scans.edge import DEFAULT_MIN_OVERLAP, EdgeJob, register_edge
 from pointalign.pipeline.many_scans.pair import pair_options, prepare_scans, shared_features
-from pointalign.pipeline.many_scans.register import DEFAULT_MIN_OVERLAP, EdgeJob, register_edge, serial_runner
+from pointalign.pipeline.many_scans.register import serial_runner
 from pointalign.pipeline.many_scans.screen import SCREEN_SHARE, screen_pair, screened_overlap
 from pointalign.pipeline.options import AlignOptions
 

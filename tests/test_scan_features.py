@@ -5,9 +5,10 @@ import numpy as np
 
 from pointalign.io.clouds.formats import read_cloud
 from pointalign.pipeline.align import align
-from pointalign.pipeline.many_scans import register as register_many
+from pointalign.pipeline.many_scans import edge as edge_module
+from pointalign.pipeline.many_scans.edge import EdgeJob, register_edge
 from pointalign.pipeline.many_scans.pair import pair_options, prepare_scans
-from pointalign.pipeline.many_scans.register import EdgeJob, register_edge, serial_runner
+from pointalign.pipeline.many_scans.register import serial_runner
 from pointalign.pipeline.many_scans.scan_features import pair_voxel, prepare_scan
 from pointalign.pipeline.options import AlignOptions
 from tests.conftest import SAMPLE_DATA
@@ -17,7 +18,7 @@ SCANS = SAMPLE_DATA / "scans"
 
 def test_a_pair_on_prepared_scans_is_the_pair_align_registers(monkeypatch):
     # the edge's last ICP (pipeline/many_scans/edge_icp.py, tested on its own) set aside: the verified pose is align's
-    monkeypatch.setattr(register_many, "polish_edge", lambda edge, source, target: edge)
+    monkeypatch.setattr(edge_module, "polish_edge", lambda edge, source, target: edge)
     source, target = (read_cloud(str(SCANS / f"scan_{k}.ply")).points for k in (1, 0))
     options = AlignOptions(pairing="features", max_iterations=100_000)
     prepared, voxel = prepare_scans([source, target], 1, options, serial_runner)  # the target's own voxel

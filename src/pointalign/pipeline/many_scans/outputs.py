@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ...io.clouds.cloud import Cloud
-from .register import SCHEMA, ManyResult
+from .result import SCHEMA, ManyResult
 
 
 def merged_cloud(result: ManyResult, voxel: float | None) -> Cloud:

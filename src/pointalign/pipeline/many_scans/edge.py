@@ -1,0 +1,132 @@
+"""One pair of a ``register`` run made into an edge, or refused with its reason: the screen, the two-cloud
+pipeline on the scans' prepared features, the edge's checks (verdict, overlap, residual spread), its
+information matrix and its last ICP.
+
+``register_edge`` is a plain function of plain values, so an edge gives the same bytes whether it runs in
+this process, in a pool of processes or on a Dask worker.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from ...errors import InputError, PointAlignError
+from ..options import AlignOptions
+from .edge_icp import polish_edge
+from .information import information_matrix
+from .pose_graph import Edge
+
+DEFAULT_MIN_OVERLAP = 0.25
+# Residuals of surfaces that coincide sit near the scanner's noise; of surfaces that only touch, they spread
+# over the whole correspondence distance d (uniformly: rmse d/sqrt(3) = 0.58 d). An edge's rmse above this
+# fraction of its final ICP distance is no edge (on the bunny: right pairs 0.22-0.42, wrong ones 0.53-0.57).
+SPREAD = 0.5
+
+
+@dataclass(frozen=True)
+class EdgeJob:
+    source: int
+    target: int
+    source_points: np.ndarray
+    target_points: np.ndarray
+    names: tuple[str, str]
+    options: AlignOptions
+    min_overlap: float
+    source_scan: Any = None  # pipeline/many_scans/scan_features.py's ScanFeatures: computed once per scan
+    target_scan: Any = None
+    init: np.ndarray | None = None  # the source's pose in the target's frame from the initial poses
+    matches: Any = None  # the scans' FPFH descriptor matches, when the pair order computed them
+    screen: bool = True  # a cheap look for any overlapping pose first (pipeline/many_scans/screen.py)
+
+
+@dataclass(frozen=True)
+class EdgeOutcome:
+    source: int
+    target: int
+    edge: Edge | None
+    skipped: str | None  # why the pair is no edge
+    kind: str | None  # the error kind, or "low_overlap" / "unverified"
+    seconds: float
+    start: str = "features"  # how the edge was found: "features", or "init" (ICP from the initial poses)
+    stage: str = "candidate"  # why the pair was registered: "candidate", "bridge" (joins two groups), "loop"
+
+
+def register_edge(job: EdgeJob) -> EdgeOutcome:
+    """Register one pair; an exit-1 failure of the two-cloud pipeline (degenerate, no consensus, ambiguous,
+    unverified) or too little overlap is a skipped pair with its reason, never an exception. With initial
+    poses, ICP from them first (``--pairing nearest --init``, verified the same way); a pair they do not
+    register goes through the features, so a wrong initial pose does not make a wrong edge."""
+    started = time.perf_counter()
+    if job.init is not None:
+        outcome = _register_edge(job, job.init, started)
+        if outcome.edge is not None:
+            return replace(outcome, start="init")
+        found = _register_edge(job, None, started)
+        if found.edge is None:
+            found = replace(found, skipped=f"{found.skipped} (and from the initial poses: {outcome.skipped})")
+        return found
+    return _register_edge(job, None, started)
+
+
+def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float) -> EdgeOutcome:
+    from .pair import pair_registration
+
+    def skipped(reason: str, kind: str) -> EdgeOutcome:
+        return EdgeOutcome(job.source, job.target, None, reason, kind, time.perf_counter() - started)
+
+    if init is None and job.screen:
+        from .screen import SCREEN_SAMPLES, SCREEN_SHARE, screen_pair
+
+        limit = SCREEN_SHARE * job.min_overlap
+        overlap = screen_pair(job.source_scan, job.target_scan, job.matches, job.options, limit)
+        if overlap is not None and overlap < limit:
+            return skipped(
+                f"screened out: the best of {SCREEN_SAMPLES} RANSAC samples on the feature matches, either way "
+                f"round, puts {overlap:.1%} of a grid near the other (below {SCREEN_SHARE:g} of --min-overlap "
+                f"{job.min_overlap:g}): no pose makes the scans overlap",
+                "screened",
+            )
+    try:
+        result = pair_registration(
+            job.source_scan, job.target_scan, job.source_points, job.target_points, job.options, init, job.matches
+        )
+    except InputError:
+        raise
+    except PointAlignError as exc:  # an alignment that failed (exit 1 of align): no edge
+        return skipped(" ".join(str(exc).split()), exc.kind)
+    verdict = result.verification.verdict if result.verification is not None else None
+    if verdict not in (None, "confident"):
+        reasons = "; ".join(result.verification.reasons)  # type: ignore[union-attr]
+        return skipped(f"unverified registration ({verdict}): {reasons}", "unverified")
+    icp = result.icp
+    if icp is None:
+        return skipped("no ICP result", "no_icp")
+    if not icp.fitness >= job.min_overlap:
+        return skipped(
+            f"overlap {icp.fitness:.3f} (ICP fitness) below --min-overlap {job.min_overlap:g}", "low_overlap"
+        )
+    if icp.rmse > SPREAD * icp.max_distance:
+        return skipped(
+            f"residuals spread over the whole ICP distance (rmse {icp.rmse:.4g} is {icp.rmse / icp.max_distance:.2f} "
+            f"of {icp.max_distance:.4g}, above {SPREAD:g}): the surfaces do not coincide",
+            "residual_spread",
+        )
+    matrix = result.transform.matrix
+    source = job.source_points
+    edge = Edge(
+        source=job.source,
+        target=job.target,
+        transform=matrix,
+        information=information_matrix(source, job.target_points, matrix, icp.max_distance),
+        fitness=icp.fitness,
+        rmse=icp.rmse,
+        max_distance=icp.max_distance,
+        source_mean=source.mean(axis=0),
+        source_covariance=np.cov(source.T, bias=True),
+    )
+    edge = polish_edge(edge, source, job.target_points)  # mutually nearest pairs: no pull from the edges
+    return EdgeOutcome(job.source, job.target, edge, None, None, time.perf_counter() - started)
