@@ -1,0 +1,146 @@
+"""N overlapping scans cut out of one real cloud, each seen from its own viewpoint, with known poses.
+
+The cloud: the small_gicp outdoor LiDAR pair (../shared/realdata/small_gicp), both sweeps merged in the
+target's frame at their reference pose (about 140,000 points, 40 x 70 x 12 m). Scan k is seen from a
+viewpoint on a loop round the scene, 1.7 m above the ground (a walk with a scanner): of the points within
+``radius`` of it (horizontally), those visible from there by hidden-point removal (Katz, Tal & Basri 2007,
+"Direct visibility of point sets": spherical flipping about the viewpoint, then the convex hull; numpy and
+scipy's Qhull only), so neighbouring scans differ as real ones do (what one sees, the other's walls hide).
+Each gets 1 cm of Gaussian noise and a frame of its own (a random heading, a tilt of up to 5 degrees, a
+shift of up to 20 m): ``world = pose(local)``.
+
+Used by benchmarks/bench_register_many.py and tests/test_register_generator.py.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+SMALL_GICP = REPO.parent / "shared" / "realdata" / "small_gicp"
+EYE_HEIGHT = 1.7  # metres above the ground (the scene's 5th percentile of height)
+NOISE = 0.01  # metres of Gaussian noise on every coordinate
+FLIP_RADIUS = 100.0  # Katz et al.'s sphere, in multiples of the farthest point: the larger, the more is kept
+# The sweeps' density falls as 1/r^2 from their sensors (half the points within 3.5 m of them): one point per
+# 5 cm cell evens it, so a scan from another viewpoint is not mostly the sweeps' own near field.
+SCENE_CELL = 0.05
+LOOP = 0.8  # the viewpoints' ellipse, in half-extents of the scene's 10th-90th percentile box
+
+
+@dataclass(frozen=True)
+class GeneratedScan:
+    points: np.ndarray  # (n, 3) in the scan's own frame
+    pose: np.ndarray  # 4x4: world = pose @ local
+    eye: np.ndarray  # the viewpoint in the world frame
+    loop_index: int  # its place round the loop
+
+
+def scene() -> np.ndarray:
+    """Both small_gicp sweeps in the target's frame, one point per ``SCENE_CELL`` (the first)."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "src"))
+    from pointalign.io.clouds.formats import read_cloud
+
+    target = read_cloud(str(SMALL_GICP / "target.ply")).points
+    source = read_cloud(str(SMALL_GICP / "source.ply")).points
+    pose = np.loadtxt(SMALL_GICP / "T_target_source.txt")
+    points = np.vstack([target, source @ pose[:3, :3].T + pose[:3, 3]])
+    _, first = np.unique(np.floor(points / SCENE_CELL).astype(np.int64), axis=0, return_index=True)
+    return points[np.sort(first)]
+
+
+def hidden_point_removal(points: np.ndarray, eye: np.ndarray, flip_radius: float = FLIP_RADIUS) -> np.ndarray:
+    """Indices (sorted) of the points visible from ``eye``: Katz, Tal & Basri (2007), eq. (1)-(2). Each
+    point p (relative to the eye) is flipped to p + 2 (R - |p|) p / |p| on a sphere of radius R; the points
+    whose flips are vertices of the convex hull of the flips and the eye are the visible ones."""
+    from scipy.spatial import ConvexHull
+
+    relative = points - eye
+    norm = np.linalg.norm(relative, axis=1)
+    keep = norm > 0
+    relative, index = relative[keep], np.flatnonzero(keep)
+    norm = norm[keep, None]
+    radius = float(norm.max()) * flip_radius
+    flipped = relative + 2.0 * (radius - norm) * relative / norm
+    hull = ConvexHull(np.vstack([flipped, np.zeros((1, 3))]))
+    vertices = hull.vertices[hull.vertices < relative.shape[0]]
+    return np.sort(index[vertices])
+
+
+def _random_pose(rng: np.random.Generator) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    angles = [rng.uniform(0, 360), rng.uniform(-5, 5), rng.uniform(-5, 5)]
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_euler("zyx", angles, degrees=True).as_matrix()
+    pose[:3, 3] = rng.uniform(-20, 20, 3)
+    return pose
+
+
+def viewpoints(points: np.ndarray, n: int) -> np.ndarray:
+    """N viewpoints evenly spaced (by angle) on an ellipse inside the scene's horizontal extent (``LOOP`` of
+    its 10th-90th percentile box), ``EYE_HEIGHT`` above the ground."""
+    low, high = np.percentile(points[:, :2], 10, axis=0), np.percentile(points[:, :2], 90, axis=0)
+    centre, half = (low + high) / 2, (high - low) / 2 * LOOP
+    ground = float(np.percentile(points[:, 2], 5))
+    angle = 2 * np.pi * np.arange(n) / n
+    ring = centre + half * np.column_stack([np.cos(angle), np.sin(angle)])
+    return np.column_stack([ring, np.full(n, ground + EYE_HEIGHT)])
+
+
+def cut_scans(points: np.ndarray, n: int, radius: float, seed: int = 0) -> list[GeneratedScan]:
+    """The N scans, in the order round the loop; deterministic for a seed."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k, eye in enumerate(viewpoints(points, n)):
+        near = points[np.linalg.norm(points[:, :2] - eye[:2], axis=1) < radius]
+        seen = near[hidden_point_removal(near, eye)]
+        seen = seen + rng.normal(0, NOISE, seen.shape)
+        pose = _random_pose(rng)
+        local = (seen - pose[:3, 3]) @ pose[:3, :3]  # inverse of world = R local + t
+        out.append(GeneratedScan(local, pose, eye, k))
+    return out
+
+
+def shuffled(scans: list[GeneratedScan], seed: int = 0) -> list[GeneratedScan]:
+    """The scans in a random order (file k is scan ``order[k]`` of the loop)."""
+    order = np.random.default_rng(seed + 1).permutation(len(scans))
+    return [scans[k] for k in order]
+
+
+def write_scans(scans: list[GeneratedScan], folder: Path) -> dict[str, GeneratedScan]:
+    """``scan_000.ply`` ... in the given order; the scans by file stem."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "src"))
+    from pointalign.io.clouds.cloud import Cloud
+    from pointalign.io.clouds.formats import cloud_bytes
+
+    folder.mkdir(parents=True, exist_ok=True)
+    named = {}
+    for k, scan in enumerate(scans):
+        path = folder / f"scan_{k:03d}.ply"
+        path.write_bytes(cloud_bytes(str(path), Cloud(scan.points, {})))
+        named[path.stem] = scan
+    return named
+
+
+def pose_errors(document: dict, named: dict[str, GeneratedScan]) -> dict[str, tuple[float, float]]:
+    """Each posed scan's (rotation error in degrees, translation error in % of the scan's extent) of its
+    pose ``T_reference_scan`` in a ``register`` document against the truth."""
+    reference = named[document["reference"]].pose
+    out = {}
+    for scan in document["scans"]:
+        if scan["pose"] is None:
+            continue
+        truth = np.linalg.inv(reference) @ named[scan["name"]].pose
+        found = np.array(scan["pose"])
+        turn = found[:3, :3] @ truth[:3, :3].T
+        degrees = float(np.degrees(np.arccos(np.clip((np.trace(turn) - 1) / 2, -1.0, 1.0))))
+        extent = float(np.linalg.norm(np.ptp(named[scan["name"]].points, axis=0)))
+        out[scan["name"]] = (degrees, 100 * float(np.linalg.norm(found[:3, 3] - truth[:3, 3])) / extent)
+    return out
