@@ -1,11 +1,14 @@
 """The screen of ``register`` (pipeline/many_scans/screen.py) against the full search, on every pair of the
-bunny's ten scans and the dragon's five (../shared/realdata): each pair's screened overlap and time, and
-what the full two-cloud pipeline (no screen) makes of it, edge or not, and its time.
+bunny's ten scans and the dragon's five (../shared/realdata): each pair's screen verdict (refused or not,
+in the pair's order and the other), its best look and its time, and what the full two-cloud pipeline (no
+screen) makes of it, edge or not, and its time, in the same run.
 
 A false rejection is a pair the full search makes an edge of and the screen refuses, in either order (the
-full search runs in one: the later scan onto the earlier).
+full search runs in one: the later scan onto the earlier). ``--full ROWS.json`` reuses an earlier run's
+full searches of the pairs with no edge (10-160 s each; they do not depend on the screen); the edges'
+full searches are run again, so that a refused pair's time and a good edge's are of the same run.
 
-    python benchmarks/bench_register_screen.py [--sets bunny,dragon] [--json OUT]
+    python benchmarks/bench_register_screen.py [--sets bunny,dragon] [--json OUT] [--full ROWS.json]
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import sys
 import time
 from itertools import combinations
 
+import numpy as np
 from common import REPO
 
 sys.path.insert(0, str(REPO / "src"))
@@ -23,7 +27,7 @@ from pointalign.io.clouds.formats import read_cloud
 from pointalign.pipeline.many_scans.edge import DEFAULT_MIN_OVERLAP, EdgeJob, register_edge
 from pointalign.pipeline.many_scans.pair import pair_options, prepare_scans, shared_features
 from pointalign.pipeline.many_scans.register import serial_runner
-from pointalign.pipeline.many_scans.screen import SCREEN_SHARE, screen_pair, screened_overlap
+from pointalign.pipeline.many_scans.screen import SCREEN_SHARE, screen_pair
 from pointalign.pipeline.options import AlignOptions
 
 REALDATA = REPO.parent / "shared" / "realdata"
@@ -31,6 +35,16 @@ SETS = {
     "bunny": sorted((REALDATA / "stanford_bunny_scans").glob("*.ply")),
     "dragon": sorted((REALDATA / "dragon_stand").glob("dragonStandRight_*.ply"), key=lambda p: int(p.stem[17:])),
 }
+
+
+def _screen(source, target, matches, options) -> tuple[dict, float]:
+    started = time.perf_counter()
+    found = screen_pair(source, target, matches, options, SCREEN_SHARE * DEFAULT_MIN_OVERLAP)
+    seconds = time.perf_counter() - started
+    if found is None:
+        return {"refused": False, "overlap": None, "spread": None, "looks": 0}, seconds
+    return {"refused": found.refused, "overlap": found.best.overlap, "spread": found.best.spread,
+            "looks": found.looks}, seconds  # fmt: skip
 
 
 def run_set(name: str, known: dict[tuple[str, str], dict]) -> list[dict]:
@@ -46,18 +60,15 @@ def run_set(name: str, known: dict[tuple[str, str], dict]) -> list[dict]:
         pair = pair_options(options, voxel, prepared[t])
         job = EdgeJob(s, t, clouds[s], clouds[t], (paths[s].stem, paths[t].stem), pair, DEFAULT_MIN_OVERLAP,
                       prepared[s], prepared[t], None, matches, screen=False)  # fmt: skip
-        started = time.perf_counter()
-        limit = SCREEN_SHARE * DEFAULT_MIN_OVERLAP
-        decided = screen_pair(prepared[s], prepared[t], matches, pair, limit)  # what register decides on
-        screen_s = time.perf_counter() - started
-        overlap = screened_overlap(prepared[s], prepared[t], matches, pair, limit)
-        back = shared_features(prepared[t], prepared[s])  # the other way round (the pair given in the other order)
-        reversed_overlap = screened_overlap(prepared[t], prepared[s], back[1] if back else None, pair, limit)
-        row = {"set": name, "source": paths[s].stem, "target": paths[t].stem, "screened_overlap": overlap,
-               "screen_s": screen_s, "screened_reversed": reversed_overlap, "screened_pair": decided}  # fmt: skip
+        screen, screen_s = _screen(prepared[s], prepared[t], matches, pair)  # what register decides on
+        back = shared_features(prepared[t], prepared[s])  # the pair given the other way round
+        reversed_screen, _ = _screen(prepared[t], prepared[s], back[1] if back else None, pair)
+        row = {"set": name, "source": paths[s].stem, "target": paths[t].stem, "screen": screen,
+               "screen_s": screen_s, "screen_reversed": reversed_screen}  # fmt: skip
         before = known.get((paths[s].stem, paths[t].stem))
-        if before is not None:  # the full search of an earlier run (it does not depend on the screen)
+        if before is not None and not before["full_edge"]:  # no edge: an earlier run's full search
             row.update({k: before[k] for k in ("full_edge", "full_kind", "full_fitness", "full_s")})
+            row["full_reused"] = True
         else:
             full = register_edge(job)
             row.update({"full_edge": full.edge is not None, "full_kind": full.kind, "full_s": full.seconds,
@@ -67,31 +78,39 @@ def run_set(name: str, known: dict[tuple[str, str], dict]) -> list[dict]:
     return rows
 
 
+def _median(values: list[float]) -> float | None:
+    return float(np.median(values)) if values else None
+
+
 def summary(rows: list[dict]) -> None:
-    limit = SCREEN_SHARE * DEFAULT_MIN_OVERLAP
-    refuse = [r for r in rows if r["screened_pair"] is not None and r["screened_pair"] < limit]
-    one_way = [r for r in rows if min(r["screened_overlap"], r["screened_reversed"]) < limit]
-    print(f"one order only (either): screened out {len(one_way)}, false {sum(r['full_edge'] for r in one_way)}")
     edges = [r for r in rows if r["full_edge"]]
-    false = [r for r in refuse if r["full_edge"]]
-    good = sorted(r["full_s"] for r in edges)
-    print(f"pairs {len(rows)}; full-search edges {len(edges)}; screened out {len(refuse)}; false {len(false)}")
-    if good:
-        print(f"good edge (full search) median {good[len(good) // 2]:.2f} s")
-    if refuse:
-        print(f"screened out: screen median {sorted(r['screen_s'] for r in refuse)[len(refuse) // 2]:.3f} s, "
-              f"their full search median {sorted(r['full_s'] for r in refuse)[len(refuse) // 2]:.2f} s")  # fmt: skip
+    others = [r for r in rows if not r["full_edge"]]
+    refused = [r for r in rows if r["screen"]["refused"]]
+    false = [r for r in refused if r["full_edge"]]
+    false_either = [r for r in edges if r["screen"]["refused"] or r["screen_reversed"]["refused"]]
+    print(f"pairs {len(rows)}; full-search edges {len(edges)}; no edge {len(others)}")
+    print(f"refused by the screen: {len(refused)} ({len(refused) - len(false)} of the {len(others)} with no edge); "
+          f"false rejections {len(false)} (given in either order: {len(false_either)})")  # fmt: skip
+    good = _median([r["screen_s"] + r["full_s"] for r in edges])  # an edge pays its screen, then its search
+    cost = _median([r["screen_s"] for r in refused if not r["full_edge"]])
+    print(f"good edge (screen + full search) median {good:.2f} s; refused pair (its screen) median "
+          f"{cost if cost is not None else float('nan'):.2f} s, max "
+          f"{max((r['screen_s'] for r in refused), default=float('nan')):.2f} s; ratio to a good edge "
+          f"{(cost or float('nan')) / good:.2f}")  # fmt: skip
+    kept = [r for r in others if not r["screen"]["refused"]]
+    print(f"pairs with no edge that still pay the full search: {len(kept)}, median "
+          f"{_median([r['full_s'] for r in kept]) or float('nan'):.1f} s")  # fmt: skip
+    supported = [r["screen"]["spread"] for r in edges if r["screen"]["spread"] is not None]
+    print(f"spread of the supporting look of the edges: max {max(supported, default=float('nan')):.3f}")
     for r in false:
         print("FALSE REJECTION", r)
-    lowest = min((r["screened_pair"] for r in edges), default=None)
-    print(f"lowest screened overlap of a full-search edge: {lowest}")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sets", default="bunny,dragon")
     parser.add_argument("--json", help="write the rows here")
-    parser.add_argument("--full", help="the rows of an earlier run: reuse their full searches")
+    parser.add_argument("--full", help="the rows of an earlier run: reuse the full searches of its non-edges")
     args = parser.parse_args()
     known = {}
     if args.full:

@@ -79,15 +79,16 @@ def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float) -> Edg
         return EdgeOutcome(job.source, job.target, None, reason, kind, time.perf_counter() - started)
 
     if init is None and job.screen:
-        from .screen import SCREEN_SAMPLES, SCREEN_SHARE, screen_pair
+        from .screen import SCREEN_SAMPLES, SCREEN_SHARE, SCREEN_SPREAD, screen_pair
 
         limit = SCREEN_SHARE * job.min_overlap
-        overlap = screen_pair(job.source_scan, job.target_scan, job.matches, job.options, limit)
-        if overlap is not None and overlap < limit:
+        found = screen_pair(job.source_scan, job.target_scan, job.matches, job.options, limit)
+        if found is not None and found.refused:
             return skipped(
-                f"screened out: the best of {SCREEN_SAMPLES} RANSAC samples on the feature matches, either way "
-                f"round, puts {overlap:.1%} of a grid near the other (below {SCREEN_SHARE:g} of --min-overlap "
-                f"{job.min_overlap:g}): no pose makes the scans overlap",
+                f"screened out: none of {found.looks} poses from {SCREEN_SAMPLES} RANSAC samples each on the feature "
+                f"matches, either way round, makes the surfaces coincide (at most {SCREEN_SPREAD:g} of the distance "
+                f"apart, over at least {SCREEN_SHARE:g} of --min-overlap {job.min_overlap:g}); the most overlapping "
+                f"puts {found.best.overlap:.1%} of a grid near the other, {found.best.spread:.2f} apart",
                 "screened",
             )
     try:
