@@ -34,6 +34,7 @@ def test_hidden_point_removal_keeps_the_near_plate_and_drops_what_it_hides(gener
     assert seen[rim].mean() > 0.8
 
 
+@pytest.mark.slow
 @needs_realdata()
 def test_a_dozen_generated_scans_are_connected_and_posed_within_tolerance(generator, cli, tmp_path):
     scans = generator.cut_scans(generator.scene(), 12, radius=10.0, seed=0)

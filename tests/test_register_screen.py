@@ -19,7 +19,7 @@ from tests.conftest import REALDATA, needs_realdata
 BUNNY = REALDATA / "stanford_bunny_scans"
 DRAGON = REALDATA / "dragon_stand"
 
-pytestmark = needs_realdata()
+pytestmark = [needs_realdata(), pytest.mark.slow]
 
 
 def _screen(paths, source: int, target: int):
