@@ -34,8 +34,8 @@ from ..options import AlignOptions
 SCREEN_SAMPLES = 20_000  # RANSAC samples a search: the dragon's 0 -> 72 (30 % overlap) needs more than 5000
 SCREEN_SHARE = 0.8  # of --min-overlap, as the predicted overlap of prediction.py
 # Of tau. Labelled on every pair of the bunny's ten scans and the dragon's five (the full search's verdict):
-# the supporting pose of every right edge at 0.09-0.34 (the highest: top3 -> bun180, fitness 0.25, at the
-# --min-overlap limit), the wrong poses of the pairs with no edge at 0.29-0.54, crossing surfaces at 0.5.
+# every edge has a pose at 0.09-0.34 (the highest: top3 -> bun180, fitness 0.25, at the --min-overlap limit),
+# the best poses of the pairs with no edge are at 0.29-0.54 (14 of 22 above 0.4), crossing surfaces at 0.5.
 SCREEN_SPREAD = 0.4
 _ICP_STEPS = 10
 _MIN_MATCHES = 30  # as global registration: fewer mutual matches, search the nearest ones only
