@@ -4,7 +4,7 @@ edges found so far, so that a pair the poses can judge is judged before it costs
 A pair that does not overlap is the most expensive kind (RANSAC spends its whole budget, then every
 distinct pose goes through fine ICP and the verification before the pair is refused); once the edges
 found so far connect its two scans, the poses they give tell whether it can overlap at all
-(register_many's predicted overlap), for nothing. So each round takes, in the pairs' order:
+(prediction.py's predicted overlap), for nothing. So each round takes, in the pairs' order:
 - a pair whose scans the edges so far connect: registered unless the poses show it apart (then it is
   skipped, kind ``no_predicted_overlap``);
 - a pair that would join two groups of scans not yet connected: registered, unless a pair taken earlier in
