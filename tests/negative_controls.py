@@ -118,17 +118,28 @@ def _share_within(points: np.ndarray, other: np.ndarray, distance: float) -> flo
     return float(np.mean(cKDTree(other).query(points, k=1, distance_upper_bound=distance)[0] <= distance))
 
 
-def overlap_crop(source: np.ndarray, target: np.ndarray, truth: np.ndarray, wanted: float, name: str) -> Control:
-    """Both scans of a pair cut by planes across the target's longest axis, the band they share narrowed
-    until ``wanted`` of the cropped source (at the true pose) lies within 3 point spacings of the cropped
-    target. The source stays in its own frame: ``truth`` still maps it."""
+def overlap_crop(
+    source: np.ndarray,
+    target: np.ndarray,
+    truth: np.ndarray,
+    wanted: float,
+    name: str,
+    axis: np.ndarray | None = None,
+    middle: float | None = None,
+) -> Control:
+    """Both scans of a pair cut by half-spaces across ``axis`` (default: the target's longest axis), the
+    band they share narrowed until ``wanted`` of the cropped source (at the true pose) lies within 3 point
+    spacings of the cropped target: the source keeps the side beyond ``middle - half``, the target the side
+    before ``middle + half`` (``middle``: the target's median along the axis by default), so each crop is
+    what a scanner sees of one side. The source stays in its own frame: ``truth`` still maps it."""
     from scipy.spatial import cKDTree
 
     moved = source @ truth[:3, :3].T + truth[:3, 3]
-    axis = np.linalg.svd(target - target.mean(axis=0), full_matrices=False)[2][0]
+    if axis is None:
+        axis = np.linalg.svd(target - target.mean(axis=0), full_matrices=False)[2][0]
     spacing = float(np.median(cKDTree(target).query(target[::20], k=2)[0][:, 1]))
     s, t = moved @ axis, target @ axis
-    middle = float(np.median(t))
+    middle = float(np.median(t)) if middle is None else middle
     low, high = 0.0, float(t.max() - t.min())
     for _ in range(30):  # bisection on the half-width of the shared band
         half = 0.5 * (low + high)
