@@ -1,0 +1,72 @@
+"""benchmarks/overlap_crops.py: its crops are half-space cuts of real pairs at the overlap asked for, the same on
+every run; and the crops the search solves today stay solved, confident and within the benchmark's tolerance."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+
+import numpy as np
+import pytest
+
+from pointalign.core.sampling import bounding_diagonal
+from pointalign.core.transform import Transform, rotation_difference_deg
+from tests.conftest import REPO, needs_realdata
+
+pytestmark = [needs_realdata(), pytest.mark.realdata]
+
+
+@pytest.fixture
+def bench(monkeypatch):
+    monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
+    sys.modules.pop("overlap_crops", None)
+    return importlib.import_module("overlap_crops")
+
+
+def _pair(bench, name):
+    return next(p for p in bench.pairs() if p.name == name)
+
+
+def _is_half_space(kept: np.ndarray, whole: np.ndarray, axis: np.ndarray) -> bool:
+    """Whether ``kept`` is every point of ``whole`` on one side of a plane across ``axis``."""
+    rows = [("", whole.dtype)] * 3
+    inside = np.isin(np.ascontiguousarray(whole).view(rows).ravel(), np.ascontiguousarray(kept).view(rows).ravel())
+    along = whole @ axis
+    return bool(
+        inside.all() or along[~inside].max() <= along[inside].min() or along[~inside].min() >= along[inside].max()
+    )
+
+
+def test_crops_are_half_spaces_at_the_overlap_asked_for(bench):
+    from tests import negative_controls as nc
+
+    pair = _pair(bench, "dragon_96to72")
+    made = bench.crops(pair, (0.15, 0.25), 3)
+    assert [c.name for c in made][:2] == ["dragon_96to72_axis0_overlap15", "dragon_96to72_axis0_overlap25"]
+    assert len(made) == 6 and all(abs(c.overlap - w) < 0.01 for c, w in zip(made, (0.15, 0.25) * 3, strict=True))
+    source, target = nc._points(str(pair.source)), nc._points(str(pair.target))
+    axes, _, _ = bench.overlap_axes(source, target, pair.truth)
+    for control, axis in zip(made, (axes[0], axes[0], -axes[0], -axes[0], axes[1], axes[1]), strict=True):
+        assert len(control.source) < len(source) and len(control.target) < len(target)
+        in_source_frame = pair.truth[:3, :3].T @ axis  # the cut's normal, seen from the source
+        assert _is_half_space(control.target, target, axis) and _is_half_space(control.source, source, in_source_frame)
+    again = bench.crops(pair, (0.15,), 1)[0]
+    assert np.array_equal(again.source, made[0].source) and np.array_equal(again.target, made[0].target)
+
+
+@pytest.mark.parametrize("wanted", [0.15, 0.20])
+def test_low_overlap_crops_of_a_bunny_pair_are_solved(cli, tmp_path, bench, wanted):
+    """bun090 -> bun000 cut across its overlap's longest axis: confident, within 2 degrees and 5 % of the
+    cropped target's diagonal (about 7 s each)."""
+    control = bench.crops(_pair(bench, "bun090_bun000"), (wanted,), 1)[0]
+    source, target = control.write(tmp_path)
+    run = cli("align", source, target, "--json", "-q")
+    assert run.code == 0, run.err
+    document = json.loads(run.out)
+    assert document["verification"]["verdict"] == "confident"
+    outcome, rotation, shift = bench.judge(run.code, document, control)
+    assert outcome == "solved", (rotation, shift)
+    found, truth = Transform.from_matrix(document["transform"]["matrix"]), Transform.from_matrix(control.truth)
+    assert rotation_difference_deg(found, truth) <= 2.0
+    assert np.linalg.norm(found.translation - truth.translation) <= 0.05 * bounding_diagonal(control.target)
