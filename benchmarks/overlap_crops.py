@@ -9,8 +9,9 @@ a plausible partial scan, not a random subsample (tests/negative_controls.overla
 are deterministic: the same files on every run.
 
 The CLI runs on each with its defaults (`pointalign align crop_src.ply crop_tgt.ply --json`), and the table
-gives, per case: solved (exit 0, confident, within 2 degrees and 5 % of the cropped target's bounding diagonal),
-refused (exit 1), confident wrong (exit 0 beyond those), and the time; then totals per overlap level.
+gives, per case: solved (exit 0, confident, within 2 degrees, and the cropped source's points, RMS, within 5 %
+of the cropped target's bounding diagonal of where the truth puts them), refused (exit 1), confident wrong
+(exit 0 beyond those), and the time; then totals per overlap level.
 
     python benchmarks/overlap_crops.py [--only NAME] [--overlaps 15,20] [--directions 3] [--keep DIR]
 """
@@ -99,7 +100,10 @@ def judge(code: int, document: dict | None, control: nc.Control) -> tuple[str, f
         return "error", None, None
     found, truth = Transform.from_matrix(document["transform"]["matrix"]), Transform.from_matrix(control.truth)
     rotation = rotation_difference_deg(found, truth)
-    shift = float(np.linalg.norm(found.translation - truth.translation)) / bounding_diagonal(control.target)
+    # how far the cropped source's points land from where the truth puts them (RMS): unlike the translations'
+    # difference, it does not grow with the distance of the data from the origin
+    moved = found.apply(control.source) - truth.apply(control.source)
+    shift = float(np.sqrt((moved**2).sum(axis=1).mean())) / bounding_diagonal(control.target)
     confident = (document.get("verification") or {}).get("verdict") == "confident"
     solved = confident and rotation <= SOLVED_DEG and shift <= SOLVED_EXTENT
     return ("solved" if solved else "wrong"), rotation, shift
@@ -131,7 +135,7 @@ def main() -> int:
     times: list[float] = []
     with tempfile.TemporaryDirectory() as scratch:
         folder = args.keep or Path(scratch)
-        print("| case | overlap | exit | verdict | rot err deg | trans err / extent | time s | result |")
+        print("| case | overlap | exit | verdict | rot err deg | RMS shift / extent | time s | result |")
         print("|" + "---|" * 8)
         for pair in chosen:
             for control in crops(pair, overlaps, args.directions):

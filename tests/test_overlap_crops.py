@@ -69,4 +69,5 @@ def test_low_overlap_crops_of_a_bunny_pair_are_solved(cli, tmp_path, bench, want
     assert outcome == "solved", (rotation, shift)
     found, truth = Transform.from_matrix(document["transform"]["matrix"]), Transform.from_matrix(control.truth)
     assert rotation_difference_deg(found, truth) <= 2.0
-    assert np.linalg.norm(found.translation - truth.translation) <= 0.05 * bounding_diagonal(control.target)
+    shift = np.linalg.norm(found.apply(control.source) - truth.apply(control.source), axis=1)
+    assert np.sqrt((shift**2).mean()) <= 0.05 * bounding_diagonal(control.target)

@@ -17,7 +17,8 @@ from ...errors import DegenerateError, InputError, NotConvergedError, Unverified
 from ...progress import report
 from ..options import DISTANCE_RANGE, AlignOptions, parse_viewpoint
 from ..verify.verification import AMBIGUOUS, CONFIDENT, Evidence, Verification, ransac_consensus, verify
-from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback
+from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback, same_pose
+from .low_overlap import Verified, choose_among, needs_rivals, rival_candidates
 from .refine import coarse_icp, fine_icp, icp_plan
 from .residual_pass import MovedSource
 from .voxels import Grids, automatic_voxel
@@ -144,12 +145,14 @@ def register(
         source, target, transform, target_tree, distances, inlier_distance, voxel, options, found, origins, moving
     )
     tie = verification.signals["unique_optimum"].passed is False  # a rival as good: the others are no answer
-    if not verification.confident and not tie and found is not None and options.refinement.icp and plan is not None:
+    searched = found is not None and options.refinement.icp and plan is not None
+    refuted: list[Transform] = []
+    tries = _Tries(source, target, grids, plan, options, target_tree, voxel, found, origins, moving)
+    if not verification.confident and not tie and searched:
         # The best-fitting pose is refuted by the data: the next distinct ones, then the correspondence
         # graph's, go through the same ICP and verification (a wrong pose of a low-overlap pair can fit
         # better than the right one; the signals tell them apart).
-        refuted = [found.coarse.transform]
-        tries = _Tries(source, target, grids, plan, options, target_tree, voxel, found, origins, moving)
+        refuted.append(found.coarse.transform)
         chosen = tries.first_confident(found.alternatives, refuted)
         if chosen is None:
             chosen = tries.first_confident(graph_fallback(found, grids, plan, options, refuted), refuted)
@@ -158,6 +161,22 @@ def register(
             transform, inlier_distance = refined.transform, refined.max_distance
             in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
             detail.update(chosen_pose=rank, match_inliers=int(robust.inliers.sum()))
+    if searched and verification.confident and needs_rivals(verification):
+        # Less than half the source explained: the other poses verified too (pipeline/clouds/low_overlap.py).
+        current = Verified(transform, verification, (robust, refined, distances, verification, None))
+        picked = choose_among(
+            current,
+            rival_candidates(found, grids, plan, options, refuted),
+            lambda hypothesis, _: tries.verified(*hypothesis),
+            lambda a, b: same_pose(a, b, plan.voxel),
+            found.coarse.fitness,
+        )
+        verification = picked.verification
+        if picked.payload is not current.payload:
+            robust, refined, distances, verification, rank = picked.payload
+            transform, inlier_distance = refined.transform, refined.max_distance
+            in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
+            detail.update(chosen_pose=rank, match_inliers=int(robust.inliers.sum()), low_overlap_rivals=True)
     # The symmetry's rivals: on a confident pose, and on one only a flat basin or a rival calls ambiguous (so the
     # reason names the turned pose that ties, which holds where a noisy plane's curvature passes).
     turnable = plan is not None and options.refinement.icp and source.shape[1] == 3
@@ -231,33 +250,38 @@ class _Tries:
 
     def first_confident(self, poses: Any, refuted: list[Transform]) -> tuple[Any, ...] | None:
         for alternative, coarse, rival, apart in poses:
-            self.rank += 1
-            candidate = fine_icp(self.grids, coarse, self.plan, self.options, self.tree)
-            near = self.moving.distances(self.tree, candidate.transform, candidate.max_distance)
-            evidence_of = replace(
-                self.found,
-                detail={"rival_ratio": rival, "rival_degrees": apart},
-                consensus=ransac_consensus(
-                    alternative, self.grids.get("target", self.voxel)[0], self.options.estimation.model
-                ),
-            )
-            checked = _verify(
-                self.source,
-                self.target,
-                candidate.transform,
-                self.tree,
-                near,
-                candidate.max_distance,
-                self.voxel,
-                self.options,
-                evidence_of,
-                self.origins,
-                self.moving,
-            )
-            if checked.confident:
-                return alternative, candidate, near, checked, self.rank
+            made = self.verified(alternative, coarse, rival, apart)
+            if made.verification.confident:
+                return made.payload
             refuted.append(coarse.transform)
         return None
+
+    def verified(self, alternative: Any, coarse: Any, rival: float, apart: float | None) -> Verified:
+        """Fine ICP and the verification of one pose; the payload is what ``register`` returns of it."""
+        self.rank += 1
+        candidate = fine_icp(self.grids, coarse, self.plan, self.options, self.tree)
+        near = self.moving.distances(self.tree, candidate.transform, candidate.max_distance)
+        evidence_of = replace(
+            self.found,
+            detail={"rival_ratio": rival, "rival_degrees": apart},
+            consensus=ransac_consensus(
+                alternative, self.grids.get("target", self.voxel)[0], self.options.estimation.model
+            ),
+        )
+        checked = _verify(
+            self.source,
+            self.target,
+            candidate.transform,
+            self.tree,
+            near,
+            candidate.max_distance,
+            self.voxel,
+            self.options,
+            evidence_of,
+            self.origins,
+            self.moving,
+        )
+        return Verified(candidate.transform, checked, (alternative, candidate, near, checked, self.rank))
 
 
 def _verify(
