@@ -55,11 +55,15 @@ def test_crops_are_half_spaces_at_the_overlap_asked_for(bench):
     assert np.array_equal(again.source, made[0].source) and np.array_equal(again.target, made[0].target)
 
 
-@pytest.mark.parametrize("wanted", [0.15, 0.20])
-def test_low_overlap_crops_of_a_bunny_pair_are_solved(cli, tmp_path, bench, wanted):
-    """bun090 -> bun000 cut across its overlap's longest axis: confident, within 2 degrees and 5 % of the
-    cropped target's diagonal (about 7 s each)."""
-    control = bench.crops(_pair(bench, "bun090_bun000"), (wanted,), 1)[0]
+@pytest.mark.parametrize(
+    ("pair", "wanted"), [("bun090_bun000", 0.15), ("bun090_bun000", 0.20), ("bun090_bun045", 0.20)]
+)
+def test_low_overlap_crops_of_bunny_pairs_are_solved(cli, tmp_path, bench, pair, wanted):
+    """Cut across the overlap's longest axis: confident, within 2 degrees and 5 % of the cropped target's
+    diagonal. The bun090 -> bun045 crop's best-fitting pose is 140 degrees off and passes every signal
+    (residual sharpness 0.35); the right one, RANSAC's second, is sharper (0.21): pipeline/clouds/low_overlap.py
+    verifies it too and keeps it (about 7, 7 and 25 s)."""
+    control = bench.crops(_pair(bench, pair), (wanted,), 1)[0]
     source, target = control.write(tmp_path)
     run = cli("align", source, target, "--json", "-q")
     assert run.code == 0, run.err
