@@ -24,11 +24,6 @@ from .transform import FloatArray, Transform
 MAX_CANDIDATES = 1000  # the graph is dense (candidates^2 entries): the best-ranked candidates only
 _SEEDS = 40
 _MIN_CLIQUE = 4
-# Two right matches' lengths differ by at most the sum of their residuals, mostly well under one inlier distance
-# each on voxel grids; SC²-PCR (Chen et al. 2022, eq. (2)) bounds the difference by the inlier distance itself.
-# Twice that let pairs of wrong matches through twice as often: on 20 % crops of the bunny no seed grew a right
-# clique (benchmarks/overlap_crops.py).
-_CONSISTENCY = 1.0
 
 
 @dataclass(frozen=True)
@@ -59,11 +54,10 @@ def graph_hypotheses(
     model: str = "rigid",
     order: np.ndarray | None = None,
     seeds: int = _SEEDS,
-    consistency: float = _CONSISTENCY,
 ) -> tuple[list[GraphHypothesis], int]:
     """Hypotheses from the candidate matches ``source[i] <-> target[i]`` (rows), best-ranked first in
     ``order`` (default: as given). Two candidates are consistent when their lengths differ by less than
-    ``consistency * threshold``. Returns (distinct hypotheses, best first by
+    ``2 * threshold`` (each end may be off by ``threshold``). Returns (distinct hypotheses, best first by
     inlier count; the number of seeds tried)."""
     n = source.shape[0]
     chosen = (np.arange(n) if order is None else np.asarray(order))[:MAX_CANDIDATES]
@@ -73,7 +67,7 @@ def graph_hypotheses(
     dx = np.sqrt(((x[:, None, :] - x[None, :, :]) ** 2).sum(-1))
     dy = np.sqrt(((y[:, None, :] - y[None, :, :]) ** 2).sum(-1))
     # Pairs of candidates closer together than the noise say nothing about the motion.
-    compatible = (np.abs(dx - dy) < consistency * threshold) & (np.minimum(dx, dy) > 2.0 * threshold)
+    compatible = (np.abs(dx - dy) < 2.0 * threshold) & (np.minimum(dx, dy) > 2.0 * threshold)
     del dx, dy
     graph = compatible.astype(np.float32)
     sc2 = graph * (graph @ graph)  # SC²-PCR eq. (5): consistent neighbours in common, on the edges
@@ -96,35 +90,11 @@ def graph_hypotheses(
             fitted = estimate(x[clique], y[clique], model=model)
         except (DegenerateError, ValueError):  # a clique on one line: no pose, no hypothesis
             continue
-        transform, residual = _refit(fitted.transform, source, target, threshold, model)
+        transform = fitted.transform
+        residual = np.linalg.norm(transform.apply(source) - target, axis=1)
         results.append(GraphHypothesis(transform, residual <= threshold, chosen[clique], fitted.conditioning))
-        # MAC's lesson (Zhang et al. 2023): the largest consistent cluster is not always the right one, so
-        # the next seeds come from the candidates no earlier hypothesis explains, not only from outside its
-        # clique: on a 20 % crop a wrong cluster's members otherwise seed 40 variants of the wrong pose.
-        taken |= residual[chosen] <= threshold
     results.sort(key=lambda h: -int(h.inliers.sum()))
     return results, tried
-
-
-def _refit(
-    transform: Transform, source: FloatArray, target: FloatArray, threshold: float, model: str
-) -> tuple[Transform, FloatArray]:
-    """The clique's pose refitted on every candidate it explains, twice (the local optimisation of LO-RANSAC,
-    Chum et al. 2003): a clique of a few grid points fixes the rotation to a few degrees; its inliers, to less."""
-    residual = np.linalg.norm(transform.apply(source) - target, axis=1)
-    for _ in range(2):
-        inside = residual <= threshold
-        if inside.sum() < _MIN_CLIQUE:
-            break
-        try:
-            refitted = estimate(source[inside], target[inside], model=model).transform
-        except (DegenerateError, ValueError):
-            break
-        moved = np.linalg.norm(refitted.apply(source) - target, axis=1)
-        if (moved <= threshold).sum() < inside.sum():
-            break  # the refit lost inliers: keep the clique's pose
-        transform, residual = refitted, moved
-    return transform, residual
 
 
 def _grow(seed: int, score: FloatArray, compatible: np.ndarray) -> np.ndarray:
