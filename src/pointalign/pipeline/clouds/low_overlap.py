@@ -1,8 +1,8 @@
 """Low overlap: when the verified pose explains less than half of the source, the other poses are verified too.
 
 At full overlap the best-fitting pose is the right one; at 10-30 % overlap a wrong pose often fits more of the
-source than the right one (on crops of the bunny and dragon pairs, 137-157 degrees off with fitness 0.23-0.26
-against the truth's 0.10-0.26) and can pass every signal. Its residuals give it away only beside the right pose:
+source than the right one (on crops of the bunny and dragon pairs, 137-157 degrees off with coarse fitness 0.15-0.27
+against the truth's 0.09-0.24) and can pass every signal. Its residuals give it away only beside the right pose:
 on the same clouds and the same inlier distance, a wrong pose lies beside the surface, the right one on it
 (residual sharpness, the overlap's median residual over the inlier distance: 0.18-0.22 for the right poses of
 benchmarks/overlap_crops.py, 0.29-0.35 for the wrong ones that passed). So below half the source explained, the
