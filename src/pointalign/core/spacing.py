@@ -42,3 +42,37 @@ def median_spacing(points: FloatArray, sample: int = _SPACING_SAMPLE, tree: Any 
         return 0.0
     first = np.argmax(beyond[found], axis=1)
     return float(np.median(distances[found][np.arange(first.shape[0]), first]))
+
+
+_SURFACE_NEIGHBOURS = 8
+
+
+def surface_spacing(points: FloatArray, cell: float, tree: Any = None, sample: int = _SPACING_SAMPLE) -> float:
+    """The spacing of a surface's sampling as the surface sees it: the side of the area each point covers,
+    from the disc holding its 8 nearest distinct neighbours (pi r_8^2 / 8, the k-nearest-neighbour density
+    estimate of Loftsgaarden & Quesenberry 1965), the median over probes spread evenly over the occupied
+    space (one point per occupied cell of ``cell``, at most ``sample`` of them).
+
+    Unlike ``median_spacing`` (which probes points, so a LiDAR scan's dense near field and the tight step
+    along its rings outvote everything else) this measures the sampling where the surface is: the probes weigh
+    the sparse far rings as much as the dense near field, and eight neighbours reach past the step along a ring
+    (on small_gicp's Velodyne scan 9x the median nearest spacing; on evenly sampled scans about 1x). 0 when no
+    probe has 8 distinct neighbours."""
+    if points.shape[0] <= _SURFACE_NEIGHBOURS or not cell > 0:
+        return 0.0
+    if tree is None:
+        tree = NearestTree(points)
+    low = points.min(axis=0)
+    keys = np.floor((points - low) / cell).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    probe = points[np.sort(first)]
+    probe = probe[:: max(1, -(-probe.shape[0] // sample))]
+    same = DISTINCT * bounding_diagonal(points)
+    distances, _ = tree.neighbourhoods(probe, _SURFACE_NEIGHBOURS * 2 + 1, None)
+    distinct = np.where(distances > same, distances, np.inf)
+    distinct.sort(axis=1)  # copies (inf) last: the 8th column is the 8th distinct neighbour
+    reach = distinct[:, _SURFACE_NEIGHBOURS - 1]
+    reach = reach[np.isfinite(reach)]
+    if reach.size == 0:
+        return 0.0
+    return float(np.median(reach) * np.sqrt(np.pi / _SURFACE_NEIGHBOURS))

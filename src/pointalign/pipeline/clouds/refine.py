@@ -30,14 +30,21 @@ class IcpPlan:
     fine: dict[str, FineTarget] = field(default_factory=dict, compare=False, repr=False)  # made once, on first use
 
 
-def icp_plan(options: AlignOptions, grids: Grids, voxel: float, diagonal: float) -> IcpPlan:
+def icp_plan(
+    options: AlignOptions, grids: Grids, voxel: float, diagonal: float, automatic: float | None = None
+) -> IcpPlan:
+    """The ICP levels' distances. ``automatic``: the target's automatic voxel (pipeline/clouds/voxels.py), which
+    bounds the half voxel of the last distance when ``--voxel`` is coarser."""
     method = options.icp_method_for(grids.clouds["source"].shape[1])
     first = 2.0 * voxel
     if options.refinement.icp_max_distance:
         first = options.refinement.icp_max_distance.resolve_within(diagonal, "--icp-max-distance")
     # The last distance: three point spacings, but not below half a voxel, where scans of uneven
-    # density (LiDAR rings) would keep only their densest, flattest part.
-    final = min(first, max(3.0 * grids.spacing, 0.5 * voxel, 1e-12))
+    # density (LiDAR rings) would keep only their densest, flattest part. The half voxel is the automatic
+    # one's at most, which is itself at most 6 surface spacings: the distance follows the points' spacing, never
+    # a coarse voxel (at 11 m on an airborne tile at 1 m, a last distance of 5.7 m let tree returns pull a right pose).
+    half = 0.5 * (voxel if automatic is None else min(voxel, automatic))
+    final = min(first, max(3.0 * grids.spacing, half, 1e-12))
     normals = grids.normals("target", voxel) if method == "plane" else None
     return IcpPlan(method, options.estimation.model, voxel, first, final, normals)
 

@@ -100,7 +100,7 @@ def register(
         grids = prepared.grids()
     # The features' verification runs coarse ICP even under --no-icp: the plan serves both.
     plan = (
-        icp_plan(options, grids, voxel, diagonal)
+        icp_plan(options, grids, voxel, diagonal, auto_voxel)
         if options.refinement.icp or pairing in ("features", "phase")
         else None
     )
