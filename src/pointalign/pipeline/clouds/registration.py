@@ -17,6 +17,7 @@ from ...errors import DegenerateError, InputError, NotConvergedError, Unverified
 from ...progress import report
 from ..options import DISTANCE_RANGE, AlignOptions, parse_viewpoint
 from ..verify.verification import AMBIGUOUS, CONFIDENT, Evidence, Verification, ransac_consensus, verify
+from .early_refusal import fixed_failure
 from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback
 from .refine import coarse_icp, fine_icp, icp_plan
 from .residual_pass import MovedSource
@@ -123,7 +124,14 @@ def register(
     refined = None
     warnings: list[str] = []
     transform = start
-    if options.refinement.icp and plan is not None:
+    # A rival as good as the best pose fails the verification whatever the fine ICP does, and leaves no fallback:
+    # a refusal is decided here (pipeline/clouds/early_refusal.py), judged at the coarse pose, unless the pose is
+    # wanted anyway (--accept-unverified).
+    tied = found is not None and coarse is not None and not options.verification.accept_unverified
+    tied = tied and fixed_failure(found.detail.get("rival_ratio"), None) == "unique_optimum"
+    if tied:
+        transform = coarse.transform
+    elif options.refinement.icp and plan is not None:
         if coarse is None:
             report("ICP level 1/2", "coarse, on the voxel grids")
             coarse = coarse_icp(grids, start, plan, options)
@@ -136,6 +144,8 @@ def register(
                 raise NotConvergedError(message)
             warnings.append(message)
     inlier_distance = refined.max_distance if refined is not None else (threshold or 1.5 * voxel)
+    if tied:
+        inlier_distance = plan.final_distance
     report("residuals", "each source point to its nearest target point")
     distances = moving.distances(target_tree, transform, inlier_distance, options.verification.exact_residuals)
     in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
@@ -160,7 +170,7 @@ def register(
             detail.update(chosen_pose=rank, match_inliers=int(robust.inliers.sum()))
     # The symmetry's rivals: on a confident pose, and on one only a flat basin or a rival calls ambiguous (so the
     # reason names the turned pose that ties, which holds where a noisy plane's curvature passes).
-    turnable = plan is not None and options.refinement.icp and source.shape[1] == 3
+    turnable = plan is not None and options.refinement.icp and source.shape[1] == 3 and not tied
     if turnable and verification.verdict in (CONFIDENT, AMBIGUOUS):
         verification = _symmetry(source, transform, target_tree, inlier_distance, grids, plan, options, verification)
     if not verification.confident and not options.verification.accept_unverified:
@@ -232,14 +242,17 @@ class _Tries:
     def first_confident(self, poses: Any, refuted: list[Transform]) -> tuple[Any, ...] | None:
         for alternative, coarse, rival, apart in poses:
             self.rank += 1
+            target_grid = self.grids.get("target", self.voxel)[0]
+            consensus = ransac_consensus(alternative, target_grid, self.options.estimation.model)
+            if fixed_failure(rival, consensus) is not None:  # no fine ICP can make it confident: refuted as it is
+                refuted.append(coarse.transform)
+                continue
             candidate = fine_icp(self.grids, coarse, self.plan, self.options, self.tree)
             near = self.moving.distances(self.tree, candidate.transform, candidate.max_distance)
             evidence_of = replace(
                 self.found,
                 detail={"rival_ratio": rival, "rival_degrees": apart},
-                consensus=ransac_consensus(
-                    alternative, self.grids.get("target", self.voxel)[0], self.options.estimation.model
-                ),
+                consensus=consensus,
             )
             checked = _verify(
                 self.source,
