@@ -45,6 +45,22 @@ def median_spacing(points: FloatArray, sample: int = _SPACING_SAMPLE, tree: Any 
 
 
 _SURFACE_NEIGHBOURS = 8
+_CELL_SAMPLE = 200_000  # the probes' cells are found on at most about this many (strided) points
+
+
+def _one_per_cell(points: FloatArray, cell: float) -> FloatArray:
+    """The first point (in order) of each occupied cell of a ``cell``-wide grid."""
+    cells = np.floor((points - points.min(axis=0)) / cell).astype(np.int64)
+    size = cells.max(axis=0) + 1
+    if float(np.prod(size.astype(float))) >= 2.0**62:  # too many cells for one integer key
+        first = np.unique(cells, axis=0, return_index=True)[1]
+    else:  # the cells' row-major key, as np.ravel_multi_index: one sort of N integers
+        keys = cells[:, 0].copy()
+        for axis in range(1, cells.shape[1]):
+            keys *= size[axis]
+            keys += cells[:, axis]
+        first = np.unique(keys, return_index=True)[1]
+    return points[np.sort(first)]
 
 
 def surface_spacing(points: FloatArray, cell: float, tree: Any = None, sample: int = _SPACING_SAMPLE) -> float:
@@ -62,10 +78,7 @@ def surface_spacing(points: FloatArray, cell: float, tree: Any = None, sample: i
         return 0.0
     if tree is None:
         tree = NearestTree(points)
-    low = points.min(axis=0)
-    keys = np.floor((points - low) / cell).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
-    probe = points[np.sort(first)]
+    probe = _one_per_cell(points[:: max(1, points.shape[0] // _CELL_SAMPLE)], cell)
     probe = probe[:: max(1, -(-probe.shape[0] // sample))]
     same = DISTINCT * bounding_diagonal(points)
     distances, _ = tree.neighbourhoods(probe, _SURFACE_NEIGHBOURS * 2 + 1, None)

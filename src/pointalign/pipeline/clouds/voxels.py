@@ -16,6 +16,7 @@ TARGET_CELLS = 2500  # automatic voxel: about this many occupied cells in the do
 _VOXEL_SAMPLE = 200_000  # at most about this many points count the cells of a candidate voxel
 SURFACE_SPACINGS = 6.0  # the automatic voxel is at most this many surface spacings (core.spacing.surface_spacing)
 MOST_CELLS = 4 * TARGET_CELLS  # ... unless that leaves more cells than this: the features' cost stays bounded
+_SURFACE_PROBES = 5000  # the surface spacing's probes: within 1 % of 20k on the bunny, the LiDAR, the tile
 
 
 def automatic_voxel(cloud: np.ndarray, tree: NearestTree | None = None) -> tuple[float, float]:
@@ -51,7 +52,7 @@ def spacing_bound(cloud: np.ndarray, voxel: float, sample: OccupiedCells, tree: 
     bound changes none of them (docs/align.md has the table). The surface spacing is measured with probes one per
     cell of half the voxel (evenly over the occupied space, not over the points). The finer voxel never leaves
     more than ``MOST_CELLS`` cells (a bisection between the two), so the features' cost stays bounded on big tiles."""
-    surface = surface_spacing(cloud, 0.5 * voxel, tree=tree)
+    surface = surface_spacing(cloud, 0.5 * voxel, tree=tree, sample=_SURFACE_PROBES)
     bound = SURFACE_SPACINGS * surface
     if not bound > 0 or bound >= voxel:
         return voxel
