@@ -127,9 +127,13 @@ def register(
     # A rival as good as the best pose fails the verification whatever the fine ICP does, and leaves no fallback:
     # a refusal is decided here (pipeline/clouds/early_refusal.py), judged at the coarse pose, unless the pose is
     # wanted anyway (--accept-unverified).
-    tied = found is not None and coarse is not None and not options.verification.accept_unverified
-    tied = tied and fixed_failure(found.detail.get("rival_ratio"), None) == "unique_optimum"
-    if tied:
+    tied = (
+        found is not None
+        and options.refinement.icp
+        and not options.verification.accept_unverified
+        and fixed_failure(found.detail.get("rival_ratio"), None) == "unique_optimum"
+    )
+    if tied and coarse is not None:
         transform = coarse.transform
     elif options.refinement.icp and plan is not None:
         if coarse is None:
@@ -144,7 +148,7 @@ def register(
                 raise NotConvergedError(message)
             warnings.append(message)
     inlier_distance = refined.max_distance if refined is not None else (threshold or 1.5 * voxel)
-    if tied:
+    if tied and plan is not None:
         inlier_distance = plan.final_distance
     report("residuals", "each source point to its nearest target point")
     distances = moving.distances(target_tree, transform, inlier_distance, options.verification.exact_residuals)
