@@ -41,8 +41,8 @@ def icp_plan(
         first = options.refinement.icp_max_distance.resolve_within(diagonal, "--icp-max-distance")
     # The last distance: three point spacings, but not below half a voxel, where scans of uneven
     # density (LiDAR rings) would keep only their densest, flattest part. The half voxel is the automatic
-    # one's at most, which is itself at most 6 surface spacings: the distance follows the points' spacing, never
-    # a coarse voxel (at 11 m on an airborne tile at 1 m, a last distance of 5.7 m let tree returns pull a right pose).
+    # one's at most (a coarser --voxel does not widen it), which is itself no wider than the scene's relief
+    # (voxels.relief_bound: on an airborne tile at 1 m, 11 m made a last distance of 5.7 m, 0.095 degrees off).
     half = 0.5 * (voxel if automatic is None else min(voxel, automatic))
     final = min(first, max(3.0 * grids.spacing, half, 1e-12))
     normals = grids.normals("target", voxel) if method == "plane" else None

@@ -10,20 +10,19 @@ from ...core.cells import OccupiedCells
 from ...core.features import Neighbourhood, estimate_normals, narrower, neighbourhoods
 from ...core.nearest import NearestTree
 from ...core.sampling import bounding_diagonal, voxel_downsample
-from ...core.spacing import median_spacing, surface_spacing
+from ...core.spacing import median_spacing
 
 TARGET_CELLS = 2500  # automatic voxel: about this many occupied cells in the downsampled target
 _VOXEL_SAMPLE = 200_000  # at most about this many points count the cells of a candidate voxel
-SURFACE_SPACINGS = 6.0  # the automatic voxel is at most this many surface spacings (core.spacing.surface_spacing)
-MOST_CELLS = 4 * TARGET_CELLS  # ... unless that leaves more cells than this: the features' cost stays bounded
-_SURFACE_PROBES = 5000  # the surface spacing's probes: within 1 % of 20k on the bunny, the LiDAR, the tile
+MOST_CELLS = 4 * TARGET_CELLS  # the relief bound never leaves more cells than this: the features' cost stays bounded
+_RELIEF_SAMPLE = 50_000  # at most about this many (strided) points measure the cloud's thinnest extent
 
 
 def automatic_voxel(cloud: np.ndarray, tree: NearestTree | None = None) -> tuple[float, float]:
     """(voxel, spacing): the voxel that leaves about ``TARGET_CELLS`` occupied cells of ``cloud``
     (a bisection on the cell count, which follows the surface's area whatever its shape: an object
     of 0.2 m, a street of 70 m), never finer than 2.5 point spacings, and never coarser than
-    ``SURFACE_SPACINGS`` surface spacings (``spacing_bound``)."""
+    the cloud's thinnest extent (``relief_bound``)."""
     spacing = median_spacing(cloud, tree=tree)
     diagonal = bounding_diagonal(cloud)
     low, high = max(2.5 * spacing, diagonal * 1e-4), diagonal / 10.0
@@ -39,26 +38,31 @@ def automatic_voxel(cloud: np.ndarray, tree: NearestTree | None = None) -> tuple
         cells = sample.count(middle)
         low, high = (middle, high) if cells > TARGET_CELLS else (low, middle)
     voxel = float(np.sqrt(low * high))
-    return max(floor, spacing_bound(cloud, voxel, sample, tree)), spacing
+    return max(floor, relief_bound(cloud, voxel, sample)), spacing
 
 
-def spacing_bound(cloud: np.ndarray, voxel: float, sample: OccupiedCells, tree: NearestTree | None) -> float:
-    """``voxel``, or ``SURFACE_SPACINGS`` surface spacings when that is finer: the scale comes from the points.
+def relief_bound(cloud: np.ndarray, voxel: float, sample: OccupiedCells) -> float:
+    """``voxel``, or the cloud's thinnest extent when that is finer: the standard deviation along its smallest
+    principal axis (a strided sample's covariance).
 
-    A cell count alone ties the voxel to the cloud's extent: an evenly sampled surface of N points at spacing s
-    gets about s sqrt(N / 2500), so a 500 m airborne tile at 1 m gets 10-13 m and its buildings and trees, the
-    structure the features must see, vanish inside the cells. Every real scan in ../shared/realdata (object
-    scans, streets, rooms, Velodyne rings, keypoints) lands at 1.5-5.3 surface spacings with 2500 cells, so the
-    bound changes none of them (docs/align.md has the table). The surface spacing is measured with probes one per
-    cell of half the voxel (evenly over the occupied space, not over the points). The finer voxel never leaves
-    more than ``MOST_CELLS`` cells (a bisection between the two), so the features' cost stays bounded on big tiles."""
-    surface = surface_spacing(cloud, 0.5 * voxel, tree=tree, sample=_SURFACE_PROBES)
-    bound = SURFACE_SPACINGS * surface
-    if not bound > 0 or bound >= voxel:
+    A cell count alone ties the voxel to the cloud's area: an airborne tile of 500 m at 1 m gets 11 m, wider than
+    the spread of its whole relief (terrain, buildings, trees: 6.6-7 m), so the grid is one sheet of cells and the
+    features, which describe the surface across 2 and 5 voxels, see no structure. A voxel no wider than the
+    thinnest extent keeps at least one cell per standard deviation of it. It depends on the scene, not on the
+    sampling: a densified or very dense scan keeps its voxel (a bound from the point spacing would shrink the
+    voxel of every dense scan, its features' cost and its last ICP distance with it). Every real scan of
+    ../shared/realdata has its thinnest extent 1.24-7.5 voxels wide (the office keypoints 1.24, the Velodyne
+    scans 1.8), so its voxel is unchanged (docs/align.md). The finer voxel never leaves more than ``MOST_CELLS``
+    cells (a bisection between the two), so the features' cost stays bounded on very large tiles."""
+    probe = cloud[:: max(1, cloud.shape[0] // _RELIEF_SAMPLE)]
+    if probe.shape[0] < 4:
         return voxel
-    if sample.count(bound) <= MOST_CELLS:
-        return bound
-    low, high = bound, voxel
+    thinnest = float(np.sqrt(max(np.linalg.eigvalsh(np.cov(probe.T))[0], 0.0)))
+    if not thinnest > 0 or thinnest >= voxel:
+        return voxel
+    if sample.count(thinnest) <= MOST_CELLS:
+        return thinnest
+    low, high = thinnest, voxel
     for _ in range(7):
         middle = float(np.sqrt(low * high))
         low, high = (middle, high) if sample.count(middle) > MOST_CELLS else (low, middle)
