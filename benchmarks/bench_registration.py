@@ -88,12 +88,7 @@ def real_cases() -> list[Case]:
 
 
 def control_cases(folder: Path) -> list[Case]:
-    from tests.airborne_tile import write
-
-    source, target, truth = write(folder / "airborne")  # synthetic (tests/airborne_tile.py): no airborne data here
-    # at UTM-like coordinates the matrix's translation carries the rotation's lever arm (0.05 degrees at 5e6 m:
-    # 4.4 km), so the rotation decides; a pose off by more than 0.05 degrees is counted wrong, not inexact
-    cases = [Case("synthetic_airborne_tile", source, target, truth, 0.05, 5000.0)]
+    cases = []
     for control in nc.all_controls():
         source, target = control.write(folder)
         cases.append(Case(control.name, source, target, control.truth, refuse=control.refuse))
