@@ -17,6 +17,7 @@ from ...errors import DegenerateError, InputError, NotConvergedError, Unverified
 from ...progress import report
 from ..options import DISTANCE_RANGE, AlignOptions, parse_viewpoint
 from ..verify.verification import AMBIGUOUS, CONFIDENT, Evidence, Verification, ransac_consensus, verify
+from .early_refusal import fixed_failure
 from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback, same_pose
 from .low_overlap import Verified, choose_among, needs_rivals, rival_candidates
 from .refine import coarse_icp, fine_icp, icp_plan
@@ -101,7 +102,7 @@ def register(
         grids = prepared.grids()
     # The features' verification runs coarse ICP even under --no-icp: the plan serves both.
     plan = (
-        icp_plan(options, grids, voxel, diagonal)
+        icp_plan(options, grids, voxel, diagonal, auto_voxel)
         if options.refinement.icp or pairing in ("features", "phase")
         else None
     )
@@ -124,7 +125,18 @@ def register(
     refined = None
     warnings: list[str] = []
     transform = start
-    if options.refinement.icp and plan is not None:
+    # A rival as good as the best pose fails the verification whatever the fine ICP does, and leaves no fallback:
+    # a refusal is decided here (pipeline/clouds/early_refusal.py), judged at the coarse pose, unless the pose is
+    # wanted anyway (--accept-unverified).
+    tied = (
+        found is not None
+        and options.refinement.icp
+        and not options.verification.accept_unverified
+        and fixed_failure(found.detail.get("rival_ratio"), None) == "unique_optimum"
+    )
+    if tied and coarse is not None:
+        transform = coarse.transform
+    elif options.refinement.icp and plan is not None:
         if coarse is None:
             report("ICP level 1/2", "coarse, on the voxel grids")
             coarse = coarse_icp(grids, start, plan, options)
@@ -137,6 +149,8 @@ def register(
                 raise NotConvergedError(message)
             warnings.append(message)
     inlier_distance = refined.max_distance if refined is not None else (threshold or 1.5 * voxel)
+    if tied and plan is not None:
+        inlier_distance = plan.final_distance
     report("residuals", "each source point to its nearest target point")
     distances = moving.distances(target_tree, transform, inlier_distance, options.verification.exact_residuals)
     in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
@@ -179,7 +193,7 @@ def register(
             detail.update(chosen_pose=rank, match_inliers=int(robust.inliers.sum()), low_overlap_rivals=True)
     # The symmetry's rivals: on a confident pose, and on one only a flat basin or a rival calls ambiguous (so the
     # reason names the turned pose that ties, which holds where a noisy plane's curvature passes).
-    turnable = plan is not None and options.refinement.icp and source.shape[1] == 3
+    turnable = plan is not None and options.refinement.icp and source.shape[1] == 3 and not tied
     if turnable and verification.verdict in (CONFIDENT, AMBIGUOUS):
         verification = _symmetry(source, transform, target_tree, inlier_distance, grids, plan, options, verification)
     if not verification.confident and not options.verification.accept_unverified:
@@ -250,13 +264,24 @@ class _Tries:
 
     def first_confident(self, poses: Any, refuted: list[Transform]) -> tuple[Any, ...] | None:
         for alternative, coarse, rival, apart in poses:
-            made = self.verified(alternative, coarse, rival, apart)
+            consensus = self.consensus(alternative)
+            if fixed_failure(rival, consensus) is not None:  # no fine ICP can make it confident: refuted as it is
+                self.rank += 1
+                refuted.append(coarse.transform)
+                continue
+            made = self.verified(alternative, coarse, rival, apart, consensus)
             if made.verification.confident:
                 return made.payload
             refuted.append(coarse.transform)
         return None
 
-    def verified(self, alternative: Any, coarse: Any, rival: float, apart: float | None) -> Verified:
+    def consensus(self, alternative: Any) -> Any:
+        """The pose's feature consensus on the target grid (the significance signal's counts)."""
+        return ransac_consensus(alternative, self.grids.get("target", self.voxel)[0], self.options.estimation.model)
+
+    def verified(
+        self, alternative: Any, coarse: Any, rival: float, apart: float | None, consensus: Any = None
+    ) -> Verified:
         """Fine ICP and the verification of one pose; the payload is what ``register`` returns of it."""
         self.rank += 1
         candidate = fine_icp(self.grids, coarse, self.plan, self.options, self.tree)
@@ -264,9 +289,7 @@ class _Tries:
         evidence_of = replace(
             self.found,
             detail={"rival_ratio": rival, "rival_degrees": apart},
-            consensus=ransac_consensus(
-                alternative, self.grids.get("target", self.voxel)[0], self.options.estimation.model
-            ),
+            consensus=self.consensus(alternative) if consensus is None else consensus,
         )
         checked = _verify(
             self.source,
