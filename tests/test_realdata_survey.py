@@ -11,12 +11,6 @@ from tests.conftest import REALDATA, needs_realdata
 pytestmark = [pytest.mark.realdata, needs_realdata()]
 
 
-@pytest.mark.xfail(
-    reason="a knife-edge verdict (issue #22, item 2): spacing measured on distinct points (1279 of 1318 keypoints) "
-    "is 3-6 % larger, the voxel and inlier distance follow it, and the residual sharpness of this sparse pair "
-    "moves from under to 0.52 of the inlier distance, past 0.38: refused as unverified, not answered wrong",
-    strict=False,
-)
 def test_pcl_office_keypoints_with_the_yaw_model(cli):
     """--model yaw (features, RANSAC on 2-point samples, point-to-plane ICP about z) lands within PCL's own
     10 degrees and 1 m of its reference pose, and the rotation is exactly about z."""

@@ -54,6 +54,7 @@ def graph_hypotheses(
     model: str = "rigid",
     order: np.ndarray | None = None,
     seeds: int = _SEEDS,
+    up: str = "z",
 ) -> tuple[list[GraphHypothesis], int]:
     """Hypotheses from the candidate matches ``source[i] <-> target[i]`` (rows), best-ranked first in
     ``order`` (default: as given). Two candidates are consistent when their lengths differ by less than
@@ -87,7 +88,7 @@ def graph_hypotheses(
             continue
         taken[clique] = True
         try:
-            fitted = estimate(x[clique], y[clique], model=model)
+            fitted = estimate(x[clique], y[clique], model=model, up=up)  # up: the yaw model's axis
         except (DegenerateError, ValueError):  # a clique on one line: no pose, no hypothesis
             continue
         transform = fitted.transform

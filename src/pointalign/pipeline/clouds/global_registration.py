@@ -113,6 +113,10 @@ def _hypotheses(
 
 _GRAPH_K = 3  # candidate matches per source point for the correspondence graph (top-k in descriptor space)
 _GRAPH_POSES = 4  # the graph's best hypotheses (by inlier count) that go on to coarse ICP
+# The graph's edges compare lengths, which a motion without scale keeps: each clique is fitted with the pair's
+# model (PCL's office keypoints under --model yaw: RANSAC's consensuses are all 54-80 degrees off, the graph's
+# yaw fit lands within 1 degree).
+_GRAPH_MODELS = ("rigid", "yaw")
 
 
 def _graph_hypotheses(
@@ -125,13 +129,15 @@ def _graph_hypotheses(
 ) -> list[tuple[str, int, RansacResult]]:
     """Hypotheses of the correspondence graph (core/correspondence_graph.py) on the top-k descriptor
     matches, in RANSAC's result type, so that the same coarse ICP and verification judge them all."""
-    if options.estimation.model != "rigid":
+    if options.estimation.model not in _GRAPH_MODELS:
         return []
     from ...core.correspondence_graph import graph_hypotheses, top_k_candidates  # the fallback's: rarely needed
 
     i, j, distance = top_k_candidates(source_features, target_features, _GRAPH_K)
     order = np.lexsort((np.arange(distance.size), distance))  # the closest descriptors first
-    found, seeds = graph_hypotheses(source_down[i], target_down[j], tau, model=options.estimation.model, order=order)
+    found, seeds = graph_hypotheses(
+        source_down[i], target_down[j], tau, model=options.estimation.model, order=order, up=options.estimation.up
+    )
     results = []
     for hypothesis in found[:_GRAPH_POSES]:
         result = RansacResult(

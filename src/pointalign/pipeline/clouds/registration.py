@@ -16,6 +16,7 @@ from ...core.transform import Transform
 from ...errors import DegenerateError, InputError, NotConvergedError, UnverifiedError
 from ...progress import report
 from ..options import DISTANCE_RANGE, AlignOptions, parse_viewpoint
+from ..verify import recording
 from ..verify.verification import AMBIGUOUS, CONFIDENT, Evidence, Verification, ransac_consensus, verify
 from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback
 from .refine import coarse_icp, fine_icp, icp_plan
@@ -161,8 +162,19 @@ def register(
     # The symmetry's rivals: on a confident pose, and on one only a flat basin or a rival calls ambiguous (so the
     # reason names the turned pose that ties, which holds where a noisy plane's curvature passes).
     turnable = plan is not None and options.refinement.icp and source.shape[1] == 3
+    half_turns: list[tuple[str, Transform]] | None = [] if recording.active() else None
     if turnable and verification.verdict in (CONFIDENT, AMBIGUOUS):
-        verification = _symmetry(source, transform, target_tree, inlier_distance, grids, plan, options, verification)
+        verification = _symmetry(
+            source, transform, target_tree, inlier_distance, grids, plan, options, verification, half_turns
+        )
+    if recording.active():  # calibration (benchmarks/bench_verification.py): every pose visited, verified
+        from .recorded_poses import record_visits
+
+        tries = None
+        if found is not None and plan is not None and options.refinement.icp:
+            tries = _Tries(source, target, grids, plan, options, target_tree, voxel, found, origins, moving)
+        visits = (found, transform, inlier_distance, verification, half_turns or [])
+        record_visits(tries, visits, lambda pose: to_local.inverse().compose(pose.compose(from_local.inverse())))
     if not verification.confident and not options.verification.accept_unverified:
         raise UnverifiedError(f"unverified registration: {verification.summary()}")
     if not verification.confident:
@@ -180,9 +192,9 @@ def register(
     )
 
 
-def _symmetry(source, transform, tree, distance, grids, plan, options, checked):  # type: ignore[no-untyped-def]
+def _symmetry(source, transform, tree, distance, grids, plan, options, checked, visited=None):  # type: ignore[no-untyped-def]
     """The verdict with the scene's symmetry tried: turned rivals of the final pose, each refined by the
-    same two ICP levels (pipeline/verify/symmetry.py)."""
+    same two ICP levels (pipeline/verify/symmetry.py); ``visited`` (recording) collects every refined rival."""
     import time
 
     from ..verify.symmetry import closest_rival
@@ -192,7 +204,7 @@ def _symmetry(source, transform, tree, distance, grids, plan, options, checked):
     report("verification", "the poses the scene's symmetry allows")
 
     rival = closest_rival(
-        source, transform, tree, distance, _RivalIcp(grids, plan, options, tree), options.estimation.up
+        source, transform, tree, distance, _RivalIcp(grids, plan, options, tree), options.estimation.up, visited
     )
     made = with_symmetry(checked, rival)
     return replace(made, seconds=made.seconds + time.perf_counter() - started)
@@ -232,32 +244,42 @@ class _Tries:
     def first_confident(self, poses: Any, refuted: list[Transform]) -> tuple[Any, ...] | None:
         for alternative, coarse, rival, apart in poses:
             self.rank += 1
-            candidate = fine_icp(self.grids, coarse, self.plan, self.options, self.tree)
-            near = self.moving.distances(self.tree, candidate.transform, candidate.max_distance)
-            evidence_of = replace(
-                self.found,
-                detail={"rival_ratio": rival, "rival_degrees": apart},
-                consensus=ransac_consensus(
-                    alternative, self.grids.get("target", self.voxel)[0], self.options.estimation.model
-                ),
-            )
-            checked = _verify(
-                self.source,
-                self.target,
-                candidate.transform,
-                self.tree,
-                near,
-                candidate.max_distance,
-                self.voxel,
-                self.options,
-                evidence_of,
-                self.origins,
-                self.moving,
-            )
+            candidate, near, checked = self.check(alternative, coarse, rival, apart)
             if checked.confident:
                 return alternative, candidate, near, checked, self.rank
             refuted.append(coarse.transform)
         return None
+
+    def check(self, alternative: Any, coarse: IcpResult, rival: Any, apart: Any) -> tuple[IcpResult, Any, Any]:
+        """Fine ICP from ``coarse`` and the verification of its pose (``alternative``: its RANSAC consensus, or
+        None; ``rival``, ``apart``: its best distinct rival's fitness ratio and angle)."""
+        candidate = fine_icp(self.grids, coarse, self.plan, self.options, self.tree)
+        near, checked = self.verify_pose(candidate.transform, candidate.max_distance, alternative, rival, apart)
+        return candidate, near, checked
+
+    def verify_pose(self, pose: Transform, distance: float, alternative: Any, rival: Any, apart: Any) -> Any:
+        """(each source point's distance to the target within ``distance``, the verification) of ``pose``."""
+        near = self.moving.distances(self.tree, pose, distance)
+        consensus = None
+        if alternative is not None:
+            consensus = ransac_consensus(
+                alternative, self.grids.get("target", self.voxel)[0], self.options.estimation.model
+            )
+        evidence_of = replace(self.found, detail={"rival_ratio": rival, "rival_degrees": apart}, consensus=consensus)
+        checked = _verify(
+            self.source,
+            self.target,
+            pose,
+            self.tree,
+            near,
+            distance,
+            self.voxel,
+            self.options,
+            evidence_of,
+            self.origins,
+            self.moving,
+        )
+        return near, checked
 
 
 def _verify(
@@ -289,7 +311,8 @@ def _verify(
         source_viewpoint=None if views[0] is None or views[0].shape[0] != source.shape[1] else views[0] - origins[0],
         target_viewpoint=None if views[1] is None or views[1].shape[0] != target.shape[1] else views[1] - origins[1],
     )
-    checked = verify(source, target, transform, target_tree, inlier_distance, voxel, evidence, distances, moving)
+    raw = recording.active()  # calibration: the overlap's residuals and normals kept (pipeline/verify/recording.py)
+    checked = verify(source, target, transform, target_tree, inlier_distance, voxel, evidence, distances, moving, raw)
     if moving is not None:
         moving.release()  # the moved source and its tree: 10M points take 300 MB
     return checked

@@ -81,10 +81,13 @@ def closest_rival(
     distance: float,
     icp: Any,
     up: str,
+    visited: list[tuple[str, Transform]] | None = None,
 ) -> SymmetryRival | None:
     """The turned rival of ``transform`` closest to tying with it, or None (no overlap to turn about, or
     every rival ICP brought back to the final pose or found hopeless). ``icp`` is the pipeline's two levels:
-    ``icp.grid_fitness(pose)``, ``icp.coarse(start) -> (pose, state)``, ``icp.fine(state) -> Transform``."""
+    ``icp.grid_fitness(pose)``, ``icp.coarse(start) -> (pose, state)``, ``icp.fine(state) -> Transform``.
+    ``visited`` (calibration, pipeline/verify/recording.py): every distinct rival, refined by both levels even
+    where the check stopped early, is appended as (axis, pose); the answer is the same with or without it."""
     probe = source[:: max(1, -(-source.shape[0] // _PROBES))]
     moved = transform.apply(probe)
     near = np.isfinite(target_tree.nearest(moved, distance)[0])
@@ -103,6 +106,8 @@ def closest_rival(
         if start_ratio < UNTURNED_HOPELESS:
             found = SymmetryRival(start_ratio, np.inf, rotation_difference_deg(start, transform), name)
             closest = found if closest is None or _closer(found, closest) else closest
+            if visited is not None:
+                _visit(visited, name, icp.fine(icp.coarse(start)[1]), transform)
             continue
         coarse, state = icp.coarse(start)
         if rotation_difference_deg(coarse, transform) <= DISTINCT_DEG:
@@ -111,8 +116,12 @@ def closest_rival(
         if grid_ratio < HOPELESS:
             found = SymmetryRival(grid_ratio, np.inf, rotation_difference_deg(coarse, transform), name)
             closest = found if closest is None or _closer(found, closest) else closest
+            if visited is not None:
+                _visit(visited, name, icp.fine(state), transform)
             continue
         rival = icp.fine(state)
+        if visited is not None:
+            _visit(visited, name, rival, transform)
         degrees = rotation_difference_deg(rival, transform)
         if degrees <= DISTINCT_DEG:
             continue
@@ -123,6 +132,11 @@ def closest_rival(
         if closest is None or _closer(found, closest):
             closest = found
     return closest
+
+
+def _visit(visited: list[tuple[str, Transform]], name: str, rival: Transform, final: Transform) -> None:
+    if rotation_difference_deg(rival, final) > DISTINCT_DEG:
+        visited.append((name, rival))
 
 
 def _closer(a: SymmetryRival, b: SymmetryRival) -> bool:

@@ -128,6 +128,7 @@ def verify(
     evidence: Evidence | None = None,
     source_distances: np.ndarray | None = None,
     moving: Any = None,
+    record_raw: bool = False,
 ) -> Verification:
     """Signals on ``transform`` (source into target frame) between ``source`` and ``target``.
 
@@ -135,7 +136,8 @@ def verify(
     the inlier distance; ``voxel`` the registration's voxel (the normals' scale); ``source_distances``
     each source point's nearest-target distance when the caller has them; ``moving`` the source's
     ``residual_pass.MovedSource`` when the caller has one (its moved points, made once, are released here
-    once the signals have the rows they need).
+    once the signals have the rows they need); ``record_raw``: keep the overlap's residuals and normal cosines
+    in ``detail["raw"]`` (calibration: pipeline/verify/recording.py).
     """
     import time
 
@@ -192,6 +194,7 @@ def verify(
     found, index = target_tree.nearest(probe, distance)
     pair = np.isfinite(found)
     agreement = curvature = None
+    cosines = np.zeros(0)
     planar = source.shape[1] != 3  # normals and the point-to-plane basin are 3-D measurements
     if pair.sum() >= 6 and not planar:
         radius = 2.0 * voxel
@@ -199,6 +202,7 @@ def verify(
         target_points = target[index[pair]]
         target_normals = estimate_normals(target_points, radius, 30)
         agreement = normal_agreement(source_normals, target_normals)
+        cosines = np.abs(np.einsum("ij,ij->i", source_normals, target_normals))
         curvature, _ = basin_curvature(target_points, target_normals)
     if planar:
         signals["normal_agreement"] = Signal(None, MIN_NORMAL_AGREEMENT, None)
@@ -257,7 +261,17 @@ def verify(
     else:
         verdict = UNSUPPORTED
     reasons = tuple(signals[name].reason for name in failed)
-    return Verification(verdict, signals, reasons, time.perf_counter() - started)
+    detail: dict[str, Any] = {}
+    if record_raw:  # calibration only (pipeline/verify/recording.py): what a new rule could be computed from
+        strided = _strided(source_distances)
+        inside = strided[np.isfinite(strided) & (strided <= distance)]
+        self_found = target_tree.neighbourhoods(target_sample[:: max(1, target_sample.shape[0] // 2000)], 2, None)[0]
+        detail["raw"] = {
+            "residuals": inside / distance,
+            "cosines": cosines,
+            "target_spacing": float(np.median(self_found[:, 1])) / distance if self_found.shape[1] > 1 else None,
+        }
+    return Verification(verdict, signals, reasons, time.perf_counter() - started, detail)
 
 
 def _free_space(
