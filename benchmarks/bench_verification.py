@@ -100,8 +100,11 @@ def record_case(case: Case) -> list[dict]:
         rows.append(
             {
                 "case": case.name,
-                "group": "symmetric" if case.name.startswith("symmetric_") else "real" if not case.refuse and
-                case.truth is not None and "overlap" not in case.name else "control",
+                "group": "symmetric"
+                if case.name.startswith("symmetric_")
+                else "real"
+                if not case.refuse and case.truth is not None and "overlap" not in case.name
+                else "control",
                 "refuse": case.refuse or case.truth is None,
                 "stage": visit.stage,
                 "label": kind,
@@ -134,8 +137,8 @@ def main() -> int:
             for case in cases(Path(folder))[k - 1 :: n]:
                 if args.only is None or args.only in case.name:
                     rows += record_case(case)
-        if args.save:
-            Path(args.save).write_bytes(pickle.dumps(rows))
+                    if args.save:  # after every case: a long run can be read while it goes on
+                        Path(args.save).write_bytes(pickle.dumps(rows))
     from verification_tables import print_tables
 
     print_tables(rows)
