@@ -74,6 +74,17 @@ def label(pose: Transform, truth: np.ndarray | None, voxel: float, centre: np.nd
     return "between", degrees, voxels
 
 
+def _rival(visit, check) -> tuple[float, float | None] | None:  # type: ignore[no-untyped-def]
+    """(fitness ratio, sharpness gap) of the pose's closest half-turned rival; None: none made."""
+    if visit.stage == "final":
+        made = check.detail.get("symmetric_rival")
+        return None if made is None else (made["fitness_ratio"], made["sharpness_gap"])
+    made = visit.detail.get("rival")
+    if made is None:
+        return None
+    return made.fitness_ratio, made.sharpness_gap if np.isfinite(made.sharpness_gap) else None
+
+
 def record_case(case: Case) -> list[dict]:
     import pointalign
     from pointalign.io.clouds.formats import read_cloud
@@ -113,6 +124,7 @@ def record_case(case: Case) -> list[dict]:
                 "verdict": check.verdict,
                 "signals": {k: s.value for k, s in check.signals.items()},
                 "raw": check.detail.get("raw"),
+                "rival": _rival(visit, check),
                 "seconds": seconds,
             }
         )

@@ -7,7 +7,8 @@ from collections import Counter
 
 import numpy as np
 
-from pointalign.pipeline.verify.verification import RELATIONAL, SIGNAL_RULES, pose_margin
+from pointalign.pipeline.verify.symmetry import MAX_SHARPNESS_GAP, MIN_RIVAL_FITNESS
+from pointalign.pipeline.verify.verification import MAX_RIVAL, RELATIONAL, SIGNAL_RULES, pose_margin, signal_margins
 
 
 def _spread(values: list[float]) -> str:
@@ -46,10 +47,71 @@ def print_tables(rows: list[dict]) -> None:
         refused = sum(sign * (v - threshold) < 0 for v in w)
         print(f"| {name} | {_spread(r)} | {_spread(w)} | {threshold:g} | {margin:+.3g} | {refused} of {len(w)} |")
     print()
+    _best_thresholds(right, wrong)
     _verdict_table(right, wrong)
     _worst(right, wrong)
     _symmetric(rows)
     _finals(rows)
+
+
+def relational_margin(row: dict) -> float | None:
+    """How far the pose is from a tie with a rival (positive: no tie, the pose stands; negative: a rival ties, the
+    verdict is ``ambiguous``), in the units of the closest bound: the half-turned rival ties when its fitness ratio
+    is >= MIN_RIVAL_FITNESS and its sharpness gap <= MAX_SHARPNESS_GAP (margin: the larger of ln(bound / ratio)
+    and the gap's excess over its bound, over the bound); the search's rival at >= MAX_RIVAL (ln(bound / ratio))."""
+    margins = []
+    if row.get("rival") is not None:
+        ratio, gap = row["rival"]
+        apart = [np.log(MIN_RIVAL_FITNESS / max(ratio, 1e-12))]
+        apart.append((gap - MAX_SHARPNESS_GAP) / MAX_SHARPNESS_GAP if gap is not None else np.inf)
+        margins.append(max(apart))
+    if row["signals"].get("unique_optimum") is not None:
+        margins.append(min(np.log(MAX_RIVAL / max(row["signals"]["unique_optimum"], 1e-12)), 10.0))
+    return min(margins) if margins else None
+
+
+def verdict_margin(row: dict) -> float | None:
+    """The verdict's margin on a pose: the pose margin (every per-pose signal) and the relational one (no rival
+    ties), the smaller; positive: confident."""
+    found = [m for m in (pose_margin(row["signals"]), relational_margin(row)) if m is not None]
+    return min(found) if found else None
+
+
+def _best_thresholds(right: list[dict], wrong: list[dict]) -> None:
+    """Per signal: the wrong poses that only it refuses (every other signal passes and no rival ties), and the
+    threshold that maximises the smallest margin between them and the right poses: the geometric middle of the
+    gap between the worst right value and the worst such wrong value (a signal no pose needs keeps its own)."""
+    print(
+        "| signal | wrong poses only it refuses | worst right | worst of those | threshold now | middle of the gap "
+        "| margin now (ln) | margin at the middle (ln) |"
+    )
+    print("|" + "---|" * 8)
+    for name, (threshold, larger_is_better, scale) in SIGNAL_RULES.items():
+        if name in RELATIONAL or scale != "ratio":
+            continue
+        only = []
+        for row in wrong:
+            margins = signal_margins(row["signals"])
+            others = [m for k, m in margins.items() if k != name and k not in RELATIONAL]
+            stands = (relational_margin(row) or 1.0) > 0
+            if name in margins and margins[name] < 0 and all(m > 0 for m in others) and stands:
+                only.append(row["signals"][name])
+        values = [row["signals"][name] for row in right if row["signals"].get(name) is not None]
+        if not values:
+            continue
+        worst_right = min(values) if larger_is_better else max(values)
+        now = min(signal_margins(row["signals"]).get(name, np.inf) for row in right)
+        if only:
+            worst_wrong = max(only) if larger_is_better else min(only)
+            middle = float(np.sqrt(worst_right * worst_wrong))
+            best = abs(float(np.log(worst_right / worst_wrong))) / 2
+            print(
+                f"| {name} | {len(only)} | {worst_right:.3g} | {worst_wrong:.3g} | {threshold:g} | {middle:.3g} | "
+                f"{now:+.3f} | {best:+.3f} |"
+            )
+        else:
+            print(f"| {name} | 0 | {worst_right:.3g} | - | {threshold:g} | - | {now:+.3f} | - |")
+    print()
 
 
 def _verdict_table(right: list[dict], wrong: list[dict]) -> None:
@@ -69,7 +131,17 @@ def _verdict_table(right: list[dict], wrong: list[dict]) -> None:
         f"{-max(w, default=float('nan')):+.3g} |\n"
     )
     print(
-        f"right poses refused by the rule: {sum(v <= 0 for v in r)} of {len(r)}; wrong poses it passes: "
+        f"right poses refused by the per-pose rule: {sum(v <= 0 for v in r)} of {len(r)}; wrong poses it passes: "
+        f"{sum(v > 0 for v in w)} of {len(w)}\n"
+    )
+    r = [v for v in (verdict_margin(row) for row in right) if v is not None]
+    w = [v for v in (verdict_margin(row) for row in wrong) if v is not None]
+    print(
+        f"| verdict (per-pose and rivals) | {_spread(r)} | {_spread(w)} | 0 | {min(r, default=float('nan')):+.3g} | "
+        f"{-max(w, default=float('nan')):+.3g} |\n"
+    )
+    print(
+        f"right poses the verdict refuses: {sum(v <= 0 for v in r)} of {len(r)}; wrong poses it passes: "
         f"{sum(v > 0 for v in w)} of {len(w)}\n"
     )
 
@@ -77,11 +149,14 @@ def _verdict_table(right: list[dict], wrong: list[dict]) -> None:
 def _worst(right: list[dict], wrong: list[dict]) -> None:
     print("closest to the line (pose margin, weakest signal):")
     for title, rows, key in (("right", right, 1.0), ("wrong", wrong, -1.0)):
-        ranked = sorted(rows, key=lambda row: key * (pose_margin(row["signals"]) or 0.0))[:6]
+        ranked = sorted(rows, key=lambda row: key * (verdict_margin(row) or 0.0))[:6]
         for row in ranked:
+            rival = relational_margin(row)
+            rival_text = "-" if rival is None else f"{rival:+.3f}"
             print(
-                f"  {title}: {row['case']} [{row['stage']}] {pose_margin(row['signals']):+.3f} "
-                f"{_weakest(row['signals'])} ({row['degrees']:.1f} deg, {row['voxels']:.1f} voxels)"
+                f"  {title}: {row['case']} [{row['stage']}] verdict {verdict_margin(row):+.3f}, per pose "
+                f"{pose_margin(row['signals']):+.3f} ({_weakest(row['signals'])}), rivals {rival_text} "
+                f"{row.get('rival')} ({row['degrees']:.1f} deg, {row['voxels']:.1f} voxels)"
             )
     print()
 

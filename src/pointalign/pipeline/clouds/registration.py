@@ -174,7 +174,12 @@ def register(
         if found is not None and plan is not None and options.refinement.icp:
             tries = _Tries(source, target, grids, plan, options, target_tree, voxel, found, origins, moving)
         visits = (found, transform, inlier_distance, verification, half_turns or [])
-        record_visits(tries, visits, lambda pose: to_local.inverse().compose(pose.compose(from_local.inverse())))
+        record_visits(
+            tries,
+            visits,
+            lambda pose: to_local.inverse().compose(pose.compose(from_local.inverse())),
+            lambda pose, distance: _rival_of(source, pose, target_tree, distance, grids, plan, options),
+        )
     if not verification.confident and not options.verification.accept_unverified:
         raise UnverifiedError(f"unverified registration: {verification.summary()}")
     if not verification.confident:
@@ -208,6 +213,13 @@ def _symmetry(source, transform, tree, distance, grids, plan, options, checked, 
     )
     made = with_symmetry(checked, rival)
     return replace(made, seconds=made.seconds + time.perf_counter() - started)
+
+
+def _rival_of(source, pose, tree, distance, grids, plan, options):  # type: ignore[no-untyped-def]
+    """The closest half-turned rival of ``pose`` (recording: as if it were the final pose)."""
+    from ..verify.symmetry import closest_rival
+
+    return closest_rival(source, pose, tree, distance, _RivalIcp(grids, plan, options, tree), options.estimation.up)
 
 
 class _RivalIcp:
