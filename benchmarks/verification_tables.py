@@ -23,7 +23,18 @@ def _labelled(rows: list[dict]) -> tuple[list[dict], list[dict]]:
     return [r for r in kept if r["label"] == "right"], [r for r in kept if r["label"] == "wrong"]
 
 
+def _backfill(rows: list[dict]) -> None:
+    """Signals added after a recording was made, computed from its raw residuals (the same probes)."""
+    from pointalign.core.verification_signals import residual_spread
+
+    for row in rows:
+        raw = row.get("raw") or {}
+        if "residual_spread" not in row["signals"] and raw.get("pair_residuals") is not None:
+            row["signals"]["residual_spread"] = residual_spread(raw["pair_residuals"], 1.0)
+
+
 def print_tables(rows: list[dict]) -> None:
+    _backfill(rows)
     right, wrong = _labelled(rows)
     between = Counter(r["group"] for r in rows if r["label"] == "between" and r["group"] != "symmetric")
     cases = len({r["case"] for r in rows})

@@ -20,6 +20,7 @@ SIGNALS = {
     "overlap_source",
     "overlap_target",
     "residual_sharpness",
+    "residual_spread",
     "normal_agreement",
     "basin_curvature",
     "unique_optimum",

@@ -34,6 +34,21 @@ def residual_sharpness(residuals: FloatArray, distance: float) -> float | None:
     return middle / distance if middle is not None else None
 
 
+def residual_spread(residuals: FloatArray, distance: float, quantile: float = 0.75) -> float | None:
+    """Upper quartile of the inlier residuals over the inlier distance.
+
+    At a right pose the residuals follow the sampling law: at worst (two independent uniform samplings of one
+    surface) the nearest-neighbour law, a Rayleigh, whose upper quartile is 1.41 times its median (0.475 of a
+    3-spacing inlier distance); where the surfaces cross, or only partly coincide (a sharp core and a rest
+    spread evenly), the residuals are uniform up to the inlier distance, upper quartile 0.75. The upper
+    quartile separates the two laws better than the median (Rayleigh to uniform 1.58 against 1.49), and a
+    partial coincidence moves it first. None when there are no inliers.
+    """
+    inside = np.asarray(residuals, dtype=np.float64)
+    inside = inside[inside <= distance]
+    return float(np.quantile(inside, quantile)) / distance if inside.size else None
+
+
 def normal_agreement(source_normals: FloatArray, target_normals: FloatArray) -> float | None:
     """Share of matched pairs whose unit normals agree within ``AGREEING_NORMALS_DEG`` (either sign:
     normals estimated without a viewpoint have no reliable orientation). A pose where points lie close

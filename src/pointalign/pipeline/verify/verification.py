@@ -23,6 +23,7 @@ from ...core.verification_signals import (
     normal_agreement,
     overlap,
     residual_sharpness,
+    residual_spread,
 )
 
 CONFIDENT, AMBIGUOUS, UNSUPPORTED = "confident", "ambiguous", "unsupported"
@@ -30,6 +31,7 @@ CONFIDENT, AMBIGUOUS, UNSUPPORTED = "confident", "ambiguous", "unsupported"
 # The thresholds (docs/verification.md: why these values).
 MIN_OVERLAP = 0.10  # each cloud: share of its points within the inlier distance of the other
 MAX_SHARPNESS = 0.38  # median inlier residual / inlier distance (0.5 for residuals spread evenly)
+MAX_SPREAD = 0.52  # upper quartile of the inlier residuals / inlier distance (right at worst 0.475, uniform 0.75)
 MIN_NORMAL_AGREEMENT = 0.30  # share of pairs with normals within 30 degrees; chance (unrelated) gives 0.134
 MIN_BASIN_CURVATURE = 2e-3  # flattest / steepest curvature of the point-to-plane cost
 MAX_RIVAL = 0.95  # fitness of the best distinct rival pose over the best pose's
@@ -41,6 +43,7 @@ SIGNAL_RULES: dict[str, tuple[float, bool, str]] = {
     "overlap_source": (MIN_OVERLAP, True, "ratio"),
     "overlap_target": (MIN_OVERLAP, True, "ratio"),
     "residual_sharpness": (MAX_SHARPNESS, False, "ratio"),
+    "residual_spread": (MAX_SPREAD, False, "ratio"),
     "normal_agreement": (MIN_NORMAL_AGREEMENT, True, "ratio"),
     "basin_curvature": (MIN_BASIN_CURVATURE, True, "ratio"),
     "unique_optimum": (MAX_RIVAL, False, "ratio"),
@@ -232,6 +235,16 @@ def verify(
     # 3. Normals of the overlapping pairs, and 4. the basin's curvature along its flattest direction.
     found, index = target_tree.nearest(probe, distance)
     pair = np.isfinite(found)
+    # 2b. The residuals' upper quartile, on the same probes (docs/verification.md: the calibration).
+    spread = residual_spread(found[pair], distance) if pair.any() else None
+    signals["residual_spread"] = _threshold_signal(
+        spread,
+        MAX_SPREAD,
+        False,
+        "residual spread: a quarter of the overlap's residuals exceed "
+        + (f"{spread:.2f}" if spread is not None else "undefined (no overlap)")
+        + f" of the inlier distance (at most {MAX_SPREAD}): part of the surfaces crosses rather than coincides",
+    )
     agreement = curvature = None
     cosines = np.zeros(0)
     raw: dict[str, Any] = {}
