@@ -55,6 +55,8 @@ def test_a_right_pose_on_a_noisy_surface_passes_with_a_margin(grid, sharpness, s
     margin = pose_margin(values)  # the smallest: residual sharpness's, ln(0.38 / value)
     assert margin == pytest.approx(signal_margins(values)["residual_sharpness"])
     assert margin > smallest
+    # the upper quartile: a Rayleigh's (0.475 at worst, for Poisson samplings) stays under 0.52
+    assert values["residual_spread"] < 0.48 and signal_margins(values)["residual_spread"] > 0.08
 
 
 def test_surfaces_that_cross_fail_with_a_margin(samplings):
@@ -68,3 +70,4 @@ def test_surfaces_that_cross_fail_with_a_margin(samplings):
     assert "residual_sharpness" in " ".join(checked.reasons) or values["overlap_source"] < 0.1
     margin = pose_margin(values)
     assert margin is not None and margin < -0.2  # the weakest signal at least e^0.2 = 1.2x past its threshold
+    assert values["residual_spread"] > 0.6 and signal_margins(values)["residual_spread"] < -0.1
