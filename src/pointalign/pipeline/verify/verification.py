@@ -237,13 +237,14 @@ def verify(
     pair = np.isfinite(found)
     # 2b. The residuals' upper quartile, on the same probes (docs/verification.md: the calibration).
     spread = residual_spread(found[pair], distance) if pair.any() else None
+    spread_bound = _spread_bound(target, target_tree, distance) if spread is not None else MAX_SPREAD
     signals["residual_spread"] = _threshold_signal(
         spread,
-        MAX_SPREAD,
+        spread_bound,
         False,
         "residual spread: a quarter of the overlap's residuals exceed "
         + (f"{spread:.2f}" if spread is not None else "undefined (no overlap)")
-        + f" of the inlier distance (at most {MAX_SPREAD}): part of the surfaces crosses rather than coincides",
+        + f" of the inlier distance (at most {spread_bound:.2f}): part of the surfaces crosses rather than coincides",
     )
     agreement = curvature = None
     cosines = np.zeros(0)
@@ -333,6 +334,17 @@ def verify(
             "target_spacing": float(np.median(self_found[:, 1])) / distance if self_found.shape[1] > 1 else None,
         }
     return Verification(verdict, signals, reasons, time.perf_counter() - started, detail)
+
+
+def _spread_bound(target: np.ndarray, target_tree: Any, distance: float) -> float:
+    """MAX_SPREAD at an inlier distance of 3 point spacings or more (registration's last ICP distance is at least
+    that unless a small --voxel caps it at 2 voxels). The right pose's worst law, the Rayleigh of two Poisson
+    samplings, is in spacings: below 3 spacings the bound follows it (x 3 s / d), the uniform law's 0.75 stays
+    far above (PCL's office keypoints at --voxel 0.45: d = 2.8 spacings, spread 0.525 at the right pose)."""
+    from ...core.spacing import median_spacing
+
+    spacing = median_spacing(target, tree=target_tree)
+    return MAX_SPREAD * max(1.0, 3.0 * spacing / distance) if distance > 0 else MAX_SPREAD
 
 
 def _free_space(
