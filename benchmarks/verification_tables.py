@@ -1,5 +1,5 @@
 """The tables of benchmarks/bench_verification.py: right and wrong poses side by side, per signal and for the
-verdict's rule (pipeline/verify/verification.py's ``SIGNAL_RULES`` and ``pose_margin``)."""
+verdict's rule (pipeline/verify/margins.py's ``SIGNAL_RULES`` and ``pose_margin``)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ from collections import Counter
 
 import numpy as np
 
+from pointalign.pipeline.verify.margins import RELATIONAL, SIGNAL_RULES, pose_margin, signal_margins
 from pointalign.pipeline.verify.symmetry import MAX_SHARPNESS_GAP, MIN_RIVAL_FITNESS
-from pointalign.pipeline.verify.verification import MAX_RIVAL, RELATIONAL, SIGNAL_RULES, pose_margin, signal_margins
+from pointalign.pipeline.verify.verification import MAX_RIVAL
 
 
 def _spread(values: list[float]) -> str:
@@ -173,7 +174,7 @@ def _worst(right: list[dict], wrong: list[dict]) -> None:
 
 
 def _weakest(signals: dict) -> str:
-    from pointalign.pipeline.verify.verification import signal_margins
+    from pointalign.pipeline.verify.margins import signal_margins
 
     margins = signal_margins(signals)
     name = min(margins, key=margins.get) if margins else "-"

@@ -1,4 +1,4 @@
-"""The verdict's margin on labelled synthetic poses (pipeline/verify/verification.py: signal_margins, pose_margin):
+"""The verdict's margin on labelled synthetic poses (pipeline/verify/margins.py: signal_margins, pose_margin):
 two samplings of one noisy surface at the right pose pass, the same surfaces crossing fail, each with its margin.
 
 Two independent uniform (Poisson) samplings of one surface are the right pose's worst case for residual sharpness:
@@ -12,7 +12,8 @@ import pytest
 from pointalign.core.nearest import NearestTree
 from pointalign.core.spacing import median_spacing
 from pointalign.core.transform import Transform
-from pointalign.pipeline.verify.verification import pose_margin, signal_margins, verify
+from pointalign.pipeline.verify.margins import pose_margin, signal_margins
+from pointalign.pipeline.verify.verification import verify
 
 
 def _terrain(rng: np.random.Generator, count: int, grid: bool = False) -> np.ndarray:
