@@ -16,6 +16,7 @@ from ...core.transform import Transform
 from ...errors import DegenerateError, InputError, NotConvergedError, UnverifiedError
 from ...progress import report
 from ..options import DISTANCE_RANGE, AlignOptions, parse_viewpoint
+from ..verify import recording
 from ..verify.verification import AMBIGUOUS, CONFIDENT, Evidence, Verification, ransac_consensus, verify
 from .early_refusal import fixed_failure
 from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback, same_pose
@@ -194,8 +195,24 @@ def register(
     # The symmetry's rivals: on a confident pose, and on one only a flat basin or a rival calls ambiguous (so the
     # reason names the turned pose that ties, which holds where a noisy plane's curvature passes).
     turnable = plan is not None and options.refinement.icp and source.shape[1] == 3 and not tied
+    half_turns: list[tuple[str, Transform]] | None = [] if recording.active() else None
     if turnable and verification.verdict in (CONFIDENT, AMBIGUOUS):
-        verification = _symmetry(source, transform, target_tree, inlier_distance, grids, plan, options, verification)
+        verification = _symmetry(
+            source, transform, target_tree, inlier_distance, grids, plan, options, verification, half_turns
+        )
+    if recording.active():  # calibration (benchmarks/bench_verification.py): every pose visited, verified
+        from .recorded_poses import record_visits
+
+        tries = None
+        if found is not None and plan is not None and options.refinement.icp:
+            tries = _Tries(source, target, grids, plan, options, target_tree, voxel, found, origins, moving)
+        visits = (found, transform, inlier_distance, verification, half_turns or [])
+        record_visits(
+            tries,
+            visits,
+            lambda pose: to_local.inverse().compose(pose.compose(from_local.inverse())),
+            lambda pose, distance: _rival_of(source, pose, target_tree, distance, grids, plan, options),
+        )
     if not verification.confident and not options.verification.accept_unverified:
         raise UnverifiedError(f"unverified registration: {verification.summary()}")
     if not verification.confident:
@@ -213,9 +230,9 @@ def register(
     )
 
 
-def _symmetry(source, transform, tree, distance, grids, plan, options, checked):  # type: ignore[no-untyped-def]
+def _symmetry(source, transform, tree, distance, grids, plan, options, checked, visited=None):  # type: ignore[no-untyped-def]
     """The verdict with the scene's symmetry tried: turned rivals of the final pose, each refined by the
-    same two ICP levels (pipeline/verify/symmetry.py)."""
+    same two ICP levels (pipeline/verify/symmetry.py); ``visited`` (recording) collects every refined rival."""
     import time
 
     from ..verify.symmetry import closest_rival
@@ -225,10 +242,17 @@ def _symmetry(source, transform, tree, distance, grids, plan, options, checked):
     report("verification", "the poses the scene's symmetry allows")
 
     rival = closest_rival(
-        source, transform, tree, distance, _RivalIcp(grids, plan, options, tree), options.estimation.up
+        source, transform, tree, distance, _RivalIcp(grids, plan, options, tree), options.estimation.up, visited
     )
     made = with_symmetry(checked, rival)
     return replace(made, seconds=made.seconds + time.perf_counter() - started)
+
+
+def _rival_of(source, pose, tree, distance, grids, plan, options):  # type: ignore[no-untyped-def]
+    """The closest half-turned rival of ``pose`` (recording: as if it were the final pose)."""
+    from ..verify.symmetry import closest_rival
+
+    return closest_rival(source, pose, tree, distance, _RivalIcp(grids, plan, options, tree), options.estimation.up)
 
 
 class _RivalIcp:
@@ -276,7 +300,9 @@ class _Tries:
         return None
 
     def consensus(self, alternative: Any) -> Any:
-        """The pose's feature consensus on the target grid (the significance signal's counts)."""
+        """The pose's feature consensus on the target grid (the significance signal's counts), or None."""
+        if alternative is None:
+            return None
         return ransac_consensus(alternative, self.grids.get("target", self.voxel)[0], self.options.estimation.model)
 
     def verified(
@@ -284,27 +310,41 @@ class _Tries:
     ) -> Verified:
         """Fine ICP and the verification of one pose; the payload is what ``register`` returns of it."""
         self.rank += 1
+        candidate, near, checked = self.check(alternative, coarse, rival, apart, consensus)
+        return Verified(candidate.transform, checked, (alternative, candidate, near, checked, self.rank))
+
+    def check(
+        self, alternative: Any, coarse: IcpResult, rival: Any, apart: Any, consensus: Any = None
+    ) -> tuple[IcpResult, Any, Any]:
+        """Fine ICP from ``coarse`` and the verification of its pose (``alternative``: its RANSAC consensus, or
+        None; ``rival``, ``apart``: its best distinct rival's fitness ratio and angle)."""
         candidate = fine_icp(self.grids, coarse, self.plan, self.options, self.tree)
-        near = self.moving.distances(self.tree, candidate.transform, candidate.max_distance)
-        evidence_of = replace(
-            self.found,
-            detail={"rival_ratio": rival, "rival_degrees": apart},
-            consensus=self.consensus(alternative) if consensus is None else consensus,
-        )
+        distance = candidate.max_distance
+        near, checked = self.verify_pose(candidate.transform, distance, alternative, rival, apart, consensus)
+        return candidate, near, checked
+
+    def verify_pose(
+        self, pose: Transform, distance: float, alternative: Any, rival: Any, apart: Any, consensus: Any = None
+    ) -> Any:
+        """(each source point's distance to the target within ``distance``, the verification) of ``pose``."""
+        near = self.moving.distances(self.tree, pose, distance)
+        if consensus is None:
+            consensus = self.consensus(alternative)
+        evidence_of = replace(self.found, detail={"rival_ratio": rival, "rival_degrees": apart}, consensus=consensus)
         checked = _verify(
             self.source,
             self.target,
-            candidate.transform,
+            pose,
             self.tree,
             near,
-            candidate.max_distance,
+            distance,
             self.voxel,
             self.options,
             evidence_of,
             self.origins,
             self.moving,
         )
-        return Verified(candidate.transform, checked, (alternative, candidate, near, checked, self.rank))
+        return near, checked
 
 
 def _verify(
@@ -336,7 +376,8 @@ def _verify(
         source_viewpoint=None if views[0] is None or views[0].shape[0] != source.shape[1] else views[0] - origins[0],
         target_viewpoint=None if views[1] is None or views[1].shape[0] != target.shape[1] else views[1] - origins[1],
     )
-    checked = verify(source, target, transform, target_tree, inlier_distance, voxel, evidence, distances, moving)
+    raw = recording.active()  # calibration: the overlap's residuals and normals kept (pipeline/verify/recording.py)
+    checked = verify(source, target, transform, target_tree, inlier_distance, voxel, evidence, distances, moving, raw)
     if moving is not None:
         moving.release()  # the moved source and its tree: 10M points take 300 MB
     return checked

@@ -23,6 +23,7 @@ from ...core.verification_signals import (
     normal_agreement,
     overlap,
     residual_sharpness,
+    residual_spread,
 )
 
 CONFIDENT, AMBIGUOUS, UNSUPPORTED = "confident", "ambiguous", "unsupported"
@@ -30,6 +31,7 @@ CONFIDENT, AMBIGUOUS, UNSUPPORTED = "confident", "ambiguous", "unsupported"
 # The thresholds (docs/verification.md: why these values).
 MIN_OVERLAP = 0.10  # each cloud: share of its points within the inlier distance of the other
 MAX_SHARPNESS = 0.38  # median inlier residual / inlier distance (0.5 for residuals spread evenly)
+MAX_SPREAD = 0.52  # upper quartile of the inlier residuals / inlier distance (right at worst 0.475, uniform 0.75)
 MIN_NORMAL_AGREEMENT = 0.30  # share of pairs with normals within 30 degrees; chance (unrelated) gives 0.134
 MIN_BASIN_CURVATURE = 2e-3  # flattest / steepest curvature of the point-to-plane cost
 MAX_RIVAL = 0.95  # fitness of the best distinct rival pose over the best pose's
@@ -128,6 +130,7 @@ def verify(
     evidence: Evidence | None = None,
     source_distances: np.ndarray | None = None,
     moving: Any = None,
+    record_raw: bool = False,
 ) -> Verification:
     """Signals on ``transform`` (source into target frame) between ``source`` and ``target``.
 
@@ -135,7 +138,8 @@ def verify(
     the inlier distance; ``voxel`` the registration's voxel (the normals' scale); ``source_distances``
     each source point's nearest-target distance when the caller has them; ``moving`` the source's
     ``residual_pass.MovedSource`` when the caller has one (its moved points, made once, are released here
-    once the signals have the rows they need).
+    once the signals have the rows they need); ``record_raw``: keep the overlap's residuals and normal cosines
+    in ``detail["raw"]`` (calibration: pipeline/verify/recording.py).
     """
     import time
 
@@ -191,7 +195,20 @@ def verify(
     # 3. Normals of the overlapping pairs, and 4. the basin's curvature along its flattest direction.
     found, index = target_tree.nearest(probe, distance)
     pair = np.isfinite(found)
+    # 2b. The residuals' upper quartile, on the same probes (docs/verification.md: the calibration).
+    spread = residual_spread(found[pair], distance) if pair.any() else None
+    spread_bound = _spread_bound(target, target_tree, distance) if spread is not None else MAX_SPREAD
+    signals["residual_spread"] = _threshold_signal(
+        spread,
+        spread_bound,
+        False,
+        "residual spread: a quarter of the overlap's residuals exceed "
+        + (f"{spread:.2f}" if spread is not None else "undefined (no overlap)")
+        + f" of the inlier distance (at most {spread_bound:.2f}): part of the surfaces crosses rather than coincides",
+    )
     agreement = curvature = None
+    cosines = np.zeros(0)
+    raw: dict[str, Any] = {}
     planar = source.shape[1] != 3  # normals and the point-to-plane basin are 3-D measurements
     if pair.sum() >= 6 and not planar:
         radius = 2.0 * voxel
@@ -199,6 +216,15 @@ def verify(
         target_points = target[index[pair]]
         target_normals = estimate_normals(target_points, radius, 30)
         agreement = normal_agreement(source_normals, target_normals)
+        cosines = np.abs(np.einsum("ij,ij->i", source_normals, target_normals))
+        if record_raw:  # the coinciding part's stability: pairs close and with agreeing normals
+            pair_residuals = found[pair] / distance
+            agree = cosines >= np.cos(np.radians(30.0))
+            for cut in (0.25, 0.5):
+                core = agree & (pair_residuals <= cut)
+                raw[f"core_curvature_{cut}"] = basin_curvature(target_points[core], target_normals[core])[0]
+                raw[f"core_share_{cut}"] = float(core.mean())
+            raw["pair_residuals"] = pair_residuals
         curvature, _ = basin_curvature(target_points, target_normals)
     if planar:
         signals["normal_agreement"] = Signal(None, MIN_NORMAL_AGREEMENT, None)
@@ -257,7 +283,28 @@ def verify(
     else:
         verdict = UNSUPPORTED
     reasons = tuple(signals[name].reason for name in failed)
-    return Verification(verdict, signals, reasons, time.perf_counter() - started)
+    detail: dict[str, Any] = {}
+    if record_raw:  # calibration only (pipeline/verify/recording.py): what a new rule could be computed from
+        strided = _strided(source_distances)
+        inside = strided[np.isfinite(strided) & (strided <= distance)]
+        self_found = target_tree.neighbourhoods(target_sample[:: max(1, target_sample.shape[0] // 2000)], 2, None)[0]
+        detail["raw"] = raw | {
+            "residuals": inside / distance,
+            "cosines": cosines,
+            "target_spacing": float(np.median(self_found[:, 1])) / distance if self_found.shape[1] > 1 else None,
+        }
+    return Verification(verdict, signals, reasons, time.perf_counter() - started, detail)
+
+
+def _spread_bound(target: np.ndarray, target_tree: Any, distance: float) -> float:
+    """MAX_SPREAD at an inlier distance of 3 point spacings or more (registration's last ICP distance is at least
+    that unless a small --voxel caps it at 2 voxels). The right pose's worst law, the Rayleigh of two Poisson
+    samplings, is in spacings: below 3 spacings the bound follows it (x 3 s / d), the uniform law's 0.75 stays
+    far above (PCL's office keypoints at --voxel 0.45: d = 2.8 spacings, spread 0.525 at the right pose)."""
+    from ...core.spacing import median_spacing
+
+    spacing = median_spacing(target, tree=target_tree)
+    return MAX_SPREAD * max(1.0, 3.0 * spacing / distance) if distance > 0 else MAX_SPREAD
 
 
 def _free_space(
