@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from .negative_controls import BUILDERS, SYMMETRIC, shared_corner_rooms
+from .negative_controls import BUILDERS, SYMMETRIC, _moved, shared_corner_rooms
 
 
 def test_the_set_has_every_kind_of_negative_the_issue_lists():
@@ -37,9 +37,27 @@ def test_the_two_rooms_share_their_corner_and_nothing_else_of_their_shape():
 
 
 @pytest.mark.slow
+def test_two_rooms_that_share_a_corner_are_refused_when_the_scanners_are_known(cli, tmp_path):
+    # the corner's pose puts each room's far walls and furniture in space the other scanner saw through
+    # (free space 0.17 against 0.10); each scanner stood in the middle of its room, 1.5 m and 1.25 m high
+    source, target = shared_corner_rooms().write(tmp_path)
+    middle_of_second = _moved(np.array([[1.75, 3.5, 1.25]]), 20.0, np.array([0.5, -0.3, 0.2]))[0]
+    out = tmp_path / "T.txt"
+    run = cli(
+        "align", source, target, "--json", "-t", out,
+        "--source-viewpoint", "3,2,1.5", "--target-viewpoint", ",".join(f"{v:.6f}" for v in middle_of_second),
+    )
+    assert run.code == 1, run.err
+    assert not out.exists()
+    document = json.loads(run.out)
+    assert document["status"] == "error" and "free space" in run.err
+
+
+@pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="issue #22: the verification still accepts two rooms that share a corner (confident, fitness 0.29); "
+    reason="issue #22: without the scanners' positions the verification still accepts two rooms that share a "
+    "corner (confident: floor and two walls coincide over 54 % of each room, every per-pose signal passes); "
     "remove this mark when it refuses them",
 )
 def test_two_rooms_that_share_a_corner_are_refused(cli, tmp_path):
