@@ -8,14 +8,20 @@ STAMP  := $(VENV)/.pointalign-installed
 # (pytest, the peers they compare with, ruff, mypy: most of the environment's size).
 RUNTIME_STAMP := $(VENV)/.pointalign-runtime
 
-.PHONY: demo test lint typecheck bench sample-data setup runtime system-libs venv clean
+.PHONY: demo test test-long lint typecheck bench sample-data setup runtime system-libs venv clean
 
 demo: runtime
 	$(BIN)/pointalign demo
 
+# `make test`: ruff and every test but the long ones (docs/ci.md's rule: more than 5 s, or a full registration of
+# real scans), on every core (pytest-xdist); `make test-long`: the long ones. CI runs both (.ci/run).
+TEST_JOBS ?= auto
 test: setup
 	$(BIN)/ruff check .
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n $(TEST_JOBS) -m "not long"
+
+test-long: setup
+	$(BIN)/pytest -q -n $(TEST_JOBS) -m long
 
 lint: setup
 	$(BIN)/ruff check .

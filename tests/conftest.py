@@ -88,3 +88,11 @@ def rng() -> np.random.Generator:
 
 def needs_realdata() -> pytest.MarkDecorator:
     return pytest.mark.skipif(not REALDATA.is_dir(), reason="../shared/realdata is absent")
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """`slow` is the older name of `long` (docs/ci.md): a test marked either runs in `make test-long` only."""
+    for item in items:
+        if item.get_closest_marker("slow") and not item.get_closest_marker("long"):
+            item.add_marker(pytest.mark.long)

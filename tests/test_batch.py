@@ -101,6 +101,7 @@ def test_skip_existing_resumes(manifest, tmp_path):
     assert again.code == 2
 
 
+@pytest.mark.long
 def test_dask_local_cluster_gives_the_same_results(manifest, tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:

@@ -206,6 +206,7 @@ def test_progress_stages_reach_a_listener():
     assert seen == []
 
 
+@pytest.mark.long
 def test_progress_line_only_on_a_terminal(cli):
     shown = in_terminal("align", SCAN_A, SCAN_B, "--pairing", "features", env={"POINTALIGN_PROGRESS_AFTER": "0"})
     assert shown.code == 0 and "ICP level 2/2" in shown.err

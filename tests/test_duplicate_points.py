@@ -81,6 +81,7 @@ def _real_clouds() -> list:
 @pytest.mark.realdata
 @needs_realdata()
 @pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.long
 def test_every_real_cloud_keeps_its_spacing_and_voxel_with_copies(variant):
     checked = 0
     for path in _real_clouds():

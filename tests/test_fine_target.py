@@ -91,6 +91,7 @@ def _error(found: Transform) -> tuple[float, float]:
     return rotation_difference_deg(found, TRUTH), float(np.linalg.norm(found.translation - TRUTH.translation))
 
 
+@pytest.mark.long
 def test_the_grid_is_as_accurate_as_the_full_dense_target(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     import pointalign
 
@@ -114,6 +115,7 @@ def test_the_grid_is_as_accurate_as_the_full_dense_target(tmp_path, monkeypatch)
     assert abs(_error(grid.transform)[0] - _error(full.transform)[0]) < 0.05
 
 
+@pytest.mark.long
 def test_a_dense_pair_from_the_cli_gives_the_same_bytes_whatever_the_thread_count(tmp_path) -> None:  # type: ignore[no-untyped-def]
     _, _, (a, b), init = _dense_pair(tmp_path)
     documents = []

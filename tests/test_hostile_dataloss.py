@@ -131,6 +131,7 @@ def _align_interrupted(folder, delay: float | None):
     return process.returncode, err.decode()
 
 
+@pytest.mark.long
 def test_ctrl_c_during_align_exits_130_and_leaves_nothing(tmp_path):
     import time
 
@@ -296,6 +297,7 @@ def test_batch_a_worker_killed_mid_row_fails_that_row_and_the_batch_goes_on(batc
 
 
 @pytest.mark.parametrize("options", [["--jobs", "3"], ["--jobs", "2", "-q"], ["--row-timeout", "600", "-q"]])
+@pytest.mark.long
 def test_batch_idle_workers_end_silently(batches, tmp_path, options):
     manifest = _batch_folder(tmp_path, fast=4, slow=0)
     for _ in range(3):  # the race with the last row's end is narrow: try it a few times

@@ -250,6 +250,7 @@ def test_laz_with_a_shifted_chunk_table_exit_2_without_abort(tmp_path):
     assert str(bad) in run.err and "panicked" not in run.err and "Traceback" not in run.err
 
 
+@pytest.mark.long
 def test_laz_decoder_abort_is_one_files_error(tmp_path):
     """Past the header checks, damage inside a chunk reaches lazrs; whatever it does, the process lives."""
     data = bytearray(_las(tmp_path, "good.laz"))

@@ -310,7 +310,7 @@ def _truth(path: Path) -> np.ndarray:
     return np.loadtxt(path)
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_two_8000_pixel_images_register_on_a_reduced_copy_in_bounded_memory(tmp_path):
     from PIL import Image
 

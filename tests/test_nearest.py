@@ -77,6 +77,7 @@ def _scipy(*args: str) -> tuple[subprocess.CompletedProcess[str], list[str]]:
     return done, sorted(m for m in modules if m.split(".")[0] == "scipy")
 
 
+@pytest.mark.long
 def test_align_of_two_clouds_does_not_import_scipy() -> None:
     a, b = _scans()
     done, scipy = _scipy(a, b, "--json", "-q")
@@ -88,6 +89,7 @@ def test_align_of_two_clouds_does_not_import_scipy() -> None:
     assert nearest.returncode == 0 and "MODULES" in nearest.stderr and scipy == []
 
 
+@pytest.mark.long
 def test_clouds_give_the_same_bytes_whatever_the_thread_count(tmp_path) -> None:  # type: ignore[no-untyped-def]
     a, b = _scans()
     outputs = []
@@ -101,6 +103,7 @@ def test_clouds_give_the_same_bytes_whatever_the_thread_count(tmp_path) -> None:
     assert outputs[0] == outputs[1]
 
 
+@pytest.mark.long
 def test_far_residuals_are_searched_only_when_an_output_shows_them(tmp_path, cli) -> None:  # type: ignore[no-untyped-def]
     a, b = _scans()
     plain = cli("align", a, b, "--json", "-q")

@@ -52,6 +52,7 @@ def _without_out_of_core(document: dict) -> dict:
 
 
 @pytest.mark.parametrize("ext", ["las", "laz", "ply", "pcd", "copc.laz"])
+@pytest.mark.long
 def test_chunked_reading_gives_the_in_memory_document(cli, tmp_path, ext):
     source, target = _convert(tmp_path, ext)
     memory = _document(cli("align", source, target, "--json", "-q", "--out-of-core", "never"))
@@ -74,6 +75,7 @@ def test_auto_goes_out_of_core_beyond_the_memory_budget(cli, tmp_path):
     assert bad.code == 2 and "--memory-budget" in bad.err
 
 
+@pytest.mark.long
 def test_voxelised_while_reading_registers_and_measures_every_source_point(cli, tmp_path):
     source, target = _convert(tmp_path, "laz")
     memory = _document(cli("align", source, target, "--json", "-q", "--out-of-core", "never"))

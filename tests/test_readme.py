@@ -18,6 +18,8 @@ from tests.conftest import REPO
 EXPECTED = re.compile(r"#.*\bexit (\d+)")
 PLACEHOLDER = re.compile(r"#.*\((placeholder|not run)\b")
 DOCS = sorted(path.name for path in (REPO / "docs").glob("*.md") if "```sh" in path.read_text())
+# Pages whose commands take more than 5 s of CPU (registrations): `make test-long` runs them (docs/ci.md).
+LONG_PAGES = {"cli.md", "commands.md", "phase.md"}
 
 
 def _commands(page: str = "README.md") -> list[str]:
@@ -39,6 +41,7 @@ def _programs_here(command: str) -> bool:
     return all(shutil.which(part.split()[0]) for part in code.split("|")[1:] if part.strip())
 
 
+@pytest.mark.long  # about 45 commands, registrations among them: two minutes of CPU
 def test_readme_commands_run_in_order(tmp_path):
     commands = _commands()
     assert len(commands) >= 40
@@ -51,7 +54,7 @@ def test_readme_commands_run_in_order(tmp_path):
     assert "/out/" in (REPO / ".gitignore").read_text().splitlines() and any((tmp_path / "out").iterdir())
 
 
-@pytest.mark.parametrize("page", DOCS)
+@pytest.mark.parametrize("page", [pytest.param(p, marks=pytest.mark.long) if p in LONG_PAGES else p for p in DOCS])
 def test_docs_commands_run_in_order(tmp_path, page):
     commands = [c for c in _commands(f"docs/{page}") if _programs_here(c)]
     assert commands, page

@@ -9,7 +9,7 @@ from pointalign.core.transform import Transform, rotation_difference_deg
 from pointalign.io.transforms import read_transform
 from tests.conftest import REALDATA, needs_realdata
 
-pytestmark = [needs_realdata(), pytest.mark.realdata]
+pytestmark = [needs_realdata(), pytest.mark.realdata, pytest.mark.long]  # full registrations of real scans
 
 BUNNY_PAIRS = [
     ("bun045", "bun000"),

@@ -10,7 +10,7 @@ from pointalign.io.clouds.formats import cloud_bytes, read_cloud
 from pointalign.io.transforms import format_matrix
 from tests.conftest import REALDATA, needs_realdata
 
-pytestmark = [needs_realdata(), pytest.mark.realdata]
+pytestmark = [needs_realdata(), pytest.mark.realdata, pytest.mark.long]  # full registrations of real scans
 
 BUNNY = REALDATA / "stanford_bunny_scans"
 DRAGON = REALDATA / "dragon_stand"
@@ -98,7 +98,6 @@ def test_four_bunny_scans_within_1_degree_and_2_mm(cli, tmp_path):
     _check_merged(cli, tmp_path / "m.ply", tmp_path, 4)
 
 
-@pytest.mark.slow
 def test_ten_bunny_scans_unordered_within_1_degree_and_2_mm(cli, tmp_path):
     scans = [BUNNY / f"{n}.ply" for n in TEN]
     run = cli("register", *scans, "--reference", "bun000", "-o", tmp_path / "m.ply", "--json", "-q")
@@ -114,7 +113,6 @@ def test_ten_bunny_scans_unordered_within_1_degree_and_2_mm(cli, tmp_path):
     _check_merged(cli, tmp_path / "m.ply", tmp_path, 10)
 
 
-@pytest.mark.slow
 def test_five_dragon_scans_within_1_degree_and_2_mm(cli):
     """Defaults, the first scan (dragonStandRight_0) the reference; every scan within its row of the table
     in docs/register.md (the .conf is itself an alignment: ICP started at it moves each neighbouring pair
@@ -132,7 +130,6 @@ def test_five_dragon_scans_within_1_degree_and_2_mm(cli):
         assert degrees <= table_degrees + 0.05 and metres * 1000 <= table_mm + 0.15, (name, degrees, metres)
 
 
-@pytest.mark.slow
 def test_a_scan_of_another_object_is_left_unconnected(cli):
     bunny = [BUNNY / f"{n}.ply" for n in ("bun000", "bun045", "bun315")]
     stranger = DRAGON / "dragonStandRight_0.ply"
@@ -147,7 +144,6 @@ def test_a_scan_of_another_object_is_left_unconnected(cli):
     assert [s["pose"] for s in doc["scans"][:3]] == [s["pose"] for s in alone["scans"]]
 
 
-@pytest.mark.slow
 def test_sequential_sweep_with_a_wrong_initial_pose_is_corrected(cli, tmp_path):
     truth = _dragon_truth()
     scans = sorted(DRAGON.glob("dragonStandRight_*.ply"), key=lambda p: int(p.stem.split("_")[1]))
@@ -166,7 +162,6 @@ def test_sequential_sweep_with_a_wrong_initial_pose_is_corrected(cli, tmp_path):
         assert degrees < 1.0 and metres < 0.002, name
 
 
-@pytest.mark.slow
 def test_shuffled_dragon_whose_candidates_miss_the_bridges_connects_and_a_bunny_scan_stays_out(cli):
     """Issue #23's case in small: the candidates (each scan's nearest by shape) leave the dragon in two groups
     ({0, 24, 48} and {72, 96}); a pair that joins them is registered before anything is called disconnected,

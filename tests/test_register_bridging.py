@@ -12,6 +12,9 @@ from pointalign.io.clouds.cloud import Cloud
 from pointalign.io.clouds.formats import cloud_bytes, read_cloud
 from tests.conftest import SAMPLE_DATA
 
+# Long (docs/ci.md): the module's registration takes a minute; one xdist worker computes it for the three tests.
+pytestmark = [pytest.mark.long, pytest.mark.xdist_group("register_bridging")]
+
 SCANS = SAMPLE_DATA / "scans"
 TRUTH = SAMPLE_DATA / "scans_truth"
 

@@ -14,6 +14,7 @@ from pointalign.core.transform import Transform, rotation_difference_deg
 from .conftest import SAMPLE_DATA
 
 
+@pytest.mark.long
 def test_register_takes_a_folder(cli, tmp_path):
     run = cli("register", SAMPLE_DATA / "scans", "--poses-out", tmp_path / "poses.json", "-q")
     assert run.code == 0, run.err
@@ -25,6 +26,7 @@ def test_register_takes_a_folder(cli, tmp_path):
     assert run.code == 2 and "no cloud files" in run.err
 
 
+@pytest.mark.long
 def test_the_library_registers_a_scan_set():
     found = pointalign.register(SAMPLE_DATA / "scans")
     assert found.disconnected == [] and sorted(found.poses) == [f"scan_{i}" for i in range(5)]
@@ -36,6 +38,7 @@ def test_the_library_registers_a_scan_set():
         pointalign.register(SAMPLE_DATA / "scans", reference="nope")
 
 
+@pytest.mark.long
 def test_the_register_report_views_have_axes_and_a_colour_key(cli, tmp_path):
     import re
 

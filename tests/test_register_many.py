@@ -38,6 +38,8 @@ def three(tmp_path_factory):
     return folder, json.loads(out.getvalue())
 
 
+@pytest.mark.long
+@pytest.mark.xdist_group("register_many_three")
 def test_sample_scans_land_on_their_true_poses(three):
     folder, doc = three
     assert doc["schema"] == "pointalign.register/1" and doc["reference"] == "scan_0"
@@ -49,6 +51,8 @@ def test_sample_scans_land_on_their_true_poses(three):
         assert np.allclose(found.matrix, scan["pose"])
 
 
+@pytest.mark.long  # shares the module's registration of three scans
+@pytest.mark.xdist_group("register_many_three")
 def test_document_lists_edges_with_information_and_residuals(three):
     _, doc = three
     assert doc["pairs"]["candidates"] == 3 and len(doc["edges"]) == 3 and doc["skipped"] == []
@@ -62,6 +66,8 @@ def test_document_lists_edges_with_information_and_residuals(three):
     assert doc["graph"]["nodes"] == 3 and doc["graph"]["edges_pruned"] == 0
 
 
+@pytest.mark.long  # shares the module's registration of three scans
+@pytest.mark.xdist_group("register_many_three")
 def test_merged_cloud_keeps_attributes_and_scan_index(three):
     folder, doc = three
     merged = read_cloud(str(folder / "merged.ply"))
@@ -92,6 +98,7 @@ def test_stdout_has_each_pose_when_no_output_is_named(cli):
     assert np.allclose(np.loadtxt(lines[6:10]), np.eye(4))
 
 
+@pytest.mark.long
 def test_a_foreign_object_stays_unconnected_and_the_others_unchanged(cli, tmp_path, rng):
     box = rng.uniform(-0.1, 0.1, (6000, 3))  # a cloud with no surface: nothing of it lies on the sample object
     lines = ["ply", "format ascii 1.0", "element vertex 6000", "property float x", "property float y",
@@ -110,6 +117,7 @@ def test_a_foreign_object_stays_unconnected_and_the_others_unchanged(cli, tmp_pa
     assert doc["scans"][1]["pose"] == alone["scans"][1]["pose"]
 
 
+@pytest.mark.long
 def test_same_bytes_whatever_the_number_of_jobs(cli, tmp_path):
     one = cli("register", *THREE, "--poses-out", tmp_path / "one.json", "-q")
     two = cli("register", *THREE, "--poses-out", tmp_path / "two.json", "--jobs", "2", "-q")
@@ -195,6 +203,7 @@ def _turn(degrees: float) -> np.ndarray:
     return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
 
 
+@pytest.mark.long
 def test_dask_scheduler_gives_the_same_document(tmp_path):
     distributed = pytest.importorskip("distributed")
     from tests.conftest import run_process
@@ -209,6 +218,7 @@ def test_dask_scheduler_gives_the_same_document(tmp_path):
     assert refused.code == 2 and "cannot reach the Dask scheduler" in refused.err
 
 
+@pytest.mark.long
 def test_sequential_sweep_with_initial_poses_and_refine(cli, tmp_path):
     poses = tmp_path / "init"
     poses.mkdir()
@@ -226,6 +236,7 @@ def test_sequential_sweep_with_initial_poses_and_refine(cli, tmp_path):
         assert np.linalg.norm(found.translation - truth.translation) < 0.002
 
 
+@pytest.mark.long
 def test_pairs_file_and_all_pairs(cli, tmp_path):
     (tmp_path / "pairs.txt").write_text("# source target\nscan_1 scan_0\nscan_4, scan_0\n")
     run = cli("register", *THREE, "--pairs-file", tmp_path / "pairs.txt", "--json", "-q")
@@ -258,6 +269,7 @@ def test_jsonl_manifest_names_and_a_previous_run_as_initial_poses(cli, tmp_path)
     assert bad.code == 2 and "no pose for scan left" in bad.err
 
 
+@pytest.mark.long
 def test_past_the_budget_nearest_by_shape_then_pairs_the_poses_suggest(cli):
     scans = sorted(SCANS.glob("scan_*.ply"))
     run = cli("register", *scans, "--max-pairs", "4", "--window", "1", "--json", "-q")
@@ -271,6 +283,7 @@ def test_past_the_budget_nearest_by_shape_then_pairs_the_poses_suggest(cli):
         assert np.linalg.norm(found.translation - truth.translation) < 0.002
 
 
+@pytest.mark.long
 def test_initial_poses_start_each_pair_and_a_wrong_one_is_found_by_features(cli, tmp_path):
     """ICP from the initial poses first; the pairs of a scan whose initial pose is 90 degrees off fail
     that ICP's verification and are registered by the features instead (edges[].start says which)."""

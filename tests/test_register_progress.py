@@ -1,11 +1,14 @@
 """``pointalign register``'s progress on stderr: a bar on a terminal, one line per edge everywhere."""
 
+import pytest
+
 from tests.conftest import SAMPLE_DATA, run_process
 from tests.test_cli_ux import in_terminal
 
 TWO = [SAMPLE_DATA / "scans" / f"scan_{k}.ply" for k in (0, 1)]
 
 
+@pytest.mark.long
 def test_a_bar_with_the_pair_and_its_stage_on_a_terminal():
     shown = in_terminal("register", *TWO, columns=160)
     assert shown.code == 0, shown.err
@@ -15,6 +18,7 @@ def test_a_bar_with_the_pair_and_its_stage_on_a_terminal():
     assert "scan 2/2: grid, normals, FPFH" in shown.err  # each scan's features, before the pairs
 
 
+@pytest.mark.long
 def test_piped_one_line_per_edge_and_quiet_nothing():
     piped = run_process("register", *TWO)
     assert piped.code == 0, piped.err

@@ -49,6 +49,7 @@ def strip(tmp_path_factory):
     return _write_strip(tmp_path_factory.mktemp("strip"), seed=3)
 
 
+@pytest.mark.long
 def test_a_loop_closure_on_a_repeated_structure_is_pruned_and_reported(cli, strip):
     folder, truth = strip
     run = cli("register", *(folder / f"{n}.ply" for n in "ABC"), "--pairs", "all", "--json", "-q")

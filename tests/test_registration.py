@@ -117,6 +117,7 @@ def test_synthetic_partial_overlap_pair_cli(cli, tmp_path, seed):
     assert rows[0] == "index,residual,inlier" and len(rows) == len(a) + 1
 
 
+@pytest.mark.long
 def test_nearest_pairing_from_init_and_icp_options(cli, tmp_path):
     a, b, truth = _scan_pair(3)
     src, dst = _write_xyz(tmp_path / "a.xyz", a), _write_xyz(tmp_path / "b.xyz", b)
@@ -210,6 +211,7 @@ def test_open3ds_fpfh_registers_like_ours(cli, tmp_path):
     assert rotation_difference_deg(found["numpy"], found["open3d"]) < 0.05
 
 
+@pytest.mark.long
 def test_no_icp_and_similarity(cli, tmp_path):
     a, b, truth = _scan_pair(4)
     src, dst = _write_xyz(tmp_path / "a.xyz", a), _write_xyz(tmp_path / "b.xyz", b)
@@ -271,6 +273,7 @@ def test_symmetric_shapes_are_ambiguous_not_a_guess(cli, tmp_path, rng, shape):
     assert run.out == ""
 
 
+@pytest.mark.long
 def test_cloud_registration_is_byte_identical_across_thread_counts():
     from tests.conftest import run_process
 

@@ -13,7 +13,7 @@ from pointalign.core.closed_form import estimate
 from pointalign.core.uncertainty import adjust, global_test
 from pointalign.core.whitened import adjust_blocks, fit_generalised, weight_blocks
 
-pytestmark = pytest.mark.slow  # 500 adjustments: about 2 s of CPU, more on a busy machine
+pytestmark = pytest.mark.long  # 500 adjustments: about 2 s of CPU, more on a busy machine
 
 SETS = 500
 POINTS = 10

@@ -33,7 +33,7 @@ def test_turn_axes_are_the_principal_axes_and_up_when_it_is_not_one():
     assert [name for name, _ in turn_axes(tilted, "z")][-1] == "up"
 
 
-@pytest.mark.slow
+@pytest.mark.long
 @pytest.mark.parametrize("overlap", [1.0, 0.5])
 @pytest.mark.parametrize("kind", SYMMETRIC)
 def test_symmetric_scenes_are_refused_as_ambiguous_whatever_their_overlap(cli, tmp_path, kind, overlap):

@@ -115,6 +115,7 @@ def _realdata_pairs():
 
 @pytest.mark.realdata
 @needs_realdata()
+@pytest.mark.long
 def test_every_realdata_trajectory_pair_is_evos(cli):
     pairs = _realdata_pairs()
     assert len(pairs) >= 2, pairs  # fr2_desk (TUM) and KITTI 00

@@ -123,6 +123,7 @@ def test_fr2_desk_rigid_is_evos_figures(cli):
 
 @pytest.mark.realdata
 @needs_realdata()
+@pytest.mark.long
 def test_fr2_desk_every_statistic_and_model(cli):
     est, gt = TRAJ / "fr2_desk_ORB.txt", TRAJ / "fr2_desk_groundtruth.txt"
     _compare_everything(cli, est, gt, "tum", "rigid")
@@ -131,6 +132,7 @@ def test_fr2_desk_every_statistic_and_model(cli):
 
 @pytest.mark.realdata
 @needs_realdata()
+@pytest.mark.long
 def test_kitti_00_orb_is_evos_published_rmse(cli):
     est, gt = TRAJ / "KITTI_00_ORB.txt", TRAJ / "KITTI_00_gt.txt"
     doc = _document(cli, est, gt)

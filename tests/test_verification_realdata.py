@@ -10,7 +10,7 @@ import pytest
 from pointalign.core.transform import Transform, rotation_difference_deg
 from tests.conftest import REALDATA, needs_realdata
 
-pytestmark = [needs_realdata(), pytest.mark.realdata]
+pytestmark = [needs_realdata(), pytest.mark.realdata, pytest.mark.long]  # full registrations of real scans
 
 SIGNAL_WORDS = ("overlap", "residual sharpness", "normal agreement", "flat basin", "ambiguous", "free space")
 
