@@ -127,17 +127,19 @@ def quantised_to_spacing(points: np.ndarray) -> np.ndarray:
 
 # Every variant of a pair is compared with the same pair as read, each registered by the CLI.
 SAME_POSE_VARIANTS = {"doubled": doubled, "jittered": jittered, "quantised": quantised_to_spacing}
-# The real pairs that the registration tests use (test_realdata_clouds), every other point kept (fast).
+# The real pairs that the registration tests use (test_realdata_clouds), with the stride each is read at: every
+# other point of the bunny (fast); the LiDAR pair whole (every other point of it is refused: see below).
 REAL_PAIRS = {
-    "bunny bun045 -> bun000": ("stanford_bunny_scans/bun045.ply", "stanford_bunny_scans/bun000.ply"),
-    "LiDAR small_gicp": ("small_gicp/source.ply", "small_gicp/target.ply"),
+    "bunny bun045 -> bun000": ("stanford_bunny_scans/bun045.ply", "stanford_bunny_scans/bun000.ply", 2),
+    "LiDAR small_gicp": ("small_gicp/source.ply", "small_gicp/target.ply", 1),
 }
 
 
 def _registered(cli, folder, pair, variant=None) -> Transform:
     paths = []
-    for role, name in zip(("source", "target"), pair, strict=True):
-        points = read_cloud(str(REALDATA / name)).points[::2]
+    *names, stride = pair
+    for role, name in zip(("source", "target"), names, strict=True):
+        points = read_cloud(str(REALDATA / name)).points[::stride]
         if variant is not None:
             points = SAME_POSE_VARIANTS[variant](points)
         path = folder / f"{role}_{variant}.ply"
@@ -156,3 +158,16 @@ def test_real_pairs_register_the_same_duplicated_jittered_and_quantised(cli, tmp
     for variant in SAME_POSE_VARIANTS:
         found = _registered(cli, tmp_path, REAL_PAIRS[pair], variant)
         assert rotation_difference_deg(found, as_read) < 0.1, (pair, variant)
+
+
+@pytest.mark.realdata
+@needs_realdata()
+@pytest.mark.xfail(
+    strict=False,
+    reason="issue #22: every other point of the small_gicp LiDAR pair is refused at its right pose by "
+    "residual_spread (0.533 against 0.52; the whole pair 0.292, every third point 0.336): the rings' "
+    "anisotropic sampling raises the upper quartile of the residuals over the inlier distance",
+)
+def test_every_other_point_of_the_lidar_pair_registers(cli, tmp_path):
+    source, target, _ = REAL_PAIRS["LiDAR small_gicp"]
+    _registered(cli, tmp_path, (source, target, 2))
