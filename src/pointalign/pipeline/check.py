@@ -189,7 +189,7 @@ def _verification(
 
     if dst.count < 2 or src.count < 2:
         return None
-    voxel = automatic_voxel(dst.points, tree)[0]
+    voxel, spacing = automatic_voxel(dst.points, tree)
     evidence = Evidence(
         source_viewpoint=parse_viewpoint(views[0] or pcd_viewpoint(src.info.path), "--source-viewpoint"),
         target_viewpoint=parse_viewpoint(views[1] or pcd_viewpoint(dst.info.path), "--target-viewpoint"),
@@ -197,4 +197,4 @@ def _verification(
     if default_distance and 0.5 * voxel > distance:
         distance = 0.5 * voxel
         residuals = nearest_distances(tree, t.apply(src.points), distance)
-    return verify(src.points, dst.points, t, tree, distance, voxel, evidence, residuals)
+    return verify(src.points, dst.points, t, tree, distance, voxel, evidence, residuals, spacing=spacing)

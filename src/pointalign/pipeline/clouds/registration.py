@@ -157,7 +157,8 @@ def register(
     in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
     origins = (source_origin, target_origin)
     verification = _verify(
-        source, target, transform, target_tree, distances, inlier_distance, voxel, options, found, origins, moving
+        source, target, transform, target_tree, distances, inlier_distance, voxel, options, found, origins, moving,
+        spacing,
     )
     tie = verification.signals["unique_optimum"].passed is False  # a rival as good: the others are no answer
     searched = found is not None and options.refinement.icp and plan is not None
@@ -343,6 +344,7 @@ class _Tries:
             evidence_of,
             self.origins,
             self.moving,
+            self.grids.spacing,
         )
         return near, checked
 
@@ -359,8 +361,10 @@ def _verify(
     found: Any,
     origins: tuple[np.ndarray, np.ndarray],
     moving: MovedSource | None = None,
+    spacing: float | None = None,
 ) -> Verification:
-    """The verification of a pose (local frames), with the evidence of the feature search ``found``."""
+    """The verification of a pose (local frames), with the evidence of the feature search ``found``;
+    ``spacing`` the target's median point spacing, measured once by the registration."""
     rival = consensus = None
     if found is not None:
         rival = (found.detail.get("rival_ratio"), found.detail.get("rival_degrees"))
@@ -377,7 +381,9 @@ def _verify(
         target_viewpoint=None if views[1] is None or views[1].shape[0] != target.shape[1] else views[1] - origins[1],
     )
     raw = recording.active()  # calibration: the overlap's residuals and normals kept (pipeline/verify/recording.py)
-    checked = verify(source, target, transform, target_tree, inlier_distance, voxel, evidence, distances, moving, raw)
+    checked = verify(
+        source, target, transform, target_tree, inlier_distance, voxel, evidence, distances, moving, raw, spacing
+    )
     if moving is not None:
         moving.release()  # the moved source and its tree: 10M points take 300 MB
     return checked

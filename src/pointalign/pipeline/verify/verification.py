@@ -131,6 +131,7 @@ def verify(
     source_distances: np.ndarray | None = None,
     moving: Any = None,
     record_raw: bool = False,
+    spacing: float | None = None,
 ) -> Verification:
     """Signals on ``transform`` (source into target frame) between ``source`` and ``target``.
 
@@ -139,7 +140,8 @@ def verify(
     each source point's nearest-target distance when the caller has them; ``moving`` the source's
     ``residual_pass.MovedSource`` when the caller has one (its moved points, made once, are released here
     once the signals have the rows they need); ``record_raw``: keep the overlap's residuals and normal cosines
-    in ``detail["raw"]`` (calibration: pipeline/verify/recording.py).
+    in ``detail["raw"]`` (calibration: pipeline/verify/recording.py); ``spacing`` the target's median point
+    spacing when the caller has it (else measured here: 60 ms on a LiDAR scan, for every pose verified).
     """
     import time
 
@@ -197,7 +199,7 @@ def verify(
     pair = np.isfinite(found)
     # 2b. The residuals' upper quartile, on the same probes (docs/verification.md: the calibration).
     spread = residual_spread(found[pair], distance) if pair.any() else None
-    spread_bound = _spread_bound(target, target_tree, distance) if spread is not None else MAX_SPREAD
+    spread_bound = _spread_bound(target, target_tree, distance, spacing) if spread is not None else MAX_SPREAD
     signals["residual_spread"] = _threshold_signal(
         spread,
         spread_bound,
@@ -216,8 +218,8 @@ def verify(
         target_points = target[index[pair]]
         target_normals = estimate_normals(target_points, radius, 30)
         agreement = normal_agreement(source_normals, target_normals)
-        cosines = np.abs(np.einsum("ij,ij->i", source_normals, target_normals))
         if record_raw:  # the coinciding part's stability: pairs close and with agreeing normals
+            cosines = np.abs(np.einsum("ij,ij->i", source_normals, target_normals))
             pair_residuals = found[pair] / distance
             agree = cosines >= np.cos(np.radians(30.0))
             for cut in (0.25, 0.5):
@@ -296,14 +298,15 @@ def verify(
     return Verification(verdict, signals, reasons, time.perf_counter() - started, detail)
 
 
-def _spread_bound(target: np.ndarray, target_tree: Any, distance: float) -> float:
+def _spread_bound(target: np.ndarray, target_tree: Any, distance: float, spacing: float | None) -> float:
     """MAX_SPREAD at an inlier distance of 3 point spacings or more (registration's last ICP distance is at least
     that unless a small --voxel caps it at 2 voxels). The right pose's worst law, the Rayleigh of two Poisson
     samplings, is in spacings: below 3 spacings the bound follows it (x 3 s / d), the uniform law's 0.75 stays
     far above (PCL's office keypoints at --voxel 0.45: d = 2.8 spacings, spread 0.525 at the right pose)."""
-    from ...core.spacing import median_spacing
+    if spacing is None:
+        from ...core.spacing import median_spacing
 
-    spacing = median_spacing(target, tree=target_tree)
+        spacing = median_spacing(target, tree=target_tree)
     return MAX_SPREAD * max(1.0, 3.0 * spacing / distance) if distance > 0 else MAX_SPREAD
 
 
