@@ -14,13 +14,19 @@ import pytest
 
 from .conftest import REALDATA, SAMPLE_DATA, needs_realdata
 
-# The console script pip writes, saying when its import line is done: a signal before that is the
-# interpreter's own start and the import of a module of 40 lines, which no Python program can handle (an
-# uncaught KeyboardInterrupt ends the process by SIGINT; docs/hostile-input.md, "Signals").
+# The console script pip writes, saying when `main` has started (its first import, the boundary's, is
+# under way): a signal before that is the interpreter's own start and the import of a module of 40 lines,
+# which no Python program can handle (an uncaught KeyboardInterrupt ends the process by SIGINT;
+# docs/hostile-input.md, "Signals"). Said from the script's own line instead, the signal could land between
+# that line and `main`'s `try`, the same unhandleable moment, about one run in four under load.
 CONSOLE_SCRIPT = (
     "import sys\n"
+    "class Started:\n"
+    "    def find_spec(self, name, path=None, target=None):\n"
+    "        if name == 'pointalign.cli.boundary':\n"
+    "            sys.stderr.write('started\\n'); sys.stderr.flush()\n"
     "from pointalign.cli.main import main\n"
-    "sys.stderr.write('started\\n'); sys.stderr.flush()\n"
+    "sys.meta_path.insert(0, Started())\n"
     "sys.exit(main())\n"
 )
 # A Ctrl-C while click loads, made to happen at will: the import of click raises KeyboardInterrupt.
@@ -90,3 +96,67 @@ def test_ctrl_c_at_any_moment_of_a_big_align_exits_130_and_leaves_nothing(tmp_pa
         said = [line for line in err.splitlines() if line]  # click closes the terminal's ^C with a blank line
         assert "Traceback" not in err and len(said) == 1, (delay, err)
         assert os.listdir(out.parent) == [], (delay, os.listdir(out.parent))
+
+
+# SIGTERM where Python cannot raise it at once. During an import the exception can be swallowed (numpy.random's
+# compiled module did: a batch stopped during a row's first imports ran on for minutes and exited 1), and inside
+# a `__del__` (or a weakref callback: importlib's module locks) it is only reported as "unraisable". Either way
+# the stop must arrive, a moment later, and the import must be whole.
+SIGTERM_DURING_IMPORT = (
+    "import os, signal, sys, time\n"
+    "from pointalign.errors import Terminated, raise_terminated\n"
+    "signal.signal(signal.SIGTERM, raise_terminated)\n"
+    "assert 'json' not in sys.modules\n"
+    "class Stop:\n"
+    "    def find_spec(self, name, path=None, target=None):\n"
+    "        if name == 'json':\n"
+    "            os.kill(os.getpid(), signal.SIGTERM)\n"
+    "sys.meta_path.insert(0, Stop())\n"
+    "try:\n"
+    "    import json\n"
+    "    json.dumps([1])\n"
+    "    time.sleep(30)\n"
+    "    print('lost')\n"
+    "except Terminated:\n"
+    "    print('stopped after the import' if 'json.decoder' in sys.modules else 'stopped in the import')\n"
+)
+SIGTERM_IN_DEL = (
+    "import os, signal, time\n"
+    "from pointalign.errors import Terminated, raise_terminated\n"
+    "signal.signal(signal.SIGTERM, raise_terminated)\n"
+    "class Dying:\n"
+    "    def __del__(self):\n"
+    "        os.kill(os.getpid(), signal.SIGTERM)\n"
+    "        sum(range(10000))  # the handler runs here, inside __del__\n"
+    "try:\n"
+    "    Dying()\n"
+    "    time.sleep(30)\n"
+    "    print('lost')\n"
+    "except Terminated:\n"
+    "    print('stopped')\n"
+)
+
+
+@pytest.mark.parametrize(
+    ("script", "said"), [(SIGTERM_DURING_IMPORT, "stopped after the import"), (SIGTERM_IN_DEL, "stopped")]
+)
+def test_sigterm_where_python_cannot_raise_it_is_delivered_a_moment_later(script, said):
+    started = time.monotonic()
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.stdout.strip() == said, (done.stdout, done.stderr)
+    assert "Exception ignored" not in done.stderr and time.monotonic() - started < 20, done.stderr
+
+
+def test_ctrl_c_after_the_output_is_written_leaves_nothing(cli, tmp_path, monkeypatch):
+    """A Ctrl-C while `align` prints its summary, its output already in place: exit 130, and the file it created
+    is removed (a stopped command leaves nothing)."""
+    import pointalign.cli.render as render
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(render, "print_summary", interrupted)
+    out = tmp_path / "residuals.csv"
+    result = cli("align", SAMPLE_DATA / "control_points_3d.csv", "--residuals-out", out)
+    assert result.code == 130, result.err
+    assert not out.exists()

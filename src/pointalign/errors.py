@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 
 class PointAlignError(Exception):
     """Root of every error pointalign raises on purpose."""
@@ -80,9 +82,63 @@ NOT_ENOUGH_MEMORY = (
 )
 
 
-def raise_terminated(signum: int, frame: object) -> None:
-    """A SIGTERM handler: raise Terminated in the main thread."""
+def raise_terminated(signum: int, frame: Any) -> None:
+    """A SIGTERM handler: raise Terminated in the main thread, unless an import is running there.
+
+    An exception raised into an import can be swallowed (numpy.random's compiled module did: a batch
+    stopped during a row's first imports ran its rows on for minutes and exited 1), and it would leave a
+    half-imported module behind: the signal is sent again a moment later, until the import is done."""
+    if _cannot_raise(frame):
+        _send_again(signum)
+        return
+    redeliver_lost_stops()
     raise Terminated()
+
+
+def _cannot_raise(frame: Any) -> bool:
+    """Whether ``frame`` runs inside an import, or inside the hook below (an exception there is lost too)."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib") or frame.f_code in _SENDING:
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _send_again(signum: int, delay_s: float = 0.02) -> None:
+    import signal
+    import threading
+
+    main = threading.main_thread().ident
+    timer = threading.Timer(delay_s, signal.pthread_kill, args=(main, signum))  # a real signal: it ends a sleep
+    timer.daemon = True
+    timer.start()
+
+
+def redeliver_lost_stops() -> None:
+    """Have a stop that Python could not raise delivered again, so that it is never lost.
+
+    A signal's exception raised while a weakref callback or ``__del__`` runs is only reported as
+    "unraisable", and the program goes on; the hook turns that report into the same signal sent again."""
+    import sys
+
+    if getattr(sys.unraisablehook, "redelivers_stops", False):
+        return
+    previous = sys.unraisablehook
+
+    def hook(unraisable: Any) -> None:
+        import signal
+
+        if isinstance(unraisable.exc_value, (Terminated, KeyboardInterrupt)):
+            _send_again(signal.SIGTERM if isinstance(unraisable.exc_value, Terminated) else signal.SIGINT)
+            return
+        previous(unraisable)
+
+    hook.redelivers_stops = True  # type: ignore[attr-defined]
+    _SENDING.update({hook.__code__, _send_again.__code__})
+    sys.unraisablehook = hook
+
+
+_SENDING: set[Any] = set()  # the code objects of the hook and of what it calls
 
 
 _ESCAPES = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}

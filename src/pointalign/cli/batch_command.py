@@ -118,6 +118,8 @@ def _run(
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from ..io.writers.atomic import keep_created
+
     records: list[dict[str, Any] | None] = [None] * len(rows)
     console = Console(stderr=True, quiet=quiet)
     columns = (
@@ -131,6 +133,7 @@ def _run(
         for i, record in runner(rows, *args):
             records[i] = record
             log.add(i, _line(record))  # on disk now: a batch killed later keeps this row
+            keep_created()  # and the files the row wrote
             progress.advance(task)
     return [r for r in records if r is not None]
 
@@ -179,7 +182,7 @@ def batch_command(
     """Run every row of MANIFEST; exit with the worst row's code (0 < 3 < 1 < 2 < 70 by severity)."""
     session.verbose, session.quiet = verbose, quiet
     from ..io.manifest import read_manifest
-    from ..io.writers.atomic import check_outputs, write_outputs
+    from ..io.writers.atomic import check_outputs, keep_created, write_outputs
     from ..io.writers.junit import junit_xml
 
     if scheduler and jobs > 1:
@@ -211,6 +214,7 @@ def batch_command(
     except BaseException as exc:  # stopped (SIGTERM, Ctrl-C) or failed: the rows that had finished are kept
         if results and log.lines:
             log.close(lambda: write_outputs({results: log.text()}, overwrite))
+            keep_created()  # the finished rows stand
             if not quiet and isinstance(exc, (KeyboardInterrupt, Terminated)):
                 click.echo(f"pointalign: {len(log.lines)} of {len(rows)} rows had finished: in {results}", err=True)
         else:

@@ -104,27 +104,33 @@ def run(args: list[str] | None = None) -> None:
     """Run the command, turn every outcome into an exit code (``main.main`` calls it)."""
     argv = list(sys.argv[1:] if args is None else args)
     session = Session()
-    from ..errors import Terminated, raise_terminated
+    from ..errors import Terminated, raise_terminated, redeliver_lost_stops
     # each command's module is imported when the command is looked up (lazy_group.py)
 
     _reset_io_state()
+    redeliver_lost_stops()  # a Ctrl-C (or SIGTERM) that Python could not raise is sent again, never lost
 
     previous = _on_sigterm(raise_terminated)
     try:
         code = cli.main(argv, prog_name="pointalign", standalone_mode=False, obj=session)
+        if args is None:  # the console script's outcome is written: a Ctrl-C during the interpreter's exit
+            _ignore_sigint()  # would end the process by SIGINT (-2), with nothing to undo
         code = code if isinstance(code, int) else EXIT_OK
     except GateFailed as exc:  # printed even with -q: like an error, it is what the exit code means
         click.echo(f"pointalign: gate failed: {exc}", err=True)
         code = EXIT_GATE
     except click.exceptions.Exit as exc:
         code = exc.exit_code
-    except click.exceptions.Abort:
+    except click.exceptions.Abort:  # click's name for a KeyboardInterrupt
+        _remove_created()
         click.echo("pointalign: aborted", err=True)
         code = 130
     except KeyboardInterrupt:
+        _remove_created()
         click.echo("pointalign: interrupted", err=True)
         code = 130
     except Terminated:  # SIGTERM (timeout, CI cancellation, docker stop): cleaned up as for Ctrl-C
+        _remove_created()
         click.echo("pointalign: terminated", err=True)
         code = 143
     except BrokenPipeError:
@@ -135,12 +141,15 @@ def run(args: list[str] | None = None) -> None:
         code = _report(InputError(NOT_ENOUGH_MEMORY), session, argv)
     except Exception as exc:  # the boundary: nothing escapes as a bare traceback
         if _interrupted(exc):  # Ctrl-C inside a native import or call, re-raised as another error
+            _remove_created()
             click.echo("pointalign: interrupted", err=True)
             code = 130
         else:
             code = _report(exc, session, argv)
     finally:
         _on_sigterm(previous)
+        if args is None:  # and after a failure's message, as after an outcome written
+            _ignore_sigint()
     _reset_io_state()  # a caller in the same process (a test, a notebook) starts from the defaults
     if code == 130 and args is None:
         _exit_now(code)
@@ -177,11 +186,26 @@ def _exit_now(code: int) -> None:
 def _reset_io_state() -> None:
     """Standard input and the E57 options are per run (set by the command's options)."""
     from ..io import stdio
+    from ..io.writers.atomic import keep_created
 
     stdio.reset()
+    keep_created()  # the previous command's files are its own
     e57 = sys.modules.get("pointalign.io.clouds.e57")  # not imported yet: nothing to reset (and --help stays fast)
     if e57 is not None:
         e57.set_e57_options()
+
+
+def _remove_created() -> None:
+    """A command stopped after it wrote its outputs (while it printed its summary) leaves none of them."""
+    from ..io.writers.atomic import remove_created
+
+    remove_created()
+
+
+def _ignore_sigint() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _on_sigterm(handler):  # type: ignore[no-untyped-def]

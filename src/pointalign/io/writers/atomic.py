@@ -78,6 +78,27 @@ def _inode(path: str) -> tuple[int, int] | None:
     return (status.st_dev, status.st_ino)
 
 
+# The files the running command created (nothing was there before): a command stopped after writing them
+# (a Ctrl-C or SIGTERM while it prints its summary) removes them again, so that a stopped command leaves
+# nothing (cli/boundary.py). A file it replaced with --overwrite stays: what it held is gone either way.
+_CREATED: list[str] = []
+
+
+def remove_created() -> None:
+    """Remove the files the stopped command had created."""
+    for path in _CREATED:
+        try:
+            os.unlink(path)
+        except OSError:
+            pass
+    _CREATED.clear()
+
+
+def keep_created() -> None:
+    """The files written so far stand whatever stops the command later (a batch's finished rows)."""
+    _CREATED.clear()
+
+
 def write_outputs(payloads: Mapping[str, bytes], overwrite: bool) -> None:
     """Write every file to a temporary name beside it, then rename them all into place.
 
@@ -88,6 +109,7 @@ def write_outputs(payloads: Mapping[str, bytes], overwrite: bool) -> None:
     placed: list[str] = []
     current = ""
     to_stdout = payloads.get("-")
+    existed = {path for path in payloads if path != "-" and os.path.lexists(path)}
     try:
         for path, data in payloads.items():
             if path == "-":
@@ -121,6 +143,7 @@ def write_outputs(payloads: Mapping[str, bytes], overwrite: bool) -> None:
             # A full disk, a read-only folder, a missing permission: the user's to fix, not a bug.
             raise InputError(f"{current}: cannot write ({exc.strerror or exc})") from None
         raise
+    _CREATED.extend(path for path in placed if path not in existed)
     if to_stdout is not None:  # last: every file is in place when the data reach the pipe
         from ..stdio import write_stdout
 
