@@ -84,3 +84,15 @@ def test_voxel_centroids_are_c_ordered_rows() -> None:
     points = np.random.default_rng(11).uniform(0, 10, (5000, 3))
     centroids, _ = sampling.voxel_downsample(points, 0.9)
     assert centroids.flags.c_contiguous  # rows as the points are: reductions over them keep numpy's order
+
+
+def test_sorted_inverse_is_uniques_inverse() -> None:
+    """The packed sort (a key and its index in one word) ranks the keys as np.unique does, duplicates and
+    all; keys too wide to share a word with their index go to np.unique itself."""
+    rng = np.random.default_rng(11)
+    for n, size in ((1, 1), (2, 2), (1000, 50), (100_000, 2**40), (70_000, 2**62 - 1)):
+        keys = rng.integers(0, size, n, dtype=np.int64)
+        keys[: n // 3] = keys[n // 3 : 2 * (n // 3)]  # a third repeated
+        inverse = sampling._sorted_inverse(keys, float(size))
+        expected = np.unique(keys, return_inverse=True)[1].reshape(-1)
+        assert np.array_equal(inverse, expected)

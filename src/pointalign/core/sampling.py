@@ -75,7 +75,7 @@ def voxel_downsample(points: FloatArray, voxel: float) -> tuple[FloatArray, np.n
         inverse = keys
         del keys, rank
     elif size < 2**62:
-        _, inverse = np.unique(_keys(points, origin, voxel, extent_cells), return_inverse=True)
+        inverse = _sorted_inverse(_keys(points, origin, voxel, extent_cells), size)
     else:  # a huge grid: fall back to unique rows
         _, inverse = np.unique(_cells(points, origin, voxel), axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
@@ -83,6 +83,32 @@ def voxel_downsample(points: FloatArray, voxel: float) -> tuple[FloatArray, np.n
     if inverse.dtype != _index_type(cells):  # each point's cell is kept as long as the grid: half the bytes
         inverse = inverse.astype(_index_type(cells))
     return _centroids(points, inverse, cells), inverse
+
+
+def _sorted_inverse(keys: np.ndarray, size: float) -> np.ndarray:
+    """``np.unique(keys, return_inverse=True)[1]`` (each key's rank among the distinct keys, sorted) for keys in
+    ``[0, size)``. When a key and its index fit in one 64-bit word, the words are sorted (numpy's vectorised sort
+    of plain integers) instead of argsorting the keys: the words are distinct, so the order is the one a stable
+    sort gives, and the ranks are the same (the fine target of a 1M-point cloud: 94 -> 29 ms)."""
+    n = keys.shape[0]
+    index_bits = max(1, (n - 1).bit_length())
+    if n == 0 or (int(size) - 1).bit_length() + index_bits > 64:
+        return np.asarray(np.unique(keys, return_inverse=True)[1])
+    words = keys.astype(np.uint64)
+    words <<= np.uint64(index_bits)
+    words |= np.arange(n, dtype=np.uint64)
+    words.sort()
+    order = (words & np.uint64((1 << index_bits) - 1)).astype(np.intp)
+    words >>= np.uint64(index_bits)  # the sorted keys
+    new = np.empty(n, dtype=bool)  # where a distinct key starts
+    new[0] = True
+    np.not_equal(words[1:], words[:-1], out=new[1:])
+    del words
+    rank = np.cumsum(new, dtype=_index_type(n))
+    rank -= 1
+    inverse = np.empty(n, dtype=rank.dtype)
+    inverse[order] = rank
+    return inverse
 
 
 def _centroids(points: FloatArray, inverse: np.ndarray, cells: int) -> FloatArray:
