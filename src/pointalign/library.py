@@ -331,11 +331,13 @@ def register(
     seed: int = defaults.SEED,
     max_iterations: int = 100_000,
     nan: str = defaults.NAN,
+    loop_closures: int = 4,
 ) -> Registered:
     """Many scans into one frame, as ``pointalign register`` does them: ``scans`` is a list of cloud files (or
     one folder of them), registered pairwise with verification, joined by a pose graph; ``reference`` names the
     scan whose frame the poses are in (default: the first). A scan no verified edge reaches is listed in
-    ``.disconnected`` without a pose (the CLI's exit 1 unless --allow-disconnected)."""
+    ``.disconnected`` without a pose (the CLI's exit 1 unless --allow-disconnected). ``loop_closures``: the
+    pose-predicted pairs past the candidates a scan may take at most (``--loop-closures``)."""
     from .pipeline.many_scans.register import register_many
     from .pipeline.many_scans.scan_set import candidate_pairs, read_scans, scans_in
     from .pipeline.options import AlignOptions
@@ -360,5 +362,6 @@ def register(
         refine=refine,
         adaptive=pairs == "auto",
         more=more,
+        per_scan=loop_closures,
     )
     return Registered(found)

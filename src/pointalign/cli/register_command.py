@@ -191,6 +191,13 @@ def _summary(document: dict[str, Any]) -> None:
     show_default=True,
     help="An edge's least ICP fitness.",
 )
+@click.option(
+    "--loop-closures",
+    type=click.IntRange(min=0),
+    default=4,
+    show_default=True,
+    help="auto: past the candidates, the pose-predicted pairs a scan takes at most, largest predicted overlap first.",
+)
 @click.option("--refine", is_flag=True, help="A last ICP of each scan against the merged others.")
 @click.option(
     "--allow-disconnected", is_flag=True, help="List scans no edge reaches (without a pose) instead of failing."
@@ -285,6 +292,7 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
                 progress=shown,
                 adaptive=o["pair_mode"] == "auto" and not o["pairs_file"],
                 more=more,
+                per_scan=o["loop_closures"],
             )
     finally:
         runner.close()

@@ -1,6 +1,9 @@
 """What the poses found so far say about a pair before it is registered: the share of its source near its
 target under them (``predicted_overlap``). A pair they show apart is not registered (kind
-``no_predicted_overlap``); past the candidate pairs, those they show overlapping are the loop closures.
+``no_predicted_overlap``); past the candidate pairs, those they show overlapping are the loop closures:
+at most ``LOOP_CLOSURES`` a scan (``loop_closures``), those with the largest predicted overlap, so that the
+pairs registered grow with the number of scans, not with the pairs that overlap (in a dense scan set,
+about N^2).
 """
 
 from __future__ import annotations
@@ -18,6 +21,10 @@ from .scan_set import Scan
 PREDICTION_DISTANCES = 1.5
 PREDICTED_SHARE = 0.8
 _PREDICTION_POINTS = 4000
+# A scan's loop closures (register --loop-closures): with the candidates' edges and the bridges, a scan
+# has three or more edges; four more of its best predicted neighbours make every scan's pose rest on
+# several independent registrations, and bound the pairs registered to about (3 + 4) N.
+LOOP_CLOSURES = 4
 
 
 def predicted_overlap(count: int, job: EdgeJob, edges: list[Edge]) -> float | None:
@@ -66,3 +73,58 @@ def drop_predicted(
             0.0,
         )
     return kept
+
+
+def loop_closures(count: int, jobs: list[EdgeJob], edges: list[Edge], min_overlap: float, per_scan: int) -> list[int]:
+    """The jobs to register as loop closures, in order: those whose predicted overlap is at least
+    ``min_overlap``, largest first (ties: the jobs' order), each taken while one of its two scans has fewer
+    than ``per_scan`` loop closures taken (so at most ``per_scan`` x the scans in all). A pair whose scans'
+    bounding spheres do not meet under the poses is apart without the nearest-point count."""
+    if not edges or per_scan == 0:
+        return []
+    apart = _apart(count, jobs, edges)
+    predicted = [None if i in apart else predicted_overlap(count, job, edges) for i, job in enumerate(jobs)]
+    chosen = sorted((i for i, v in enumerate(predicted) if v is not None and v >= min_overlap),
+                    key=lambda i: (-predicted[i], i))  # type: ignore[operator]  # fmt: skip
+    taken = [0] * count
+    kept = []
+    for i in chosen:
+        source, target = jobs[i].source, jobs[i].target
+        if taken[source] < per_scan or taken[target] < per_scan:
+            taken[source] += 1
+            taken[target] += 1
+            kept.append(i)
+    return kept
+
+
+def _apart(count: int, jobs: list[EdgeJob], edges: list[Edge]) -> set[int]:
+    """The jobs whose two scans the edges connect and whose bounding spheres (centroid, farthest point),
+    under the poses of one spanning tree of their group, are apart by more than the prediction's distance
+    and a tenth of the radii (for the other trees' poses predicted_overlap takes): their overlap is nil."""
+    from .pose_graph import spanning_tree, tree_poses
+
+    distance = PREDICTION_DISTANCES * float(np.median([e.max_distance for e in edges]))
+    spheres: dict[int, tuple[np.ndarray, float]] = {}
+    for job in jobs:
+        for scan, points in ((job.source, job.source_points), (job.target, job.target_points)):
+            if scan not in spheres:
+                centre = points.mean(axis=0)
+                spheres[scan] = centre, float(np.linalg.norm(points - centre, axis=1).max())
+    # One tree a group, from its first scan: every scan of the group has its pose in that scan's frame.
+    poses: dict[int, np.ndarray] = {}
+    group: dict[int, int] = {}
+    for scan in range(count):
+        if scan not in group:
+            tree = tree_poses(edges, spanning_tree(count, edges, scan, set(range(len(edges)))), scan)
+            poses.update(tree)
+            group.update({member: scan for member in tree})
+    out = set()
+    for i, job in enumerate(jobs):
+        if group.get(job.source) != group.get(job.target):
+            continue
+        (cs, rs), (ct, rt) = spheres[job.source], spheres[job.target]
+        ps, pt = poses[job.source], poses[job.target]
+        gap = float(np.linalg.norm(ps[:3, :3] @ cs + ps[:3, 3] - (pt[:3, :3] @ ct + pt[:3, 3])))
+        if gap > 1.1 * (rs + rt) + distance:
+            out.add(i)
+    return out

@@ -19,7 +19,7 @@ from ..options import AlignOptions
 from .edge import DEFAULT_MIN_OVERLAP, EdgeJob, EdgeOutcome, register_edge
 from .fixed_scans import prior_edges
 from .pose_graph import solve
-from .prediction import drop_predicted, predicted_overlap
+from .prediction import LOOP_CLOSURES, drop_predicted, loop_closures
 from .refine import refine_poses
 from .result import ManyResult, require_connected
 from .scan_set import Scan
@@ -48,11 +48,13 @@ def register_many(
     progress: Callable[[EdgeOutcome, Scan, Scan], None] | None = None,
     adaptive: bool = False,
     more: list[tuple[int, int]] | None = None,
+    per_scan: int = LOOP_CLOSURES,
 ) -> ManyResult:
     """Register every candidate pair (``adaptive``: but those the poses found so far show apart); then
     (``adaptive``), while their edges leave the scans in groups, the pairs of ``more`` that would join two,
     most shared features first; then those of ``more`` that the poses show overlapping by at least
-    ``min_overlap``; solve the pose graph, optionally refine each scan on the others."""
+    ``min_overlap`` (at most ``per_scan`` loop closures a scan, the largest predicted overlaps first:
+prediction.py's ``loop_closures``); solve the pose graph, optionally refine each scan on the others."""
     from .pair import order_by_shared_features, pair_options, prepare_scans
 
     started = time.perf_counter()
@@ -125,12 +127,10 @@ def register_many(
             untried = [p for p in untried if p not in chosen_bridges]
         more = untried
     if more:  # past the budget: the pairs the poses found so far show overlapping (loop closures)
+        pair_rule += f"; loop closures: at most {per_scan} a scan, the largest predicted overlap first"
         extra = [job(s, t) for s, t in more]
         found = [o.edge for o in outcomes if o is not None and o.edge is not None]
-        predicted = [predicted_overlap(len(scans), job, found) for job in extra]
-        chosen = sorted(
-            (i for i, v in enumerate(predicted) if v is not None and v >= min_overlap), key=lambda i: (-predicted[i], i)
-        )
+        chosen = loop_closures(len(scans), extra, found, min_overlap, per_scan)
         for start in range(0, len(chosen), ROUND):
             register_batch([extra[i] for i in chosen[start : start + ROUND]], "loop")
     done = [o for o in outcomes if o is not None]
