@@ -1,41 +1,50 @@
 """``pointalign register`` on N scans cut out of one real cloud (benchmarks/scan_generator.py: the small_gicp
-LiDAR pair merged, each scan seen from its own viewpoint on a loop by hidden-point removal, 1 cm of noise, a
-frame of its own, known poses), given shuffled; for each N asked for.
+LiDAR pair merged, each scan seen from its own viewpoint by hidden-point removal, 1 cm of noise, a frame of
+its own, known poses), given shuffled; for each N asked for. ``--scene walk`` (the default): viewpoints 2 m
+apart on a straight walk through a row of tiles of the scene (each scan overlaps a bounded number of
+others); ``--scene loop``: N viewpoints round one loop (the overlapping pairs grow as N^2).
 
 Reports per N: connected?, the worst pose error against the truth (degrees, and % of the scan's extent), the
 time of the whole ``register`` process, the pairs tried (registered, edge or not), the edges kept, the
 pairs ruled out by the poses and by the screen, and the seconds per pair tried: a time that grows with the
-pairs tried, not with N^2, keeps that last figure flat.
+pairs tried, not with N^2, keeps that last figure flat. ``register``'s progress lines go to
+``progress.log`` beside the scans (how far a run that is stopped got).
 
-    python benchmarks/bench_register_many.py [-n 25 50 100] [--radius 10] [--min-overlap 0.25] [--keep DIR]
+    python benchmarks/bench_register_many.py [-n 25 50 100] [--scene walk|loop] [--radius 10] [--keep DIR]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import resource
 import subprocess
 import tempfile
 import time
 from pathlib import Path
 
 from common import pointalign_command
-from scan_generator import cut_scans, pose_errors, scene, shuffled, write_scans
+from scan_generator import cut_scans, cut_walk, pose_errors, scene, shuffled, write_scans
 
 
 def run(n: int, args: argparse.Namespace, points) -> dict:
     folder = Path(args.keep or tempfile.mkdtemp(prefix="register_many_")) / f"n{n}"
-    named = write_scans(shuffled(cut_scans(points, n, args.radius, args.seed), args.seed), folder)
+    cut = cut_walk if args.scene == "walk" else cut_scans
+    named = write_scans(shuffled(cut(points, n, args.radius, args.seed), args.seed), folder)
     sizes = [s.points.shape[0] for s in named.values()]
-    print(f"{n} scans of {min(sizes)}-{max(sizes)} points, radius {args.radius} m, in {folder}", flush=True)
+    what = f"{n} scans ({args.scene}) of {min(sizes)}-{max(sizes)} points, radius {args.radius} m"
+    print(f"{what}, in {folder}", flush=True)
     paths = [str(folder / f"{stem}.ply") for stem in sorted(named)]
-    command = [*pointalign_command(), "register", *paths, "--allow-disconnected", "--json", "-q"]
+    command = [*pointalign_command(), "register", *paths, "--allow-disconnected", "--json"]
     command += ["--jobs", str(args.jobs), "--min-overlap", str(args.min_overlap)]
-    started = time.perf_counter()
-    done = subprocess.run(command, capture_output=True, text=True)
+    started, cpu = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
+    with open(folder / "progress.log", "w") as log:
+        done = subprocess.run(command, stdout=subprocess.PIPE, stderr=log, text=True)
     seconds = time.perf_counter() - started
+    used = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu_seconds = used.ru_utime + used.ru_stime - cpu.ru_utime - cpu.ru_stime
     if done.returncode != 0:
-        return {"scans": n, "exit": done.returncode, "stderr": done.stderr.strip()[-400:]}
+        return {"scans": n, "exit": done.returncode, "stderr": (folder / "progress.log").read_text()[-400:]}
     doc = json.loads(done.stdout)
     (folder / "result.json").write_text(done.stdout)
     errors = pose_errors(doc, named)
@@ -48,6 +57,7 @@ def run(n: int, args: argparse.Namespace, points) -> dict:
         "worst_deg": round(max(e[0] for e in errors.values()), 4),
         "worst_pct_extent": round(max(e[1] for e in errors.values()), 4),
         "seconds": round(seconds, 1),
+        "cpu_s": round(cpu_seconds, 1),
         "features_s": round(doc["timing_s"]["features"], 1),
         "pairs_tried": tried,
         "edges_kept": doc["graph"]["edges_kept"],
@@ -62,6 +72,7 @@ def run(n: int, args: argparse.Namespace, points) -> dict:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("-n", type=int, nargs="+", default=[25, 50, 100])
+    parser.add_argument("--scene", choices=["walk", "loop"], default="walk", help="viewpoints on a walk or a loop")
     parser.add_argument("--radius", type=float, default=10.0, help="metres of scene each scan sees")
     parser.add_argument("--min-overlap", type=float, default=0.25, help="register's --min-overlap")
     parser.add_argument("--seed", type=int, default=0)

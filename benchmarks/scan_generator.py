@@ -9,6 +9,14 @@ scipy's Qhull only), so neighbouring scans differ as real ones do (what one sees
 Each gets 1 cm of Gaussian noise and a frame of its own (a random heading, a tilt of up to 5 degrees, a
 shift of up to 20 m): ``world = pose(local)``.
 
+Two scenes. ``cut_scans``: the loop (viewpoints evenly round one ellipse in the LiDAR neighbourhood): the more
+scans, the closer their viewpoints, so the pairs that truly overlap grow as N^2. ``cut_walk``: a straight walk
+at a fixed ``STEP`` through a row of tiles of that neighbourhood (``walk_scene``), as long as N needs, so each
+scan overlaps a bounded number of others whatever N. The tiles cannot be confused with each other by a rigid
+pose: consecutive ones alternate a mirror image (across the walk), and tiles of the same handedness differ in
+scale by at least ``TILE_SCALE`` (a tenth: 1 m over a 10 m scan, far past any ICP distance); the scales go
+1, 1.1, 0.9, 1.2, 0.8, ... (a pair of tiles each) so that the density stays within a factor of about 2.
+
 Used by benchmarks/bench_register_many.py and tests/test_register_generator.py.
 """
 
@@ -21,6 +29,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL_GICP = REPO.parent / "shared" / "realdata" / "small_gicp"
+CAR_PARK = REPO.parent / "shared" / "realdata" / "libpointmatcher" / "car_cloud400.csv"
 EYE_HEIGHT = 1.7  # metres above the ground (the scene's 5th percentile of height)
 NOISE = 0.01  # metres of Gaussian noise on every coordinate
 FLIP_RADIUS = 100.0  # Katz et al.'s sphere, in multiples of the farthest point: the larger, the more is kept
@@ -28,6 +37,15 @@ FLIP_RADIUS = 100.0  # Katz et al.'s sphere, in multiples of the farthest point:
 # 5 cm cell evens it, so a scan from another viewpoint is not mostly the sweeps' own near field.
 SCENE_CELL = 0.05
 LOOP = 0.8  # the viewpoints' ellipse, in half-extents of the scene's 10th-90th percentile box
+STEP = 2.0  # metres between the walk's viewpoints
+TILE_BOX = 5  # a tile: the scene's 5th-95th percentile box (horizontally): its dense core, about 24 x 20 m
+TILE_SCALE = 0.1  # tile k is scaled by tile_scale(k) (and mirrored when k is odd)
+
+
+def tile_scale(k: int) -> float:
+    """1, 1, 1.1, 1.1, 0.9, 0.9, 1.2, 1.2, 0.8, 0.8, ... (``TILE_SCALE`` steps, alternately up and down)."""
+    step = (k // 2 + 1) // 2
+    return 1.0 + TILE_SCALE * (step if (k // 2) % 2 else -step)
 
 
 @dataclass(frozen=True)
@@ -104,6 +122,71 @@ def cut_scans(points: np.ndarray, n: int, radius: float, seed: int = 0) -> list[
         local = (seen - pose[:3, 3]) @ pose[:3, :3]  # inverse of world = R local + t
         out.append(GeneratedScan(local, pose, eye, k))
     return out
+
+
+def walk_scene(points: np.ndarray, tiles: int) -> tuple[np.ndarray, float]:
+    """``tiles`` copies of the scene's core box in a row along x (tile k mirrored across the row's axis when
+    k is odd, scaled by ``tile_scale(k)``), the walk's line y = 0; (the points, the line's height
+    above which the ground lies: its 5th percentile of height)."""
+    low = np.percentile(points[:, :2], TILE_BOX, axis=0)
+    high = np.percentile(points[:, :2], 100 - TILE_BOX, axis=0)
+    core = points[np.all((points[:, :2] >= low) & (points[:, :2] < high), axis=1)]
+    core = core - np.array([low[0], (low[1] + high[1]) / 2, 0.0])  # x from 0, the walk's line at y = 0
+    out, start = [], 0.0
+    for k in range(tiles):
+        tile = core * tile_scale(k)
+        if k % 2:
+            tile = tile * np.array([1.0, -1.0, 1.0])
+        out.append(tile + np.array([start, 0.0, 0.0]))
+        start += (high[0] - low[0]) * tile_scale(k)
+    merged = np.vstack(out)
+    return merged, float(np.percentile(merged[:, 2], 5))
+
+
+def walk_length(n: int) -> float:
+    return (n - 1) * STEP
+
+
+def cut_walk(points: np.ndarray, n: int, radius: float, seed: int = 0) -> list[GeneratedScan]:
+    """N scans on a straight walk, ``STEP`` apart from x = ``radius`` along the tiles of ``walk_scene``
+    (as many as the walk needs); deterministic for a seed. ``loop_index``: the place along the walk."""
+    width = float(np.ptp(np.percentile(points[:, 0], [TILE_BOX, 100 - TILE_BOX])))
+    tiles, reach = 1, width
+    while reach < walk_length(n) + 2 * radius:
+        reach += width * tile_scale(tiles)
+        tiles += 1
+    world, _ = walk_scene(points, tiles)
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        x = radius + k * STEP
+        near = world[np.linalg.norm(world[:, :2] - np.array([x, 0.0]), axis=1) < radius]
+        eye = np.array([x, 0.0, float(np.percentile(near[:, 2], 5)) + EYE_HEIGHT])  # above the local ground
+        seen = near[hidden_point_removal(near, eye)]
+        seen = seen + rng.normal(0, NOISE, seen.shape)
+        pose = _random_pose(rng)
+        out.append(GeneratedScan((seen - pose[:3, 3]) @ pose[:3, :3], pose, eye, k))
+    return out
+
+
+def stranger_scan(radius: float, seed: int = 0) -> np.ndarray:
+    """A scan of another scene (a negative control): the libpointmatcher car park, what its middle sees
+    within ``radius`` by hidden-point removal, ``EYE_HEIGHT`` above its ground, with the same noise and a
+    random frame."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "src"))
+    from pointalign.io.clouds.formats import read_cloud
+
+    points = read_cloud(str(CAR_PARK)).points
+    middle = np.median(points[:, :2], axis=0)
+    near = points[np.linalg.norm(points[:, :2] - middle, axis=1) < radius]
+    eye = np.array([*middle, float(np.percentile(near[:, 2], 5)) + EYE_HEIGHT])
+    rng = np.random.default_rng(seed)
+    seen = near[hidden_point_removal(near, eye)]
+    seen = seen + rng.normal(0, NOISE, seen.shape)
+    pose = _random_pose(rng)
+    return (seen - pose[:3, 3]) @ pose[:3, :3]
 
 
 def shuffled(scans: list[GeneratedScan], seed: int = 0) -> list[GeneratedScan]:

@@ -49,3 +49,52 @@ def test_a_dozen_generated_scans_are_connected_and_posed_within_tolerance(genera
     worst_degrees = max(e[0] for e in errors.values())
     worst_percent = max(e[1] for e in errors.values())
     assert worst_degrees <= 1.0 and worst_percent <= 1.0, errors
+
+
+def test_the_walks_tiles_cannot_be_confused_by_a_rigid_pose(generator):
+    # Consecutive tiles are mirror images of each other (no rigid pose maps one onto the other); tiles of
+    # the same handedness differ in scale by at least TILE_SCALE (a tenth: 1 m over a 10 m scan).
+    scales = [generator.tile_scale(k) for k in range(12)]
+    assert scales[:6] == pytest.approx([1.0, 1.0, 1.1, 1.1, 0.9, 0.9])
+    for hand in (0, 1):
+        same = sorted(scales[hand::2])
+        assert min(np.diff(same)) >= generator.TILE_SCALE - 1e-9, same
+    rng = np.random.default_rng(0)
+    points = np.column_stack([rng.uniform(0, 10, 500), rng.uniform(0, 10, 500) ** 2 / 10, rng.uniform(0, 1, 500)])
+    world, _ = generator.walk_scene(points, 3)
+    tiles = np.split(world, 3)
+    left = tiles[0][:, :2].mean(axis=0)
+    assert abs(tiles[0][:, 1].mean()) > 1.0  # a lopsided tile: its mirror image is told apart
+    assert tiles[1][:, 1].mean() == pytest.approx(-tiles[0][:, 1].mean())  # mirrored across the walk (y = 0)
+    assert np.ptp(tiles[2][:, 0]) == pytest.approx(1.1 * np.ptp(tiles[0][:, 0]), rel=0.02)
+    assert tiles[1][:, 0].min() > left[0] and tiles[2][:, 0].min() > tiles[1][:, 0].max() - 1.0
+
+
+@pytest.mark.slow
+@needs_realdata()
+def test_a_walk_with_bounded_loop_closures_is_posed_and_another_scene_is_left_out(generator, cli, tmp_path):
+    # Eight scans 2 m apart on the walk, past --max-pairs (so: nearest by shape, bridges, then loop closures
+    # at most 2 a scan), and a scan of another scene (the libpointmatcher car park, seen by hidden-point
+    # removal from its middle): the walk connected within tolerance, the stranger disconnected with reasons.
+    scans = generator.cut_walk(generator.scene(), 8, radius=10.0, seed=0)
+    named = generator.write_scans(generator.shuffled(scans, seed=0), tmp_path)
+    stranger = generator.stranger_scan(radius=10.0)
+    from pointalign.io.clouds.cloud import Cloud
+    from pointalign.io.clouds.formats import cloud_bytes
+
+    (tmp_path / "car_park.ply").write_bytes(cloud_bytes(str(tmp_path / "car_park.ply"), Cloud(stranger, {})))
+    paths = [*sorted(tmp_path.glob("scan_*.ply")), tmp_path / "car_park.ply"]
+    run = cli("register", *paths, "--max-pairs", "10", "--loop-closures", "2", "--allow-disconnected", "--json", "-q")
+    assert run.code == 0, run.err
+    doc = json.loads(run.out)
+    assert doc["disconnected"] == ["car_park"]
+    errors = generator.pose_errors(doc, named)
+    assert len(errors) == 8
+    assert max(e[0] for e in errors.values()) <= 1.0 and max(e[1] for e in errors.values()) <= 1.0, errors
+    loops = [e for e in doc["edges"] if e["stage"] == "loop"]
+    loops += [s for s in doc["skipped"] if s["stage"] == "loop"]
+    assert loops and len(loops) <= 2 * 9, len(loops)
+    assert "at most 2 a scan" in doc["pairs"]["rule"]
+    refused = [s for s in doc["skipped"] if "car_park" in (s["source"], s["target"])]
+    assert refused and all(s["reason"] for s in refused)
+    assert not any("car_park" in (e["source"], e["target"]) for e in doc["edges"])
