@@ -1,8 +1,9 @@
 """``pointalign register`` on N scans cut out of one real cloud (benchmarks/scan_generator.py: the small_gicp
 LiDAR pair merged, each scan seen from its own viewpoint by hidden-point removal, 1 cm of noise, a frame of
-its own, known poses), given shuffled; for each N asked for. ``--scene walk`` (the default): viewpoints 2 m
-apart on a straight walk through a row of tiles of the scene (each scan overlaps a bounded number of
-others); ``--scene loop``: N viewpoints round one loop (the overlapping pairs grow as N^2).
+its own, known poses), given shuffled; for each N asked for. ``--scene loop`` (the default): N viewpoints
+round one loop (the overlapping pairs grow as N^2); ``--scene walk``: viewpoints 2 m apart on a straight
+walk through a row of tiles of the scene (each scan overlaps a bounded number of others; at N = 24 some
+tiles were confused by half-turned edges: docs/register.md, "Many scans").
 
 Reports per N: connected?, the worst pose error against the truth (degrees, and % of the scan's extent), the
 time of the whole ``register`` process, the pairs tried (registered, edge or not), the edges kept, the
@@ -72,7 +73,7 @@ def run(n: int, args: argparse.Namespace, points) -> dict:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("-n", type=int, nargs="+", default=[25, 50, 100])
-    parser.add_argument("--scene", choices=["walk", "loop"], default="walk", help="viewpoints on a walk or a loop")
+    parser.add_argument("--scene", choices=["walk", "loop"], default="loop", help="viewpoints on a walk or a loop")
     parser.add_argument("--radius", type=float, default=10.0, help="metres of scene each scan sees")
     parser.add_argument("--min-overlap", type=float, default=0.25, help="register's --min-overlap")
     parser.add_argument("--seed", type=int, default=0)
