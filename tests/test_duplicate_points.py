@@ -128,7 +128,7 @@ def quantised_to_spacing(points: np.ndarray) -> np.ndarray:
 # Every variant of a pair is compared with the same pair as read, each registered by the CLI.
 SAME_POSE_VARIANTS = {"doubled": doubled, "jittered": jittered, "quantised": quantised_to_spacing}
 # The real pairs that the registration tests use (test_realdata_clouds), with the stride each is read at: every
-# other point of the bunny (fast); the LiDAR pair whole (every other point of it is refused: see below).
+# other point of the bunny (fast); the LiDAR pair whole (every other point of it: see below).
 REAL_PAIRS = {
     "bunny bun045 -> bun000": ("stanford_bunny_scans/bun045.ply", "stanford_bunny_scans/bun000.ply", 2),
     "LiDAR small_gicp": ("small_gicp/source.ply", "small_gicp/target.ply", 1),
@@ -162,12 +162,14 @@ def test_real_pairs_register_the_same_duplicated_jittered_and_quantised(cli, tmp
 
 @pytest.mark.realdata
 @needs_realdata()
-@pytest.mark.xfail(
-    strict=False,
-    reason="issue #22: every other point of the small_gicp LiDAR pair is refused at its right pose by "
-    "residual_spread (0.533 against 0.52; the whole pair 0.292, every third point 0.336): the rings' "
-    "anisotropic sampling raises the upper quartile of the residuals over the inlier distance",
-)
 def test_every_other_point_of_the_lidar_pair_registers(cli, tmp_path):
+    """Issue #22: every other point of the small_gicp LiDAR pair was refused at its right pose by residual_spread
+    (0.533 against 0.52); the inlier distance now follows the gap between the rings (core.spacing.
+    residual_spacing; more strides in tests/test_ring_lidar.py)."""
+    from pointalign.io.transforms import read_transform
+
     source, target, _ = REAL_PAIRS["LiDAR small_gicp"]
-    _registered(cli, tmp_path, (source, target, 2))
+    found = _registered(cli, tmp_path, (source, target, 2))
+    truth = read_transform(str(REALDATA / "small_gicp/T_target_source.txt"))
+    assert rotation_difference_deg(found, truth) < 2.5  # small_gicp's own tolerance: 2.5 degrees, 0.2 m
+    assert np.linalg.norm(found.translation - truth.translation) < 0.2

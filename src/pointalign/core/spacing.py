@@ -42,3 +42,53 @@ def median_spacing(points: FloatArray, sample: int = _SPACING_SAMPLE, tree: Any 
         return 0.0
     first = np.argmax(beyond[found], axis=1)
     return float(np.median(distances[found][np.arange(first.shape[0]), first]))
+
+
+_ACROSS_SAMPLE = 2000  # probes of the spacing across lines
+_ACROSS_NEIGHBOURS = 48  # neighbours searched for one off the line (beyond: the 48th's distance, a lower bound)
+_OFF_LINE = float(np.cos(np.radians(45.0)))  # a neighbour more than 45 degrees off the line through the nearest
+# A right pose's median residual over the spacing across lines (measured: 0.36-0.54 on the ring LiDAR pairs of
+# ../shared/realdata at strides 1-4 and random halves, at their reference poses; docs/verification.md).
+ACROSS_SHARE = 0.5
+
+
+def across_spacing(points: FloatArray, tree: Any = None, sample: int = _ACROSS_SAMPLE) -> float:
+    """Median distance from a point to its nearest distinct neighbour lying more than 45 degrees off the line
+    through its nearest one: the gap between the lines of a sampling made of lines (LiDAR rings, profiles).
+
+    A ring LiDAR is dense along a ring (the median spacing) and sparse across rings; the nearest neighbours
+    all lie on the point's own ring, and the first one off that line is on the next ring. An even sampling
+    (a scanner's grid, random points) has one within 1.3-1.9 median spacings. Probes with no such neighbour
+    among their ``_ACROSS_NEIGHBOURS`` count at their farthest one (a lower bound)."""
+    if points.shape[0] < 3:
+        return 0.0
+    if tree is None:
+        tree = NearestTree(points)
+    probe = points[:: max(1, points.shape[0] // sample)]
+    distances, index = tree.neighbourhoods(probe, _ACROSS_NEIGHBOURS + 1, None)
+    distinct = distances > DISTINCT * bounding_diagonal(points)
+    seen = distinct.any(axis=1)
+    if not seen.any():
+        return 0.0
+    distances, index, distinct, probe = distances[seen], index[seen], distinct[seen], probe[seen]
+    rows = np.arange(distances.shape[0])
+    offsets = points[index] - probe[:, None, :]
+    lengths = np.linalg.norm(offsets, axis=2)
+    units = offsets / np.where(lengths > 0, lengths, 1.0)[:, :, None]
+    line = units[rows, np.argmax(distinct, axis=1)]  # the first distinct neighbour: the point's own line
+    off = distinct & (np.abs(np.einsum("mkd,md->mk", units, line)) < _OFF_LINE)
+    gap = np.where(off.any(axis=1), distances[rows, np.argmax(off, axis=1)], distances[:, -1])
+    return float(np.median(gap))
+
+
+def residual_spacing(points: FloatArray, tree: Any = None, spacing: float | None = None) -> float:
+    """The spacing a right pose's residuals see on ``points`` (the target): the median spacing, or the share
+    ``ACROSS_SHARE`` of the spacing across lines when that is wider (ring LiDAR: the residuals of a right pose
+    follow the gap between rings, not the spacing along one). An even sampling keeps its median spacing:
+    half its spacing across lines is 0.63-0.94 of it on every real scan of ../shared/realdata but the LiDAR
+    ones (3.8)."""
+    if tree is None:
+        tree = NearestTree(points)
+    if spacing is None:
+        spacing = median_spacing(points, tree=tree)
+    return max(spacing, ACROSS_SHARE * across_spacing(points, tree))

@@ -11,7 +11,7 @@ from threadpoolctl import threadpool_limits
 
 from ..core.metrics import ResidualStats, residual_stats
 from ..core.sampling import bounding_diagonal
-from ..core.spacing import median_spacing
+from ..core.spacing import median_spacing, residual_spacing
 from ..core.transform import Transform
 from ..errors import InputError
 from ..io.clouds.cloud import Cloud
@@ -190,11 +190,12 @@ def _verification(
     if dst.count < 2 or src.count < 2:
         return None
     voxel, spacing = automatic_voxel(dst.points, tree)
+    spacing = residual_spacing(dst.points, tree, spacing)  # the spacing a right pose's residuals see
     evidence = Evidence(
         source_viewpoint=parse_viewpoint(views[0] or pcd_viewpoint(src.info.path), "--source-viewpoint"),
         target_viewpoint=parse_viewpoint(views[1] or pcd_viewpoint(dst.info.path), "--target-viewpoint"),
     )
-    if default_distance and 0.5 * voxel > distance:
-        distance = 0.5 * voxel
+    if default_distance and max(0.5 * voxel, 3.0 * spacing) > distance:
+        distance = max(0.5 * voxel, 3.0 * spacing)
         residuals = nearest_distances(tree, t.apply(src.points), distance)
     return verify(src.points, dst.points, t, tree, distance, voxel, evidence, residuals, spacing=spacing)

@@ -40,11 +40,14 @@ def icp_plan(
     if options.refinement.icp_max_distance:
         first = options.refinement.icp_max_distance.resolve_within(diagonal, "--icp-max-distance")
     # The last distance: three point spacings, but not below half a voxel, where scans of uneven
-    # density (LiDAR rings) would keep only their densest, flattest part. The half voxel is the automatic
-    # one's at most (a coarser --voxel does not widen it), which is itself no wider than the scene's relief
-    # (voxels.relief_bound: on an airborne tile at 1 m, 11 m made a last distance of 5.7 m, 0.095 degrees off).
+    # density (LiDAR rings) would keep only their densest, flattest part. The spacings are those a right pose's
+    # residuals see (core.spacing.residual_spacing: across a ring LiDAR's rings), which the half voxel does not
+    # follow: it shrinks with the cells a decimated scan leaves (every other point of the small_gicp pair: 0.10).
+    # The half voxel is the automatic one's at most (a coarser --voxel does not widen it), which is itself no wider
+    # than the scene's relief (voxels.relief_bound: on an airborne tile at 1 m, 11 m made a last distance of 5.7 m,
+    # 0.095 degrees off).
     half = 0.5 * (voxel if automatic is None else min(voxel, automatic))
-    final = min(first, max(3.0 * grids.spacing, half, 1e-12))
+    final = min(first, max(3.0 * grids.residual_spacing, half, 1e-12))
     normals = grids.normals("target", voxel) if method == "plane" else None
     return IcpPlan(method, options.estimation.model, voxel, first, final, normals)
 

@@ -12,6 +12,7 @@ from ...core.moments import rowwise
 from ...core.nearest import NearestTree
 from ...core.ransac import RansacResult
 from ...core.sampling import bounding_diagonal, extent
+from ...core.spacing import residual_spacing
 from ...core.transform import Transform
 from ...errors import DegenerateError, InputError, NotConvergedError, UnverifiedError
 from ...progress import report
@@ -101,6 +102,9 @@ def register(
     grids = Grids(source, target, spacing, features=pairing == "features" and options.features.fpfh == "numpy")
     if prepared is not None:
         grids = prepared.grids()
+    # The last ICP distance and the spread's bound follow the spacing a right pose's residuals see: across the
+    # rings of a ring LiDAR, not along them (core.spacing.residual_spacing).
+    grids.residual_spacing = residual_spacing(target, target_tree, spacing)
     # The features' verification runs coarse ICP even under --no-icp: the plan serves both.
     plan = (
         icp_plan(options, grids, voxel, diagonal, auto_voxel)
@@ -158,7 +162,7 @@ def register(
     origins = (source_origin, target_origin)
     verification = _verify(
         source, target, transform, target_tree, distances, inlier_distance, voxel, options, found, origins, moving,
-        spacing,
+        grids.residual_spacing,
     )
     tie = verification.signals["unique_optimum"].passed is False  # a rival as good: the others are no answer
     searched = found is not None and options.refinement.icp and plan is not None
@@ -344,7 +348,7 @@ class _Tries:
             evidence_of,
             self.origins,
             self.moving,
-            self.grids.spacing,
+            self.grids.residual_spacing,
         )
         return near, checked
 

@@ -82,6 +82,8 @@ class Grids:
     def __init__(self, source: np.ndarray, target: np.ndarray, spacing: float, features: bool = False) -> None:
         self.clouds = {"source": source, "target": target}
         self.spacing = spacing  # the target's median point spacing
+        # the spacing a right pose's residuals see (core.spacing.residual_spacing; the registration sets it)
+        self.residual_spacing = spacing
         self.features = features
         self._made: dict[tuple[str, float], tuple[np.ndarray, np.ndarray | None]] = {}
         self._normals: dict[tuple[str, float], np.ndarray] = {}

@@ -140,8 +140,9 @@ def verify(
     each source point's nearest-target distance when the caller has them; ``moving`` the source's
     ``residual_pass.MovedSource`` when the caller has one (its moved points, made once, are released here
     once the signals have the rows they need); ``record_raw``: keep the overlap's residuals and normal cosines
-    in ``detail["raw"]`` (calibration: pipeline/verify/recording.py); ``spacing`` the target's median point
-    spacing when the caller has it (else measured here: 60 ms on a LiDAR scan, for every pose verified).
+    in ``detail["raw"]`` (calibration: pipeline/verify/recording.py); ``spacing`` the spacing a right pose's
+    residuals see on the target (core.spacing.residual_spacing) when the caller has it (else measured here,
+    for every pose verified).
     """
     import time
 
@@ -302,11 +303,12 @@ def _spread_bound(target: np.ndarray, target_tree: Any, distance: float, spacing
     """MAX_SPREAD at an inlier distance of 3 point spacings or more (registration's last ICP distance is at least
     that unless a small --voxel caps it at 2 voxels). The right pose's worst law, the Rayleigh of two Poisson
     samplings, is in spacings: below 3 spacings the bound follows it (x 3 s / d), the uniform law's 0.75 stays
-    far above (PCL's office keypoints at --voxel 0.45: d = 2.8 spacings, spread 0.525 at the right pose)."""
+    far above (PCL's office keypoints at --voxel 0.45: d = 2.8 spacings, spread 0.525 at the right pose). The
+    spacing is the one a right pose's residuals see (core.spacing.residual_spacing: across a ring LiDAR's rings)."""
     if spacing is None:
-        from ...core.spacing import median_spacing
+        from ...core.spacing import residual_spacing
 
-        spacing = median_spacing(target, tree=target_tree)
+        spacing = residual_spacing(target, tree=target_tree)
     return MAX_SPREAD * max(1.0, 3.0 * spacing / distance) if distance > 0 else MAX_SPREAD
 
 
