@@ -14,7 +14,7 @@ reported apart: a pose there is right or wrong only up to the scene's symmetry, 
 Per signal: right and wrong poses side by side (min, 5 %, median, 95 %, max), the threshold, the smallest margin
 on each side; then the same for the verdict's rule (``verification.pose_score``).
 
-    python benchmarks/bench_verification.py [--only NAME] [--save FILE.pkl] [--load FILE.pkl]
+    python benchmarks/bench_verification.py [--only NAME] [--save FILE.pkl] [--load FILE.pkl] [--decimated]
 """
 
 from __future__ import annotations
@@ -41,14 +41,39 @@ WRONG_DEG, WRONG_VOXELS = 10.0, 5.0
 YAW_CASES = ("pcl_office_keypoints", "small_gicp_lidar", "fastgicp_velodyne")  # gravity-aligned: --model yaw too
 
 
-def cases(folder: Path) -> list[Case]:
+def cases(folder: Path, decimated: bool = False) -> list[Case]:
     real = real_cases()
     yaw = [replace(c, name=f"{c.name} (yaw)", model="yaw") for c in real if c.name in YAW_CASES]
     controls = control_cases(folder)
     for case in controls:  # the symmetric scenes have a true pose: the target's 20-degree turn and shift
         if case.name.startswith("symmetric_"):
             case.truth = _symmetric_truth()
-    return real + yaw + controls
+    extra = decimated_cases(next(c for c in real if c.name == "small_gicp_lidar"), folder) if decimated else []
+    return real + yaw + controls + extra
+
+
+DECIMATIONS = ("2", "3", "4", "half")  # every k-th point, or each point kept with probability 0.5
+
+
+def decimated_cases(case: Case, folder: Path) -> list[Case]:
+    """``case`` (a ring LiDAR pair) with both clouds decimated alike (docs/verification.md, decimated LiDAR)."""
+    from pointalign.io.clouds.cloud import Cloud
+    from pointalign.io.clouds.formats import cloud_bytes, read_cloud
+
+    made = []
+    for kept in DECIMATIONS:
+        paths = []
+        for role, path in (("source", case.source), ("target", case.target)):
+            points = read_cloud(str(path), "error").points
+            if kept == "half":
+                points = points[np.random.default_rng(0).random(points.shape[0]) < 0.5]
+            else:
+                points = points[:: int(kept)]
+            out = folder / f"{case.name}_every_{kept}_{role}.ply"
+            out.write_bytes(cloud_bytes(str(out), Cloud(points)))
+            paths.append(out)
+        made.append(replace(case, name=f"{case.name} every {kept}", source=paths[0], target=paths[1]))
+    return made
 
 
 def _symmetric_truth() -> np.ndarray:
@@ -138,6 +163,9 @@ def main() -> int:
     parser.add_argument("--part", default="1/1", help="K/N: every N-th case from the K-th (runs side by side)")
     parser.add_argument("--save", help="keep the recorded poses in this pickle")
     parser.add_argument("--load", action="append", help="print the tables of recorded poses (repeatable)")
+    parser.add_argument(
+        "--decimated", action="store_true", help="add the small_gicp LiDAR pair at strides 2, 3, 4 and a random half"
+    )
     args = parser.parse_args()
     rows: list[dict] = []
     if args.load:
@@ -146,7 +174,7 @@ def main() -> int:
     else:
         with tempfile.TemporaryDirectory() as folder:
             k, n = (int(x) for x in args.part.split("/"))
-            for case in cases(Path(folder))[k - 1 :: n]:
+            for case in cases(Path(folder), args.decimated)[k - 1 :: n]:
                 if args.only is None or args.only in case.name:
                     rows += record_case(case)
                     if args.save:  # after every case: a long run can be read while it goes on

@@ -50,7 +50,7 @@ def test_an_even_sampling_keeps_its_median_spacing(rng, kind):
 
 LIDAR = {  # pairs of ring LiDAR frames, each with its own reference pose and tolerance (degrees, metres)
     "small_gicp": ("small_gicp/source.ply", "small_gicp/target.ply", "small_gicp/T_target_source.txt", 2.5, 0.2),
-    "fast_gicp": ("fast_gicp/251371071.pcd", "fast_gicp/251370668.pcd", "fast_gicp/T_target_source.txt", 2.5, 0.2),
+    "fast_gicp": ("fast_gicp/251371071.pcd", "fast_gicp/251370668.pcd", "fast_gicp/T_target_source.txt", 1.0, 0.05),
 }
 
 
