@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from pointalign.core.nearest import NearestTree
+from pointalign.core.spacing import residual_spacing
 from pointalign.pipeline.clouds.voxels import MOST_CELLS, TARGET_CELLS, automatic_voxel
 
 
@@ -53,7 +54,9 @@ def test_a_dense_scan_keeps_its_voxel_whatever_its_point_count() -> None:
 
 def test_the_inlier_distance_follows_the_spacing_not_a_coarse_voxel(cli, tmp_path) -> None:  # type: ignore[no-untyped-def]
     """With --voxel far coarser than the automatic one, the last ICP distance (and the inlier distance) is at most
-    half the automatic voxel: max(3 spacings, half the automatic voxel), not half the given voxel."""
+    half the automatic voxel: max(3 spacings, half the automatic voxel), not half the given voxel. The spacing is the
+    one a right pose's residuals see: the target is every other column of the grid, lines 2 apart, so half that gap
+    (0.95), not the median spacing along a line (0.91)."""
     points = _terrain(120.0, 1.0, 6.0, seed=5)
     bumps = np.random.default_rng(9).uniform(0, 120, (40, 2))
     for bx, by in bumps:  # boxes on the ground: structure for the features
@@ -65,7 +68,9 @@ def test_the_inlier_distance_follows_the_spacing_not_a_coarse_voxel(cli, tmp_pat
     np.savetxt(tmp_path / "s.xyz", source)
     np.savetxt(tmp_path / "t.xyz", target)
     local = target - target[:: max(1, target.shape[0] // 1024)].mean(axis=0)
-    automatic, spacing = automatic_voxel(local, NearestTree(local))
+    tree = NearestTree(local)
+    automatic, spacing = automatic_voxel(local, tree)
+    spacing = residual_spacing(local, tree, spacing)
     coarse = 4 * automatic
     run = cli("align", tmp_path / "s.xyz", tmp_path / "t.xyz", "--voxel", coarse, "--json", "--accept-unverified")
     assert run.code in (0, 1), run.err
