@@ -126,3 +126,12 @@ def test_only_the_ring_lidar_scans_of_realdata_change_their_spacing():
         "small_gicp/source.ply",
         "small_gicp/target.ply",
     ]
+
+
+def test_a_2d_scan_is_its_own_line(rng):
+    """A 2-D laser scan (a curve) has no neighbour off its line within 48: the residuals of a right pose lie
+    along the curve, so its spacing stays the median spacing (and its last ICP distance 3 of them)."""
+    a = np.linspace(0.0, 2 * np.pi, 4000, endpoint=False)
+    points = np.c_[np.cos(a), 2 * np.sin(a)] + rng.normal(0.0, 1e-4, (4000, 2))
+    assert across_spacing(points) > 10 * median_spacing(points)
+    assert residual_spacing(points) == median_spacing(points)

@@ -86,7 +86,10 @@ def residual_spacing(points: FloatArray, tree: Any = None, spacing: float | None
     ``ACROSS_SHARE`` of the spacing across lines when that is wider (ring LiDAR: the residuals of a right pose
     follow the gap between rings, not the spacing along one). An even sampling keeps its median spacing:
     half its spacing across lines is 0.63-0.94 of it on every real scan of ../shared/realdata but the LiDAR
-    ones (3.8)."""
+    ones (3.8). A 2-D cloud is a curve, its own line: the residuals of a right pose lie along it, within the
+    median spacing (a 2-D laser scan has no neighbour off its line but across its gaps)."""
+    if points.shape[1] != 3:
+        return median_spacing(points, tree=tree) if spacing is None else spacing
     if tree is None:
         tree = NearestTree(points)
     if spacing is None:
