@@ -186,9 +186,51 @@ def _weighted_sum(spfh: FloatArray, distances: FloatArray, indices: np.ndarray, 
 def descriptor_matches(source_features: FloatArray, target_features: FloatArray) -> tuple[np.ndarray, np.ndarray]:
     """(forward, mutual): each source descriptor's nearest target descriptor, and whether that target's
     nearest source descriptor is the same one (a mutual match)."""
-    forward = NearestTree(target_features).nearest(source_features)[1]
-    backward = NearestTree(source_features).nearest(target_features)[1]
+    if source_features.shape[0] == 0 or target_features.shape[0] == 0:
+        forward = NearestTree(target_features).nearest(source_features)[1]
+        backward = NearestTree(source_features).nearest(target_features)[1]
+    else:
+        a, b = (np.ascontiguousarray(f, dtype=np.float64) for f in (source_features, target_features))
+        forward, backward = _nearest_rows(a, b), _nearest_rows(b, a)
     return forward, backward[forward] == np.arange(source_features.shape[0])
+
+
+_MATCH_BLOCK = 1 << 21  # descriptor distances formed at once (float32: 8 MB)
+# float32's error on |a|^2 + |b|^2 - 2 a.b, for 33 dimensions: below 40 units of 2^-24 of |a|^2 + |b|^2 (the
+# dot product's 33 roundings, the conversions, the sums), so within twice that of the smallest, a row has every
+# descriptor that may be its nearest
+_MATCH_MARGIN = 1e-5
+
+
+def _nearest_rows(a: FloatArray, b: FloatArray) -> np.ndarray:
+    """Each row of ``a``'s nearest row of ``b``: the k-d tree's answer (``NearestTree(b).nearest(a)``) at a
+    sixth of its CPU. The squared distances come from a float32 matrix product in blocks; a row whose
+    second-nearest lies within the product's error of its nearest (equal descriptors: isolated points' zeros,
+    copies) is asked of the tree, so a tie is broken as the tree breaks it and every answer is the tree's,
+    whatever BLAS's threads or kernel."""
+    a32, b32 = a.astype(np.float32), b.astype(np.float32) * np.float32(-2.0)  # x2: exact, one pass fewer
+    na, nb = np.einsum("ij,ij->i", a, a), np.einsum("ij,ij->i", b, b)
+    offset = nb.astype(np.float32)
+    top = float(nb.max())
+    out = np.empty(a.shape[0], dtype=np.intp)
+    unsure = []
+    step = max(1, _MATCH_BLOCK // b.shape[0])
+    for start in range(0, a.shape[0], step):
+        rows = slice(start, start + step)
+        d = a32[rows] @ b32.T
+        d += offset  # |b|^2 - 2 a.b: the squared distances less each row's |a|^2
+        nearest = d.argmin(axis=1)
+        index = np.arange(d.shape[0])
+        low = d[index, nearest]
+        d[index, nearest] = np.inf
+        second = d.min(axis=1) if d.shape[1] > 1 else np.full(d.shape[0], np.inf, dtype=np.float32)
+        within = second - low <= np.float32(_MATCH_MARGIN) * (na[rows] + top).astype(np.float32)
+        out[rows] = nearest
+        unsure.append(start + np.flatnonzero(within))
+    ask = np.concatenate(unsure)
+    if ask.size:
+        out[ask] = NearestTree(b).nearest(a[ask])[1]
+    return out
 
 
 def ratio_matches(

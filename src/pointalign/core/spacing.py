@@ -32,13 +32,28 @@ def median_spacing(points: FloatArray, sample: int = _SPACING_SAMPLE, tree: Any 
         tree = NearestTree(points)
     same = DISTINCT * bounding_diagonal(points)
     probe = points[:: max(1, points.shape[0] // sample)]
+    # Most probes have no copy: their nearest distinct neighbour is the second point of a 2-nearest search
+    # (itself first), a third of the 9-nearest search's CPU. Only the others are searched wider, so every
+    # probe's distance is the one the wider search alone gives (the same median).
+    spacing = np.full(probe.shape[0], np.inf)
+    first_two = tree.neighbourhoods(probe, 2, None)[0]
+    beyond = first_two > same
+    plain = beyond[:, -1] if first_two.shape[1] else np.zeros(probe.shape[0], dtype=bool)
+    spacing[plain] = first_two[plain, np.argmax(beyond[plain], axis=1)]
+    rest = np.flatnonzero(~plain)
     for k in _NEIGHBOURS:
-        distances, _ = tree.neighbourhoods(probe, k + 1, None)
-        beyond = distances > same  # sorted: the first True is the nearest distinct neighbour
-        found = beyond.any(axis=1)
-        if found.mean() >= 0.5 or k == _NEIGHBOURS[-1] or distances.shape[1] < k + 1:
+        if rest.size:
+            distances, _ = tree.neighbourhoods(probe[rest], k + 1, None)
+            beyond = distances > same  # sorted: the first True is the nearest distinct neighbour
+            seen = beyond.any(axis=1)
+            spacing[rest[seen]] = distances[seen, np.argmax(beyond[seen], axis=1)]
+            wide = distances.shape[1] < k + 1
+            rest = rest[~seen]
+        else:
+            wide = False
+        found = np.isfinite(spacing)
+        if found.mean() >= 0.5 or k == _NEIGHBOURS[-1] or wide:
             break
     if not found.any():
         return 0.0
-    first = np.argmax(beyond[found], axis=1)
-    return float(np.median(distances[found][np.arange(first.shape[0]), first]))
+    return float(np.median(spacing[found]))
