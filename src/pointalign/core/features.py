@@ -160,26 +160,35 @@ def _weighted_sum(spfh: FloatArray, distances: FloatArray, indices: np.ndarray, 
     """Each point's sum of its neighbours' SPFH (not itself, nor points at distance 0), weighted by
     1 / squared distance, added in the neighbours' index order: the same additions, in the same order, as
     the sparse (N x N) by (N x 33) product it replaces (scipy's csr_matvecs, a canonical row holding its
-    columns by index), so the same bits. Pass c adds every point's c-th neighbour by index (a zero row
-    and weight where a point has fewer): vectorised over the points, each temporary (block, 33)."""
+    columns by index), so the same bits. Pass c adds the c-th neighbour by index of every point that has more
+    than c: the rows ranked by their count, a prefix of them per pass, each temporary (block, 33)."""
     n, width = spfh.shape
+    k = distances.shape[1] - 1  # column 0: the point itself
     padded = np.vstack([spfh, np.zeros((1, width))])  # row N: the missing neighbours' zeros
     weighted = np.zeros_like(spfh)
     for start in range(0, n, _ROWS_PER_BLOCK):
         block = slice(start, start + _ROWS_PER_BLOCK)
-        squared = distances[block, 1:] ** 2  # column 0: the point itself
+        squared = distances[block, 1:] ** 2
         keep = present[block, 1:] & (squared > 0)
-        neighbour = np.where(keep, indices[block, 1:], n)
-        order = np.argsort(neighbour, axis=1, kind="stable")  # by index; the missing (N) last
-        # transposed: pass c reads row c of each, contiguous
-        neighbour = np.take_along_axis(neighbour, order, axis=1).T.copy()
-        weight = np.take_along_axis(np.where(keep, 1.0 / np.where(keep, squared, 1.0), 0.0), order, axis=1).T.copy()
-        into = weighted[block]
+        count = keep.sum(axis=1)
+        rank = np.argsort(-count, kind="stable")  # the rows by neighbour count, most first
+        # each row's neighbours by index, and their columns: one sort of integer (index, column) keys, a
+        # fifth of an argsort's time (the missing, index N, last)
+        key = np.where(keep, indices[block, 1:], n)[rank].astype(np.int64) * k + np.arange(k)
+        key.sort(axis=1)
+        column = key % k
+        neighbour = (key // k).T.copy()  # transposed: pass c reads row c of each, contiguous
+        weight = np.where(keep, 1.0 / np.where(keep, squared, 1.0), 0.0)[rank]
+        weight = np.take_along_axis(weight, column, axis=1).T.copy()
+        ranked = count[rank]
+        into = np.zeros((ranked.shape[0], width))
         term = np.empty_like(into)
-        for c in range(int(keep.sum(axis=1).max(initial=0))):
-            np.take(padded, neighbour[c], axis=0, out=term)
-            term *= weight[c][:, None]
-            into += term
+        for c, m in enumerate(np.searchsorted(-ranked, -np.arange(int(ranked.max(initial=0))), side="left")):
+            t = term[:m]  # the rows with more than c neighbours
+            np.take(padded, neighbour[c, :m], axis=0, out=t)
+            t *= weight[c, :m, None]
+            into[:m] += t
+        weighted[block][rank] = into
     return weighted
 
 
