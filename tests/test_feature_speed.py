@@ -102,3 +102,18 @@ def test_the_spacing_is_the_wide_searchs(name: str) -> None:
     elif name == "three points":
         points = points[:3]
     assert median_spacing(points) == _one_wide_search(points)
+
+
+def test_descriptor_matches_whatever_blass_threads() -> None:
+    """The float32 product's sums depend on BLAS's blocking and threads; the answers do not."""
+    from threadpoolctl import threadpool_limits
+
+    source, target = _descriptors(2000, 10), _descriptors(2100, 11)
+    target[:300] = source[:300] * (1.0 + 1e-9)
+    with threadpool_limits(1, "blas"):
+        one = descriptor_matches(source, target)
+    with threadpool_limits(2, "blas"):
+        two = descriptor_matches(source, target)
+    expected = _tree_matches(source, target)
+    for found in (one, two):
+        assert np.array_equal(found[0], expected[0]) and np.array_equal(found[1], expected[1])
