@@ -2,7 +2,8 @@
 
 Neighbourhoods are hybrid searches (at most ``max_nn`` neighbours within ``radius``) on one k-d tree
 (core.nearest); every per-pair quantity is vectorised, histograms are built with bincount and the
-neighbours' weighted sum with a sorted ``np.add.reduceat``.
+neighbours' weighted sum pass by pass over index-sorted neighbours. Descriptor matches come from a float32
+matrix product, the near ties from the k-d tree (the tree's answers, at a fraction of its cost).
 """
 
 from __future__ import annotations
