@@ -2,7 +2,8 @@
 
 Neighbourhoods are hybrid searches (at most ``max_nn`` neighbours within ``radius``) on one k-d tree
 (core.nearest); every per-pair quantity is vectorised, histograms are built with bincount and the
-neighbours' weighted sum with a sorted ``np.add.reduceat``.
+neighbours' weighted sum pass by pass over index-sorted neighbours. Descriptor matches come from a float32
+matrix product, the near ties from the k-d tree (the tree's answers, at a fraction of its cost).
 """
 
 from __future__ import annotations
@@ -160,35 +161,86 @@ def _weighted_sum(spfh: FloatArray, distances: FloatArray, indices: np.ndarray, 
     """Each point's sum of its neighbours' SPFH (not itself, nor points at distance 0), weighted by
     1 / squared distance, added in the neighbours' index order: the same additions, in the same order, as
     the sparse (N x N) by (N x 33) product it replaces (scipy's csr_matvecs, a canonical row holding its
-    columns by index), so the same bits. Pass c adds every point's c-th neighbour by index (a zero row
-    and weight where a point has fewer): vectorised over the points, each temporary (block, 33)."""
+    columns by index), so the same bits. Pass c adds the c-th neighbour by index of every point that has more
+    than c: the rows ranked by their count, a prefix of them per pass, each temporary (block, 33)."""
     n, width = spfh.shape
+    k = distances.shape[1] - 1  # column 0: the point itself
     padded = np.vstack([spfh, np.zeros((1, width))])  # row N: the missing neighbours' zeros
     weighted = np.zeros_like(spfh)
     for start in range(0, n, _ROWS_PER_BLOCK):
         block = slice(start, start + _ROWS_PER_BLOCK)
-        squared = distances[block, 1:] ** 2  # column 0: the point itself
+        squared = distances[block, 1:] ** 2
         keep = present[block, 1:] & (squared > 0)
-        neighbour = np.where(keep, indices[block, 1:], n)
-        order = np.argsort(neighbour, axis=1, kind="stable")  # by index; the missing (N) last
-        # transposed: pass c reads row c of each, contiguous
-        neighbour = np.take_along_axis(neighbour, order, axis=1).T.copy()
-        weight = np.take_along_axis(np.where(keep, 1.0 / np.where(keep, squared, 1.0), 0.0), order, axis=1).T.copy()
-        into = weighted[block]
+        count = keep.sum(axis=1)
+        rank = np.argsort(-count, kind="stable")  # the rows by neighbour count, most first
+        # each row's neighbours by index, and their columns: one sort of integer (index, column) keys, a
+        # fifth of an argsort's time (the missing, index N, last)
+        key = np.where(keep, indices[block, 1:], n)[rank].astype(np.int64) * k + np.arange(k)
+        key.sort(axis=1)
+        column = key % k
+        neighbour = (key // k).T.copy()  # transposed: pass c reads row c of each, contiguous
+        weight = np.where(keep, 1.0 / np.where(keep, squared, 1.0), 0.0)[rank]
+        weight = np.take_along_axis(weight, column, axis=1).T.copy()
+        ranked = count[rank]
+        into = np.zeros((ranked.shape[0], width))
         term = np.empty_like(into)
-        for c in range(int(keep.sum(axis=1).max(initial=0))):
-            np.take(padded, neighbour[c], axis=0, out=term)
-            term *= weight[c][:, None]
-            into += term
+        for c, m in enumerate(np.searchsorted(-ranked, -np.arange(int(ranked.max(initial=0))), side="left")):
+            t = term[:m]  # the rows with more than c neighbours
+            np.take(padded, neighbour[c, :m], axis=0, out=t)
+            t *= weight[c, :m, None]
+            into[:m] += t
+        weighted[block][rank] = into
     return weighted
 
 
 def descriptor_matches(source_features: FloatArray, target_features: FloatArray) -> tuple[np.ndarray, np.ndarray]:
     """(forward, mutual): each source descriptor's nearest target descriptor, and whether that target's
     nearest source descriptor is the same one (a mutual match)."""
-    forward = NearestTree(target_features).nearest(source_features)[1]
-    backward = NearestTree(source_features).nearest(target_features)[1]
+    if source_features.shape[0] == 0 or target_features.shape[0] == 0:
+        forward = NearestTree(target_features).nearest(source_features)[1]
+        backward = NearestTree(source_features).nearest(target_features)[1]
+    else:
+        a, b = (np.ascontiguousarray(f, dtype=np.float64) for f in (source_features, target_features))
+        forward, backward = _nearest_rows(a, b), _nearest_rows(b, a)
     return forward, backward[forward] == np.arange(source_features.shape[0])
+
+
+_MATCH_BLOCK = 1 << 21  # descriptor distances formed at once (float32: 8 MB)
+# float32's error on |a|^2 + |b|^2 - 2 a.b, for 33 dimensions: below 40 units of 2^-24 of |a|^2 + |b|^2 (the
+# dot product's 33 roundings, the conversions, the sums), so within twice that of the smallest, a row has every
+# descriptor that may be its nearest
+_MATCH_MARGIN = 1e-5
+
+
+def _nearest_rows(a: FloatArray, b: FloatArray) -> np.ndarray:
+    """Each row of ``a``'s nearest row of ``b``: the k-d tree's answer (``NearestTree(b).nearest(a)``) at a
+    sixth of its CPU. The squared distances come from a float32 matrix product in blocks; a row whose
+    second-nearest lies within the product's error of its nearest (equal descriptors: isolated points' zeros,
+    copies) is asked of the tree, so a tie is broken as the tree breaks it and every answer is the tree's,
+    whatever BLAS's threads or kernel."""
+    a32, b32 = a.astype(np.float32), b.astype(np.float32) * np.float32(-2.0)  # x2: exact, one pass fewer
+    na, nb = np.einsum("ij,ij->i", a, a), np.einsum("ij,ij->i", b, b)
+    offset = nb.astype(np.float32)
+    top = float(nb.max())
+    out = np.empty(a.shape[0], dtype=np.intp)
+    unsure = []
+    step = max(1, _MATCH_BLOCK // b.shape[0])
+    for start in range(0, a.shape[0], step):
+        rows = slice(start, start + step)
+        d = a32[rows] @ b32.T
+        d += offset  # |b|^2 - 2 a.b: the squared distances less each row's |a|^2
+        nearest = d.argmin(axis=1)
+        index = np.arange(d.shape[0])
+        low = d[index, nearest]
+        d[index, nearest] = np.inf
+        second = d.min(axis=1) if d.shape[1] > 1 else np.full(d.shape[0], np.inf, dtype=np.float32)
+        within = second - low <= np.float32(_MATCH_MARGIN) * (na[rows] + top).astype(np.float32)
+        out[rows] = nearest
+        unsure.append(start + np.flatnonzero(within))
+    ask = np.concatenate(unsure)
+    if ask.size:
+        out[ask] = NearestTree(b).nearest(a[ask])[1]
+    return out
 
 
 def ratio_matches(
