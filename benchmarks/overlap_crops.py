@@ -14,6 +14,10 @@ of the cropped target's bounding diagonal of where the truth puts them), refused
 (exit 0 beyond those), and the time; then totals per overlap level.
 
     python benchmarks/overlap_crops.py [--only NAME] [--overlaps 15,20] [--directions 3] [--keep DIR]
+        [--part K/N] [--documents FILE.jsonl]
+
+``--part K/N`` runs every N-th pair from the K-th (runs side by side); ``--documents`` appends each case's
+outcome and result document (its verification signals: the calibration of docs/verification.md) as a JSON line.
 """
 
 from __future__ import annotations
@@ -128,9 +132,12 @@ def main() -> int:
     parser.add_argument("--overlaps", default=",".join(f"{round(100 * o)}" for o in OVERLAPS), help="percentages")
     parser.add_argument("--directions", type=int, default=len(DIRECTIONS), help="how many of " + ", ".join(DIRECTIONS))
     parser.add_argument("--keep", type=Path, help="write the crops here (and reuse none: they are regenerated)")
+    parser.add_argument("--part", default="1/1", help="K/N: every N-th pair from the K-th (runs side by side)")
+    parser.add_argument("--documents", type=Path, help="append each case's outcome and document here (JSON lines)")
     args = parser.parse_args()
     overlaps = tuple(float(p) / 100.0 for p in args.overlaps.split(","))
-    chosen = [p for p in pairs() if not args.only or args.only in p.name]
+    k, n = (int(x) for x in args.part.split("/"))
+    chosen = [p for p in pairs() if not args.only or args.only in p.name][k - 1 :: n]
     totals: dict[float, list[str]] = {o: [] for o in overlaps}
     times: list[float] = []
     with tempfile.TemporaryDirectory() as scratch:
@@ -146,6 +153,10 @@ def main() -> int:
                 totals[wanted].append(outcome)
                 times.append(seconds)
                 verdict = ((document or {}).get("verification") or {}).get("verdict", "-")
+                if args.documents:
+                    line = {"case": control.name, "outcome": outcome, "degrees": rotation, "shift": shift}
+                    with args.documents.open("a") as out:
+                        out.write(json.dumps(line | {"code": code, "reason": reason, "document": document}) + "\n")
                 r = "-" if rotation is None else f"{rotation:.2f}"
                 s = "-" if shift is None else f"{shift:.4f}"
                 print(
