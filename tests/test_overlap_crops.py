@@ -75,3 +75,22 @@ def test_low_overlap_crops_of_bunny_pairs_are_solved(cli, tmp_path, bench, pair,
     assert rotation_difference_deg(found, truth) <= 2.0
     shift = np.linalg.norm(found.apply(control.source) - truth.apply(control.source), axis=1)
     assert np.sqrt((shift**2).mean()) <= 0.05 * bounding_diagonal(control.target)
+
+
+@pytest.mark.long
+@pytest.mark.parametrize(
+    ("pair", "wanted"), [("dragon_96to72", 0.15), ("dragon_72to0", 0.15), ("lpm_apartment_1to0", 0.25)]
+)
+def test_former_confident_wrong_crops_are_refused_or_right(cli, tmp_path, bench, pair, wanted):
+    """Answered confident and wrong before core_stability (docs/verification.md): dragon 96 -> 72 at 15 % 137 degrees
+    off and dragon 72 -> 0 at 15 % 47 degrees off, where the surfaces cross (core stability 0.61 and 0.07), the
+    apartment at 25 % slid along its corridor by 10 % of the diagonal (0.56). A refusal or a right answer, never a
+    confident wrong one."""
+    control = bench.crops(_pair(bench, pair), (wanted,), 1)[0]
+    source, target = control.write(tmp_path)
+    run = cli("align", source, target, "--json", "-q")
+    document = json.loads(run.out) if run.code == 0 else None
+    outcome, rotation, shift = bench.judge(run.code, document, control)
+    assert outcome in ("solved", "refused"), (outcome, rotation, shift, run.err)
+    if outcome == "refused":
+        assert "unverified registration" in run.err

@@ -23,6 +23,7 @@ SIGNALS = {
     "residual_spread",
     "normal_agreement",
     "basin_curvature",
+    "core_stability",
     "unique_optimum",
     "free_space",
     "significance",

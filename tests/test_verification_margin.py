@@ -53,9 +53,12 @@ def test_a_right_pose_on_a_noisy_surface_passes_with_a_margin(grid, sharpness, s
     values = {name: s.value for name, s in checked.signals.items()}
     assert checked.verdict == "confident", checked.reasons
     assert sharpness[0] < values["residual_sharpness"] < sharpness[1]
-    margin = pose_margin(values)  # the smallest: residual sharpness's, ln(0.38 / value)
-    assert margin == pytest.approx(signal_margins(values)["residual_sharpness"])
-    assert margin > smallest
+    margins = signal_margins(values)
+    # the smallest: residual sharpness's, ln(0.38 / value), or core stability's, about ln(1 / 0.72) = 0.33 (a
+    # right pose's coinciding part is all of its overlap: a ratio near 1)
+    assert pose_margin(values) == pytest.approx(min(margins["residual_sharpness"], margins["core_stability"]))
+    assert margins["residual_sharpness"] > smallest
+    assert values["core_stability"] > 0.95 and margins["core_stability"] > 0.2
     # the upper quartile: a Rayleigh's (0.475 at worst, for Poisson samplings) stays under 0.52
     assert values["residual_spread"] < 0.48 and signal_margins(values)["residual_spread"] > 0.08
 

@@ -15,6 +15,7 @@ from .ransac import log_tail_bound
 from .transform import FloatArray
 
 AGREEING_NORMALS_DEG = 30.0  # two surface normals within this angle (either sign) describe one surface
+CORE_RESIDUAL = 0.5  # pairs within this share of the inlier distance coincide (core_stability)
 
 
 def overlap(distances: FloatArray, distance: float) -> float | None:
@@ -80,6 +81,26 @@ def basin_curvature(points: FloatArray, normals: FloatArray) -> tuple[float | No
     if values[-1] <= 0:
         return None, np.zeros(6)
     return float(max(values[0], 0.0) / values[-1]), vectors[:, 0]
+
+
+def core_stability(points: FloatArray, normals: FloatArray, residuals: FloatArray, cosines: FloatArray) -> float | None:
+    """How well the pairs that lie on each other with agreeing normals fix the pose, against all the pairs that lie
+    on each other: the basin curvature (above) of the pairs within ``CORE_RESIDUAL`` of the inlier distance
+    (``residuals``, over it) whose normals agree (``cosines``, absolute), over the same of every pair that close.
+
+    At a right pose the close pairs are one surface seen twice: their normals agree wherever the surface is, and
+    the agreeing part fixes the pose as all of them do (a ratio near 1; a narrow overlap's edge, where residuals
+    grow, is out of both). At a wrong pose where surfaces cross or slide, close pairs with disagreeing normals lie
+    on the structures that would fix the pose (the cross walls of a slid corridor, the turned body of a dragon),
+    and the agreeing rest is flatter: the ratio falls. None when there is nothing to compare (fewer than 6 such
+    pairs, or no curvature)."""
+    close = residuals <= CORE_RESIDUAL
+    whole = basin_curvature(points[close], normals[close])[0]
+    if whole is None or whole <= 0:
+        return None
+    core = close & (cosines >= math.cos(math.radians(AGREEING_NORMALS_DEG)))
+    curvature = basin_curvature(points[core], normals[core])[0]
+    return None if curvature is None else float(curvature / whole)
 
 
 def free_space_violations(

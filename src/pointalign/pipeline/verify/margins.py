@@ -14,6 +14,7 @@ from .verification import (
     MAX_SHARPNESS,
     MAX_SPREAD,
     MIN_BASIN_CURVATURE,
+    MIN_CORE_STABILITY,
     MIN_NORMAL_AGREEMENT,
     MIN_OVERLAP,
 )
@@ -26,6 +27,7 @@ SIGNAL_RULES: dict[str, tuple[float, bool, str]] = {
     "residual_spread": (MAX_SPREAD, False, "ratio"),
     "normal_agreement": (MIN_NORMAL_AGREEMENT, True, "ratio"),
     "basin_curvature": (MIN_BASIN_CURVATURE, True, "ratio"),
+    "core_stability": (MIN_CORE_STABILITY, True, "ratio"),
     "unique_optimum": (MAX_RIVAL, False, "ratio"),
     "free_space": (MAX_FREE_SPACE, False, "ratio"),
     "significance": (MAX_LOG10_FALSE_ALARMS, False, "log10"),

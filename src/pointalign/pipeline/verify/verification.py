@@ -18,6 +18,7 @@ from ...core.ransac import chance_inlier_probability
 from ...core.transform import Transform
 from ...core.verification_signals import (
     basin_curvature,
+    core_stability,
     free_space_violations,
     log10_false_alarms,
     normal_agreement,
@@ -34,6 +35,7 @@ MAX_SHARPNESS = 0.38  # median inlier residual / inlier distance (0.5 for residu
 MAX_SPREAD = 0.52  # upper quartile of the inlier residuals / inlier distance (right at worst 0.475, uniform 0.75)
 MIN_NORMAL_AGREEMENT = 0.30  # share of pairs with normals within 30 degrees; chance (unrelated) gives 0.134
 MIN_BASIN_CURVATURE = 2e-3  # flattest / steepest curvature of the point-to-plane cost
+MIN_CORE_STABILITY = 0.72  # close pairs with agreeing normals: their basin curvature over every close pair's
 MAX_RIVAL = 0.95  # fitness of the best distinct rival pose over the best pose's
 MAX_FREE_SPACE = 0.10  # share of moved points in space the other scanner saw through
 MAX_LOG10_FALSE_ALARMS = 0.0  # the consensus beats what chance gives (a-contrario, log10 NFA < 0)
@@ -208,7 +210,7 @@ def verify(
         + (f"{spread:.2f}" if spread is not None else "undefined (no overlap)")
         + f" of the inlier distance (at most {spread_bound:.2f}): part of the surfaces crosses rather than coincides",
     )
-    agreement = curvature = None
+    agreement = curvature = stability = None
     cosines = np.zeros(0)
     raw: dict[str, Any] = {}
     planar = source.shape[1] != 3  # normals and the point-to-plane basin are 3-D measurements
@@ -218,19 +220,22 @@ def verify(
         target_points = target[index[pair]]
         target_normals = estimate_normals(target_points, radius, 30)
         agreement = normal_agreement(source_normals, target_normals)
-        if record_raw:  # the coinciding part's stability: pairs close and with agreeing normals
-            cosines = np.abs(np.einsum("ij,ij->i", source_normals, target_normals))
-            pair_residuals = found[pair] / distance
+        cosines = np.abs(np.einsum("ij,ij->i", source_normals, target_normals))
+        pair_residuals = found[pair] / distance
+        if record_raw:  # the coinciding part's stability at other cuts
             agree = cosines >= np.cos(np.radians(30.0))
             for cut in (0.25, 0.5):
                 core = agree & (pair_residuals <= cut)
                 raw[f"core_curvature_{cut}"] = basin_curvature(target_points[core], target_normals[core])[0]
                 raw[f"core_share_{cut}"] = float(core.mean())
             raw["pair_residuals"] = pair_residuals
+            raw["pair_points"], raw["pair_normals"] = target_points, target_normals
         curvature, _ = basin_curvature(target_points, target_normals)
+        stability = core_stability(target_points, target_normals, pair_residuals, cosines)
     if planar:
         signals["normal_agreement"] = Signal(None, MIN_NORMAL_AGREEMENT, None)
         signals["basin_curvature"] = Signal(None, MIN_BASIN_CURVATURE, None)
+        signals["core_stability"] = Signal(None, MIN_CORE_STABILITY, None)
     else:
         signals["normal_agreement"] = _threshold_signal(
             agreement,
@@ -248,6 +253,16 @@ def verify(
             + (f"{curvature:.2g}" if curvature is not None else "undefined")
             + f", needs {MIN_BASIN_CURVATURE:g}): the shape in the overlap (a plane, a corridor) does not fix "
             "the pose",
+        )
+        signals["core_stability"] = _threshold_signal(
+            stability,
+            MIN_CORE_STABILITY,
+            True,
+            "core stability: of the pairs that lie on each other (within half the inlier distance), those whose "
+            "normals agree fix the pose "
+            + (f"{stability:.2f}" if stability is not None else "undefined")
+            + f" as well as all of them (needs {MIN_CORE_STABILITY:g}): the surfaces cross or slide where the rest "
+            "coincides",
         )
     # 5. The best pose against its best distinct rival.
     if evidence.rival_ratio is not None:
