@@ -1,6 +1,7 @@
 """RANSAC: outlier sweeps, models and dimensions, inlier quality, determinism, and refusing noise."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -63,6 +64,31 @@ def test_pure_noise_is_refused():
     x, y = rng.uniform(-1, 1, (3000, 3)), rng.uniform(-1, 1, (3000, 3))
     with pytest.raises(NoConsensusError, match=r"no consensus: the best of \d+ samples"):
         ransac(x, y, threshold=0.05, max_iterations=300_000)
+
+
+def test_noise_the_budget_cannot_make_significant_stops_early():
+    """100 pairs of noise: a consensus of the fewest inliers the a-contrario test accepts (about 4 here) would have
+    been sampled with the search's confidence after some 10^5 samples; the search stops there with
+    NoConsensusError, not after the budget's 2M samples, and says why."""
+    from pointalign.core.ransac import smallest_significant
+
+    rng = np.random.default_rng(5)
+    x, y = rng.uniform(-1, 1, (100, 3)), rng.uniform(-1, 1, (100, 3))
+    with pytest.raises(NoConsensusError, match="stopped once no consensus chance cannot explain") as refused:
+        ransac(x, y, threshold=0.05, max_iterations=2_000_000)
+    drawn, scored = map(int, re.search(r"the best of (\d+) samples \((\d+) scored", str(refused.value)).groups())
+    least = smallest_significant(100, 3, scored, chance_inlier_probability(y, 0.05))
+    assert least is not None and drawn >= samples_needed(least / 100, 3, 0.999)  # never before the bound
+    assert drawn < 200_000
+
+
+def test_smallest_significant_is_the_threshold_of_the_test():
+    from pointalign.core.ransac import smallest_significant
+
+    least = smallest_significant(400, 3, 1000, 0.01)
+    assert least is not None
+    assert is_significant(least, 400, 3, 1000, 0.01) and not is_significant(least - 1, 400, 3, 1000, 0.01)
+    assert smallest_significant(400, 3, 1000, 1.0) is None  # chance explains every consensus
 
 
 def test_degenerate_samples_are_skipped():

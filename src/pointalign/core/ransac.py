@@ -90,6 +90,22 @@ def log_tail_bound(trials: int, successes: int, p: float) -> float:
     return -trials * kl
 
 
+def smallest_significant(pairs: int, sample_size: int, hypotheses: int, p_chance: float) -> int | None:
+    """The fewest inliers :func:`is_significant` accepts after ``hypotheses`` scored hypotheses, or None when no
+    count does (chance explains even a consensus of every pair). The tail bound falls as the count grows past
+    the mean, so the predicate is monotone and a bisection finds the threshold."""
+    low, high = sample_size + 1, pairs
+    if high < low or not is_significant(high, pairs, sample_size, hypotheses, p_chance):
+        return None
+    while low < high:
+        middle = (low + high) // 2
+        if is_significant(middle, pairs, sample_size, hypotheses, p_chance):
+            high = middle
+        else:
+            low = middle + 1
+    return low
+
+
 def is_significant(inliers: int, pairs: int, sample_size: int, hypotheses: int, p_chance: float) -> bool:
     """A-contrario test: expected number of hypotheses (out of those tried) that chance alone would
     give this many inliers beyond their own sample is below one."""
@@ -133,6 +149,7 @@ class _Search:
         self.drawn = 0
         self.scored = 0
         self.needed = math.inf
+        self.p_chance = chance_inlier_probability(y, threshold)  # what the a-contrario test judges the result by
 
     def _cost(self, r2: FloatArray) -> FloatArray:
         return np.minimum(r2, self.tau2).sum(axis=-1)  # MSAC: inliers pay r^2, outliers tau^2
@@ -208,12 +225,32 @@ class _Search:
                 ratio = np.count_nonzero(inliers) / self.n
                 self.needed = samples_needed(ratio, self.m, self.confidence)
 
+    def hopeless(self) -> bool:
+        """Whether, with the search's confidence, no consensus chance cannot explain remains to be found.
+
+        The a-contrario test (:func:`is_significant`, Moisan & Stival 2004) needs at least k inliers after H
+        scored hypotheses, and k only grows with H: every consensus found from now on needs at least
+        k_min = smallest_significant(H now). Had the pairs held a consensus of k_min or more, an all-inlier sample
+        of it would have been drawn with probability 1 - (1 - (k_min/n)^m)^drawn (Fischler & Bolles 1981: the
+        bound RANSAC's own adaptive stop takes for the best consensus so far); once that reaches the confidence
+        and the best consensus is below k_min, the search can only end in NoConsensusError, so it ends now.
+        ORSA (Moisan, Moulon & Monasse 2012) stops its a-contrario RANSAC on the same reasoning."""
+        least = smallest_significant(self.n, self.m, self.scored, self.p_chance)
+        if least is None:
+            return True  # chance explains any consensus at all: the answer cannot be a pose
+        best = 0 if self.best_inliers is None else int(np.count_nonzero(self.best_inliers))
+        if best >= least:
+            return False
+        return self.drawn >= samples_needed(least / self.n, self.m, self.confidence)
+
     def search(self) -> str:
         size = _FIRST_BATCH
         while True:
             budget = min(self.needed, self.max_iterations)
             if self.drawn >= budget:
                 return "confidence" if self.needed <= self.max_iterations else "max_iterations"
+            if self.hopeless():
+                return "hopeless"
             self.run_batch(int(min(size, self.max_iterations - self.drawn, max(budget - self.drawn, 1))))
             size = min(2 * size, _LARGEST_BATCH)
 
@@ -250,13 +287,15 @@ def ransac(
     search = _Search(x, y, w, model, threshold, confidence, max_iterations, np.random.default_rng(seed), up)
     stopped = search.search()
     inliers = search.best_inliers
-    p_chance = chance_inlier_probability(y, threshold)
+    p_chance = search.p_chance
     count = 0 if inliers is None else int(np.count_nonzero(inliers))
     if inliers is None or count < m + 1 or not is_significant(count, n, m, search.scored, p_chance):
+        early = " (the search stopped once no consensus chance cannot explain could remain)"
         raise NoConsensusError(
             f"no consensus: the best of {search.drawn} samples ({search.scored} scored hypotheses) has "
             f"{count} inliers of {n} ({count / n:.1%}) within {threshold:g}, "
             "which chance alone explains; check the threshold and the pairs"
+            + (early if stopped == "hopeless" else "")
         )
     # The result is the closed form on all inliers, iterated until the inlier set is stable.
     final = estimate(
