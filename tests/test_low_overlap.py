@@ -74,3 +74,21 @@ def test_two_confident_poses_no_margin_separates_are_ambiguous():
 def test_a_rival_that_fits_far_less_is_not_refined(fitness):
     _, asked = _choose(_verified(140.0, 0.35), {0.0: _verified(0.0, 0.2)}, fitness)
     assert asked == ([] if fitness < 0.3 * 0.25 else [0.0])
+
+
+def test_a_candidate_refuted_before_its_fine_icp_counts_as_tried():
+    """``refine_and_verify`` returns None for a pose a signal no ICP changes already refutes
+    (pipeline/clouds/early_refusal.py): it is not confident, and it takes one of the MAX_CANDIDATES places, as
+    the full work's refused pose did, so the poses tried after it are the same."""
+    from pointalign.pipeline.clouds.low_overlap import MAX_CANDIDATES
+
+    asked: list[float] = []
+
+    def refine_and_verify(hypothesis: float, _: Coarse) -> Verified | None:
+        asked.append(hypothesis)
+        return None if hypothesis <= MAX_CANDIDATES else _verified(hypothesis * 20.0, 0.1)
+
+    candidates = [(float(k), Coarse(_turn(20.0 * k), 0.2)) for k in range(1, MAX_CANDIDATES + 2)]
+    chosen = _verified(0.0, 0.3)
+    picked = choose_among(chosen, candidates, refine_and_verify, _same, 0.25)
+    assert picked is chosen and len(asked) == MAX_CANDIDATES

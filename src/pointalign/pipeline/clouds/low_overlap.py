@@ -61,13 +61,14 @@ def rival_candidates(found, grids, plan, options, refuted):  # type: ignore[no-u
 def choose_among(
     chosen: Verified,
     candidates: Iterable[tuple[Any, Any]],
-    refine_and_verify: Callable[[Any, Any], Verified],
+    refine_and_verify: Callable[[Any, Any], Verified | None],
     same_pose: Callable[[Transform, Transform], bool],
     coarse_fitness: float,
 ) -> Verified:
     """``chosen`` (confident), or the clearly sharper confident candidate, or ``chosen`` with an ambiguous verdict
     naming the rival that no margin separates. ``candidates``: (hypothesis, coarse ICP result) pairs, best coarse
-    fitness first; ``refine_and_verify`` turns one into a ``Verified``."""
+    fitness first; ``refine_and_verify`` turns one into a ``Verified``, or None when a signal no ICP changes already
+    refutes it (pipeline/clouds/early_refusal.py: no fine ICP; it counts as tried all the same)."""
     confident = [chosen]
     tried = 0
     for hypothesis, coarse in candidates:
@@ -79,7 +80,9 @@ def choose_among(
             continue
         tried += 1
         made = refine_and_verify(hypothesis, coarse)
-        if made.verification.confident and not any(same_pose(made.transform, c.transform) for c in confident):
+        if made is None or not made.verification.confident:
+            continue
+        if not any(same_pose(made.transform, c.transform) for c in confident):
             confident.append(made)
     if len(confident) == 1:
         return chosen

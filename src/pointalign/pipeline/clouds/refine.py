@@ -14,7 +14,7 @@ from ..options import AlignOptions
 from .fine_target import FineTarget, fine_target
 from .voxels import Grids
 
-_FINE_POINTS = 15_000  # ICP's last level runs on at most this many (evenly strided) source points
+FINE_POINTS = 15_000  # ICP's last level runs on at most this many (evenly strided) source points
 
 
 @dataclass(frozen=True)
@@ -67,12 +67,17 @@ def coarse_icp(grids: Grids, start: Transform, plan: IcpPlan, options: AlignOpti
 
 
 def fine_icp(
-    grids: Grids, coarse: IcpResult, plan: IcpPlan, options: AlignOptions, target_tree: NearestTree
+    grids: Grids,
+    coarse: IcpResult,
+    plan: IcpPlan,
+    options: AlignOptions,
+    target_tree: NearestTree,
+    points: int = FINE_POINTS,
 ) -> IcpResult:
-    """ICP of (a strided sample of) the full source on the fine target (the full target, or its finer grid),
-    from the coarse result; the result carries both levels' iterations and history."""
+    """ICP of (a strided sample of at most ``points`` of) the full source on the fine target (the full target, or
+    its finer grid), from the coarse result; the result carries both levels' iterations and history."""
     source = grids.clouds["source"]
-    fine_source = source[:: max(1, -(-source.shape[0] // _FINE_POINTS))]
+    fine_source = source[:: max(1, -(-source.shape[0] // points))]
     target = planned_fine_target(grids, plan, target_tree)
     # The coarse level settled at its last distance on the grids: the fine one starts a step tighter (on the
     # 1M-point LiDAR pair, the full clouds at the same distance first pulled the estimate from 8 mm to 11 cm

@@ -18,10 +18,10 @@ from ...progress import report
 from ..options import DISTANCE_RANGE, AlignOptions, parse_viewpoint
 from ..verify import recording
 from ..verify.verification import AMBIGUOUS, CONFIDENT, Evidence, Verification, ransac_consensus, verify
-from .early_refusal import fixed_failure
+from .early_refusal import SCREEN_POINTS, fixed_failure, screen_refutes
 from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback, same_pose
 from .low_overlap import Verified, choose_among, needs_rivals, rival_candidates
-from .refine import coarse_icp, fine_icp, icp_plan
+from .refine import FINE_POINTS, coarse_icp, fine_icp, icp_plan
 from .residual_pass import MovedSource
 from .voxels import Grids, automatic_voxel
 
@@ -183,7 +183,7 @@ def register(
         picked = choose_among(
             current,
             rival_candidates(found, grids, plan, options, refuted),
-            lambda hypothesis, _: tries.verified(*hypothesis),
+            lambda hypothesis, _: tries.screened(*hypothesis),
             lambda a, b: same_pose(a, b, plan.voxel),
             found.coarse.fitness,
         )
@@ -286,6 +286,8 @@ class _Tries:
         self.tree, self.voxel, self.found, self.origins = tree, voxel, found, origins
         self.moving = moving
         self.rank = 1
+        # the screen pays only where the fine level's sample is several times the screen's
+        self.screening = min(source.shape[0], FINE_POINTS) >= 3 * SCREEN_POINTS
 
     def first_confident(self, poses: Any, refuted: list[Transform]) -> tuple[Any, ...] | None:
         for alternative, coarse, rival, apart in poses:
@@ -300,6 +302,15 @@ class _Tries:
             refuted.append(coarse.transform)
         return None
 
+    def screened(self, alternative: Any, coarse: Any, rival: float, apart: float | None) -> Verified | None:
+        """``verified``, unless a signal no ICP changes already refutes the pose: then None, without its fine ICP
+        (the low-overlap candidates; the rank counts it, as ``first_confident`` does)."""
+        consensus = self.consensus(alternative)
+        if fixed_failure(rival, consensus) is not None:
+            self.rank += 1
+            return None
+        return self.verified(alternative, coarse, rival, apart, consensus)
+
     def consensus(self, alternative: Any) -> Any:
         """The pose's feature consensus on the target grid (the significance signal's counts), or None."""
         if alternative is None:
@@ -309,8 +320,18 @@ class _Tries:
     def verified(
         self, alternative: Any, coarse: Any, rival: float, apart: float | None, consensus: Any = None
     ) -> Verified:
-        """Fine ICP and the verification of one pose; the payload is what ``register`` returns of it."""
+        """Fine ICP and the verification of one pose; the payload is what ``register`` returns of it. The pose is
+        first screened: refined on a sample of the source and verified there (pipeline/clouds/early_refusal.py);
+        one the screen clearly refutes is returned so, without the full fine ICP."""
         self.rank += 1
+        if consensus is None:
+            consensus = self.consensus(alternative)
+        if self.screening:
+            screened = fine_icp(self.grids, coarse, self.plan, self.options, self.tree, points=SCREEN_POINTS)
+            distance = screened.max_distance
+            near, checked = self.verify_pose(screened.transform, distance, alternative, rival, apart, consensus)
+            if screen_refutes(checked):
+                return Verified(screened.transform, checked, (alternative, screened, near, checked, self.rank))
         candidate, near, checked = self.check(alternative, coarse, rival, apart, consensus)
         return Verified(candidate.transform, checked, (alternative, candidate, near, checked, self.rank))
 
