@@ -29,8 +29,9 @@ def _verification(**failing: tuple[float, float]):  # type: ignore[no-untyped-de
 
 
 def test_the_screen_refutes_only_beyond_its_margin() -> None:
-    """A screened pose is refuted when a per-pose signal fails by more than SCREEN_MARGIN (natural log of value
-    over threshold); a narrow failure, a relational signal or a pass leaves it to the full fine ICP."""
+    """A screened pose is refuted when a signal the sample reproduces fails by more than SCREEN_MARGIN (natural log
+    of value over threshold); a narrow failure, a relational signal, the basin's curvature (a plane's pose confident
+    in full measured 0.0016 on the sample) or a pass leaves it to the full fine ICP."""
     from math import exp
 
     from pointalign.pipeline.clouds.early_refusal import SCREEN_MARGIN, screen_refutes
@@ -40,6 +41,7 @@ def test_the_screen_refutes_only_beyond_its_margin() -> None:
     assert screen_refutes(_verification(overlap_source=(0.1 / beyond, 0.1)))  # "at least": below it
     assert not screen_refutes(_verification(residual_spread=(0.52 * within, 0.52)))
     assert not screen_refutes(_verification(unique_optimum=(0.99, 0.95)))  # compares with another pose
+    assert not screen_refutes(_verification(basin_curvature=(0.0016, 0.002)))  # the sample's precision moves it
     assert not screen_refutes(_verification())
 
 

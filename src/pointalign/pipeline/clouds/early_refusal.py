@@ -32,27 +32,27 @@ def fixed_failure(rival_ratio: float | None, consensus: Any) -> str | None:
 # 100-370 fine iterations (0.5-9 s each on the negative controls), and on the sample each costs a seventh.
 SCREEN_POINTS = 2000
 # Clearly: some per-pose signal beyond its threshold by more than this margin (the natural-log unit of
-# pipeline/verify/margins.py). Measured on every fallback and candidate pose of the real pairs, the negative
-# controls and the bunny crops (docs/performance.md, "Refusals decided early"): the screened values of the
-# poses the full work verifies confident all pass; of the refuted ones, most fail by more than this.
+# pipeline/verify/margins.py). Measured on the fallback and candidate poses of the negative controls and of 9
+# bunny crops (docs/performance.md, "Refusals decided early"): a pose the full work verifies confident measured
+# within 0.01 of its full margin on these signals; of the refuted ones, about half fail by more than this.
 SCREEN_MARGIN = 0.2
+# The signals the screen judges: those the sample's pose reproduces. Not the basin's curvature: near zero on
+# flat scenes, it follows the last iterations' precision (a plane's pose confident in full at 0.0021 measured
+# 0.0016 on the sample, against a threshold of 0.002); nor the relational ones or the fixed ones (judged above).
+SCREENED = ("overlap_source", "overlap_target", "residual_sharpness", "residual_spread", "normal_agreement")
 
 
 def screen_refutes(verification: Any) -> bool:
-    """Whether the screened pose's verification fails a per-pose signal by more than SCREEN_MARGIN: the full
+    """Whether the screened pose's verification fails one of SCREENED by more than SCREEN_MARGIN: the full
     fine ICP would not make it confident (the sample's pose and residuals are those of the full one, give or
     take the sample's noise, which the margin covers)."""
-    from ..verify.margins import RELATIONAL, SIGNAL_RULES
+    from ..verify.margins import SIGNAL_RULES
 
     for name, signal in verification.signals.items():
-        if name in RELATIONAL or name not in SIGNAL_RULES or signal.passed is not False or signal.value is None:
+        if name not in SCREENED or signal.passed is not False or signal.value is None:
             continue
-        larger_is_better, scale = SIGNAL_RULES[name][1], SIGNAL_RULES[name][2]
-        if scale == "log10":
-            margin = (signal.threshold - signal.value) * math.log(10.0)
-        else:
-            ratio = max(float(signal.value), 1e-12) / signal.threshold
-            margin = math.log(ratio if larger_is_better else 1.0 / ratio)
+        ratio = max(float(signal.value), 1e-12) / signal.threshold
+        margin = math.log(ratio if SIGNAL_RULES[name][1] else 1.0 / ratio)  # [1]: larger passes
         if margin < -SCREEN_MARGIN:
             return True
     return False

@@ -19,7 +19,6 @@ from ...progress import report
 from ..options import AlignOptions
 from ..verify.verification import ransac_consensus
 from .challenger import challenger, fits_more_at_start, ransac_on_matches
-from .early_refusal import fixed_failure
 from .refine import IcpPlan, coarse_icp
 from .voxels import Grids, automatic_voxel
 
@@ -272,16 +271,9 @@ def global_registration(
         raise NoConsensusError(f"global registration on feature matches failed: {failures[-1]}")
     report("ICP level 1/2", f"coarse, verifying {len(hypotheses)} RANSAC poses")
     (matching, matches, result), coarse, distinct, rival, alternatives = _choose(hypotheses, grids, plan, options)
-    # A best pose a rival already ties (unique_optimum fails before any ICP, pipeline/clouds/early_refusal.py) is
-    # refused at its coarse pose: the challenger's search (a capped RANSAC) is not run for it. Only a consensus
-    # fitting more than 1/MAX_RIVAL of the tied pair's fitness could have untied it; a symmetric scene has none,
-    # and missing one costs a refusal, never a wrong answer (every real pair's verdict is unchanged).
-    tied = fixed_failure(rival[0], None) is not None
-    rival_hypothesis = None
-    if not tied:
-        rival_hypothesis = challenger(
-            sets, (matching, matches, result), coarse, source_down, target_down, tau, options, _EXTRA_SAMPLES
-        )
+    rival_hypothesis = challenger(
+        sets, (matching, matches, result), coarse, source_down, target_down, tau, options, _EXTRA_SAMPLES
+    )
     if (
         rival_hypothesis is not None
         and not same_pose(rival_hypothesis[2].transform, coarse.transform, plan.voxel)
