@@ -171,9 +171,12 @@ def test_ctrl_c_inside_a_native_import_is_an_interruption_not_a_bug(cli, tmp_pat
 
 def _batch_folder(folder, fast: int = 1, slow: int = 1):
     """A manifest of ``fast`` rows that finish at once and ``slow`` rows that run for minutes (RANSAC on
-    pairs without consensus, to 1e8 iterations), in that order."""
+    pairs without consensus, to 1e8 iterations), in that order. 20 000 pairs: among 200 the search rules out a
+    consensus chance cannot explain after some 10^6 samples and stops (core/ransac.py); among 20 000 that takes
+    some 10^12, beyond the budget."""
     rng = np.random.default_rng(0)
-    np.savetxt(folder / "slow.csv", rng.normal(size=(200, 6)), delimiter=",", header="sx,sy,sz,tx,ty,tz", comments="")
+    pairs = rng.normal(size=(20_000, 6))
+    np.savetxt(folder / "slow.csv", pairs, delimiter=",", header="sx,sy,sz,tx,ty,tz", comments="")
     shutil.copy(SAMPLE_DATA / "control_points_3d.csv", folder / "fast.csv")
     lines = ["pairs,name,ransac,threshold,max_iterations"]
     lines += [f"fast.csv,fast{i},,," for i in range(fast)]
