@@ -10,6 +10,7 @@ where a right pose settles in 10-20). Measured on the negative controls in docs/
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from ...core.verification_signals import log10_false_alarms
@@ -23,3 +24,35 @@ def fixed_failure(rival_ratio: float | None, consensus: Any) -> str | None:
     if consensus is not None and log10_false_alarms(*consensus) > MAX_LOG10_FALSE_ALARMS:
         return "significance"
     return None
+
+
+# The fallback screen: a fallback or low-overlap candidate pose is first refined by the fine ICP on a strided
+# sample of SCREEN_POINTS source points (a seventh of the fine level's 15 000) and verified there; only a pose
+# that the screen does not clearly refute gets the full fine ICP and verification. A wrong pose slides for
+# 100-370 fine iterations (0.5-9 s each on the negative controls), and on the sample each costs a seventh.
+SCREEN_POINTS = 2000
+# Clearly: some per-pose signal beyond its threshold by more than this margin (the natural-log unit of
+# pipeline/verify/margins.py). Measured on the fallback and candidate poses of the negative controls and of 9
+# bunny crops (docs/performance.md, "Refusals decided early"): a pose the full work verifies confident measured
+# within 0.01 of its full margin on these signals; of the refuted ones, about half fail by more than this.
+SCREEN_MARGIN = 0.2
+# The signals the screen judges: those the sample's pose reproduces. Not the basin's curvature: near zero on
+# flat scenes, it follows the last iterations' precision (a plane's pose confident in full at 0.0021 measured
+# 0.0016 on the sample, against a threshold of 0.002); nor the relational ones or the fixed ones (judged above).
+SCREENED = ("overlap_source", "overlap_target", "residual_sharpness", "residual_spread", "normal_agreement")
+
+
+def screen_refutes(verification: Any) -> bool:
+    """Whether the screened pose's verification fails one of SCREENED by more than SCREEN_MARGIN: the full
+    fine ICP would not make it confident (the sample's pose and residuals are those of the full one, give or
+    take the sample's noise, which the margin covers)."""
+    from ..verify.margins import SIGNAL_RULES
+
+    for name, signal in verification.signals.items():
+        if name not in SCREENED or signal.passed is not False or signal.value is None:
+            continue
+        ratio = max(float(signal.value), 1e-12) / signal.threshold
+        margin = math.log(ratio if SIGNAL_RULES[name][1] else 1.0 / ratio)  # [1]: larger passes
+        if margin < -SCREEN_MARGIN:
+            return True
+    return False
