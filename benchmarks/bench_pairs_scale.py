@@ -4,10 +4,11 @@ process against a Python process that reads the same file and makes one closed-f
 - ``.npy``: ``np.load`` + the Kabsch/Umeyama fit in numpy (centroids, cross-covariance, SVD), matrix printed;
 - CSV: ``polars.read_csv`` (+ ``to_numpy``) + the same fit.
 
-Issue targets (#12): within 1.3x of the first and 1.5x of the second (medians, same run). Each process runs one
-at a time, from a fresh wrapper (wall, CPU = user + system, peak resident memory); the rotations found are
+Issue targets (#12, #26): within 1.3x of the first and 1.5x of the second (medians, same run). Each process runs
+one at a time, from a fresh wrapper (wall, CPU = user + system, peak resident memory); the rotations found are
 compared. pointalign does more than the peers: the per-pair residuals and their statistics, the conditioning,
-the survey block (sigma0, covariance, redundancy, the worst pairs), the input's SHA-256.
+the survey block (sigma0, covariance, redundancy, the worst pairs), the input's SHA-256. pointalign and the peer
+take turns (A B A B ...).
 ``python benchmarks/bench_pairs_scale.py [--sizes 1000000,10000000] [--repeat 3] [--folder DIR]``.
 """
 
@@ -68,18 +69,24 @@ def _matrix(stdout: str) -> np.ndarray:
     return np.array([[float(v) for v in line.split()] for line in stdout.strip().splitlines()[-4:]])
 
 
-def run(args: list[str], repeat: int) -> tuple[tuple[float, float, float], np.ndarray]:
-    samples, out = [], ""
-    measure(args)  # warm-up: the page cache holds the file, the bytecode cache the modules
+def run(commands: list[list[str]], repeat: int) -> list[tuple[tuple[float, float, float], np.ndarray]]:
+    """Medians of ``repeat`` runs of each command, taking turns (A B A B ...: a change of the machine's load
+    falls on both), after one warm-up each (the page cache holds the file, the bytecode cache the modules)."""
+    samples: list[list[tuple[float, float, float]]] = [[] for _ in commands]
+    outs = [""] * len(commands)
+    for args in commands:
+        measure(args)
     for _ in range(repeat):
-        wall, cpu, peak, out = measure(args)
-        samples.append((wall, cpu, peak))
-    return _median(samples), _matrix(out)
+        for i, args in enumerate(commands):
+            wall, cpu, peak, outs[i] = measure(args)
+            samples[i].append((wall, cpu, peak))
+    return [(_median(s), _matrix(out)) for s, out in zip(samples, outs, strict=True)]
 
 
 def compare(path: Path, peer: str, name: str, repeat: int, target: float) -> list[tuple[str, str]]:
-    ours, ours_matrix = run([*pointalign_command(), "align", str(path), "-q"], repeat)
-    theirs, their_matrix = run([sys.executable, "-c", peer, str(path)], repeat)
+    (ours, ours_matrix), (theirs, their_matrix) = run(
+        [[*pointalign_command(), "align", str(path), "-q"], [sys.executable, "-c", peer, str(path)]], repeat
+    )
     agreement = float(np.abs(ours_matrix - their_matrix).max())
     line = "{:6.2f} s wall {:6.2f} s CPU {:6.0f} MB"
     return [

@@ -14,9 +14,10 @@ import pytest
 from threadpoolctl import threadpool_limits
 
 from pointalign.core import order_statistics, passes
+from pointalign.core.closed_form import estimate
 from pointalign.core.leverage import reach
 from pointalign.core.metrics import residual_stats
-from pointalign.core.moments import ones
+from pointalign.core.moments import ones, weighted_moments
 from pointalign.core.transform import Transform
 from pointalign.core.uncertainty import adjust
 from pointalign.io.pairs.correspondences import read_pairs
@@ -58,6 +59,16 @@ def test_row_sums_and_reach_are_numpys(n: int, d: int) -> None:
     assert np.array_equal(passes.row_sums(points), np.add.reduce(points, axis=0))
     assert np.array_equal(passes.row_sums(points) / n, points.mean(axis=0))
     assert np.array_equal(passes.column_reach(points), reach(points))
+
+
+def test_populated_arrays_are_plain_writable_float64() -> None:
+    small, big = passes.populated(10), passes.populated((1 << 21, 3))
+    for array in (small, big):
+        assert array.dtype == np.float64 and array.flags.c_contiguous and array.flags.writeable
+    big[:] = 2.5
+    assert big.shape == (1 << 21, 3) and float(big.sum()) == 2.5 * 3 * (1 << 21)
+    assert np.array_equal(ones(1 << 22), np.ones(1 << 22))
+
 
 
 @pytest.mark.parametrize("n", [100, 65536, 65537, 131_079, 1_000_001])
@@ -148,7 +159,9 @@ def test_one_pass_reader_gives_the_general_readers_pairs_and_hash(tmp_path: Path
         assert fast is not None
         general = read_pairs(str(path), columns=[str(i + 1) for i in range(2 * d)])  # --columns: the general way
         assert np.array_equal(fast[0], general.source) and np.array_equal(fast[1], general.target)
-        assert fast[0].flags.c_contiguous and fast[1].flags.c_contiguous
+        # the two sides are read-only views of the one mapped table, not copies
+        assert np.may_share_memory(fast[0], fast[1]) and not (fast[0].flags.writeable or fast[1].flags.writeable)
+        assert fast[0].strides == fast[1].strides == (16 * d, 8)
         assert fast[2] == hashlib.sha256(path.read_bytes()).hexdigest() == general.info.sha256
 
 
@@ -268,3 +281,41 @@ def test_the_sums_and_the_adjustment_of_no_pairs_are_numpys() -> None:
     empty = np.empty((0, 3))
     adjustment = adjust(Transform.identity(3), empty, empty, "rigid")
     assert adjustment.sigma0 is None and adjustment.redundancy == -6
+
+
+@pytest.mark.parametrize("n", [3, 1000, 70_001])
+@pytest.mark.parametrize("d", [2, 3])
+@pytest.mark.parametrize("offset", [0.0, 4e6])
+def test_the_moments_of_a_tables_two_views_are_the_c_ordered_sides(n: int, d: int, offset: float) -> None:
+    rng = np.random.default_rng(n + d)
+    table = rng.uniform(0, 50, (n, 2 * d)) + offset  # UTM-like offsets go the shifted way
+    views = weighted_moments(table[:, :d], table[:, d:], None)
+    copies = weighted_moments(np.ascontiguousarray(table[:, :d]), np.ascontiguousarray(table[:, d:]), None)
+    for name in ("mean_source", "mean_target", "cov_source", "cov_target", "cross"):
+        assert np.array_equal(getattr(views, name), getattr(copies, name)), name
+    assert views.weight_sum == copies.weight_sum and views.magnitude == copies.magnitude
+
+
+def test_the_fits_copy_of_a_side_becomes_the_residuals_inside_recycling() -> None:
+    rng = np.random.default_rng(4)
+    table = rng.uniform(0, 50, (3 << 20, 6))  # each side 72 MB: a populated buffer
+    x, y = table[:, :3], table[:, 3:]
+    with passes.recycling():
+        fitted = estimate(x, y)
+        spare = passes._SPARE[0]
+        adjustment = adjust(fitted.transform, x, y, "rigid")
+        assert adjustment.residuals is spare and not passes._SPARE  # handed on once, not kept
+    estimate(x, y)
+    assert not passes._SPARE  # outside a use case nothing is held
+
+
+def test_a_big_npy_cut_short_or_damaged_is_exit_2_naming_the_file(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    path = _write_npy(tmp_path / "cut.npy", np.random.default_rng(2).normal(size=(70_000, 6)))
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) - 4000])  # the header's shape needs more rows than the file holds
+    cut = cli("align", path, "-q")
+    assert cut.code == 2 and str(path) in cut.err and len(cut.err.strip().splitlines()) == 1
+    damaged = tmp_path / "damaged.npy"
+    damaged.write_bytes(data[:8] + b"\xff\xff" + data[10:])  # the header's length is garbage
+    run = cli("align", damaged, "-q")
+    assert run.code == 2 and str(damaged) in run.err and len(run.err.strip().splitlines()) == 1

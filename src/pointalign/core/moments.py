@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from .passes import populated, release, row_strided, rows_of
 from .transform import FloatArray
 
 # Rows of the strided sample that estimates where the data are and how far they spread.
@@ -17,6 +18,8 @@ _REFERENCE_SAMPLE = 256
 _SHIFT_RATIO = 8.0
 # Width of the rows of the reshaped view used for the shift (see _shifted).
 _SHIFT_BLOCK = 1024
+# Rows of a strided view copied at a time by rowwise (the elementwise results do not depend on it).
+_STRIDED_BLOCK = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -93,7 +96,8 @@ def ones(n: int) -> FloatArray:
     held = _ONES[0]() if _ONES else None
     if held is not None and held.shape == (n,):
         return held
-    vector = np.ones(n)
+    vector = populated(n)
+    vector.fill(1.0)
     vector.flags.writeable = False
     _ONES[:] = [weakref.ref(vector)]
     return vector
@@ -110,6 +114,11 @@ def rowwise(ufunc: np.ufunc, points: FloatArray, offset: FloatArray, out: FloatA
     bulk is viewed as rows of ``_SHIFT_BLOCK`` points against a tiled offset (0.05 s). The same numbers."""
     n, d = points.shape
     out = np.empty((n, d)) if out is None else out
+    if not points.flags.c_contiguous and n > _STRIDED_BLOCK:  # a view of a wider table: block by block
+        for start in range(0, n, _STRIDED_BLOCK):
+            end = min(n, start + _STRIDED_BLOCK)
+            rowwise(ufunc, np.ascontiguousarray(points[start:end]), offset, out[start:end])
+        return out
     bulk = (n // _SHIFT_BLOCK) * _SHIFT_BLOCK
     src = np.ascontiguousarray(points)
     if bulk:
@@ -142,6 +151,24 @@ def _second_moments(left: FloatArray, right: FloatArray) -> FloatArray:
     return out
 
 
+def _strided_moments(
+    w: FloatArray, x: FloatArray, y: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``(w @ x, w @ y, x^T x, y^T y, y^T x)`` of unit weights ``w`` and two strided views (the sides of one table
+    of pairs) with the bits of C-ordered sides. BLAS's gemv sums the rows of a strided matrix in another order
+    (``w @ x``), so each side is copied in turn into one C-ordered buffer; the column products (one strided
+    column at a time, summed in order whatever the strides) are taken on the buffer where they can, which
+    reads half the memory of the view. The buffer is then released (core.passes.recycling: the adjustment's
+    residuals take it)."""
+    buffer = populated(x.shape)
+    rows_of(buffer)[:] = rows_of(x)
+    sum_x, xx, yx = w @ buffer, _second_moments(buffer, buffer), _second_moments(y, buffer)
+    rows_of(buffer)[:] = rows_of(y)
+    sum_y, yy = w @ buffer, _second_moments(buffer, buffer)
+    release(buffer)
+    return sum_x, sum_y, xx, yy, yx
+
+
 def weighted_moments(source: FloatArray, target: FloatArray, weights: FloatArray | None) -> Moments:
     """Centroids and (cross-)covariances of the two sets.
 
@@ -162,11 +189,16 @@ def weighted_moments(source: FloatArray, target: FloatArray, weights: FloatArray
     weight_sum = float(w.sum())
     if not weight_sum > 0:
         raise InputError("all weights are zero")
-    mean_x = (w @ x) / weight_sum
-    mean_y = (w @ y) / weight_sum
-    cov_x = _second_moments(wx, x) / weight_sum - np.outer(mean_x, mean_x)
-    cov_y = _second_moments(wy, y) / weight_sum - np.outer(mean_y, mean_y)
-    cross = _second_moments(wy, x) / weight_sum - np.outer(mean_y, mean_x)
+    if weights is None and not (x.flags.c_contiguous and y.flags.c_contiguous) and row_strided(x) and row_strided(y):
+        sum_x, sum_y, xx, yy, yx = _strided_moments(w, x, y)
+    else:
+        sum_x, sum_y = w @ x, w @ y
+        xx, yy, yx = _second_moments(wx, x), _second_moments(wy, y), _second_moments(wy, x)
+    mean_x = sum_x / weight_sum
+    mean_y = sum_y / weight_sum
+    cov_x = xx / weight_sum - np.outer(mean_x, mean_x)
+    cov_y = yy / weight_sum - np.outer(mean_y, mean_y)
+    cross = yx / weight_sum - np.outer(mean_y, mean_x)
     if not (np.all(np.isfinite(cov_x)) and np.all(np.isfinite(cov_y)) and np.all(np.isfinite(cross))):
         raise InputError("points contain NaN or infinite coordinates")
     magnitude = float(

@@ -20,6 +20,11 @@ replace (each says which, and why the bits cannot differ):
 
 from __future__ import annotations
 
+import mmap
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import numpy as np
 
 from .transform import FloatArray, Transform
@@ -27,6 +32,75 @@ from .transform import FloatArray, Transform
 BLOCK = 1 << 16  # rows per block: a (65536, 3) float64 block is 1.5 MB
 _PAIRWISE_LEAF = 1 << 16  # numpy's pairwise sum below this many values is left to numpy
 _TILE = 1024  # row groups for the column-wise min/max (see column_reach)
+
+
+_POPULATE_FROM = 1 << 24  # bytes: smaller arrays come from numpy's allocator (its cache, glibc's heap)
+_POPULATE = getattr(mmap, "MAP_POPULATE", 0)  # Linux
+_SPARE: list[FloatArray] = []  # a buffer that a pass is done with, for the next that needs that shape
+_RECYCLING = [0]  # inside recycling(): released buffers are kept for the next populated() of their shape
+_SPARE_LOCK = threading.Lock()
+
+
+def populated(shape: int | tuple[int, ...]) -> FloatArray:
+    """``np.empty(shape)`` (float64) for an array that is about to be written whole. Inside
+    :func:`recycling`, a buffer of that shape that a pass released is handed on (no fresh memory: each
+    fresh page costs a fault and the kernel's zeroing, about 0.5-1 s of CPU per GB on this machine);
+    else, from 16 MiB on, its pages are mapped in one call (``MAP_POPULATE``) instead of one page fault per
+    4 KiB on first touch (240 MB: 0.12-0.14 s of CPU instead of 0.17-0.19 s, measured 2026-12-22 at
+    load 16). The values are the same either way: only where the memory comes from differs."""
+    shape = (shape,) if isinstance(shape, int) else tuple(shape)
+    with _SPARE_LOCK:  # use cases on other threads share the slot
+        if _SPARE and _SPARE[0].shape == shape:
+            return _SPARE.pop()
+    count = int(np.prod(shape, dtype=np.int64))
+    if not _POPULATE or count * 8 < _POPULATE_FROM:
+        return np.empty(shape)
+    try:
+        memory = mmap.mmap(-1, count * 8, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | _POPULATE)
+    except OSError:  # no memory for it now: numpy's allocator says so in its own words
+        return np.empty(shape)
+    return np.frombuffer(memory, dtype=np.float64, count=count).reshape(shape)
+
+
+def release(buffer: FloatArray) -> None:
+    """``buffer`` is no longer used by its caller: inside :func:`recycling` the next :func:`populated` of
+    its shape may have it (only the last one released is kept)."""
+    with _SPARE_LOCK:
+        if _RECYCLING[0]:
+            _SPARE[:] = [buffer]
+
+
+@contextmanager
+def recycling() -> Iterator[None]:
+    """A use case that passes one big buffer from stage to stage (the fit's copy of the points to the
+    adjustment's residuals); nothing is kept after it."""
+    with _SPARE_LOCK:
+        _RECYCLING[0] += 1
+    try:
+        yield
+    finally:
+        with _SPARE_LOCK:
+            _RECYCLING[0] -= 1
+            if not _RECYCLING[0]:
+                _SPARE.clear()
+
+
+def rows_of(points: FloatArray) -> np.ndarray:
+    """(n,) items of ``d`` float64 each, one per row of (n, d) points whose rows are contiguous (a strided
+    view of a wider table): a copy of the points is then one strided copy of n items, not n loops of d."""
+    return points.view(np.dtype((np.void, 8 * points.shape[1]))).reshape(points.shape[0])
+
+
+def row_strided(points: object) -> bool:
+    """(n, d) float64 points whose rows are contiguous, C-ordered or a view of a wider C-ordered table."""
+    return (
+        isinstance(points, np.ndarray)
+        and points.dtype == np.float64
+        and points.ndim == 2
+        and points.strides[1] == 8
+        and points.strides[0] >= 8 * points.shape[1]
+        and points.strides[0] % 8 == 0
+    )
 
 
 def blocks(n: int, size: int = BLOCK) -> list[tuple[int, int]]:

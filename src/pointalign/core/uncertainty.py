@@ -32,7 +32,7 @@ import numpy as np
 from .constrained import CONSTRAINED_MODELS, axes, planar_equivalent
 from .leverage import Leverage, reach
 from .moments import _shifted, ones, rowwise
-from .passes import column_reach, residuals_and_squares, row_sums
+from .passes import column_reach, populated, residuals_and_squares, row_strided, row_sums
 from .transform import FloatArray, Transform
 
 
@@ -270,12 +270,12 @@ def adjust(
     names = parameter_names(model, d, up)
     u = len(names)
     blocked = _blockable(source, target)
-    buffer = np.empty((n, d)) if blocked else None  # p, then the residuals (core.passes)
+    buffer = populated((n, d)) if blocked else None  # p, then the residuals (core.passes)
     x = source if everything else source[mask]
     pw = w if everything else w[mask]
     unweighted = weights is None or bool(np.all(pw == 1.0))  # unit weights: pw is ones (w zeroed outside)
     # the squares' buffer holds running sums until the residual pass fills it (core.passes.row_sums)
-    squares = np.empty(n) if buffer is not None and everything else None
+    squares = populated(n) if buffer is not None and everything else None
     if x.shape[0] == 0:
         centre = np.zeros(d)
     elif unweighted:  # x.mean(axis=0), the same additions
@@ -296,7 +296,7 @@ def adjust(
     extent = column_reach(p) if p.shape[0] and p.flags.c_contiguous else reach(p)
     del p, wp
     if buffer is not None:
-        residuals, squares = buffer, np.empty(n) if squares is None else squares
+        residuals, squares = buffer, populated(n) if squares is None else squares
         residuals_and_squares(transform, source, target, residuals, squares)
     else:
         # target - T(source) as Transform.apply forms T(source), without its temporaries
@@ -331,11 +331,9 @@ def adjust(
 
 
 def _blockable(source: FloatArray, target: FloatArray) -> bool:
-    """The residuals can be formed block by block (core.passes) with the same bits: C-ordered float64."""
-    return all(
-        isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous and a.ndim == 2
-        for a in (source, target)
-    )
+    """The residuals can be formed block by block (core.passes) with the same bits: float64 with contiguous
+    rows, C-ordered or the two sides of one C-ordered table of pairs (gemm forms each row alike)."""
+    return row_strided(source) and row_strided(target)
 
 
 @dataclass(frozen=True)

@@ -26,9 +26,7 @@ from threadpoolctl import threadpool_limits
 
 from ..errors import InputError
 from ..io.clouds.cloud import Cloud
-from ..io.clouds.formats import read_cloud
 from ..io.files import InputInfo
-from ..io.image import is_image
 from ..progress import report
 from .alignment import Start, begin
 from .options import REGISTRATIONS, AlignOptions, Distance
@@ -60,7 +58,11 @@ class InputKind:
 
 
 def _claims_images(source: Any, target: Any, opts: AlignOptions) -> tuple[str, str] | None:
-    return (str(source), str(target)) if target is not None and is_image(source) and is_image(target) else None
+    if target is None:  # one file of pairs: neither the image nor the cloud readers are imported
+        return None
+    from ..io.image import is_image
+
+    return (str(source), str(target)) if is_image(source) and is_image(target) else None
 
 
 def _run_images(paths: tuple[str, str], opts: AlignOptions, start: Start) -> AlignResult:
@@ -138,6 +140,8 @@ def _is_path(value: Any) -> bool:
 
 
 def _as_cloud(value: Any, name: str, nan: str) -> Cloud:
+    from ..io.clouds.formats import read_cloud
+
     if isinstance(value, Cloud):
         return value
     if _is_path(value):

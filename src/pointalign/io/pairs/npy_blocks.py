@@ -1,17 +1,21 @@
 """The common big ``.npy`` of pairs, read in one pass: (N, 4) or (N, 6) little-endian float64 in C order.
 
 The general reader (io.pairs.correspondences) reads the whole file into memory, views it as a table, checks it
-and copies each side into C order: three full-size passes and a temporary as large as the file. Here the file
-is read in blocks of rows into one small buffer that is hashed (SHA-256 of every byte, as read_bytes gives),
-checked (finite, within COORDINATE_LIMIT: a block's minimum and maximum say both) and split straight into
-the two C-ordered sides. Anything else, or any doubt (a NaN, a value beyond the limit, a short file, an
-unreadable one), returns None and the general reader reads the file, so errors, ``--nan drop`` and every
-other layout behave exactly as before.
+and copies each side into C order. Here the file is memory-mapped read-only and walked once in blocks of rows
+that are hashed (SHA-256 of every byte, as read_bytes gives) and checked (finite, within COORDINATE_LIMIT: a
+block's minimum and maximum say both); the two sides are views of the mapped table, not copies (480 MB of
+fresh memory less at 10M pairs). Every sum whose order depends on the layout is taken in the C-ordered bits
+(core.moments' weighted sums; gemm and the column sums do not depend on it), so the document is the general
+reader's. Anything else, or any doubt (a NaN, a value beyond the limit, a short file, an unreadable one),
+returns None and the general reader reads the file, so errors, ``--nan drop`` and every other layout behave
+exactly as before. As with ``np.load(mmap_mode="r")``, a file cut short by another process while the fit
+runs ends the process (SIGBUS): the file is read, not copied.
 """
 
 from __future__ import annotations
 
 import hashlib
+import mmap
 import os
 from typing import Any
 
@@ -20,8 +24,8 @@ import numpy as np
 from ..files import COORDINATE_LIMIT, open_regular
 
 FAST_FROM_BYTES = 1 << 20  # smaller files: the general reader (microseconds either way)
-_BLOCK_ROWS = 1 << 16  # rows read per block (3 MB of six float64 columns)
-_FLOAT64 = np.dtype(np.float64)  # native: the buffer's bytes are used as they are
+_BLOCK_ROWS = 1 << 16  # rows hashed and checked per block (3 MB of six float64 columns)
+_FLOAT64 = np.dtype(np.float64)  # native: the file's bytes are used as they are
 
 
 def _header(handle: Any) -> tuple[tuple[int, ...], bool, np.dtype] | None:
@@ -31,17 +35,6 @@ def _header(handle: Any) -> tuple[tuple[int, ...], bool, np.dtype] | None:
     if version == (2, 0):
         return np.lib.format.read_array_header_2_0(handle)  # type: ignore[no-any-return]
     return None
-
-
-def _read_into(handle: Any, view: memoryview) -> int:
-    """Fill ``view`` from ``handle`` (short reads repeated); the bytes read (fewer only at the end)."""
-    got = 0
-    while got < len(view):
-        count = handle.readinto(view[got:])
-        if not count:
-            break
-        got += count
-    return got
 
 
 def read_npy_pairs(path: str) -> tuple[np.ndarray, np.ndarray, str] | None:
@@ -70,35 +63,24 @@ def _read(handle: Any) -> tuple[np.ndarray, np.ndarray, str] | None:
     offset = handle.tell()
     if size - offset < rows * columns * 8:
         return None
-    handle.seek(0)
-    digest = hashlib.sha256(handle.read(offset))
-    d = columns // 2
-    source, target = np.empty((rows, d)), np.empty((rows, d))
-    buffer = np.empty((min(rows, _BLOCK_ROWS), columns))
-    view = buffer.data.cast("B")
-    item = np.dtype((np.void, 8 * d))  # the bytes of one side of one row, copied as they are
-    source_rows, target_rows = source.view(item).reshape(rows), target.view(item).reshape(rows)
-    buffer_rows = buffer.view(item).reshape(-1, 2)
+    # The file's pages, mapped read-only: hashed, checked and used where they lie (no copy of the table;
+    # each side is a strided view, whose sums core.moments and core.passes take in the C-ordered bits).
+    memory = mmap.mmap(handle.fileno(), size, access=mmap.ACCESS_READ)
+    whole = memoryview(memory)
+    table = np.frombuffer(memory, dtype=_FLOAT64, count=rows * columns, offset=offset).reshape(rows, columns)
+    digest = hashlib.sha256(whole[:offset])
+    row_bytes = columns * 8
     low, high = np.inf, -np.inf
-    for start in range(0, rows, _BLOCK_ROWS):
-        count = min(_BLOCK_ROWS, rows - start)
-        wanted = count * columns * 8
-        if _read_into(handle, view[:wanted]) != wanted:
-            return None
-        digest.update(view[:wanted])
-        block = buffer[:count]
+    for start in range(0, rows, _BLOCK_ROWS):  # each block hashed and checked while it is in the cache
+        block = table[start : start + _BLOCK_ROWS]
+        digest.update(whole[offset + start * row_bytes : offset + start * row_bytes + block.nbytes])
         smallest, largest = block.min(), block.max()  # a NaN makes both NaN, an infinity one of them
         if not (np.isfinite(smallest) and np.isfinite(largest)):
             return None
         low, high = min(low, smallest), max(high, largest)
-        rows_of = buffer_rows[:count]  # each row as two d-float items: one strided copy per side, not per value
-        source_rows[start : start + count] = rows_of[:, 0]
-        target_rows[start : start + count] = rows_of[:, 1]
-    while True:  # bytes after the array are not read by numpy, but they are part of the file's hash
-        count = handle.readinto(view)
-        if not count:
-            break
-        digest.update(view[:count])
+    digest.update(whole[offset + rows * columns * 8 :])  # bytes after the array are part of the file's hash
+    whole.release()
     if high > COORDINATE_LIMIT or low < -COORDINATE_LIMIT:
         return None
-    return source, target, digest.hexdigest()
+    d = columns // 2
+    return table[:, :d], table[:, d:], digest.hexdigest()

@@ -12,6 +12,7 @@ import numpy as np
 from ...core.closed_form import estimate
 from ...core.metrics import residual_stats
 from ...core.moments import ones
+from ...core.passes import recycling
 from ...core.ransac import ransac
 from ...core.sampling import bounding_diagonal
 from ...errors import InputError
@@ -90,9 +91,19 @@ def paired_clouds(paired: Paired, src: Cloud, dst: Cloud, rule: str) -> MatchedP
 
 def align_pairs(pairs: MatchedPairs, opts: AlignOptions, start: Start) -> AlignResult:
     """Estimate, adjust and gate the transform of matched pairs."""
+    with recycling():  # the fit's C-ordered copy of a side, when the sides are views, becomes the residuals
+        return _align_pairs(pairs, opts, start)
+
+
+def _align_pairs(pairs: MatchedPairs, opts: AlignOptions, start: Start) -> AlignResult:
     read_done = time.perf_counter()
     report("estimating", pairs.pairing)
     x, y = pairs.source, pairs.target
+    if (opts.consensus.ransac or opts.survey.robust == "snooping") and not (
+        x.flags.c_contiguous and y.flags.c_contiguous
+    ):  # views of one table (a mapped .npy) are for the closed form and its adjustment, which take them in
+        # the C-ordered bits; RANSAC and snooping get the C-ordered sides they were checked with
+        x, y = np.ascontiguousarray(x), np.ascontiguousarray(y)
     model = stochastic_model(
         pairs.weights, pairs.sigmas, pairs.precision, opts.survey.sigma, opts.estimation.up, pairs.inputs[0].path
     )
