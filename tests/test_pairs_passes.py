@@ -289,11 +289,15 @@ def test_the_sums_and_the_adjustment_of_no_pairs_are_numpys() -> None:
 def test_the_moments_of_a_tables_two_views_are_the_c_ordered_sides(n: int, d: int, offset: float) -> None:
     rng = np.random.default_rng(n + d)
     table = rng.uniform(0, 50, (n, 2 * d)) + offset  # UTM-like offsets go the shifted way
-    views = weighted_moments(table[:, :d], table[:, d:], None)
+    with passes.recycling():  # the pairs use case
+        views = weighted_moments(table[:, :d], table[:, d:], None)
     copies = weighted_moments(np.ascontiguousarray(table[:, :d]), np.ascontiguousarray(table[:, d:]), None)
     for name in ("mean_source", "mean_target", "cov_source", "cov_target", "cross"):
         assert np.array_equal(getattr(views, name), getattr(copies, name)), name
     assert views.weight_sum == copies.weight_sum and views.magnitude == copies.magnitude
+    if offset == 0.0:  # elsewhere (trajectories, clouds) a view keeps the sums it always had: gemv on the view
+        elsewhere = weighted_moments(table[:, :d], table[:, d:], None)
+        assert np.array_equal(elsewhere.mean_source, (ones(n) @ table[:, :d]) / n)
 
 
 def test_the_fits_copy_of_a_side_becomes_the_residuals_inside_recycling() -> None:

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from .passes import populated, release, row_strided, rows_of
+from .passes import populated, recycling_active, release, row_strided, rows_of
 from .transform import FloatArray
 
 # Rows of the strided sample that estimates where the data are and how far they spread.
@@ -151,6 +151,14 @@ def _second_moments(left: FloatArray, right: FloatArray) -> FloatArray:
     return out
 
 
+def _views_of_c_ordered(x: FloatArray, y: FloatArray) -> bool:
+    """Strided views that the pairs use case (core.passes.recycling) takes as C-ordered sides; elsewhere
+    (trajectories, clouds) views keep the sums they always had."""
+    if x.flags.c_contiguous and y.flags.c_contiguous:
+        return False
+    return recycling_active() and row_strided(x) and row_strided(y)
+
+
 def _strided_moments(
     w: FloatArray, x: FloatArray, y: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -189,7 +197,7 @@ def weighted_moments(source: FloatArray, target: FloatArray, weights: FloatArray
     weight_sum = float(w.sum())
     if not weight_sum > 0:
         raise InputError("all weights are zero")
-    if weights is None and not (x.flags.c_contiguous and y.flags.c_contiguous) and row_strided(x) and row_strided(y):
+    if weights is None and _views_of_c_ordered(x, y):
         sum_x, sum_y, xx, yy, yx = _strided_moments(w, x, y)
     else:
         sum_x, sum_y = w @ x, w @ y

@@ -85,6 +85,11 @@ def recycling() -> Iterator[None]:
                 _SPARE.clear()
 
 
+def recycling_active() -> bool:
+    """Inside :func:`recycling`: the pairs use case, whose strided views stand for C-ordered sides."""
+    return bool(_RECYCLING[0])
+
+
 def rows_of(points: FloatArray) -> np.ndarray:
     """(n,) items of ``d`` float64 each, one per row of (n, d) points whose rows are contiguous (a strided
     view of a wider table): a copy of the points is then one strided copy of n items, not n loops of d."""
