@@ -323,3 +323,16 @@ def test_a_big_npy_cut_short_or_damaged_is_exit_2_naming_the_file(cli, tmp_path:
     damaged.write_bytes(data[:8] + b"\xff\xff" + data[10:])  # the header's length is garbage
     run = cli("align", damaged, "-q")
     assert run.code == 2 and str(damaged) in run.err and len(run.err.strip().splitlines()) == 1
+
+
+def test_an_array_of_pairs_gives_the_bits_of_the_same_pairs_read_from_a_file(tmp_path: Path) -> None:
+    import pointalign
+
+    rng = np.random.default_rng(12)
+    source = rng.uniform(0, 50, (70_000, 3))
+    table = np.hstack([source, source @ _rotation(rng).T + 2.0 + rng.normal(0, 0.002, source.shape)])
+    from_array = pointalign.align(table).to_dict()  # the sides are views of the table
+    from_file = pointalign.align(str(_write_npy(tmp_path / "pairs.npy", table))).to_dict()  # views of the mapping
+    general = pointalign.align(np.ascontiguousarray(table[:, :3]), np.ascontiguousarray(table[:, 3:]), pairing="index")
+    for key in ("transform", "residuals", "conditioning", "uncertainty"):
+        assert from_array[key] == from_file[key] == general.to_dict()[key], key
