@@ -120,6 +120,12 @@ SIGTERM_DURING_IMPORT = (
     "except Terminated:\n"
     "    print('stopped after the import' if 'json.decoder' in sys.modules else 'stopped in the import')\n"
 )
+SIGINT_DURING_IMPORT = (
+    SIGTERM_DURING_IMPORT.replace("Terminated, raise_terminated", "raise_interrupted")
+    .replace("signal.signal(signal.SIGTERM, raise_terminated)", "signal.signal(signal.SIGINT, raise_interrupted)")
+    .replace("os.kill(os.getpid(), signal.SIGTERM)", "os.kill(os.getpid(), signal.SIGINT)")
+    .replace("except Terminated:", "except KeyboardInterrupt:")
+)
 SIGTERM_IN_DEL = (
     "import os, signal, time\n"
     "from pointalign.errors import Terminated, raise_terminated\n"
@@ -138,7 +144,12 @@ SIGTERM_IN_DEL = (
 
 
 @pytest.mark.parametrize(
-    ("script", "said"), [(SIGTERM_DURING_IMPORT, "stopped after the import"), (SIGTERM_IN_DEL, "stopped")]
+    ("script", "said"),
+    [
+        (SIGTERM_DURING_IMPORT, "stopped after the import"),
+        (SIGINT_DURING_IMPORT, "stopped after the import"),
+        (SIGTERM_IN_DEL, "stopped"),
+    ],
 )
 def test_sigterm_where_python_cannot_raise_it_is_delivered_a_moment_later(script, said):
     started = time.monotonic()

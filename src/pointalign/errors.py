@@ -95,6 +95,17 @@ def raise_terminated(signum: int, frame: Any) -> None:
     raise Terminated()
 
 
+def raise_interrupted(signum: int, frame: Any) -> None:
+    """A SIGINT handler: KeyboardInterrupt, as Python's own, but not inside an import (a Ctrl-C in a compiled
+    module's import came out as ImportError("Failed to import 'zlib.decompress'"), an internal error, exit 70):
+    sent again a moment later, as ``raise_terminated`` does."""
+    if _cannot_raise(frame):
+        _send_again(signum)
+        return
+    redeliver_lost_stops()
+    raise KeyboardInterrupt
+
+
 def _cannot_raise(frame: Any) -> bool:
     """Whether ``frame`` runs inside an import, or inside the hook below (an exception there is lost too)."""
     while frame is not None:

@@ -104,13 +104,14 @@ def run(args: list[str] | None = None) -> None:
     """Run the command, turn every outcome into an exit code (``main.main`` calls it)."""
     argv = list(sys.argv[1:] if args is None else args)
     session = Session()
-    from ..errors import Terminated, raise_terminated, redeliver_lost_stops
+    from ..errors import Terminated, raise_interrupted, raise_terminated, redeliver_lost_stops
     # each command's module is imported when the command is looked up (lazy_group.py)
 
     _reset_io_state()
     redeliver_lost_stops()  # a Ctrl-C (or SIGTERM) that Python could not raise is sent again, never lost
 
     previous = _on_sigterm(raise_terminated)
+    previous_sigint = _on_sigint(raise_interrupted)
     try:
         code = cli.main(argv, prog_name="pointalign", standalone_mode=False, obj=session)
         if args is None:  # the console script's outcome is written: a Ctrl-C during the interpreter's exit
@@ -150,6 +151,8 @@ def run(args: list[str] | None = None) -> None:
         _on_sigterm(previous)
         if args is None:  # and after a failure's message, as after an outcome written
             _ignore_sigint()
+        else:  # a caller in the same process gets its handler back
+            _on_sigint(previous_sigint)
     _reset_io_state()  # a caller in the same process (a test, a notebook) starts from the defaults
     if code == 130 and args is None:
         _exit_now(code)
@@ -216,6 +219,19 @@ def _on_sigterm(handler):  # type: ignore[no-untyped-def]
     if handler is _NOT_INSTALLED or threading.current_thread() is not threading.main_thread():
         return _NOT_INSTALLED
     return signal.signal(signal.SIGTERM, signal.SIG_DFL if handler is None else handler)
+
+
+def _on_sigint(handler):  # type: ignore[no-untyped-def]
+    """Install ``handler`` for SIGINT in place of Python's own (only: a shell that ignores SIGINT, or a caller's
+    own handler, keeps it) and return the one it replaced."""
+    import signal
+    import threading
+
+    if handler is _NOT_INSTALLED or threading.current_thread() is not threading.main_thread():
+        return _NOT_INSTALLED
+    if handler is not signal.default_int_handler and signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        return _NOT_INSTALLED
+    return signal.signal(signal.SIGINT, handler)
 
 
 _NOT_INSTALLED = object()
