@@ -18,7 +18,7 @@ from ...errors import DegenerateError, InputError, NotConvergedError, Unverified
 from ...progress import report
 from ..options import DISTANCE_RANGE, AlignOptions, parse_viewpoint
 from ..verify import recording
-from ..verify.verification import AMBIGUOUS, CONFIDENT, Evidence, Verification, ransac_consensus, verify
+from ..verify.verification import AMBIGUOUS, CONFIDENT, Evidence, Verification, pose_not_fixed, ransac_consensus, verify
 from .early_refusal import SCREEN_POINTS, fixed_failure, screen_refutes
 from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback, same_pose
 from .low_overlap import Verified, choose_among, needs_rivals, rival_candidates
@@ -197,11 +197,11 @@ def register(
             transform, inlier_distance = refined.transform, refined.max_distance
             in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
             detail.update(chosen_pose=rank, match_inliers=int(robust.inliers.sum()), low_overlap_rivals=True)
-    # The symmetry's rivals: on a confident pose, and on one only a flat basin or a rival calls ambiguous (so the
-    # reason names the turned pose that ties, which holds where a noisy plane's curvature passes).
+    # The symmetry's rivals: on a confident pose, and on one only a flat basin, a rival or its core's stability
+    # refuses (so the reason names the turned pose that ties, which holds where a noisy plane's curvature passes).
     turnable = plan is not None and options.refinement.icp and source.shape[1] == 3 and not tied
     half_turns: list[tuple[str, Transform]] | None = [] if recording.active() else None
-    if turnable and verification.verdict in (CONFIDENT, AMBIGUOUS):
+    if turnable and (verification.verdict in (CONFIDENT, AMBIGUOUS) or pose_not_fixed(verification)):
         verification = _symmetry(
             source, transform, target_tree, inlier_distance, grids, plan, options, verification, half_turns
         )

@@ -28,6 +28,15 @@ from ...core.verification_signals import (
 )
 
 CONFIDENT, AMBIGUOUS, UNSUPPORTED = "confident", "ambiguous", "unsupported"
+# The signals that say the shape does not fix the pose. Core stability alone is "unsupported" (surfaces that
+# cross), unless a half-turned rival ties (a corridor at half overlap: its slide): then "ambiguous".
+NOT_FIXED = frozenset({"unique_optimum", "basin_curvature", "core_stability"})
+
+
+def pose_not_fixed(checked: Verification) -> bool:
+    """Whether every signal ``checked`` fails says only that the shape may not fix the pose."""
+    failed = {name for name, s in checked.signals.items() if s.passed is False}
+    return bool(failed) and failed <= NOT_FIXED
 
 # The thresholds (docs/verification.md: why these values).
 MIN_OVERLAP = 0.10  # each cloud: share of its points within the inlier distance of the other
@@ -296,8 +305,8 @@ def verify(
     failed = [name for name, s in signals.items() if s.passed is False]
     if not failed:
         verdict = CONFIDENT
-    elif set(failed) <= {"unique_optimum", "basin_curvature"}:
-        verdict = AMBIGUOUS
+    elif set(failed) <= NOT_FIXED and set(failed) - {"core_stability"}:
+        verdict = AMBIGUOUS  # a shape that does not fix the pose (a plane, a corridor) slides: its core does too
     else:
         verdict = UNSUPPORTED
     reasons = tuple(signals[name].reason for name in failed)
@@ -428,5 +437,5 @@ def with_symmetry(checked: Verification, rival: Any) -> Verification:
         }
     if signal.passed is not False:
         return Verification(checked.verdict, signals, checked.reasons, checked.seconds, detail)
-    verdict = AMBIGUOUS if checked.verdict in (CONFIDENT, AMBIGUOUS) else checked.verdict
+    verdict = AMBIGUOUS if checked.verdict in (CONFIDENT, AMBIGUOUS) or pose_not_fixed(checked) else checked.verdict
     return Verification(verdict, signals, (*checked.reasons, signal.reason), checked.seconds, detail)
