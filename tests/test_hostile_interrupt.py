@@ -171,3 +171,29 @@ def test_ctrl_c_after_the_output_is_written_leaves_nothing(cli, tmp_path, monkey
     result = cli("align", SAMPLE_DATA / "control_points_3d.csv", "--residuals-out", out)
     assert result.code == 130, result.err
     assert not out.exists()
+
+
+def test_sigterm_in_code_an_import_runs_is_raised_after_a_bounded_wait(tmp_path):
+    """A script's top level run by an import (the whole program inside an import) is still stopped: the wait
+    for the import to end is bounded (errors._DEFER_S, 2 s)."""
+    (tmp_path / "busy_module.py").write_text(
+        "import os, signal, time\n"
+        "os.kill(os.getpid(), signal.SIGTERM)\n"
+        "end = time.monotonic() + 30\n"
+        "while time.monotonic() < end:\n"
+        "    sum(range(1000))\n"
+    )
+    script = (
+        "import signal, sys, time\n"
+        f"sys.path.insert(0, {str(tmp_path)!r})\n"
+        "from pointalign.errors import Terminated, raise_terminated\n"
+        "signal.signal(signal.SIGTERM, raise_terminated)\n"
+        "started = time.monotonic()\n"
+        "try:\n"
+        "    import busy_module\n"
+        "    print('lost')\n"
+        "except Terminated:\n"
+        "    print('stopped', time.monotonic() - started < 20)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.stdout.strip() == "stopped True", (done.stdout, done.stderr)

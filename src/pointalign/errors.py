@@ -88,7 +88,7 @@ def raise_terminated(signum: int, frame: Any) -> None:
     An exception raised into an import can be swallowed (numpy.random's compiled module did: a batch
     stopped during a row's first imports ran its rows on for minutes and exited 1), and it would leave a
     half-imported module behind: the signal is sent again a moment later, until the import is done."""
-    if _cannot_raise(frame):
+    if _deferred(frame):
         _send_again(signum)
         return
     redeliver_lost_stops()
@@ -99,11 +99,30 @@ def raise_interrupted(signum: int, frame: Any) -> None:
     """A SIGINT handler: KeyboardInterrupt, as Python's own, but not inside an import (a Ctrl-C in a compiled
     module's import came out as ImportError("Failed to import 'zlib.decompress'"), an internal error, exit 70):
     sent again a moment later, as ``raise_terminated`` does."""
-    if _cannot_raise(frame):
+    if _deferred(frame):
         _send_again(signum)
         return
     redeliver_lost_stops()
     raise KeyboardInterrupt
+
+
+_DEFER_S = 2.0  # at most this long: code run by an import (a script's top level) must still be stoppable
+_deferring_since: list[float] = []
+
+
+def _deferred(frame: Any) -> bool:
+    """Whether the stop waits for the import (or hook) under ``frame`` to end, for at most ``_DEFER_S``."""
+    import time
+
+    if not _cannot_raise(frame):
+        _deferring_since.clear()
+        return False
+    if not _deferring_since:
+        _deferring_since.append(time.monotonic())
+    if time.monotonic() - _deferring_since[0] < _DEFER_S:
+        return True
+    _deferring_since.clear()
+    return False
 
 
 def _cannot_raise(frame: Any) -> bool:
