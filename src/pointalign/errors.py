@@ -88,22 +88,22 @@ def raise_terminated(signum: int, frame: Any) -> None:
     An exception raised into an import can be swallowed (numpy.random's compiled module did: a batch
     stopped during a row's first imports ran its rows on for minutes and exited 1), and it would leave a
     half-imported module behind: the signal is sent again a moment later, until the import is done."""
-    if _deferred(frame):
-        _send_again(signum)
-        return
-    redeliver_lost_stops()
-    raise Terminated()
+    _stop(signum, frame, Terminated)
 
 
 def raise_interrupted(signum: int, frame: Any) -> None:
     """A SIGINT handler: KeyboardInterrupt, as Python's own, but not inside an import (a Ctrl-C in a compiled
     module's import came out as ImportError("Failed to import 'zlib.decompress'"), an internal error, exit 70):
     sent again a moment later, as ``raise_terminated`` does."""
+    _stop(signum, frame, KeyboardInterrupt)
+
+
+def _stop(signum: int, frame: Any, stop: type[BaseException]) -> None:
     if _deferred(frame):
         _send_again(signum)
         return
     redeliver_lost_stops()
-    raise KeyboardInterrupt
+    raise stop()
 
 
 _DEFER_S = 2.0  # at most this long: code run by an import (a script's top level) must still be stoppable

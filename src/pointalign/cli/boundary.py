@@ -189,10 +189,11 @@ def _exit_now(code: int) -> None:
 def _reset_io_state() -> None:
     """Standard input and the E57 options are per run (set by the command's options)."""
     from ..io import stdio
-    from ..io.writers.atomic import keep_created
 
     stdio.reset()
-    keep_created()  # the previous command's files are its own
+    atomic = sys.modules.get("pointalign.io.writers.atomic")  # not imported yet: nothing written, nothing to forget
+    if atomic is not None:
+        atomic.keep_created()  # the previous command's files are its own
     e57 = sys.modules.get("pointalign.io.clouds.e57")  # not imported yet: nothing to reset (and --help stays fast)
     if e57 is not None:
         e57.set_e57_options()
@@ -200,9 +201,9 @@ def _reset_io_state() -> None:
 
 def _remove_created() -> None:
     """A command stopped after it wrote its outputs (while it printed its summary) leaves none of them."""
-    from ..io.writers.atomic import remove_created
-
-    remove_created()
+    atomic = sys.modules.get("pointalign.io.writers.atomic")  # not imported: the command wrote nothing
+    if atomic is not None:
+        atomic.remove_created()
 
 
 def _ignore_sigint() -> None:
