@@ -12,7 +12,7 @@ import numpy as np
 from common import median_time
 
 import pointalign
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 
 # Arun et al. (1987) Table I: milliseconds on a VAX 11/780 for the SVD method, the quaternion method
 # (Faugeras & Hebert) and the iterative method, with the iterative method's number of iterations, as quoted in

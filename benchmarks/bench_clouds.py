@@ -16,7 +16,7 @@ import numpy as np
 from common import REPO, pointalign_command, process_time_and_peak, report
 
 sys.path.insert(0, str(REPO))
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from tests.test_realdata_clouds import BUNNY_PAIRS, _bunny_truth
 
 SCANS = REPO.parent / "shared" / "realdata" / "stanford_bunny_scans"

@@ -20,7 +20,7 @@ import numpy as np
 from common import REPO, report
 
 sys.path.insert(0, str(REPO / "src"))
-from pointalign.core.transform import Transform
+from pointalign.core.geometry.transform import Transform
 
 
 def _cpu(function):  # type: ignore[no-untyped-def]
@@ -32,7 +32,7 @@ def _cpu(function):  # type: ignore[no-untyped-def]
 def measure(count: int, repeat: int) -> list[tuple[str, str]]:
     from bench_scale import NUDGE, densified_pair, error
 
-    from pointalign.core.nearest import NearestTree
+    from pointalign.core.registration.nearest import NearestTree
     from pointalign.io.clouds.formats import read_cloud
     from pointalign.pipeline.clouds import fine_target as fine_module
     from pointalign.pipeline.clouds.refine import coarse_icp, fine_icp, icp_plan, planned_fine_target

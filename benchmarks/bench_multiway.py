@@ -24,7 +24,7 @@ from common import REPO, pointalign_command, report
 
 sys.path.insert(0, str(REPO / "src"))
 sys.path.insert(0, str(REPO))
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 
 SCANS = REPO.parent / "shared" / "realdata" / "stanford_bunny_scans"
 ORDER = ["bun000", "bun045", "bun090", "bun180", "bun270", "bun315", "chin", "ear_back", "top2", "top3"]

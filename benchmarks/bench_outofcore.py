@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from bench_scale import _JITTER, LIDAR, MOVE, error, measure
 
-from pointalign.core.transform import Transform
+from pointalign.core.geometry.transform import Transform
 
 SIZES = (10_000_000, 30_000_000, 100_000_000)
 _CHUNK = 5_000_000

@@ -23,7 +23,7 @@ from bench_clouds import open3d_pipeline
 from common import REPO, pointalign_command, report
 
 sys.path.insert(0, str(REPO))
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from pointalign.samples.scenes import scan_pair
 
 REALDATA = REPO.parent / "shared" / "realdata"

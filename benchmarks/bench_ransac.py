@@ -18,7 +18,7 @@ import time
 import numpy as np
 from common import pointalign_command, process_time_and_peak, report
 
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 
 
 def problem(outliers: float, seed: int, n: int = 10_000):

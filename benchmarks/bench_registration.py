@@ -125,7 +125,7 @@ def voxel_of(document: dict | None, target_points: np.ndarray) -> float:
 
 def measure(case: Case, peers: list[str], repeat: int) -> dict[str, Outcome]:
     """Each tool ``repeat`` times, taking turns; the outcome of the first run (pointalign is deterministic)."""
-    from pointalign.core.sampling import bounding_diagonal
+    from pointalign.core.geometry.sampling import bounding_diagonal
     from pointalign.io.clouds.formats import read_cloud
 
     target_points = read_cloud(str(case.target), "error").points

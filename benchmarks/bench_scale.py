@@ -27,7 +27,7 @@ import numpy as np
 from common import REPO, report
 
 sys.path.insert(0, str(REPO / "src"))
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 
 REALDATA = REPO.parent / "shared" / "realdata"
 LIDAR = REALDATA / "small_gicp"

@@ -34,7 +34,7 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 sys.path.insert(0, str(REPO))
 from bench_registration import Case, control_cases, real_cases
 
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 
 RIGHT_DEG, RIGHT_VOXELS = 2.0, 2.0
 WRONG_DEG, WRONG_VOXELS = 10.0, 5.0

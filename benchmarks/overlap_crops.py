@@ -95,8 +95,8 @@ def crops(pair: Pair, overlaps: tuple[float, ...], directions: int) -> list[nc.C
 
 def judge(code: int, document: dict | None, control: nc.Control) -> tuple[str, float | None, float | None]:
     """(solved | refused | wrong | error, rotation error in degrees, translation error over the crop's extent)."""
-    from pointalign.core.sampling import bounding_diagonal
-    from pointalign.core.transform import Transform, rotation_difference_deg
+    from pointalign.core.geometry.sampling import bounding_diagonal
+    from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 
     if code == 1:
         return "refused", None, None

@@ -12,7 +12,7 @@ import numpy as np
 from common import REPO
 
 sys.path.insert(0, str(REPO))
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from tests import negative_controls as nc
 from tests.test_realdata_clouds import BUNNY_PAIRS
 

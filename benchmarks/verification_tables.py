@@ -26,7 +26,7 @@ def _labelled(rows: list[dict]) -> tuple[list[dict], list[dict]]:
 
 def _backfill(rows: list[dict]) -> None:
     """Signals added after a recording was made, computed from its raw residuals (the same probes)."""
-    from pointalign.core.verification_signals import residual_spread
+    from pointalign.core.registration.verification_signals import residual_spread
 
     for row in rows:
         raw = row.get("raw") or {}

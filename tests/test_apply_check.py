@@ -6,7 +6,7 @@ import re
 import numpy as np
 import pytest
 
-from pointalign.core.transform import Transform
+from pointalign.core.geometry.transform import Transform
 from pointalign.io.clouds.cloud import Cloud
 from pointalign.io.clouds.formats import cloud_bytes, read_cloud
 from pointalign.io.transforms import format_matrix

@@ -61,7 +61,7 @@ def _edges_from(floor: str) -> list[tuple[str, str]]:
 
 def test_the_graph_is_read():
     # a probe that would pass on an empty graph proves nothing: these edges exist
-    assert "pointalign.core.nearest" in GRAPH["pointalign.core.spacing"]
+    assert "pointalign.core.registration.nearest" in GRAPH["pointalign.core.geometry.spacing"]
     assert "pointalign.pipeline.clouds.align_clouds" in GRAPH["pointalign.pipeline.align"]
     assert "pointalign.io.clouds.streaming_types" in GRAPH["pointalign.io.clouds.streaming_las"]
 

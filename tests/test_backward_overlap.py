@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pointalign.core.nearest import NearestTree, z_order
+from pointalign.core.registration.nearest import NearestTree, z_order
 from pointalign.pipeline.verify import backward_overlap
 from pointalign.pipeline.verify.backward_overlap import within
 

@@ -1,11 +1,11 @@
-"""core/bounded_median.py: the same float as np.median, whatever the values."""
+"""core/statistics/bounded_median.py: the same float as np.median, whatever the values."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pointalign.core.bounded_median import median_within
+from pointalign.core.statistics.bounded_median import median_within
 
 
 def _expected(values: np.ndarray, bound: float) -> float | None:
@@ -43,7 +43,7 @@ def test_few_or_no_values_within():
 
 
 def test_the_verifications_sharpness_is_residual_sharpness():
-    from pointalign.core.verification_signals import residual_sharpness
+    from pointalign.core.registration.verification_signals import residual_sharpness
 
     rng = np.random.default_rng(6)
     residuals = np.where(rng.random(2_000_000) < 0.1, np.inf, np.abs(rng.normal(0, 0.05, 2_000_000)))

@@ -1,12 +1,12 @@
-"""core.cells: the automatic voxel's cell counts are the cell counts of voxel_downsample, for every voxel."""
+"""core.geometry.cells: the automatic voxel's cell counts are the cell counts of voxel_downsample, for every voxel."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pointalign.core.cells import OccupiedCells
-from pointalign.core.sampling import voxel_downsample
+from pointalign.core.geometry.cells import OccupiedCells
+from pointalign.core.geometry.sampling import voxel_downsample
 from pointalign.pipeline.clouds.voxels import automatic_voxel
 
 

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pointalign import DegenerateError, InputError, estimate, fit
-from pointalign.core.transform import rotation_difference_deg
+from pointalign.core.geometry.transform import rotation_difference_deg
 from tests.conftest import random_rotation
 
 

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from pointalign.core.closed_form import estimate, fit
-from pointalign.core.constrained import axes, yaw_rotation
-from pointalign.core.icp import icp
-from pointalign.core.ransac import ransac
-from pointalign.core.transform import Transform
+from pointalign.core.estimators.closed_form import estimate, fit
+from pointalign.core.estimators.constrained import axes, yaw_rotation
+from pointalign.core.geometry.transform import Transform
+from pointalign.core.registration.icp import icp
+from pointalign.core.robust.ransac import ransac
 from pointalign.errors import DegenerateError, InputError
 from tests.conftest import random_rotation, write_pairs
 
@@ -150,7 +150,7 @@ def test_ransac_finds_the_inliers_with_two_point_samples(model, up, rng):
 def test_icp_keeps_the_constraint(model, method, rng):
     if model == "yaw-similarity" and method == "plane":
         pytest.skip("point-to-plane has no scale: icp_method_for picks point")
-    from pointalign.core.features import estimate_normals
+    from pointalign.core.registration.features import estimate_normals
 
     g = np.linspace(-1, 1, 25)
     gx, gy = np.meshgrid(g, g)

@@ -1,4 +1,5 @@
-"""core_stability (core/verification_signals.py): of the pairs that lie on each other, the basin curvature of those
+"""core_stability (core/registration/verification_signals.py): of the pairs that lie on each other, the basin
+curvature of those
 whose normals agree over that of all of them.
 
 At a right pose the close pairs are one surface seen twice, their normals agree everywhere and the ratio is near 1;
@@ -8,10 +9,10 @@ the 0.72 threshold."""
 
 import numpy as np
 
-from pointalign.core.nearest import NearestTree
-from pointalign.core.spacing import median_spacing
-from pointalign.core.transform import Transform
-from pointalign.core.verification_signals import basin_curvature, core_stability
+from pointalign.core.geometry.spacing import median_spacing
+from pointalign.core.geometry.transform import Transform
+from pointalign.core.registration.nearest import NearestTree
+from pointalign.core.registration.verification_signals import basin_curvature, core_stability
 from pointalign.pipeline.verify.verification import MIN_CORE_STABILITY, verify
 
 

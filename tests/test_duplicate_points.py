@@ -9,8 +9,8 @@ import json
 import numpy as np
 import pytest
 
-from pointalign.core.spacing import median_spacing
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.spacing import median_spacing
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from pointalign.errors import PointAlignError
 from pointalign.io.clouds.cloud import Cloud
 from pointalign.io.clouds.formats import cloud_bytes, read_cloud
@@ -164,7 +164,7 @@ def test_real_pairs_register_the_same_duplicated_jittered_and_quantised(cli, tmp
 @needs_realdata()
 def test_every_other_point_of_the_lidar_pair_registers(cli, tmp_path):
     """Issue #22: every other point of the small_gicp LiDAR pair was refused at its right pose by residual_spread
-    (0.533 against 0.52); the inlier distance now follows the gap between the rings (core.spacing.
+    (0.533 against 0.52); the inlier distance now follows the gap between the rings (core.geometry.spacing.
     residual_spacing; more strides in tests/test_ring_lidar.py)."""
     from pointalign.io.transforms import read_transform
 

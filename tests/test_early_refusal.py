@@ -86,7 +86,7 @@ def test_the_pose_asked_for_is_still_refined(cli, tmp_path, fine_icp_calls) -> N
 @pytest.fixture
 def searches(monkeypatch):  # type: ignore[no-untyped-def]
     """Every RANSAC search of the run: (how it stopped, samples drawn, its budget)."""
-    from pointalign.core import ransac
+    from pointalign.core.robust import ransac
 
     seen: list[tuple[str, int, int]] = []
     original = ransac._Search.search
@@ -122,7 +122,8 @@ def screens(monkeypatch):  # type: ignore[no-untyped-def]
 def test_a_negative_is_refused_with_the_search_stopped_early(cli, tmp_path, searches, screens) -> None:  # type: ignore[no-untyped-def]
     """A Velodyne scan against PCL's office keypoints (no common scene): the mutual matches (88) cannot hold a
     consensus chance does not explain, so both of their searches stop after some 8000 of their 10M and 1M samples
-    (core/ransac.py, ``hopeless``), and the fallback pose the screen refutes gets no full fine ICP. Still exit 1."""
+    (core/robust/ransac.py, ``hopeless``), and the fallback pose the screen refutes gets no full fine ICP.
+    Still exit 1."""
     source, target = next(c for c in nc.different_scenes() if c.name == "scenes_lidar_vs_office").write(tmp_path)
     run = cli("align", source, target)
     assert run.code == 1, run.err

@@ -4,9 +4,9 @@ points past the edge of a partial overlap do not pull the pose."""
 import numpy as np
 import pytest
 
-from pointalign.core.icp import icp
-from pointalign.core.nearest import NearestTree
-from pointalign.core.transform import Transform
+from pointalign.core.geometry.transform import Transform
+from pointalign.core.registration.icp import icp
+from pointalign.core.registration.nearest import NearestTree
 from pointalign.pipeline.many_scans.edge_icp import _LazyNormals, edge_icp
 
 

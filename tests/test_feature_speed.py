@@ -7,11 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pointalign.core import features
-from pointalign.core.features import descriptor_matches
-from pointalign.core.nearest import NearestTree
-from pointalign.core.sampling import bounding_diagonal
-from pointalign.core.spacing import DISTINCT, median_spacing
+from pointalign.core.geometry.sampling import bounding_diagonal
+from pointalign.core.geometry.spacing import DISTINCT, median_spacing
+from pointalign.core.registration import features
+from pointalign.core.registration.features import descriptor_matches
+from pointalign.core.registration.nearest import NearestTree
 
 
 def _tree_matches(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

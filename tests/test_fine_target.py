@@ -6,10 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from pointalign.core.nearest import NearestTree
-from pointalign.core.sampling import voxel_downsample
-from pointalign.core.spacing import median_spacing
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.sampling import voxel_downsample
+from pointalign.core.geometry.spacing import median_spacing
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
+from pointalign.core.registration.nearest import NearestTree
 from pointalign.io.clouds.cloud import Cloud
 from pointalign.io.clouds.formats import cloud_bytes, read_cloud
 from pointalign.pipeline.clouds import fine_target as fine_module

@@ -8,7 +8,7 @@ import itertools
 
 import numpy as np
 
-from pointalign.core.features import BINS, _bin, estimate_normals, fpfh, narrower, neighbourhoods
+from pointalign.core.registration.features import BINS, _bin, estimate_normals, fpfh, narrower, neighbourhoods
 
 
 def _pair_features_rows(p1, n1, p2, n2):  # type: ignore[no-untyped-def]

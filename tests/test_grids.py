@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pointalign.core import sampling
-from pointalign.core.features import estimate_normals, fpfh
+from pointalign.core.geometry import sampling
+from pointalign.core.registration.features import estimate_normals, fpfh
 from pointalign.pipeline.clouds.voxels import Grids
 
 

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from pointalign.core.helmert import ARCSEC, parameters, rotation_angles
-from pointalign.core.transform import Transform
+from pointalign.core.estimators.helmert import ARCSEC, parameters, rotation_angles
+from pointalign.core.geometry.transform import Transform
 from pointalign.io.transforms import read_transform
 from pointalign.io.writers.geodetic import _rotation_xyz
 from tests.conftest import random_rotation, write_pairs

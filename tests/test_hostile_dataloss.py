@@ -172,7 +172,7 @@ def test_ctrl_c_inside_a_native_import_is_an_interruption_not_a_bug(cli, tmp_pat
 def _batch_folder(folder, fast: int = 1, slow: int = 1):
     """A manifest of ``fast`` rows that finish at once and ``slow`` rows that run for minutes (RANSAC on
     pairs without consensus, to 1e8 iterations), in that order. 20 000 pairs: among 200 the search rules out a
-    consensus chance cannot explain after some 10^6 samples and stops (core/ransac.py); among 20 000 that takes
+    consensus chance cannot explain after some 10^6 samples and stops (core/robust/ransac.py); among 20 000 that takes
     some 10^12, beyond the budget."""
     rng = np.random.default_rng(0)
     pairs = rng.normal(size=(20_000, 6))
@@ -488,7 +488,7 @@ def test_a_big_csv_under_an_address_space_limit_is_refused_with_what_it_needs(tm
 
 
 def test_a_memory_error_is_exit_2_naming_the_way_out(cli, tmp_path, monkeypatch):
-    from pointalign.core.transform import Transform
+    from pointalign.core.geometry.transform import Transform
 
     def out_of_memory(self, points):
         raise MemoryError()

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pointalign.core.transform import Transform
+from pointalign.core.geometry.transform import Transform
 from pointalign.io.clouds.formats import read_cloud
 
 UTM = np.array([512345.678, 4101234.567, 123.456])

@@ -13,7 +13,7 @@ sys.meta_path.insert(0, Block())
 import numpy as np
 import pointalign.core as core
 T = core.fit(np.eye(3), np.eye(3) + 1.0)
-r = __import__("pointalign.core.ransac", fromlist=["ransac"])
+r = __import__("pointalign.core.robust.ransac", fromlist=["ransac"])
 print("ok", bool(np.allclose(T.translation, 1.0)))
 """
 

@@ -18,10 +18,10 @@ LAZY = (
     "pointalign.cli.demo_command",
     "pointalign.cli.info_command",
     "pointalign.cli.register_command",
-    "pointalign.core.correspondence_graph",  # the graph fallback, when every RANSAC pose is refuted
-    "pointalign.core.phase",
-    "pointalign.core.snooping",  # survey fits of matched pairs
-    "pointalign.core.uncertainty",
+    "pointalign.core.robust.correspondence_graph",  # the graph fallback, when every RANSAC pose is refuted
+    "pointalign.core.registration.phase",
+    "pointalign.core.robust.snooping",  # survey fits of matched pairs
+    "pointalign.core.estimators.uncertainty",
     "pointalign.io.pairs.correspondences",  # a file of pairs
     "pointalign.io.clouds.e57",  # an E57 input, or --e57-pose / --e57-scan given
     "pointalign.io.writers.residuals",  # --residuals-out
@@ -40,7 +40,7 @@ def test_align_of_two_clouds_imports_none_of_the_lazy_modules() -> None:
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["pairing"] == "features"
     assert "pointalign.pipeline.clouds.registration" in modules  # the probe works
-    assert "pointalign.core.features" in modules
+    assert "pointalign.core.registration.features" in modules
     assert sorted(m for m in LAZY if m in modules) == []
     assert blas == "1,PASSIVE,0"  # said before numpy and pykdtree loaded (cli/thread_pools.py)
     given = {"OPENBLAS_NUM_THREADS": "2", "OMP_WAIT_POLICY": "ACTIVE", "NUMPY_MADVISE_HUGEPAGE": "1"}

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import pointalign.pipeline.pairs.worst_points as worst_points
-from pointalign.core.closed_form import fit
-from pointalign.core.uncertainty import adjust
+from pointalign.core.estimators.closed_form import fit
+from pointalign.core.estimators.uncertainty import adjust
 from pointalign.pipeline.pairs.survey import point_table
 
 

@@ -36,9 +36,9 @@ def test_library_and_cli_share_every_default():
         assert cli_defaults[name] == options[name], name
     import inspect
 
-    import pointalign.core.ransac  # the module itself: nothing above needs it loaded
+    import pointalign.core.robust.ransac  # the module itself: nothing above needs it loaded
 
-    core = inspect.signature(pointalign.core.ransac.ransac).parameters
+    core = inspect.signature(pointalign.core.robust.ransac.ransac).parameters
     assert core["max_iterations"].default == options["max_iterations"] == cli_defaults["max_iterations"]
     assert core["confidence"].default == options["confidence"]
 
@@ -96,7 +96,7 @@ def test_align_with_open3d_clouds_registers_them_as_clouds(rng):
     b = truth.apply(a[::-1])  # reversed rows: the same count, no row in common
     result = pointalign.align(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(a)), trimesh_cloud(b))
     assert result.pairing == "features" and result.pairing_rule == "cloud_format"
-    from pointalign.core.transform import rotation_difference_deg
+    from pointalign.core.geometry.transform import rotation_difference_deg
 
     assert rotation_difference_deg(result.transform, truth) < 0.01
 
@@ -144,7 +144,7 @@ def test_every_failure_is_a_pointalign_error(rng, tmp_path):
 
 
 def test_unexpected_failures_arrive_as_internal_errors(monkeypatch, rng):
-    import pointalign.core.closed_form as closed_form
+    import pointalign.core.estimators.closed_form as closed_form
 
     def boom(*args, **kwargs):
         raise RuntimeError("synthetic bug")

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from pointalign.core.transform import Transform
+from pointalign.core.geometry.transform import Transform
 from pointalign.pipeline.clouds.low_overlap import SHARPER, Verified, choose_among, needs_rivals
 from pointalign.pipeline.verify.verification import AMBIGUOUS, CONFIDENT, UNSUPPORTED, Signal, Verification
 

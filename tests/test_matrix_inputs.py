@@ -38,8 +38,8 @@ def _published(rng, digits: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_published_ground_truth_rounded_to_1e5_is_accepted_and_projected(cli, tmp_path, rng):
-    from pointalign.core.orthonormal import orthonormality_deviation
-    from pointalign.core.transform import Transform, rotation_difference_deg
+    from pointalign.core.geometry.orthonormal import orthonormality_deviation
+    from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 
     printed, exact = _published(rng, 5)
     _, deviation = orthonormality_deviation(printed[:3, :3])

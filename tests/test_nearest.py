@@ -1,4 +1,4 @@
-"""The clouds path's k-d tree (core.nearest): exact answers, scipy's conventions, no scipy imported by
+"""The clouds path's k-d tree (core.registration.nearest): exact answers, scipy's conventions, no scipy imported by
 ``align`` of two clouds, the same bytes whatever the thread count."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from pointalign.core.features import estimate_normals, fpfh, narrower, neighbourhoods
-from pointalign.core.nearest import NearestTree, nearest_distances
+from pointalign.core.registration.features import estimate_normals, fpfh, narrower, neighbourhoods
+from pointalign.core.registration.nearest import NearestTree, nearest_distances
 
 from .import_probe import probe
 from .import_probe import sample_scans as _scans
@@ -148,7 +148,7 @@ def test_z_ordered_trees_and_queries_give_the_callers_indices(d: int) -> None:
 @pytest.mark.parametrize(("n", "d"), [(40_000, 3), (70_001, 2), (5_000, 3)])
 def test_z_order_is_morton_order_then_index(n: int, d: int) -> None:
     """z_order against a plain Morton code (each coordinate's bits interleaved one by one), across its chunks."""
-    from pointalign.core.nearest import z_order
+    from pointalign.core.registration.nearest import z_order
 
     rng = np.random.default_rng(n)
     points = np.round(rng.normal(size=(n, d)) * [40.0, 3.0, 0.5][:d], 3)  # repeated values too

@@ -11,7 +11,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import pointalign
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from pointalign.io.clouds.formats import read_cloud
 
 from .conftest import REALDATA, SAMPLE_DATA, needs_realdata

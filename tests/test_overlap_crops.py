@@ -10,8 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from pointalign.core.sampling import bounding_diagonal
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.sampling import bounding_diagonal
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from tests.conftest import REPO, needs_realdata
 
 pytestmark = [needs_realdata(), pytest.mark.realdata]

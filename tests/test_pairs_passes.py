@@ -1,5 +1,6 @@
 """The one-pass kernels of the pairs path give the same bits as the whole-array numpy expressions they replace
-(core.passes, core.order_statistics, the worst pairs' pool), and the one-pass ``.npy`` reader the same pairs,
+(core.statistics.passes, core.statistics.order_statistics, the worst pairs' pool), and the one-pass ``.npy``
+reader the same pairs,
 hash and result document as the general reader."""
 
 from __future__ import annotations
@@ -13,13 +14,13 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from pointalign.core import order_statistics, passes
-from pointalign.core.closed_form import estimate
-from pointalign.core.leverage import reach
-from pointalign.core.metrics import residual_stats
-from pointalign.core.moments import ones, weighted_moments
-from pointalign.core.transform import Transform
-from pointalign.core.uncertainty import adjust
+from pointalign.core.estimators.closed_form import estimate
+from pointalign.core.estimators.leverage import reach
+from pointalign.core.estimators.uncertainty import adjust
+from pointalign.core.geometry.moments import ones, weighted_moments
+from pointalign.core.geometry.transform import Transform
+from pointalign.core.statistics import order_statistics, passes
+from pointalign.core.statistics.metrics import residual_stats
 from pointalign.io.pairs.correspondences import read_pairs
 from pointalign.io.pairs.npy_blocks import read_npy_pairs
 from pointalign.pipeline.pairs import worst_points

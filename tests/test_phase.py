@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from pointalign.core.phase import correlation_surface, pulses, rasterise, spectrum, tukey_window
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
+from pointalign.core.registration.phase import correlation_surface, pulses, rasterise, spectrum, tukey_window
 from pointalign.samples.scenes import floor_plan, laser_scan, moved_image, sample_image, scan_pair
 from tests.conftest import REALDATA, needs_realdata
 

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 
-from pointalign.core.transform import Transform
+from pointalign.core.geometry.transform import Transform
 from pointalign.io.clouds.formats import read_cloud
 
 from .conftest import SAMPLE_DATA, random_rotation

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from pointalign import NoConsensusError, ransac
-from pointalign.core.ransac import chance_inlier_probability, is_significant, samples_needed
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
+from pointalign.core.robust.ransac import chance_inlier_probability, is_significant, samples_needed
 from tests.conftest import random_rotation, run_process, write_pairs
 
 
@@ -70,7 +70,7 @@ def test_noise_the_budget_cannot_make_significant_stops_early():
     """100 pairs of noise: a consensus of the fewest inliers the a-contrario test accepts (about 4 here) would have
     been sampled with the search's confidence after some 10^5 samples; the search stops there with
     NoConsensusError, not after the budget's 2M samples, and says why."""
-    from pointalign.core.ransac import smallest_significant
+    from pointalign.core.robust.ransac import smallest_significant
 
     rng = np.random.default_rng(5)
     x, y = rng.uniform(-1, 1, (100, 3)), rng.uniform(-1, 1, (100, 3))
@@ -83,7 +83,7 @@ def test_noise_the_budget_cannot_make_significant_stops_early():
 
 
 def test_smallest_significant_is_the_threshold_of_the_test():
-    from pointalign.core.ransac import smallest_significant
+    from pointalign.core.robust.ransac import smallest_significant
 
     least = smallest_significant(400, 3, 1000, 0.01)
     assert least is not None

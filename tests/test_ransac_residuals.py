@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pointalign.core import minimal
+from pointalign.core.estimators import minimal
 
 
 def _einsum(rotations, translations, scales, x, y):  # type: ignore[no-untyped-def]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pointalign import DegenerateError, fit, ransac, read_transform
-from pointalign.core.transform import Transform
+from pointalign.core.geometry.transform import Transform
 from tests.conftest import REALDATA, needs_realdata
 
 pytestmark = [needs_realdata(), pytest.mark.realdata]

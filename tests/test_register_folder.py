@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import pointalign
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 
 from .conftest import SAMPLE_DATA
 

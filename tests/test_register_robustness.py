@@ -11,7 +11,7 @@ import json
 import numpy as np
 import pytest
 
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from pointalign.io.clouds.cloud import Cloud
 from pointalign.io.clouds.formats import cloud_bytes
 

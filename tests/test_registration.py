@@ -6,11 +6,11 @@ import json
 import numpy as np
 import pytest
 
-from pointalign.core.features import estimate_normals, fpfh
-from pointalign.core.icp import icp
-from pointalign.core.nearest import nearest_distances
-from pointalign.core.sampling import voxel_downsample
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.sampling import voxel_downsample
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
+from pointalign.core.registration.features import estimate_normals, fpfh
+from pointalign.core.registration.icp import icp
+from pointalign.core.registration.nearest import nearest_distances
 from pointalign.io.clouds.cloud import Cloud
 from pointalign.io.clouds.formats import cloud_bytes, read_cloud
 from pointalign.io.transforms import format_matrix
@@ -57,7 +57,7 @@ def test_fpfh_agrees_with_open3d(rng):
 def test_nearest_distances_are_exact_near_and_far(rng):
     from scipy.spatial.distance import cdist
 
-    from pointalign.core.nearest import NearestTree
+    from pointalign.core.registration.nearest import NearestTree
 
     surface, _ = _surface(rng, 3000)
     queries = np.vstack([surface[:200] + rng.normal(0, 1e-3, (200, 3)), rng.uniform(-2, 2, (300, 3))])
@@ -68,7 +68,7 @@ def test_nearest_distances_are_exact_near_and_far(rng):
 
 
 def test_features_in_blocks_are_the_same_bytes(rng, monkeypatch):
-    from pointalign.core import features
+    from pointalign.core.registration import features
 
     points, _ = _surface(rng, 3000)
     normals = estimate_normals(points, 0.02, 30)

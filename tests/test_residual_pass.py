@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pointalign.core.nearest import NearestTree, nearest_distances, z_order
-from pointalign.core.transform import Transform
+from pointalign.core.geometry.transform import Transform
+from pointalign.core.registration.nearest import NearestTree, nearest_distances, z_order
 from pointalign.io.clouds.formats import _plainly_finite
 from pointalign.pipeline.clouds import residual_pass
 from pointalign.pipeline.clouds.residual_pass import MovedSource

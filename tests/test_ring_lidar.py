@@ -1,5 +1,5 @@
 """Decimated ring LiDAR (issue #22): a right pose's residuals follow the gap between the rings, not the spacing
-along one; the inlier distance and the spread's bound follow it (core.spacing.residual_spacing), so every
+along one; the inlier distance and the spread's bound follow it (core.geometry.spacing.residual_spacing), so every
 other point of a Velodyne pair is solved, not refused, and even samplings keep their median spacing."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import json
 import numpy as np
 import pytest
 
-from pointalign.core.spacing import across_spacing, median_spacing, residual_spacing
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.spacing import across_spacing, median_spacing, residual_spacing
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from pointalign.io.clouds.cloud import Cloud
 from pointalign.io.clouds.formats import cloud_bytes, read_cloud
 from pointalign.io.transforms import read_transform

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pointalign.core.snooping import critical_value, noncentrality, snoop
+from pointalign.core.robust.snooping import critical_value, noncentrality, snoop
 from tests.conftest import SAMPLE_DATA, write_pairs
 
 ALPHA0 = 0.001

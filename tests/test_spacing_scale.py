@@ -9,8 +9,8 @@ import json
 import numpy as np
 import pytest
 
-from pointalign.core.nearest import NearestTree
-from pointalign.core.spacing import residual_spacing
+from pointalign.core.geometry.spacing import residual_spacing
+from pointalign.core.registration.nearest import NearestTree
 from pointalign.pipeline.clouds.voxels import MOST_CELLS, TARGET_CELLS, automatic_voxel
 
 
@@ -85,7 +85,7 @@ def test_a_synthetic_airborne_tile_is_solved_with_the_automatic_voxel(cli, tmp_p
     """Two strips of a 500 m tile at about 1 m (tests/airborne_tile.py, synthetic), UTM-like coordinates: the cell
     count alone chose 11.3 m and the last ICP distance 5.7 m (0.095 degrees off); bounded by the relief, the voxel
     is 6.6 m and the pose within 0.05 degrees."""
-    from pointalign.core.transform import Transform, rotation_difference_deg
+    from pointalign.core.geometry.transform import Transform, rotation_difference_deg
     from tests.airborne_tile import write
 
     source, target, truth = write(tmp_path)

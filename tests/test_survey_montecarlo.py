@@ -1,5 +1,6 @@
 """Monte Carlo of the surveyor's stochastic model: a GNSS-like network whose vertical is three times noisier than
-its horizontal. With per-axis sigmas (core.whitened, as the pipeline fits a file with sigma_h/sigma_v columns)
+its horizontal. With per-axis sigmas (core.estimators.whitened, as the pipeline fits a file with
+sigma_h/sigma_v columns)
 sigma0^2 averages 1 and the reported std of tilt and height match the spread of the estimates; with one sigma per
 point (the one-sigma model) the same data fail the global test and the std are optimistic."""
 
@@ -9,9 +10,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pointalign.core.closed_form import estimate
-from pointalign.core.uncertainty import adjust, global_test
-from pointalign.core.whitened import adjust_blocks, fit_generalised, weight_blocks
+from pointalign.core.estimators.closed_form import estimate
+from pointalign.core.estimators.uncertainty import adjust, global_test
+from pointalign.core.estimators.whitened import adjust_blocks, fit_generalised, weight_blocks
 
 pytestmark = pytest.mark.long  # 500 adjustments: about 2 s of CPU, more on a busy machine
 

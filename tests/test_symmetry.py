@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from pointalign.pipeline.verify.symmetry import half_turn, turn_axes
 
 from .negative_controls import SYMMETRIC, symmetric_scene

@@ -1,4 +1,4 @@
-"""core.tracked_nearest: queries that move a little between calls get exactly the tree's answers (distances
+"""core.registration.tracked_nearest: queries that move a little between calls get exactly the tree's answers (distances
 to the last bit, indices, "none within the bound"), whatever the moves, ties and bounds."""
 
 from __future__ import annotations
@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pointalign.core.nearest import NearestTree
-from pointalign.core.tracked_nearest import TrackedNearest
+from pointalign.core.registration.nearest import NearestTree
+from pointalign.core.registration.tracked_nearest import TrackedNearest
 
 
 def _walk(points: np.ndarray, queries: np.ndarray, steps: list[tuple[float, float]], seed: int) -> int:

@@ -127,7 +127,7 @@ def test_every_realdata_trajectory_pair_is_evos(cli):
 
 
 def test_default_pairs_are_evos_pairs_exactly():
-    from pointalign.core.association import associate_by_time
+    from pointalign.core.trajectories.association import associate_by_time
 
     gt = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
     est = np.array([1.0, 2.004, 2.009, 4.0])

@@ -267,7 +267,7 @@ def test_written_estimate_reads_back_in_evo(cli, tmp_path, fmt):
 
 
 def test_association_is_evos_on_unsorted_stamps():
-    from pointalign.core.association import associate_by_time
+    from pointalign.core.trajectories.association import associate_by_time
 
     rng = np.random.default_rng(3)
     gt = np.arange(200) * 0.05
@@ -281,7 +281,7 @@ def test_association_is_evos_on_unsorted_stamps():
 
 def test_one_to_one_where_evo_pairs_twice():
     """--association one-to-one: where evo gives one ground-truth pose to two estimate poses, keep the nearer."""
-    from pointalign.core.association import associate_by_time
+    from pointalign.core.trajectories.association import associate_by_time
 
     gt = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
     est = np.array([1.0, 2.004, 2.009, 4.0])  # 2.004 and 2.009 both nearest to 2.0
@@ -305,7 +305,7 @@ def test_one_to_one_where_evo_pairs_twice():
 def test_association_is_evos_minus_its_duplicates(n_gt, n_est, rate, jitter, offset, max_diff, seed, shuffle):
     """Random stamp sets: by default the pairs are evo's exactly; one-to-one, a pose evo uses twice is kept once
     (the nearer)."""
-    from pointalign.core.association import associate_by_time
+    from pointalign.core.trajectories.association import associate_by_time
 
     rng = np.random.default_rng(seed)
     gt = 100.0 + np.sort(rng.uniform(0, n_gt / rate, n_gt))

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from tests.conftest import random_rotation
 
 

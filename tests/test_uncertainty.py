@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pointalign.core.closed_form import fit
-from pointalign.core.constrained import yaw_rotation
-from pointalign.core.transform import Transform
-from pointalign.core.uncertainty import adjust, global_test, point_covariance
+from pointalign.core.estimators.closed_form import fit
+from pointalign.core.estimators.constrained import yaw_rotation
+from pointalign.core.estimators.uncertainty import adjust, global_test, point_covariance
+from pointalign.core.geometry.transform import Transform
 from tests.conftest import write_pairs
 
 REPLICAS = 2000

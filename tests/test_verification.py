@@ -5,13 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from pointalign.core.metrics import residual_stats
-from pointalign.core.verification_signals import (
+from pointalign.core.registration.verification_signals import (
     basin_curvature,
     log10_false_alarms,
     normal_agreement,
     residual_sharpness,
 )
+from pointalign.core.statistics.metrics import residual_stats
 from tests.conftest import SAMPLE_DATA
 
 A, B = SAMPLE_DATA / "scan_a.ply", SAMPLE_DATA / "scan_b.ply"
@@ -139,8 +139,8 @@ def test_viewpoint_options_are_checked(cli):
 def test_correspondence_graph_finds_a_small_consensus(rng):
     """60 right matches among 1000 (6 %): the graph's cliques give the pose; RANSAC's triples would need
     about 32,000 samples for the same confidence."""
-    from pointalign.core.correspondence_graph import graph_hypotheses
-    from pointalign.core.transform import Transform, rotation_difference_deg
+    from pointalign.core.geometry.transform import Transform, rotation_difference_deg
+    from pointalign.core.robust.correspondence_graph import graph_hypotheses
     from tests.conftest import random_rotation
 
     truth = Transform(random_rotation(rng, 3), rng.normal(size=3))

@@ -9,9 +9,9 @@ gives half that. Residuals spread evenly over the inlier distance (surfaces that
 import numpy as np
 import pytest
 
-from pointalign.core.nearest import NearestTree
-from pointalign.core.spacing import median_spacing
-from pointalign.core.transform import Transform
+from pointalign.core.geometry.spacing import median_spacing
+from pointalign.core.geometry.transform import Transform
+from pointalign.core.registration.nearest import NearestTree
 from pointalign.pipeline.verify.margins import pose_margin, signal_margins
 from pointalign.pipeline.verify.verification import verify
 

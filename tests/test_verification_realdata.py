@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from pointalign.core.transform import Transform, rotation_difference_deg
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from tests.conftest import REALDATA, needs_realdata
 
 pytestmark = [needs_realdata(), pytest.mark.realdata, pytest.mark.long]  # full registrations of real scans

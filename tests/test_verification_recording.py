@@ -6,7 +6,7 @@ import json
 import numpy as np
 
 import pointalign
-from pointalign.core.transform import rotation_difference_deg
+from pointalign.core.geometry.transform import rotation_difference_deg
 from pointalign.pipeline.verify.recording import active, recording
 from tests.conftest import SAMPLE_DATA
 

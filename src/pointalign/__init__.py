@@ -25,9 +25,9 @@ TYPE_CHECKING = False  # typing's flag without importing typing: the console scr
 
 _EXPORTS = {
     "fit": ("pointalign.library", "fit"),
-    "estimate": ("pointalign.core.closed_form", "estimate"),
+    "estimate": ("pointalign.core.estimators.closed_form", "estimate"),
     "ransac": ("pointalign.library", "ransac"),
-    "Transform": ("pointalign.core.transform", "Transform"),
+    "Transform": ("pointalign.core.geometry.transform", "Transform"),
     "align": ("pointalign.library", "align"),
     "AlignOptions": ("pointalign.pipeline.options", "AlignOptions"),
     "AlignResult": ("pointalign.pipeline.result", "AlignResult"),
@@ -79,8 +79,8 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from .core.closed_form import estimate
-    from .core.transform import Transform
+    from .core.estimators.closed_form import estimate
+    from .core.geometry.transform import Transform
     from .errors import (
         DegenerateError,
         InputError,
@@ -105,7 +105,7 @@ def __getattr__(name: str) -> object:
 
         module, attribute = _EXPORTS[name]
         return getattr(importlib.import_module(module), attribute)
-    if name in _SUBPACKAGES:  # pointalign.core.ransac without importing it first, as before the lazy names
+    if name in _SUBPACKAGES:  # pointalign.core.robust.ransac without importing it first, as before the lazy names
         import importlib
 
         return importlib.import_module(f"{__name__}.{name}")

@@ -20,12 +20,12 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import numpy as np
 
 from . import defaults
-from .core.moments import real_array
+from .core.geometry.moments import real_array
 from .errors import InputError, InternalError, PointAlignError, suggestion
 
 if TYPE_CHECKING:
-    from .core.ransac import RansacResult
-    from .core.transform import Transform
+    from .core.geometry.transform import Transform
+    from .core.robust.ransac import RansacResult
     from .io.clouds.cloud import Cloud
     from .pipeline.check import CheckResult
     from .pipeline.result import AlignResult
@@ -162,7 +162,7 @@ def as_points(value: Any, name: str) -> np.ndarray:
 
 def _distance(value: Any, what: str, target: np.ndarray) -> float:
     """A number, or a percentage of the target's bounding-box diagonal (``"1%"``), in data units."""
-    from .core.sampling import bounding_diagonal
+    from .core.geometry.sampling import bounding_diagonal
     from .pipeline.options import Distance
 
     parsed = Distance.parse(value, what)
@@ -180,7 +180,7 @@ def fit(
 ) -> Transform:
     """The closed-form transform (Arun 1987, Umeyama 1991; Horn 1987 with ``method="quaternion"``) that maps
     the matched points ``source`` onto ``target``: a :class:`pointalign.Transform`."""
-    from .core.closed_form import fit as closed_form_fit
+    from .core.estimators.closed_form import fit as closed_form_fit
 
     x, y = as_points(source, "source"), as_points(target, "target")
     return closed_form_fit(x, y, model=model, weights=weights, method=method, up=up)
@@ -201,7 +201,7 @@ def ransac(
 ) -> RansacResult:
     """Robust fit of matched points with outliers (a RansacResult: ``.transform``, ``.inliers``, ``.iterations``).
     ``threshold`` is the inlier distance: a number, or a percentage of the target's diagonal (``"1%"``)."""
-    from .core.ransac import ransac as core_ransac
+    from .core.robust.ransac import ransac as core_ransac
 
     x, y = as_points(source, "source"), as_points(target, "target")
     distance = _distance(threshold, "threshold", y)
@@ -280,7 +280,7 @@ def check(
 def apply(transform: Any, source: Any, inverse: bool = False) -> Cloud:
     """``source`` (a path or any cloud ``align`` takes) moved by ``transform`` (a Transform, a (d+1)x(d+1)
     matrix or a transform file): every attribute kept, normals rotated, as ``pointalign apply`` moves it."""
-    from .core.transform import Transform as TransformType
+    from .core.geometry.transform import Transform as TransformType
     from .io.transforms import read_transform
 
     if isinstance(transform, TransformType):
@@ -303,7 +303,7 @@ class Registered:
     every edge) and ``.to_dict()`` (the document ``pointalign register --json`` prints)."""
 
     def __init__(self, result: Any) -> None:
-        from .core.transform import Transform as TransformType
+        from .core.geometry.transform import Transform as TransformType
 
         self.result = result
         posed = [s for s in result.scans if s.index in result.poses]

@@ -41,7 +41,7 @@ def demo_command(session: Session, out_dir: str | None, overwrite: bool, quiet: 
     import numpy as np
     from rich.console import Console
 
-    from ..core.transform import rotation_difference_deg
+    from ..core.geometry.transform import rotation_difference_deg
     from ..io.transforms import format_matrix, read_transform
     from ..io.writers.atomic import check_outputs, write_outputs
     from ..pipeline.align import align

@@ -88,8 +88,8 @@ def _rigid_pose(value: Any, where: str, scan: str) -> Any:
     would start from must be a rotation and a translation, in finite numbers)."""
     import numpy as np
 
-    from ..core.orthonormal import ORTHONORMAL_TOLERANCE, nearest_similarity
-    from ..core.transform import Transform
+    from ..core.geometry.orthonormal import ORTHONORMAL_TOLERANCE, nearest_similarity
+    from ..core.geometry.transform import Transform
     from ..errors import InputError
 
     try:
@@ -128,7 +128,7 @@ def _summary(document: dict[str, Any]) -> None:
             continue
         import numpy as np
 
-        from ..core.transform import Transform
+        from ..core.geometry.transform import Transform
 
         t = Transform.from_matrix(np.array(pose))
         table.add_row(
@@ -229,7 +229,7 @@ def _summary(document: dict[str, Any]) -> None:
 def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
     """Register SCAN... (two or more clouds, or one .csv/.jsonl manifest) into one frame."""
     session.json, session.verbose, session.quiet = o["as_json"], o["verbose"], o["quiet"]
-    from ..core.sampling import bounding_diagonal
+    from ..core.geometry.sampling import bounding_diagonal
     from ..errors import InputError
     from ..io.clouds.formats import cloud_bytes
     from ..io.transforms import format_matrix

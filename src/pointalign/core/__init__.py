@@ -1,9 +1,10 @@
-"""The math layer: numpy and scipy only (and pykdtree, the k-d tree of core.nearest); no IO, no CLI, no open3d."""
+"""The math layer: numpy and scipy only (and pykdtree, the k-d tree of core.registration.nearest); no IO, no
+CLI, no open3d."""
 
-from .closed_form import MODELS, Estimate, estimate, fit
-from .conditioning import Conditioning
-from .metrics import ResidualStats, pair_residuals, residual_stats
-from .transform import Transform
+from .estimators.closed_form import MODELS, Estimate, estimate, fit
+from .estimators.conditioning import Conditioning
+from .geometry.transform import Transform
+from .statistics.metrics import ResidualStats, pair_residuals, residual_stats
 
 __all__ = [
     "MODELS",

@@ -7,8 +7,8 @@ import json
 
 import numpy as np
 
-from ..core.orthonormal import nearest_similarity
-from ..core.transform import Transform
+from ..core.geometry.orthonormal import nearest_similarity
+from ..core.geometry.transform import Transform
 from ..errors import InputError
 from .files import extension, read_bytes
 from .npy import load_npy

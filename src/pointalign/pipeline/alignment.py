@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from ..core.metrics import ResidualStats
-from ..core.transform import Transform
+from ..core.geometry.transform import Transform
+from ..core.statistics.metrics import ResidualStats
 from ..errors import InputError
 from .gates import Gate, GateLimits, evaluate_gates
 from .options import AlignOptions

@@ -9,10 +9,10 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ..core.metrics import ResidualStats, residual_stats
-from ..core.sampling import bounding_diagonal
-from ..core.spacing import median_spacing, residual_spacing
-from ..core.transform import Transform
+from ..core.geometry.sampling import bounding_diagonal
+from ..core.geometry.spacing import median_spacing, residual_spacing
+from ..core.geometry.transform import Transform
+from ..core.statistics.metrics import ResidualStats, residual_stats
 from ..errors import InputError
 from ..io.clouds.cloud import Cloud
 from ..io.clouds.formats import read_cloud
@@ -113,7 +113,7 @@ def check(
         read_done = time.perf_counter()
         diagonal = bounding_diagonal(dst.points)
 
-        from ..core.nearest import NearestTree, nearest_distances
+        from ..core.registration.nearest import NearestTree, nearest_distances
 
         tree = NearestTree(dst.points)  # one tree: the default inlier distance and the residuals
         distance = inlier_distance.resolve(diagonal) if inlier_distance else 3.0 * median_spacing(dst.points, tree=tree)
@@ -181,7 +181,7 @@ def _verification(
     """The registration's verification, on the given transform: does the data support it? Without an
     --inlier-distance it judges at the distance registration's last ICP level uses, max(3 spacings,
     half a voxel): on scans of uneven density (LiDAR rings) 3 median spacings is the densest part's noise."""
-    from ..core.nearest import nearest_distances
+    from ..core.registration.nearest import nearest_distances
     from ..io.clouds.viewpoints import pcd_viewpoint
     from .clouds.voxels import automatic_voxel
     from .options import parse_viewpoint

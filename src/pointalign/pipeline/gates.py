@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from ..core.metrics import ResidualStats
-from ..core.transform import Transform, rotation_difference_deg
+from ..core.geometry.transform import Transform, rotation_difference_deg
+from ..core.statistics.metrics import ResidualStats
 from .options import Distance
 
 

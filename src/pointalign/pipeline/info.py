@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.spacing import median_spacing
+from ..core.geometry.spacing import median_spacing
 from ..errors import InputError, NotPairsLayoutError
 from ..io.clouds.formats import read_cloud
 from ..io.files import extension

@@ -120,7 +120,7 @@ class FeatureOptions:
     voxel: Distance | float | str | None = None
     matching: str = defaults.MATCHING  # descriptor matches RANSAC searches: auto, mutual, ratio, nearest
     match_ratio: float = defaults.MATCH_RATIO  # Lowe's ratio for matching "ratio"
-    fpfh: str = defaults.FPFH  # descriptors: core.features (numpy) or Open3D's compute_fpfh_feature
+    fpfh: str = defaults.FPFH  # descriptors: core.registration.features (numpy) or Open3D's compute_fpfh_feature
 
     def __post_init__(self) -> None:
         _distances(self, "voxel")

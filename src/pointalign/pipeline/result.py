@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from ..core.conditioning import Conditioning
-from ..core.metrics import ResidualStats
-from ..core.transform import Transform
+from ..core.estimators.conditioning import Conditioning
+from ..core.geometry.transform import Transform
+from ..core.statistics.metrics import ResidualStats
 from ..io.files import InputInfo
 from ..version import __version__
 from .gates import Gate

@@ -99,7 +99,7 @@ def trajectory_report(document: dict[str, Any], result: Any, title: str) -> str:
         )
     )
     if result.rpe_pairs.shape[0]:
-        from ..core.trajectory_metrics import rpe_part_errors
+        from ..core.trajectories.trajectory_metrics import rpe_part_errors
 
         p, r = result.aligned_positions[second], result.aligned_rotations[second]
         errors = rpe_part_errors(ref.rotations[first], ref.positions[first], r, p, result.rpe_pairs)

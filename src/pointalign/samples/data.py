@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 
-from ..core.transform import Transform
+from ..core.geometry.transform import Transform
 
 SEED = 20261213
 FILES = (
@@ -92,7 +92,7 @@ def control_points_survey(rng: np.random.Generator) -> tuple[str, Transform]:
     """18 GNSS control points of a datum transformation (old geocentric frame -> new, a rigid Helmert: three
     shifts, three small rotations, no scale), ECEF metres, each with its own a-priori sigma (3-8 mm), and one
     blunder (a mistyped height: +0.12 m in Z on CP011)."""
-    from ..core.helmert import ARCSEC
+    from ..core.estimators.helmert import ARCSEC
 
     n = 18
     lat = 52.4 + rng.uniform(-0.15, 0.15, n)

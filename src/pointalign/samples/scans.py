@@ -8,7 +8,7 @@ import os
 
 import numpy as np
 
-from ..core.transform import Transform
+from ..core.geometry.transform import Transform
 from .data import SEED, _ply, _rotation, _scan, _surface
 
 SCAN_COUNT = 5

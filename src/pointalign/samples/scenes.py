@@ -7,8 +7,8 @@ import itertools
 
 import numpy as np
 
-from ..core.phase import rotation_2d
-from ..core.transform import Transform
+from ..core.geometry.transform import Transform
+from ..core.registration.phase import rotation_2d
 
 Segments = np.ndarray  # (S, 2, 2): wall segments, each from [0] to [1], metres
 

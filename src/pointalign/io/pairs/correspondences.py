@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...core.moments import WEIGHT_LIMIT
+from ...core.geometry.moments import WEIGHT_LIMIT
 from ...errors import InputError, NotPairsLayoutError
 from ..columns import NAN_POLICIES, find_named, finite_rows, lower_names, resolve_column
 from ..files import COORDINATE_LIMIT, InputInfo, check_magnitude, extension, read_bytes

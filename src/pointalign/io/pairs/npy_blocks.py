@@ -5,7 +5,7 @@ and copies each side into C order. Here the file is memory-mapped read-only and 
 that are hashed (SHA-256 of every byte, as read_bytes gives) and checked (finite, within COORDINATE_LIMIT: a
 block's minimum and maximum say both); the two sides are views of the mapped table, not copies (480 MB of
 fresh memory less at 10M pairs). Every sum whose order depends on the layout is taken in the C-ordered bits
-(core.moments' weighted sums; gemm and the column sums do not depend on it), so the document is the general
+(core.geometry.moments' weighted sums; gemm and the column sums do not depend on it), so the document is the general
 reader's. Anything else, or any doubt (a NaN, a value beyond the limit, a short file, an unreadable one),
 returns None and the general reader reads the file, so errors, ``--nan drop`` and every other layout behave
 exactly as before. As with ``np.load(mmap_mode="r")``, a file cut short by another process while the fit
@@ -64,7 +64,8 @@ def _read(handle: Any) -> tuple[np.ndarray, np.ndarray, str] | None:
     if size - offset < rows * columns * 8:
         return None
     # The file's pages, mapped read-only: hashed, checked and used where they lie (no copy of the table;
-    # each side is a strided view, whose sums core.moments and core.passes take in the C-ordered bits).
+    # each side is a strided view, whose sums core.geometry.moments and core.statistics.passes take in the
+    # C-ordered bits).
     memory = mmap.mmap(handle.fileno(), size, access=mmap.ACCESS_READ)
     whole = memoryview(memory)
     table = np.frombuffer(memory, dtype=_FLOAT64, count=rows * columns, offset=offset).reshape(rows, columns)

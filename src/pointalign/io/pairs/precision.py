@@ -2,7 +2,8 @@
 horizontal and vertical sigmas (``sigma_h [sigma_v]``) or a full covariance (``cov_xx cov_xy ...``).
 
 Like the one-sigma ``sigma`` column, they describe the target (control) coordinates of the pair: the source
-coordinates are held fixed in the adjustment (core.uncertainty). Every value is checked here, where the file's
+coordinates are held fixed in the adjustment (core.estimators.uncertainty). Every value is checked here, where
+the file's
 line and column are known: sigmas > 0 and finite, a covariance symmetric positive definite.
 """
 
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...core.constrained import axes
+from ...core.estimators.constrained import axes
 from ...errors import InputError
 from ..text_table import Table
 

@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 
-from ...core.helmert import ARCSEC, CONVENTIONS, parameters
-from ...core.transform import Transform
+from ...core.estimators.helmert import ARCSEC, CONVENTIONS, parameters
+from ...core.geometry.transform import Transform
 from ...errors import InputError
 
 PDAL_SUFFIX = ".pdal.json"

@@ -36,8 +36,8 @@ _STARTED = "started"
 # rest): a worker imports them once before its first row, so that a row's clock (--row-timeout) holds the
 # row's work, not the worker's imports.
 _ROW_MODULES = (
-    "pointalign.core.snooping",
-    "pointalign.core.uncertainty",
+    "pointalign.core.robust.snooping",
+    "pointalign.core.estimators.uncertainty",
     "pointalign.io.clouds.formats",
     "pointalign.io.pairs.correspondences",
     "pointalign.io.writers.residuals",

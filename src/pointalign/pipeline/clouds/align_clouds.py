@@ -9,10 +9,10 @@ from typing import Any
 
 import numpy as np
 
-from ...core.conditioning import Conditioning, measure, require_well_posed
-from ...core.metrics import residual_stats
-from ...core.moments import weighted_moments
-from ...core.sampling import bounding_diagonal
+from ...core.estimators.conditioning import Conditioning, measure, require_well_posed
+from ...core.geometry.moments import weighted_moments
+from ...core.geometry.sampling import bounding_diagonal
+from ...core.statistics.metrics import residual_stats
 from ...errors import InputError
 from ...io.clouds.cloud import Cloud
 from ...io.files import InputInfo
@@ -114,7 +114,7 @@ def refuse_other_units(source: np.ndarray, target: np.ndarray, diagonal: float, 
     size = bounding_diagonal(source)
     if not (size > 0 and diagonal > 0) or max(size / diagonal, diagonal / size) < OTHER_UNITS:
         return
-    from ...core.spacing import median_spacing
+    from ...core.geometry.spacing import median_spacing
 
     spacing = (median_spacing(source, sample=2000), median_spacing(target, sample=2000))
     if not (spacing[0] > 0 and spacing[1] > 0):

@@ -16,10 +16,10 @@ import math
 
 import numpy as np
 
-from ...core.conditioning import minimal_pairs
-from ...core.icp import IcpResult
-from ...core.ransac import RansacResult, ransac, samples_needed
-from ...core.transform import Transform
+from ...core.estimators.conditioning import minimal_pairs
+from ...core.geometry.transform import Transform
+from ...core.registration.icp import IcpResult
+from ...core.robust.ransac import RansacResult, ransac, samples_needed
 from ...errors import DegenerateError, NoConsensusError
 from ...progress import report
 from ..options import AlignOptions
@@ -99,7 +99,7 @@ def fits_more_at_start(
     than the chosen one as RANSAC left it: the two compared at the same stage, before either's ICP. Only such
     a rival is worth the coarse ICP that decides (on the real pairs the second consensus is a fringe of the
     first or a handful of matches chance barely fails to explain, and it never passes this)."""
-    from ...core.nearest import NearestTree
+    from ...core.registration.nearest import NearestTree
 
     tree = NearestTree(target_down)
     near = [np.count_nonzero(np.isfinite(tree.nearest(pose.apply(source_down), tau)[0])) for pose in (rival, chosen)]

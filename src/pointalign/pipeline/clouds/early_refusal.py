@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from ...core.verification_signals import log10_false_alarms
+from ...core.registration.verification_signals import log10_false_alarms
 from ..verify.verification import MAX_LOG10_FALSE_ALARMS, MAX_RIVAL
 
 

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...core.nearest import NearestTree
-from ...core.sampling import voxel_downsample
+from ...core.geometry.sampling import voxel_downsample
+from ...core.registration.nearest import NearestTree
 
 FINE_CELL = 1.0 / 6.0  # the fine grid's voxel, as a share of the final correspondence distance
 MIN_MERGED = 4.0  # the grid replaces the cloud only when its cells hold at least this many points on average

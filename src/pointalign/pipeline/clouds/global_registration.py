@@ -10,10 +10,10 @@ from typing import Any
 
 import numpy as np
 
-from ...core.features import descriptor_matches, fpfh, ratio_matches
-from ...core.icp import IcpResult
-from ...core.ransac import RansacResult
-from ...core.transform import Transform, rotation_difference_deg
+from ...core.geometry.transform import Transform, rotation_difference_deg
+from ...core.registration.features import descriptor_matches, fpfh, ratio_matches
+from ...core.registration.icp import IcpResult
+from ...core.robust.ransac import RansacResult
 from ...errors import DegenerateError, InputError, NoConsensusError
 from ...progress import report
 from ..options import AlignOptions
@@ -127,11 +127,11 @@ def _graph_hypotheses(
     tau: float,
     options: AlignOptions,
 ) -> list[tuple[str, int, RansacResult]]:
-    """Hypotheses of the correspondence graph (core/correspondence_graph.py) on the top-k descriptor
+    """Hypotheses of the correspondence graph (core/robust/correspondence_graph.py) on the top-k descriptor
     matches, in RANSAC's result type, so that the same coarse ICP and verification judge them all."""
     if options.estimation.model not in _GRAPH_MODELS:
         return []
-    from ...core.correspondence_graph import graph_hypotheses, top_k_candidates  # the fallback's: rarely needed
+    from ...core.robust.correspondence_graph import graph_hypotheses, top_k_candidates  # the fallback's: rarely needed
 
     i, j, distance = top_k_candidates(source_features, target_features, _GRAPH_K)
     order = np.lexsort((np.arange(distance.size), distance))  # the closest descriptors first
@@ -310,7 +310,7 @@ def graph_fallback(
     found: GlobalResult, grids: Grids, plan: IcpPlan, options: AlignOptions, refuted: list[Transform]
 ) -> list[tuple[RansacResult, IcpResult, float, float | None]]:
     """When every RANSAC pose the verification tried is refuted: the correspondence graph's hypotheses
-    (core/correspondence_graph.py), each after coarse ICP, with its best distinct rival among the poses
+    (core/robust/correspondence_graph.py), each after coarse ICP, with its best distinct rival among the poses
     not refuted (the other graph poses and the RANSAC poses not yet verified), best fitness first."""
     if found.features is None:
         return []

@@ -19,7 +19,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 from typing import Any
 
-from ...core.transform import Transform, rotation_difference_deg
+from ...core.geometry.transform import Transform, rotation_difference_deg
 from ..verify.verification import AMBIGUOUS, Verification
 from .global_registration import graph_fallback, same_pose
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ...core.transform import Transform
+from ...core.geometry.transform import Transform
 from ...errors import InputError
 from ...io.clouds.cloud import Cloud
 from ...io.files import extension

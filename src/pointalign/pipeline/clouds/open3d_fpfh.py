@@ -1,5 +1,5 @@
 """FPFH descriptors from Open3D's own ``compute_fpfh_feature`` (``--fpfh open3d``), for users who want
-the reference implementation; the default is core.features.fpfh, the same algorithm in numpy, which
+the reference implementation; the default is core.registration.features.fpfh, the same algorithm in numpy, which
 spares the 1.2 s import of open3d."""
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from ...core.transform import Transform
+from ...core.geometry.transform import Transform
 from ..verify import recording
 from .global_registration import graph_fallback, same_pose
 

@@ -7,9 +7,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...core.icp import SHRINK, IcpResult, icp
-from ...core.nearest import NearestTree
-from ...core.transform import Transform
+from ...core.geometry.transform import Transform
+from ...core.registration.icp import SHRINK, IcpResult, icp
+from ...core.registration.nearest import NearestTree
 from ..options import AlignOptions
 from .fine_target import FineTarget, fine_target
 from .voxels import Grids
@@ -41,7 +41,7 @@ def icp_plan(
         first = options.refinement.icp_max_distance.resolve_within(diagonal, "--icp-max-distance")
     # The last distance: three point spacings, but not below half a voxel, where scans of uneven
     # density (LiDAR rings) would keep only their densest, flattest part. The spacings are those a right pose's
-    # residuals see (core.spacing.residual_spacing: across a ring LiDAR's rings), which the half voxel does not
+    # residuals see (core.geometry.spacing.residual_spacing: across a ring LiDAR's rings), which the half voxel does not
     # follow: it shrinks with the cells a decimated scan leaves (every other point of the small_gicp pair: 0.10).
     # The half voxel is the automatic one's at most (a coarser --voxel does not widen it), which is itself no wider
     # than the scene's relief (voxels.relief_bound: on an airborne tile at 1 m, 11 m made a last distance of 5.7 m,

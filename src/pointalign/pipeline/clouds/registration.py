@@ -7,13 +7,13 @@ from typing import Any
 
 import numpy as np
 
-from ...core.icp import IcpResult
-from ...core.moments import rowwise
-from ...core.nearest import NearestTree
-from ...core.ransac import RansacResult
-from ...core.sampling import bounding_diagonal, extent
-from ...core.spacing import residual_spacing
-from ...core.transform import Transform
+from ...core.geometry.moments import rowwise
+from ...core.geometry.sampling import bounding_diagonal, extent
+from ...core.geometry.spacing import residual_spacing
+from ...core.geometry.transform import Transform
+from ...core.registration.icp import IcpResult
+from ...core.registration.nearest import NearestTree
+from ...core.robust.ransac import RansacResult
 from ...errors import DegenerateError, InputError, NotConvergedError, UnverifiedError
 from ...progress import report
 from ..options import DISTANCE_RANGE, AlignOptions, parse_viewpoint
@@ -103,7 +103,7 @@ def register(
     if prepared is not None:
         grids = prepared.grids()
     # The last ICP distance and the spread's bound follow the spacing a right pose's residuals see: across the
-    # rings of a ring LiDAR, not along them (core.spacing.residual_spacing).
+    # rings of a ring LiDAR, not along them (core.geometry.spacing.residual_spacing).
     grids.residual_spacing = residual_spacing(target, target_tree, spacing)
     # The features' verification runs coarse ICP even under --no-icp: the plan serves both.
     plan = (

@@ -14,10 +14,10 @@ import threading
 
 import numpy as np
 
-from ...core.moments import rowwise
-from ...core.nearest import NearestTree, z_order
-from ...core.passes import blocks
-from ...core.transform import Transform
+from ...core.geometry.moments import rowwise
+from ...core.geometry.transform import Transform
+from ...core.registration.nearest import NearestTree, z_order
+from ...core.statistics.passes import blocks
 
 _CHUNK = 1 << 18  # points moved at once: the temporaries stay a few MB
 _EARLY = 1 << 20  # from this many source points on, the sort and gather run early, on a second thread

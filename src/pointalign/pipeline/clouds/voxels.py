@@ -6,11 +6,11 @@ from typing import Any
 
 import numpy as np
 
-from ...core.cells import OccupiedCells
-from ...core.features import Neighbourhood, estimate_normals, narrower, neighbourhoods
-from ...core.nearest import NearestTree
-from ...core.sampling import bounding_diagonal, voxel_downsample
-from ...core.spacing import median_spacing
+from ...core.geometry.cells import OccupiedCells
+from ...core.geometry.sampling import bounding_diagonal, voxel_downsample
+from ...core.geometry.spacing import median_spacing
+from ...core.registration.features import Neighbourhood, estimate_normals, narrower, neighbourhoods
+from ...core.registration.nearest import NearestTree
 
 TARGET_CELLS = 2500  # automatic voxel: about this many occupied cells in the downsampled target
 _VOXEL_SAMPLE = 200_000  # at most about this many points count the cells of a candidate voxel
@@ -30,7 +30,8 @@ def automatic_voxel(cloud: np.ndarray, tree: NearestTree | None = None) -> tuple
         return max(low, min(high, diagonal / 60.0)), spacing
     # Cells are counted on a strided sample: at ~2500 cells each holds hundreds of points of a big scan,
     # so a sample of 200k occupies the same cells, and the seven counts cost 0.15 s instead of 1 s at 1M.
-    # Only the count is needed: core.cells counts the cells voxel_downsample would make (0.04 s, not 0.1, at 1M).
+    # Only the count is needed: core.geometry.cells counts the cells voxel_downsample would make (0.04 s, not
+    # 0.1, at 1M).
     sample = OccupiedCells(cloud[:: max(1, cloud.shape[0] // _VOXEL_SAMPLE)])
     floor = low
     for _ in range(7):  # geometric bisection: cells fall as the voxel grows; 7 halvings of the log range
@@ -82,7 +83,7 @@ class Grids:
     def __init__(self, source: np.ndarray, target: np.ndarray, spacing: float, features: bool = False) -> None:
         self.clouds = {"source": source, "target": target}
         self.spacing = spacing  # the target's median point spacing
-        # the spacing a right pose's residuals see (core.spacing.residual_spacing; the registration sets it)
+        # the spacing a right pose's residuals see (core.geometry.spacing.residual_spacing; the registration sets it)
         self.residual_spacing = spacing
         self.features = features
         self._made: dict[tuple[str, float], tuple[np.ndarray, np.ndarray | None]] = {}

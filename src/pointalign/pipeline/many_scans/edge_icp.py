@@ -18,9 +18,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ...core.icp import icp
-from ...core.nearest import NearestTree
-from ...core.transform import Transform
+from ...core.geometry.transform import Transform
+from ...core.registration.icp import icp
+from ...core.registration.nearest import NearestTree
 from .pose_graph import Edge
 
 POINTS = 100_000  # at most this many (evenly strided) source points; a scan of the bunny has 40,000

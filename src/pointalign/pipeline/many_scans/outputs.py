@@ -15,7 +15,7 @@ from .result import SCHEMA, ManyResult
 def merged_cloud(result: ManyResult, voxel: float | None) -> Cloud:
     """Every posed scan in the reference frame, one cloud: the attributes all scans share (same kind and
     width), normals turned, and a ``scan`` index; thinned to one point (the first) per ``voxel`` cell."""
-    from ...core.sampling import voxel_downsample
+    from ...core.geometry.sampling import voxel_downsample
 
     posed = [s for s in result.scans if s.index in result.poses]
     shared: dict[str, tuple[str, tuple[int, ...]]] = {}

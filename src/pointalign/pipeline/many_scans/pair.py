@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ...core.transform import Transform
+from ...core.geometry.transform import Transform
 from ..clouds.registration import Registration
 from ..options import AlignOptions, Distance
 from .scan_features import PreparedPair, ScanFeatures, pair_voxel, prepare_scan, scan_geometry
@@ -34,7 +34,7 @@ def prepare_scans(
     reference scan's bounding-box diagonal), else the reference scan's automatic voxel (about 2500 cells
     of it), what ``align SCAN REFERENCE`` uses; so a scan added to the set changes nobody else's pairs.
     Each scan is one job of ``runner``; the results are put back in the scans' order."""
-    from ...core.sampling import bounding_diagonal
+    from ...core.geometry.sampling import bounding_diagonal
 
     geometry: list[Any] = [None] * len(clouds)
     for i, found in runner(scan_geometry, clouds):
@@ -91,7 +91,7 @@ def shared_features(source: ScanFeatures, target: ScanFeatures) -> tuple[float, 
     two scans: a pose-free sign of overlap from the features each scan already has (on the ten bunny scans
     its rank correlation with the true overlap is 0.62; the D2 shape distance's is 0.06); and the matches
     (the pair's registration searches the same ones). None without features."""
-    from ...core.features import descriptor_matches
+    from ...core.registration.features import descriptor_matches
 
     if source.fpfh is None or target.fpfh is None or source.engine != target.engine:
         return None

@@ -37,7 +37,7 @@ class ScanFeatures:
 
 def scan_geometry(points: np.ndarray) -> tuple[float, float]:
     """(automatic voxel, spacing) of a scan as the target of ``align``: in its local frame, as there."""
-    from ...core.nearest import NearestTree
+    from ...core.registration.nearest import NearestTree
     from ..clouds.registration import _reference
 
     local = points - _reference(points)
@@ -113,7 +113,7 @@ class PreparedPair:
 
     source: ScanFeatures
     target: ScanFeatures
-    matches: Any = None  # core.features.descriptor_matches of their FPFH, when already computed
+    matches: Any = None  # core.registration.features.descriptor_matches of their FPFH, when already computed
 
     @property
     def origins(self) -> tuple[np.ndarray, np.ndarray]:
@@ -128,7 +128,7 @@ class PreparedPair:
         return self.target.auto_voxel, self.target.spacing
 
     def target_tree(self) -> Any:
-        from ...core.nearest import NearestTree
+        from ...core.registration.nearest import NearestTree
 
         return NearestTree(self.target.local)
 

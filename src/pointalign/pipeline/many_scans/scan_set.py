@@ -9,7 +9,7 @@ from itertools import combinations
 
 import numpy as np
 
-from ...core.transform import Transform
+from ...core.geometry.transform import Transform
 from ...errors import InputError, suggestion
 from ...io.clouds.cloud import Cloud
 from ...io.clouds.formats import read_cloud

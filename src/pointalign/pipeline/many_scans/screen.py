@@ -83,7 +83,7 @@ def looks_at(source: Any, target: Any, matches: Any, options: AlignOptions) -> I
     """The looks of the pipeline's first searches of the source onto the target, one at a time: RANSAC on
     the mutual matches (when there are enough), then on every source cell's nearest match, each from the
     seed and the seed + 1. None without features."""
-    from ...core.features import descriptor_matches
+    from ...core.registration.features import descriptor_matches
 
     if source.fpfh is None or target.fpfh is None or target.normals is None or source.engine != target.engine:
         return None
@@ -98,7 +98,7 @@ def looks_at(source: Any, target: Any, matches: Any, options: AlignOptions) -> I
 def _looks(
     source: Any, target: Any, sets: list[tuple[np.ndarray, np.ndarray]], options: AlignOptions
 ) -> Iterator[Look]:
-    from ...core.nearest import NearestTree
+    from ...core.registration.nearest import NearestTree
 
     tree = NearestTree(target.down)
     tau = 1.5 * target.voxel
@@ -114,7 +114,7 @@ def _pose_from(
     seed: int,
 ) -> Any:  # fmt: skip
     """RANSAC on the matches (i, j), then ICP steps on the grids; None: no consensus (or one on a line)."""
-    from ...core.closed_form import fit
+    from ...core.estimators.closed_form import fit
     from ..clouds.challenger import ransac_on_matches
 
     try:
@@ -131,7 +131,7 @@ def _pose_from(
 
 
 def _look(source: np.ndarray, target: Any, pose: Any, tree: Any, tau: float) -> Look:
-    from ...core.nearest import NearestTree
+    from ...core.registration.nearest import NearestTree
 
     moved = pose.apply(source)
     distance, nearest = tree.nearest(moved, tau)

@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from ...core.metrics import residual_stats
-from ...core.sampling import bounding_diagonal
+from ...core.geometry.sampling import bounding_diagonal
+from ...core.statistics.metrics import residual_stats
 from ...errors import InputError
 from ...io.clouds.cloud import Cloud
 from ...io.clouds.streaming import open_stream, streamable
@@ -198,7 +198,7 @@ def _cloud(stream: CloudStream, kept: Kept) -> Cloud:
 def _every_source_point(result: Any, source: CloudStream, target: np.ndarray, options: AlignOptions) -> Any:
     """Residuals of every source point (read again, in chunks) against ``target``; the statistics, the
     inlier ratio and the gates from them."""
-    from ...core.nearest import NearestTree, nearest_distances
+    from ...core.registration.nearest import NearestTree, nearest_distances
     from ..gates import GateLimits, evaluate_gates
 
     origin = target[:: max(1, target.shape[0] // 1024)].mean(axis=0)

@@ -12,7 +12,7 @@ from typing import BinaryIO
 
 import numpy as np
 
-from ...core.transform import Transform
+from ...core.geometry.transform import Transform
 from ...errors import InputError
 from ...io.clouds.cloud import Cloud
 from ...io.clouds.streaming_types import CloudStream

@@ -9,12 +9,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ...core.closed_form import estimate
-from ...core.metrics import residual_stats
-from ...core.moments import ones
-from ...core.passes import recycling
-from ...core.ransac import ransac
-from ...core.sampling import bounding_diagonal
+from ...core.estimators.closed_form import estimate
+from ...core.geometry.moments import ones
+from ...core.geometry.sampling import bounding_diagonal
+from ...core.robust.ransac import ransac
+from ...core.statistics.metrics import residual_stats
+from ...core.statistics.passes import recycling
 from ...errors import InputError
 from ...io.clouds.cloud import Cloud
 from ...io.files import InputInfo
@@ -114,7 +114,7 @@ def _align_pairs(pairs: MatchedPairs, opts: AlignOptions, start: Start) -> Align
     unit = ones(x.shape[0]) if w is None else None  # held: the fit and the adjustment share it
     transform, inliers, conditioning, threshold, ransac_info = _estimate(x, y, w, opts, diagonal)
     if blocks is not None:  # the closed form (one weight per pair) starts the fit with a weight matrix per pair
-        from ...core.whitened import fit_generalised
+        from ...core.estimators.whitened import fit_generalised
 
         est = opts.estimation
         transform = fit_generalised(x, y, est.model, blocks, est.up, inliers, transform, est.method)

@@ -36,7 +36,7 @@ def stochastic_model(
         w, unit = pair_weights(weights, sigmas, sigma, path)
         kind = "sigma" if sigmas is not None else ("weights" if weights is not None else "unit")
         return StochasticModel(kind, w, None, unit)
-    from ...core.whitened import scalar_weights, weight_blocks
+    from ...core.estimators.whitened import scalar_weights, weight_blocks
 
     covariances = precision.covariances(up)
     rms = float(np.sqrt(np.mean(np.einsum("nii->n", covariances)) / covariances.shape[1]))

@@ -9,15 +9,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ...core.constrained import axes
-from ...core.helmert import CONVENTIONS, parameter_std, parameters
-from ...core.transform import Transform
+from ...core.estimators.constrained import axes
+from ...core.estimators.helmert import CONVENTIONS, parameter_std, parameters
+from ...core.geometry.transform import Transform
 from ...errors import InputError
 from ..gates import Gate
 
 if TYPE_CHECKING:  # imported where used: a result document of two clouds needs only the Helmert block
-    from ...core.snooping import Removal
-    from ...core.uncertainty import Adjustment, GlobalTest
+    from ...core.estimators.uncertainty import Adjustment, GlobalTest
+    from ...core.robust.snooping import Removal
 
 
 @dataclass(frozen=True)
@@ -71,9 +71,9 @@ def survey_fit(
 ) -> tuple[Transform, np.ndarray, Survey]:
     """Snooping (when asked) on the ``used`` pairs, then the adjustment of the final fit.
     Returns the (possibly refitted) transform, the final inlier mask and the Survey."""
-    from ...core.snooping import LOW_REDUNDANCY, snoop
-    from ...core.uncertainty import adjust, global_test
-    from ...core.whitened import adjust_blocks
+    from ...core.estimators.uncertainty import adjust, global_test
+    from ...core.estimators.whitened import adjust_blocks
+    from ...core.robust.snooping import LOW_REDUNDANCY, snoop
 
     model, up = options.estimation.model, options.estimation.up
     removed: tuple[Removal, ...] = ()
@@ -149,7 +149,7 @@ class Flags:
 def point_table(survey: Survey, inliers: np.ndarray, rows: np.ndarray | None = None) -> dict[str, Any]:
     """Per pair (arrays; of ``rows`` only, in that order, when given): residual components, horizontal and
     vertical parts, redundancy, w, MDB and flags. Every value of a row depends on that pair alone."""
-    from ...core.snooping import LOW_REDUNDANCY, noncentrality, point_statistics
+    from ...core.robust.snooping import LOW_REDUNDANCY, noncentrality, point_statistics
 
     adj = survey.adjustment
 
@@ -260,7 +260,7 @@ def survey_blocks(
 
 
 def uncertainty_block(survey: Survey, ids: list[str] | None, inliers: np.ndarray) -> dict[str, Any]:
-    from ...core.snooping import familywise, noncentrality
+    from ...core.robust.snooping import familywise, noncentrality
 
     adj = survey.adjustment
     cov = adj.covariance
@@ -337,7 +337,7 @@ def moved_point_sigmas(document_path: str, moved: np.ndarray, points: np.ndarray
     """Per-point standard deviations of ``T(points)`` from the covariance in a result document."""
     import json
 
-    from ...core.uncertainty import point_covariance
+    from ...core.estimators.uncertainty import point_covariance
     from ...io.files import read_bytes
 
     data, _ = read_bytes(document_path)

@@ -2,7 +2,7 @@
 
 The document lists the ``limit`` pairs of largest w (Baarda's w, or Pope's tau with sigma0), then residual.
 Pair i's w is ``max_j |v_ij| / (sigma sqrt(r_ij / p_i))`` and every redundancy number r_ij lies in
-``[r_min, 1]`` (core.leverage bounds r_min without computing any r_ij; for a fit of many pairs it is close to
+``[r_min, 1]`` (core.estimators.leverage bounds r_min without computing any r_ij; for a fit of many pairs it is close to
 1). So ``|v_ij| sqrt(p_i) / sigma <= w_i <= |v_ij| sqrt(p_i) / (sigma sqrt(r_min))``: the pairs whose upper
 bound reaches the ``limit``-th largest lower bound are the only ones that can be listed. Their exact w (the
 same bits as when every pair is computed) then decide, exactly as for all pairs. For a million pairs that is a

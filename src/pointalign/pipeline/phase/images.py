@@ -10,10 +10,10 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ...core.conditioning import image_conditioning
-from ...core.metrics import residual_stats
-from ...core.phase import rotation_2d, search_rotation
-from ...core.transform import Transform, rotation_difference_deg
+from ...core.estimators.conditioning import image_conditioning
+from ...core.geometry.transform import Transform, rotation_difference_deg
+from ...core.registration.phase import rotation_2d, search_rotation
+from ...core.statistics.metrics import residual_stats
 from ...errors import DegenerateError, InputError, NoConsensusError
 from ...io.image import GreyImage, read_image
 from ..options import AlignOptions

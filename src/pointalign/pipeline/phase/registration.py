@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from ...core.icp import IcpResult
-from ...core.phase import rasterise, rotation_2d, search_rotation
-from ...core.transform import Transform, rotation_difference_deg
+from ...core.geometry.transform import Transform, rotation_difference_deg
+from ...core.registration.icp import IcpResult
+from ...core.registration.phase import rasterise, rotation_2d, search_rotation
 from ...errors import DegenerateError, InputError, NoConsensusError
 from ..clouds.global_registration import same_pose
 from ..clouds.refine import IcpPlan, coarse_icp

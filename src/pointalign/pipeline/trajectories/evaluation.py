@@ -13,13 +13,14 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ...core.association import POLICIES, Association, associate_by_index, associate_by_time
-from ...core.closed_form import estimate
-from ...core.conditioning import measure
-from ...core.metrics import residual_stats
-from ...core.moments import weighted_moments
-from ...core.sampling import bounding_diagonal
-from ...core.trajectory_metrics import (
+from ...core.estimators.closed_form import estimate
+from ...core.estimators.conditioning import measure
+from ...core.geometry.moments import weighted_moments
+from ...core.geometry.sampling import bounding_diagonal
+from ...core.geometry.transform import Transform
+from ...core.statistics.metrics import residual_stats
+from ...core.trajectories.association import POLICIES, Association, associate_by_index, associate_by_time
+from ...core.trajectories.trajectory_metrics import (
     APE_PARTS,
     RPE_UNITS,
     UNITS,
@@ -29,7 +30,6 @@ from ...core.trajectory_metrics import (
     rpe_pairs,
     rpe_part_errors,
 )
-from ...core.transform import Transform
 from ...errors import DegenerateError, InputError
 from ...io.trajectories.formats import (
     FORMATS,

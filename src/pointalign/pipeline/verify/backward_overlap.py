@@ -1,7 +1,8 @@
 """Which of a few thousand query points have a point of a big cloud within a distance: the answers a k-d tree
 of the whole cloud gives, without building one (10M points: 0.7 s and 40 MB for 6000 queries).
 
-A k-d tree's bounded query (core.nearest, pykdtree) finds a point for a query exactly when some point's squared
+A k-d tree's bounded query (core.registration.nearest, pykdtree) finds a point for a query exactly when some
+point's squared
 distance is below the bound's square; the distance it reports is then at most the bound. So:
 
 1. a query that finds a point in a strided sample of the cloud finds one in the whole cloud;
@@ -15,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...core.nearest import NearestTree
+from ...core.registration.nearest import NearestTree
 
 WHOLE_TREE_BELOW = 1_000_000  # points: a smaller cloud gets its one tree
 _SAMPLE_STRIDE = 16  # step 1's sample: every 16th point
@@ -27,7 +28,7 @@ _MARGIN = 1e-6  # cells this much wider than the bound: rounding can never move 
 def within(cloud: np.ndarray, queries: np.ndarray, distance: float, coherent: bool = False) -> np.ndarray:
     """For each query, whether a point of ``cloud`` lies within ``distance`` as the bounded nearest-neighbour
     query of a k-d tree of ``cloud`` answers it (``NearestTree(cloud).nearest(queries, distance)`` finite).
-    ``coherent``: the cloud's points are already in a local order (core.nearest's Z-order, say)."""
+    ``coherent``: the cloud's points are already in a local order (core.registration.nearest's Z-order, say)."""
     n = cloud.shape[0]
     if n < WHOLE_TREE_BELOW or queries.shape[0] == 0:
         return np.isfinite(NearestTree(cloud, coherent=coherent).nearest(queries, distance)[0])

@@ -17,7 +17,7 @@ from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any
 
-from ...core.transform import Transform
+from ...core.geometry.transform import Transform
 
 
 @dataclass(frozen=True)

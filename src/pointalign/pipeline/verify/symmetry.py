@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from ...core.constrained import axes as up_axes
-from ...core.transform import Transform, rotation_difference_deg
-from ...core.verification_signals import overlap, residual_sharpness
+from ...core.estimators.constrained import axes as up_axes
+from ...core.geometry.transform import Transform, rotation_difference_deg
+from ...core.registration.verification_signals import overlap, residual_sharpness
 
 MIN_RIVAL_FITNESS = 0.80  # a turned rival fitting at least this share of the best's fitness ties with it
 MAX_SHARPNESS_GAP = 0.05  # ... with a median residual (over the inlier distance) at most this much larger

@@ -13,10 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from ...core.features import estimate_normals
-from ...core.ransac import chance_inlier_probability
-from ...core.transform import Transform
-from ...core.verification_signals import (
+from ...core.geometry.transform import Transform
+from ...core.registration.features import estimate_normals
+from ...core.registration.verification_signals import (
     basin_curvature,
     core_stability,
     free_space_violations,
@@ -26,6 +25,7 @@ from ...core.verification_signals import (
     residual_sharpness,
     residual_spread,
 )
+from ...core.robust.ransac import chance_inlier_probability
 
 CONFIDENT, AMBIGUOUS, UNSUPPORTED = "confident", "ambiguous", "unsupported"
 # The signals that say the shape does not fix the pose. Core stability alone is "unsupported" (surfaces that
@@ -146,13 +146,13 @@ def verify(
 ) -> Verification:
     """Signals on ``transform`` (source into target frame) between ``source`` and ``target``.
 
-    ``target_tree`` is the core.nearest.NearestTree of ``target``; ``distance``
+    ``target_tree`` is the core.registration.nearest.NearestTree of ``target``; ``distance``
     the inlier distance; ``voxel`` the registration's voxel (the normals' scale); ``source_distances``
     each source point's nearest-target distance when the caller has them; ``moving`` the source's
     ``residual_pass.MovedSource`` when the caller has one (its moved points, made once, are released here
     once the signals have the rows they need); ``record_raw``: keep the overlap's residuals and normal cosines
     in ``detail["raw"]`` (calibration: pipeline/verify/recording.py); ``spacing`` the spacing a right pose's
-    residuals see on the target (core.spacing.residual_spacing) when the caller has it (else measured here,
+    residuals see on the target (core.geometry.spacing.residual_spacing) when the caller has it (else measured here,
     for every pose verified).
     """
     import time
@@ -328,9 +328,10 @@ def _spread_bound(target: np.ndarray, target_tree: Any, distance: float, spacing
     that unless a small --voxel caps it at 2 voxels). The right pose's worst law, the Rayleigh of two Poisson
     samplings, is in spacings: below 3 spacings the bound follows it (x 3 s / d), the uniform law's 0.75 stays
     far above (PCL's office keypoints at --voxel 0.45: d = 2.8 spacings, spread 0.525 at the right pose). The
-    spacing is the one a right pose's residuals see (core.spacing.residual_spacing: across a ring LiDAR's rings)."""
+    spacing is the one a right pose's residuals see (core.geometry.spacing.residual_spacing: across a ring
+    LiDAR's rings)."""
     if spacing is None:
-        from ...core.spacing import residual_spacing
+        from ...core.geometry.spacing import residual_spacing
 
         spacing = residual_spacing(target, tree=target_tree)
     return MAX_SPREAD * max(1.0, 3.0 * spacing / distance) if distance > 0 else MAX_SPREAD
@@ -374,7 +375,7 @@ def _in_front(
 ) -> float | None:
     """Share of ``points`` nearer to ``viewpoint`` than the surface ``scan`` saw in their direction
     (``sampled``: ``scan`` is already the scan's ``_strided(scan, 4 * _SAMPLE)``, the rays)."""
-    from ...core.nearest import NearestTree
+    from ...core.registration.nearest import NearestTree
 
     rays = (_strided(scan, 4 * _SAMPLE) if not sampled else scan) - viewpoint
     ranges = np.linalg.norm(rays, axis=1)
@@ -403,7 +404,7 @@ def _percent(value: float | None) -> str:
 
 def ransac_consensus(ransac: Any, target_down: np.ndarray, model: str) -> tuple[int, int, int, int, float]:
     """The evidence tuple of a RansacResult over matches into ``target_down``."""
-    from ...core.conditioning import minimal_pairs
+    from ...core.estimators.conditioning import minimal_pairs
 
     m = minimal_pairs(model, target_down.shape[1])
     p_chance = chance_inlier_probability(target_down, ransac.threshold)

@@ -1,0 +1,1 @@
+"""Estimation in the presence of outliers: RANSAC, Baarda's data snooping, the correspondence graph."""

@@ -1,0 +1,1 @@
+"""Residual statistics and the one-pass, blocked array passes beneath them."""

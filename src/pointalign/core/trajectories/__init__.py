@@ -1,0 +1,1 @@
+"""Trajectories: pose association and evo's error metrics."""
