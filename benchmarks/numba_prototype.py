@@ -35,7 +35,10 @@ if AOT:
     def njit(**_):  # type: ignore[no-untyped-def]
         return lambda function: function
 else:
-    from numba import njit
+    try:
+        from numba import njit
+    except ImportError:
+        raise SystemExit("numba_prototype.py needs numba (pip install numba), or NUMBA_PROTOTYPE_AOT") from None
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
