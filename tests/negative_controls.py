@@ -112,6 +112,54 @@ def mirror_image() -> Control:
     return Control("mirror_bun000", "mirror", scan, mirrored)
 
 
+def _turned(points: np.ndarray, axis: int, degrees: float) -> np.ndarray:
+    """``points`` turned by ``degrees`` about the coordinate axis ``axis`` (0 x, 1 y, 2 z) through the origin."""
+    from scipy.spatial.transform import Rotation
+
+    return points @ Rotation.from_rotvec(np.radians(degrees) * np.eye(3)[axis]).as_matrix().T
+
+
+def _street_crop(radius: float = 15.0) -> np.ndarray:
+    """The small_gicp target sweep (a Velodyne street scan, sensor at the origin) within ``radius`` metres of the
+    sensor, horizontally: its dense part, ground, facades and cars."""
+    scan = _points("small_gicp/target.ply")
+    return scan[np.linalg.norm(scan[:, :2], axis=1) < radius]
+
+
+def _street_axis(points: np.ndarray) -> np.ndarray:
+    """The street's direction: the longest principal axis of the points' horizontal extent (a unit 2-vector)."""
+    return np.linalg.svd(points[:, :2] - points[:, :2].mean(axis=0), full_matrices=False)[2][0]
+
+
+def street_mirror_upside_down() -> Control:
+    """One side of a street scan against a mirrored, half-turned copy of itself (issue #22's walk: a tile matched
+    to its mirror copy upside down): the crop is what lies on one side of the street's axis through the sensor
+    (half the ground, one row of facades and cars), every other point of it against the others mirrored across
+    the vertical plane y = 0 and turned half about x, then moved. The mirror and the half turn make a mirror in
+    height: a shift lays the copy's ground on the scan's ground with the whole street below it. (The whole street
+    is nearly symmetric about its axis, and its mirror image fits upright: that is a symmetry of the scene, not
+    this defect.) No rigid motion maps a mirror image: the only right answer is a refusal."""
+    crop = _street_crop()
+    axis = _street_axis(crop)
+    crop = crop[crop[:, :2] @ np.array([-axis[1], axis[0]]) > 0.0]
+    copy = _turned(crop[1::2] * np.array([1.0, -1.0, 1.0]), 0, 180.0)
+    return Control("street_mirror_upside_down", "mirror", crop[::2], _moved(copy, 30.0, np.array([4.0, -2.0, 0.5])))
+
+
+def street_halves_at_a_seam() -> Control:
+    """A street scan cut in two by a straight vertical cut through the sensor, across the street (its longest
+    horizontal axis): the half behind against the half ahead, moved. They meet at the seam and share no surface
+    (issue #22's walk: straight tile seams matched half-turned, ground and facades on each other): a refusal."""
+    crop = _street_crop(25.0)
+    along = crop[:, :2] @ _street_axis(crop)
+    return Control(
+        "street_halves_at_a_seam",
+        "disjoint",
+        crop[along < 0.0],
+        _moved(crop[along >= 0.0], 30.0, np.array([4.0, -2.0, 0.5])),
+    )
+
+
 def _share_within(points: np.ndarray, other: np.ndarray, distance: float) -> float:
     from scipy.spatial import cKDTree
 
@@ -269,6 +317,8 @@ BUILDERS: dict[str, Callable[[], Control | list[Control]]] = {
     "shared_corner": shared_corner_rooms,
     "flat": flat_terrain,
     "mirror": mirror_image,
+    "street_mirror": street_mirror_upside_down,
+    "street_seam": street_halves_at_a_seam,
     "low_overlap": low_overlap_series,
     "symmetric": symmetric_scenes,
 }

@@ -24,6 +24,7 @@ SIGNALS = {
     "normal_agreement",
     "basin_curvature",
     "core_stability",
+    "shared_side",
     "unique_optimum",
     "free_space",
     "significance",
@@ -79,7 +80,8 @@ def test_align_result_carries_a_confident_verification(cli):
     assert set(block["signals"]) == SIGNALS | {"symmetric_rival"}  # the half-turned rivals: registrations only
     for name, signal in block["signals"].items():
         assert set(signal) == {"value", "threshold", "passed"}
-        assert signal["passed"] is (None if name == "free_space" else True), name  # no viewpoint: not measured
+        # no viewpoint: free space not measured; the sample scans share no ground: the shared side not judged
+        assert signal["passed"] is (None if name in ("free_space", "shared_side") else True), name
 
 
 def test_unverified_pose_exits_1_without_outputs_unless_accepted(cli, tmp_path):

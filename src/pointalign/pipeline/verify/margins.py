@@ -17,6 +17,7 @@ from .verification import (
     MIN_CORE_STABILITY,
     MIN_NORMAL_AGREEMENT,
     MIN_OVERLAP,
+    MIN_SHARED_SIDE,
 )
 
 # Each signal's threshold and direction (True: larger passes); residual_spread's is its bound at d >= 3 spacings.
@@ -28,6 +29,7 @@ SIGNAL_RULES: dict[str, tuple[float, bool, str]] = {
     "normal_agreement": (MIN_NORMAL_AGREEMENT, True, "ratio"),
     "basin_curvature": (MIN_BASIN_CURVATURE, True, "ratio"),
     "core_stability": (MIN_CORE_STABILITY, True, "ratio"),
+    "shared_side": (MIN_SHARED_SIDE, True, "ratio"),
     "unique_optimum": (MAX_RIVAL, False, "ratio"),
     "free_space": (MAX_FREE_SPACE, False, "ratio"),
     "significance": (MAX_LOG10_FALSE_ALARMS, False, "log10"),

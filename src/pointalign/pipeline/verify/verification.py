@@ -15,6 +15,7 @@ import numpy as np
 
 from ...core.geometry.transform import Transform
 from ...core.registration.features import estimate_normals
+from ...core.registration.shared_side import side_agreement
 from ...core.registration.verification_signals import (
     basin_curvature,
     core_stability,
@@ -45,6 +46,7 @@ MAX_SPREAD = 0.52  # upper quartile of the inlier residuals / inlier distance (r
 MIN_NORMAL_AGREEMENT = 0.30  # share of pairs with normals within 30 degrees; chance (unrelated) gives 0.134
 MIN_BASIN_CURVATURE = 2e-3  # flattest / steepest curvature of the point-to-plane cost
 MIN_CORE_STABILITY = 0.72  # close pairs with agreeing normals: their basin curvature over every close pair's
+MIN_SHARED_SIDE = 0.5  # 1 - |difference of the shares above the shared ground|: one scene 1, a mirror in height 0
 MAX_RIVAL = 0.95  # fitness of the best distinct rival pose over the best pose's
 MAX_FREE_SPACE = 0.10  # share of moved points in space the other scanner saw through
 MAX_LOG10_FALSE_ALARMS = 0.0  # the consensus beats what chance gives (a-contrario, log10 NFA < 0)
@@ -220,7 +222,7 @@ def verify(
         + (f"{spread:.2f}" if spread is not None else "undefined (no overlap)")
         + f" of the inlier distance (at most {spread_bound:.2f}): part of the surfaces crosses rather than coincides",
     )
-    agreement = curvature = stability = None
+    agreement = curvature = stability = side = None
     cosines = np.zeros(0)
     raw: dict[str, Any] = {}
     planar = source.shape[1] != 3  # normals and the point-to-plane basin are 3-D measurements
@@ -242,10 +244,13 @@ def verify(
             raw["pair_points"], raw["pair_normals"] = target_points, target_normals
         curvature, _ = basin_curvature(target_points, target_normals)
         stability = core_stability(target_points, target_normals, pair_residuals, cosines)
+        source_up = transform.rotation[:, -1]  # the source's z axis in the target's frame
+        side = side_agreement(target_points, target_normals, distance, probe, target_sample, source_up)[0]
     if planar:
         signals["normal_agreement"] = Signal(None, MIN_NORMAL_AGREEMENT, None)
         signals["basin_curvature"] = Signal(None, MIN_BASIN_CURVATURE, None)
         signals["core_stability"] = Signal(None, MIN_CORE_STABILITY, None)
+        signals["shared_side"] = Signal(None, MIN_SHARED_SIDE, None)
     else:
         signals["normal_agreement"] = _threshold_signal(
             agreement,
@@ -273,6 +278,15 @@ def verify(
             + (f"{stability:.2f}" if stability is not None else "undefined")
             + f" as well as all of them (needs {MIN_CORE_STABILITY:g}): the surfaces cross or slide where the rest "
             "coincides",
+        )
+        signals["shared_side"] = _threshold_signal(
+            side,
+            MIN_SHARED_SIDE,
+            True,
+            "shared side: the two scans stand on opposite sides of the ground they share (agreement "
+            + (f"{side:.2f}" if side is not None else "undefined")
+            + f", needs {MIN_SHARED_SIDE:g}): one of them lies upside down on it (a mirror image matched upside "
+            "down)",
         )
     # 5. The best pose against its best distinct rival.
     if evidence.rival_ratio is not None:

@@ -1,0 +1,207 @@
+"""The shared side (core/registration/shared_side.py, docs/verification.md "The shared side"): two scans that
+share a surface saw it from the same side, so their rests lie on the same side of it. Issue #22's walk answered
+two poses that break this confidently: a street matched to its mirror copy upside down (the ground on the
+ground, the street below it) and two cut seams matched half-turned (a facade on a facade, the streets on either
+side)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pointalign.core.geometry.transform import Transform
+from pointalign.core.registration import shared_side
+from pointalign.core.registration.nearest import NearestTree
+from pointalign.pipeline.verify.verification import MIN_SHARED_SIDE, verify
+
+from .conftest import REALDATA, REPO, needs_realdata
+from .negative_controls import street_halves_at_a_seam, street_mirror_upside_down
+
+
+def _street(rng: np.random.Generator, count: int = 20_000) -> np.ndarray:
+    """What a scanner in a street sees, sampled by area with 1 cm of noise: a 20 x 18 m ground (z = 0, y < 8),
+    the fronts of three buildings along y = 8 (10, 12 and 9 m high) and two cars (4 x 2 x 1.5 m boxes). What
+    stands on a street stands above it, and in front of its facades."""
+    faces = [((-10, -10, 0), (10, 8, 0)), ((-10, 8, 0), (-3, 8, 10)), ((-3, 8, 0), (4, 8, 12)), ((4, 8, 0), (10, 8, 9))]
+    for (x0, y0, z0), (x1, y1, z1) in [((-6, 2, 0), (-2, 4, 1.5)), ((3, -5, 0), (7, -3, 1.5))]:
+        faces += [((x0, y0, z1), (x1, y1, z1)), ((x0, y0, z0), (x1, y0, z1)), ((x0, y1, z0), (x1, y1, z1))]
+        faces += [((x0, y0, z0), (x0, y1, z1)), ((x1, y0, z0), (x1, y1, z1))]
+    lows, highs = np.array([f[0] for f in faces], float), np.array([f[1] for f in faces], float)
+    spans = highs - lows
+    areas = np.prod(np.where(spans > 0, spans, 1.0), axis=1)
+    face = rng.choice(len(faces), count, p=areas / areas.sum())
+    points = lows[face] + rng.uniform(0, 1, (count, 3)) * spans[face]
+    return points + rng.normal(0, 0.01, points.shape)
+
+
+def _verified(source: np.ndarray, target: np.ndarray):
+    return verify(source, target, Transform.identity(3), NearestTree(target), 0.3, 0.4)
+
+
+def test_a_street_sampled_twice_lies_on_one_side_of_its_ground():
+    rng = np.random.default_rng(3)
+    checked = _verified(_street(rng), _street(rng))
+    signal = checked.signals["shared_side"]
+    assert signal.value is not None and signal.value > 0.95
+    assert signal.passed and checked.confident
+
+
+def test_a_street_laid_upside_down_on_its_ground_is_refused():
+    # a mirror in height (issue #22's tile on its mirror copy, half-turned about the walk): the ground coincides,
+    # every facade and car lies below it
+    rng = np.random.default_rng(3)
+    target = _street(rng)
+    source = _street(rng) * np.array([1.0, 1.0, -1.0])
+    checked = _verified(source, target)
+    signal = checked.signals["shared_side"]
+    assert signal.value is not None and signal.value < 0.1
+    assert signal.passed is False and checked.verdict == "unsupported"
+    assert "shared side" in checked.summary()
+
+
+def test_a_facade_matched_from_behind_is_not_judged():
+    # the street mirrored across its facades' plane (y = 8; issue #22's seams half-turned): the facades coincide
+    # with the other street behind them. A vertical plane is not judged: two crops of one scan cut across a wall
+    # lie so at their right pose (the limit docs/verification.md states)
+    rng = np.random.default_rng(5)
+    target = _street(rng)
+    source = _street(rng) * np.array([1.0, -1.0, 1.0]) + np.array([0.0, 16.0, 0.0])
+    signal = _verified(source, target).signals["shared_side"]
+    assert signal.value is None and signal.passed is None
+
+
+def test_a_ground_that_is_not_level_in_the_sources_frame_is_not_judged():
+    # the same upside-down street, its source frame turned 90 degrees about x: its z axis lies in the ground, so
+    # the plane is no ground of the source's frame and its side says nothing of the pose
+    rng = np.random.default_rng(3)
+    target = _street(rng)
+    source = _street(rng) * np.array([1.0, 1.0, -1.0])
+    turned = Transform(np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]), np.zeros(3), 1.0)
+    local = turned.inverse().apply(source)
+    signal = verify(local, target, turned, NearestTree(target), 0.3, 0.4).signals["shared_side"]
+    assert signal.value is None
+
+
+def test_an_object_without_a_dominant_plane_is_not_judged():
+    # a sphere: no plane holds a fifth of it, so which side its rest lies on says nothing
+    rng = np.random.default_rng(7)
+    sphere = rng.normal(size=(8000, 3))
+    sphere /= np.linalg.norm(sphere, axis=1)[:, None]
+    other = rng.normal(size=(8000, 3))
+    other /= np.linalg.norm(other, axis=1)[:, None]
+    signal = verify(other, sphere, Transform.identity(3), NearestTree(sphere), 0.06, 0.05).signals["shared_side"]
+    assert signal.value is None and signal.passed is None
+
+
+def test_a_plane_that_holds_too_little_of_either_scan_is_not_judged():
+    rng = np.random.default_rng(9)
+    points = rng.uniform(-1, 1, (3000, 3))
+    points[:300, 2] = 0.0  # a tenth of the cloud on the plane z = 0
+    normals = np.tile([0.0, 0.0, 1.0], (300, 1))
+    up = np.array([0.0, 0.0, 1.0])
+    value, share = shared_side.side_agreement(points[:300], normals, 0.01, points, points * np.array([1, 1, -1.0]), up)
+    assert value is None and share < shared_side.MIN_PLANE_SHARE
+
+
+@needs_realdata()
+def test_the_lidar_pair_at_its_reference_pose_shares_its_ground(cli):
+    lidar = REALDATA / "small_gicp"
+    run = cli(
+        "check", lidar / "source.ply", lidar / "target.ply", "--transform", lidar / "T_target_source.txt", "--json"
+    )
+    assert run.code == 0, run.err
+    signal = json.loads(run.out)["verification"]["signals"]["shared_side"]
+    assert signal["passed"] is True and signal["value"] >= MIN_SHARED_SIDE + 0.3  # 1.0: the ground holds half
+
+
+@pytest.mark.long
+@needs_realdata()
+@pytest.mark.parametrize("build", [street_mirror_upside_down, street_halves_at_a_seam])
+def test_street_controls_are_refused(build, cli, tmp_path):
+    source, target = build().write(tmp_path)
+    out = tmp_path / "T.txt"
+    run = cli("align", source, target, "--json", "-t", out)
+    assert run.code == 1, run.err
+    assert not out.exists()
+    assert json.loads(run.out)["status"] == "error"
+
+
+# Issue #22's walk (benchmarks/scan_generator.cut_walk, N = 24, radius 10 m, seed 0): two pairs with no overlap
+# at the truth (24 and 22 m apart) were answered confident at these poses (main, 2026-12-22). Scan 0 onto scan
+# 12, 169 degrees off about the walk: tile 0 on its mirror copy upside down, the ground on the ground and the
+# street below it (core stability refuses it too since it was added). Scan 18 onto scan 7, 159 degrees off about
+# the vertical: the facades at two tile seams on each other, the streets on either side.
+WALK_WRONG = {
+    (0, 12): [
+        [0.5896065417876375, -0.7773544405401884, -0.21928109734692905, 2.3982584821222837],
+        [-0.7777634070616845, -0.6196539172986838, 0.105418714715164, 7.640390629518215],
+        [-0.21782609696045035, 0.10839324955386702, -0.9699498414527059, 20.93041601565505],
+        [0.0, 0.0, 0.0, 1.0],
+    ],
+    (18, 7): [
+        [0.9876126435787038, 0.04338579405783695, 0.1507943603635615, 65.77955584725333],
+        [-0.02195380067869162, 0.9897680239651611, -0.14098684113016213, 1.4025851651587349],
+        [-0.15536826213627108, 0.1359298775474775, 0.9784598977529336, 1.6761026709781035],
+        [0.0, 0.0, 0.0, 1.0],
+    ],
+}
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    """The walk's scans 0, 7, 12 and 18 as PLY files (the whole walk is cut: its noise and frames are drawn in
+    order), with their true poses."""
+    import importlib
+    import sys
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    try:
+        generator = importlib.import_module("scan_generator")
+    finally:
+        sys.path.remove(str(REPO / "benchmarks"))
+    scans = generator.cut_walk(generator.scene(), 24, 10.0, 0)
+    folder = tmp_path_factory.mktemp("walk")
+    files, poses = {}, {}
+    for k in (0, 7, 12, 18):
+        generator.write_scans([scans[k]], folder / str(k))
+        files[k], poses[k] = folder / str(k) / "scan_000.ply", scans[k].pose
+    return files, poses
+
+
+def _wrong_pose(walk, pair, folder):
+    files, poses = walk
+    truth = np.linalg.inv(poses[pair[1]]) @ poses[pair[0]]
+    wrong = np.array(WALK_WRONG[pair])
+    turn = wrong[:3, :3] @ truth[:3, :3].T
+    assert np.degrees(np.arccos((np.trace(turn) - 1) / 2)) > 150  # the pose is the wrong one
+    path = folder / "wrong.txt"
+    np.savetxt(path, wrong)
+    return files[pair[0]], files[pair[1]], path
+
+
+@pytest.mark.long
+@needs_realdata()
+def test_the_walks_tile_on_its_mirror_copy_upside_down_is_refused_by_the_shared_side(walk, cli, tmp_path):
+    source, target, pose = _wrong_pose(walk, (0, 12), tmp_path)
+    run = cli("check", source, target, "--transform", pose, "--json")
+    signal = json.loads(run.out)["verification"]["signals"]["shared_side"]
+    assert signal["passed"] is False and signal["value"] < 0.1  # 0.0: the whole street below the ground
+    run = cli("align", source, target, "--json", "-t", tmp_path / "T.txt")
+    assert run.code == 1, run.err
+    assert not (tmp_path / "T.txt").exists()
+
+
+@pytest.mark.long
+@needs_realdata()
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue #22: the walk's half-turned seams (scan 18 onto 7, 159 degrees about the vertical) pass every "
+    "signal; the facade they share has the two streets on either side, as a right crop of the car park cut across "
+    "a wall does (docs/verification.md, 'The shared ground'); remove this mark when it is refused",
+)
+def test_the_walks_half_turned_seams_are_refused(walk, cli, tmp_path):
+    source, target, _ = _wrong_pose(walk, (18, 7), tmp_path)
+    run = cli("align", source, target, "--json", "-t", tmp_path / "T.txt")
+    assert run.code == 1, run.err
