@@ -27,7 +27,7 @@ sys.path.insert(0, str(REPO / "src"))
 
 NESTED = "  of which "  # a stage inside the one above it: shown, not added to the total
 STAGES = (  # (module, function, what it is)
-    ("pointalign.pipeline.align", "read_cloud", "reading both clouds"),
+    ("pointalign.io.clouds.formats", "read_cloud", "reading both clouds"),  # align imports it at its call
     ("pointalign.pipeline.clouds.align_clouds", "cloud_conditioning", "conditioning of the clouds"),
     ("pointalign.pipeline.clouds.registration", "NearestTree", "k-d tree of the full target"),
     ("pointalign.pipeline.clouds.registration", "automatic_voxel", "point spacing and automatic voxel"),
