@@ -15,15 +15,36 @@ _DENSE_PER_POINT = 4
 _CHUNK = 1 << 18  # points whose cells are computed at once: temporaries of a few MB, reused, not 10M-point arrays
 
 
+_EXTENT_ROWS = 1 << 16  # rows whose columns are reduced at once: a block stays in the core's cache
+
+
 def extent(points: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """(lowest, highest) coordinate of each column. Column by column: numpy's ``min(axis=0)`` over an
-    (N, 3) array walks it with a stride and takes 5x as long (0.26 s against 0.05 s at 10M points)."""
+    """(lowest, highest) coordinate of each column, the same numbers as ``min(axis=0)``, ``max(axis=0)``.
+
+    Column by column: numpy's ``min(axis=0)`` over an (N, 3) array walks it with a stride and takes 5x as
+    long (0.26 s against 0.05 s at 10M points). Block by block: the six reductions of whole columns read the
+    array from memory six times; a block of 64k rows is read once, each column copied into a buffer that stays
+    in cache and reduced there (1M points: 4.0 ms against 8.3-9.7 ms, load 20; an align of 1M-point clouds
+    takes about 15 extents of them)."""
     if points.shape[0] == 0:
         return points.min(axis=0), points.max(axis=0)  # numpy's own error for an empty array
-    columns = range(points.shape[1])
+    n, d = points.shape
+    if n <= _EXTENT_ROWS:  # one block: already in cache
+        lows = highs = points
+    else:
+        lows = np.empty((-(-n // _EXTENT_ROWS), d), dtype=points.dtype)
+        highs = np.empty_like(lows)
+        column = np.empty(_EXTENT_ROWS, dtype=points.dtype)
+        for row, start in enumerate(range(0, n, _EXTENT_ROWS)):
+            block = points[start : start + _EXTENT_ROWS]
+            buffer = column[: block.shape[0]]
+            for k in range(d):
+                np.copyto(buffer, block[:, k])
+                lows[row, k], highs[row, k] = buffer.min(), buffer.max()
+    columns = range(d)  # a NaN in a column makes its bounds NaN, as numpy's reductions do
     return (
-        np.array([points[:, k].min() for k in columns], dtype=points.dtype),
-        np.array([points[:, k].max() for k in columns], dtype=points.dtype),
+        np.array([lows[:, k].min() for k in columns], dtype=points.dtype),
+        np.array([highs[:, k].max() for k in columns], dtype=points.dtype),
     )
 
 
