@@ -145,7 +145,7 @@ def test_z_ordered_trees_and_queries_give_the_callers_indices(d: int) -> None:
     assert np.array_equal(np.linalg.norm(points[i5[:, 0]] - queries, axis=1), d5[:, 0])
 
 
-@pytest.mark.parametrize(("n", "d"), [(40_000, 3), (70_001, 2), (5_000, 3)])
+@pytest.mark.parametrize(("n", "d"), [(40_000, 3), (70_001, 2), (5_000, 3), (300_001, 3)])
 def test_z_order_is_morton_order_then_index(n: int, d: int) -> None:
     """z_order against a plain Morton code (each coordinate's bits interleaved one by one), across its chunks."""
     from pointalign.core.registration.nearest import z_order
@@ -163,3 +163,29 @@ def test_z_order_is_morton_order_then_index(n: int, d: int) -> None:
             code |= ((x >> np.uint64(bit)) & np.uint64(1)) << np.uint64(d * bit + axis)
     expected = np.lexsort((np.arange(n), code))
     assert np.array_equal(z_order(points), expected)
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_the_spreading_steps_dropped_change_no_code(d: int) -> None:
+    """z_order drops the leading steps that leave every value of its bits as it is (16 bits or fewer in 3-D):
+    for every bit count, the steps kept spread every value (all of them up to 16 bits) as all the steps do."""
+    from pointalign.core.registration.nearest import _SPREAD, _needed
+
+    most, steps = _SPREAD[d]
+
+    def spread(values: np.ndarray, chosen: tuple[tuple[int, int], ...]) -> np.ndarray:
+        for shift, mask in chosen:
+            values = (values | (values << np.uint64(shift))) & np.uint64(mask)
+        return values
+
+    rng = np.random.default_rng(d)
+    dropped = []
+    for bits in range(1, most + 1):
+        top = 1 << bits
+        values = np.arange(top, dtype=np.uint64) if bits <= 16 else rng.integers(0, top, 100_000, dtype=np.uint64)
+        values = np.concatenate([values, np.array([(1 << bits) - 1], dtype=np.uint64)])
+        kept = _needed(steps, bits)
+        assert kept == steps[len(steps) - len(kept) :]  # only leading steps go
+        assert np.array_equal(spread(values, kept), spread(values, steps)), bits
+        dropped.append(len(steps) - len(kept))
+    assert dropped[13] >= 1 and dropped[-1] == 0  # 14 bits (1M points in 3-D) skip one; all bits, none

@@ -56,7 +56,7 @@ def z_order(points: FloatArray) -> np.ndarray | None:
     span = float((high - low).max())
     scale = (2.0**bits - 1.0) / span if span > 0 else 0.0
     keys = np.empty(n, dtype=np.uint64)
-    spread = [(np.uint64(shift), np.uint64(mask)) for shift, mask in steps]
+    spread = [(np.uint64(shift), np.uint64(mask)) for shift, mask in _needed(steps, bits)]
     m = min(n, _CHUNK)
     coordinate, x, shifted = np.empty(m), np.empty(m, dtype=np.uint64), np.empty(m, dtype=np.uint64)
     for start in range(0, n, _CHUNK):  # chunks, each operation in place: the buffers stay in cache
@@ -79,6 +79,17 @@ def z_order(points: FloatArray) -> np.ndarray | None:
     keys.sort()
     keys &= np.uint64((1 << index_bits) - 1)
     return keys.astype(np.int32 if n < 2**31 else np.intp)
+
+
+def _needed(steps: tuple[tuple[int, int], ...], bits: int) -> tuple[tuple[int, int], ...]:
+    """The spreading steps left once the leading ones that leave every ``bits``-bit value as it is are dropped
+    (the mask keeps its low ``bits`` bits, and none of the ``shift``-ed copy): the same codes, fewer passes
+    (1M points keep 14 bits, 10M 13: the first of the five steps of 3-D codes is one of them)."""
+    low = (1 << bits) - 1
+    for at, (shift, mask) in enumerate(steps):
+        if mask & low != low or mask & (low << shift):
+            return steps[at:]
+    return ()
 
 
 class _Threads:
