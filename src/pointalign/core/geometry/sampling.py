@@ -24,8 +24,8 @@ def extent(points: FloatArray) -> tuple[FloatArray, FloatArray]:
     Column by column: numpy's ``min(axis=0)`` over an (N, 3) array walks it with a stride and takes 5x as
     long (0.26 s against 0.05 s at 10M points). Block by block: the six reductions of whole columns read the
     array from memory six times; a block of 64k rows is read once, each column copied into a buffer that stays
-    in cache and reduced there (1M points: 4.0 ms against 8.3-9.7 ms, load 20; an align of 1M-point clouds
-    takes about 15 extents of them)."""
+    in cache and reduced there (1M points: 4.0 ms against 8.3-9.7 ms, 10M 38-41 ms against 94-96, load 20; an
+    align of 1M-point clouds takes about 15 extents of them)."""
     if points.shape[0] == 0:
         return points.min(axis=0), points.max(axis=0)  # numpy's own error for an empty array
     n, d = points.shape
