@@ -19,7 +19,9 @@ _EXTENT_ROWS = 1 << 16  # rows whose columns are reduced at once: a block stays 
 
 
 def extent(points: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """(lowest, highest) coordinate of each column, the same numbers as ``min(axis=0)``, ``max(axis=0)``.
+    """(lowest, highest) coordinate of each column, the same numbers as ``min(axis=0)``, ``max(axis=0)`` (a bound
+    of zero, when a column holds both 0.0 and -0.0, may carry either sign, as the order of a reduction decides:
+    every use subtracts it from points that are then floored or takes a length).
 
     Column by column: numpy's ``min(axis=0)`` over an (N, 3) array walks it with a stride and takes 5x as
     long (0.26 s against 0.05 s at 10M points). Block by block: the six reductions of whole columns read the
