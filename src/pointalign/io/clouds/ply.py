@@ -272,6 +272,16 @@ def _ascii_rows(path: str, lines: list[bytes], start: int, element: _Element, fi
     return _as_records(flat.reshape(element.count, width), element)
 
 
+def _skippable(text: bytes, cursor: int, element: _Element) -> bool:
+    """Whether ``element``'s rows, from body line ``cursor``, are a list element the reader discards (not a
+    face list) and the body surely holds them all: then ``_ascii_rows`` would return None, and splitting the
+    body into lines only for that costs more than the vertices' parse (a bunny scan's 204,800 range_grid
+    rows). Each b"\\n" ends one line of ``splitlines``, so that many newlines are at least that many lines."""
+    if not element.has_lists or element.name in ("vertex", "face"):
+        return False
+    return text.count(b"\n") >= cursor + element.count
+
+
 def _leading_vertices(body: bytes, element: _Element) -> dict[str, np.ndarray] | None:
     """The first ``element.count`` rows of ``body`` as records, or None when they are not clean numbers."""
     table = number_rows(body, element.count, len(element.properties))
@@ -305,7 +315,7 @@ def read_ply(path: str, data: bytes, digest: str) -> Cloud:
         cursor = 0
         for element in elements:
             rows = _leading_vertices(text, element) if leading and cursor == 0 else None
-            if rows is None:
+            if rows is None and not (lines is None and _skippable(text, cursor, element)):
                 lines = text.splitlines() if lines is None else lines
                 rows = _ascii_rows(path, lines, cursor, element, first_line)
             if element.name == "vertex":
