@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import sys
-import traceback
 from dataclasses import dataclass
 
 import click
@@ -87,6 +86,8 @@ def _report(exc: BaseException, session: Session, args: list[str]) -> int:
             "" if session.verbose else " (run with -v for the traceback)"
         )
         if session.verbose:
+            import traceback  # only an internal error's -v needs it (traceback, linecache: start-up CPU)
+
             traceback.print_exception(exc, file=sys.stderr)
     if session.json or "--json" in args:
         from ..pipeline.result import error_document

@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 import resource
 import struct
-import subprocess
 import sys
 
 from ...errors import InputError
@@ -171,6 +170,8 @@ def _limit(address_space: int):  # type: ignore[no-untyped-def]
 def decompress_laz(path: str, data: bytes, uncompressed: int, declared: int) -> bytes:
     """The LAS bytes of a LAZ file of ``declared`` points, decoded by laspy/lazrs in a child process with a
     bounded address space."""
+    import subprocess  # here, not at the top: every cloud read imports this module, few decode a LAZ file
+
     # The decoder needs the records, laspy's arrays and a copy or two of them, plus the interpreter.
     address_space = max(2 * _GIB, 2 * _GIB + 6 * uncompressed + 2 * len(data))
     try:
