@@ -14,9 +14,8 @@ from .conftest import REPO, SAMPLE_DATA
 _PROBE = """
 import os, sys
 from pointalign.cli.main import main
-sys.argv = ["pointalign", *sys.argv[1:]]
 try:
-    main()
+    main(sys.argv[1:])  # given its arguments: main() alone is the console script, which ends the process
 except SystemExit as exit:
     code = exit.code
 sys.stderr.write("MODULES " + " ".join(sorted(sys.modules)) + "\\n")

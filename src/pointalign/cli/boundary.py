@@ -157,7 +157,36 @@ def run(args: list[str] | None = None) -> None:
     _reset_io_state()  # a caller in the same process (a test, a notebook) starts from the defaults
     if code == 130 and args is None:
         _exit_now(code)
+    if args is None and _shutdown_is_idle():
+        _end_process(code)  # returns only if a stream cannot be flushed: the interpreter's exit then says so
     sys.exit(code)
+
+
+def _shutdown_is_idle() -> bool:
+    """Whether the interpreter's own shutdown has nothing to do that the end of the process does not: no other
+    thread to wait for (nor a hook run when threads end, as concurrent.futures registers). Tearing down the
+    modules and freeing every array then only costs CPU: 20-35 ms of a bunny pair's second (docs/performance.md,
+    "The fixed cost of a process")."""
+    import threading
+
+    return threading.active_count() == 1 and not getattr(threading, "_threading_atexits", None)
+
+
+def _end_process(code: int) -> None:
+    """End the console script with ``code`` as the interpreter's exit would, less its teardown: the atexit
+    hooks run, then the standard streams are flushed; if a flush fails, return (``sys.exit`` follows and
+    the interpreter reports the failure as before)."""
+    import atexit
+    import os
+
+    atexit._run_exitfuncs()
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except (OSError, ValueError):
+        return
+    os._exit(code)
 
 
 def _interrupted(exc: BaseException) -> bool:

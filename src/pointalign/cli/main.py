@@ -14,7 +14,11 @@ EXIT_INTERRUPTED = 130
 
 
 def main(args: list[str] | None = None) -> None:
-    """Console entry point: run the command, turn every outcome into an exit code."""
+    """Console entry point: run the command, turn every outcome into an exit code.
+
+    Without ``args`` (the console script, ``python -m pointalign``) the process ends there, skipping the
+    interpreter's teardown when nothing else runs (boundary._end_process); a caller in the same process
+    passes ``args`` and gets ``SystemExit``."""
     try:
         from .boundary import run
 
