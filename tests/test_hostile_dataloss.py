@@ -498,3 +498,44 @@ def test_a_memory_error_is_exit_2_naming_the_way_out(cli, tmp_path, monkeypatch)
     run = cli("apply", tmp_path / "T.txt", THREE[0], "-o", tmp_path / "out.ply")
     _one_line_error(run, "not enough memory", "--out-of-core")
     assert not (tmp_path / "out.ply").exists()
+
+
+# --- standard output that refuses the write ----------------------------------------------------------
+
+
+def _to_full_stdout(*args: str):
+    import subprocess
+    import sys
+
+    if not os.path.exists("/dev/full"):
+        pytest.skip("no /dev/full here")
+    with open("/dev/full", "w") as full:
+        return subprocess.run(
+            [sys.executable, "-m", "pointalign", *args], stdout=full, stderr=subprocess.PIPE, text=True, timeout=120
+        )
+
+
+FULL = "standard output: cannot write (No space left on device)"
+
+
+@pytest.mark.parametrize("extra", [["--json"], ["-t", "-"]], ids=["json", "transform"])
+def test_a_standard_output_that_refuses_the_write_is_exit_2_with_nothing_left(tmp_path, extra):
+    """`> /dev/full` (a full disk or quota under a redirect): one line naming standard output, exit 2, no
+    traceback, and the file the command wrote is removed (the command failed). It was exit 70 with two
+    tracebacks (the result's write, then the error document's)."""
+    out = tmp_path / "residuals.csv"
+    pairs = str(SAMPLE_DATA / "control_points_3d.csv")
+    run = _to_full_stdout("align", pairs, "--residuals-out", str(out), *extra)
+    assert run.returncode == 2, (run.returncode, run.stderr)
+    assert "Traceback" not in run.stderr, run.stderr
+    assert run.stderr.strip().splitlines()[-1] == f"pointalign: error: {FULL}"
+    assert not out.exists()
+
+
+def test_an_error_document_that_cannot_be_written_keeps_the_error_and_its_exit_code(tmp_path):
+    """A usage error with --json whose error document meets a full standard output: still exit 2 and the
+    usage error's one line (the failed write said beside it), no traceback."""
+    run = _to_full_stdout("align", str(SAMPLE_DATA / "control_points_3d.csv"), "-o", str(tmp_path / "m.ply"), "--json")
+    assert run.returncode == 2, (run.returncode, run.stderr)
+    assert "Traceback" not in run.stderr, run.stderr
+    assert "-o/--output writes the moved source cloud" in run.stderr and FULL in run.stderr, run.stderr

@@ -92,7 +92,13 @@ def _report(exc: BaseException, session: Session, args: list[str]) -> int:
     if session.json or "--json" in args:
         from ..pipeline.result import error_document
 
-        click.echo(json.dumps(error_document(_error_kind(exc), message), indent=2))
+        try:
+            click.echo(json.dumps(error_document(_error_kind(exc), message), indent=2))
+        except BrokenPipeError:
+            _silence_stdout()
+        except OSError as refused:  # the error still reaches stderr below, and the write's own failure with it
+            _silence_stdout()
+            message += f" (and standard output: cannot write ({refused.strerror or refused}))"
     if isinstance(exc, click.UsageError):  # click's "Try 'pointalign align --help' for help." survives
         from .group_options import usage_hint
 
@@ -142,7 +148,13 @@ def run(args: list[str] | None = None) -> None:
 
         code = _report(InputError(NOT_ENOUGH_MEMORY), session, argv)
     except Exception as exc:  # the boundary: nothing escapes as a bare traceback
-        if _interrupted(exc):  # Ctrl-C inside a native import or call, re-raised as another error
+        if _stdout_failed(exc):  # `> /dev/full`, a full disk or quota under a redirect: bad output, not a bug
+            _remove_created()
+            _silence_stdout()
+            message = f"standard output: cannot write ({exc.strerror or exc})"  # type: ignore[attr-defined]
+            click.echo(f"pointalign: error: {message}", err=True)
+            code = EXIT_USAGE
+        elif _interrupted(exc):  # Ctrl-C inside a native import or call, re-raised as another error
             _remove_created()
             click.echo("pointalign: interrupted", err=True)
             code = 130
@@ -155,10 +167,10 @@ def run(args: list[str] | None = None) -> None:
         else:  # a caller in the same process gets its handler back
             _on_sigint(previous_sigint)
     _reset_io_state()  # a caller in the same process (a test, a notebook) starts from the defaults
-    if code == 130 and args is None:
-        _exit_now(code)
-    if args is None and _shutdown_is_idle():
-        _end_process(code)  # returns only if a stream cannot be flushed: the interpreter's exit then says so
+    # After a KeyboardInterrupt the interpreter's own shutdown would end the process by SIGINT (-2): skip it,
+    # so the shell sees the code the contract documents. Otherwise skip it when it has nothing left to do.
+    if args is None and (code == 130 or _shutdown_is_idle()):
+        _end_process(code)
     sys.exit(code)
 
 
@@ -174,19 +186,55 @@ def _shutdown_is_idle() -> bool:
 
 def _end_process(code: int) -> None:
     """End the console script with ``code`` as the interpreter's exit would, less its teardown: the atexit
-    hooks run, then the standard streams are flushed; if a flush fails, return (``sys.exit`` follows and
-    the interpreter reports the failure as before)."""
+    hooks run, then the standard streams are flushed. A last flush of standard output that the system refuses
+    is the error a refused write is (exit 2, one line); a broken pipe stays silent, as everywhere else."""
     import atexit
     import os
 
     atexit._run_exitfuncs()
     try:
-        for stream in (sys.stdout, sys.stderr):
-            if stream is not None:
-                stream.flush()
+        if sys.stdout is not None:
+            sys.stdout.flush()
+    except BrokenPipeError:
+        _silence_stdout()
+    except (OSError, ValueError) as exc:
+        _silence_stdout()
+        if code == EXIT_OK:
+            click.echo(f"pointalign: error: standard output: cannot write ({getattr(exc, 'strerror', exc)})", err=True)
+            code = EXIT_USAGE
+    try:
+        if sys.stderr is not None:
+            sys.stderr.flush()
     except (OSError, ValueError):
-        return
+        pass
     os._exit(code)
+
+
+def _stdout_failed(exc: BaseException) -> bool:
+    """Whether ``exc`` is a write to standard output that the system refused (ENOSPC, EDQUOT, EFBIG, EIO): some
+    frame of its traceback holds the stream (click.echo's ``file``, stdio.write_stdout's ``stream``)."""
+    if not isinstance(exc, OSError) or isinstance(exc, BrokenPipeError):
+        return False
+    streams = {id(s) for s in (sys.stdout, getattr(sys.stdout, "buffer", None), sys.__stdout__) if s is not None}
+    tb = exc.__traceback__
+    while tb is not None:
+        if any(id(value) in streams for value in tb.tb_frame.f_locals.values()):
+            return True
+        tb = tb.tb_next
+    return False
+
+
+def _silence_stdout() -> None:
+    """Point standard output at /dev/null, so the interpreter's last flush of what the failed write left
+    buffered cannot fail again (the recipe of Python's documentation for a broken pipe)."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # no real descriptor (a test's captured stream)
+        pass
 
 
 def _interrupted(exc: BaseException) -> bool:
@@ -198,22 +246,6 @@ def _interrupted(exc: BaseException) -> bool:
             return True
         cause, seen = cause.__cause__ or cause.__context__, seen + 1
     return False
-
-
-def _exit_now(code: int) -> None:
-    """End the process with ``code`` after the usual cleanups (atexit, flushed streams), skipping the
-    interpreter's own shutdown after a KeyboardInterrupt, so the code the contract documents is the one the
-    shell sees. (The -2 exits once seen were Ctrl-Cs while this module loaded, before any handler: main.py.)"""
-    import atexit
-    import os
-
-    atexit._run_exitfuncs()
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):
-            pass
-    os._exit(code)
 
 
 def _reset_io_state() -> None:
