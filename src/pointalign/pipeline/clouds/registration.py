@@ -19,7 +19,7 @@ from ...progress import report
 from ..options import DISTANCE_RANGE, AlignOptions, parse_viewpoint
 from ..verify import recording
 from ..verify.verification import AMBIGUOUS, CONFIDENT, Evidence, Verification, pose_not_fixed, ransac_consensus, verify
-from .early_refusal import SCREEN_POINTS, fixed_failure, screen_refutes
+from .early_refusal import SCREEN_POINTS, fixed_failure, screen_refutes, screens_best
 from .global_registration import MIN_FEATURE_POINTS, global_registration, graph_fallback, same_pose
 from .low_overlap import Verified, choose_among, needs_rivals, rival_candidates
 from .refine import FINE_POINTS, coarse_icp, fine_icp, icp_plan
@@ -139,16 +139,24 @@ def register(
         and not options.verification.accept_unverified
         and fixed_failure(found.detail.get("rival_ratio"), None) == "unique_optimum"
     )
+    origins = (source_origin, target_origin)
+    tries = _Tries(source, target, grids, plan, options, target_tree, voxel, found, origins, moving)
+    screened = None  # (the screened pose's ICP, distances, verification) when the screen refuted the best pose
     if tied and coarse is not None:
         transform = coarse.transform
     elif options.refinement.icp and plan is not None:
         if coarse is None:
             report("ICP level 1/2", "coarse, on the voxel grids")
             coarse = coarse_icp(grids, start, plan, options)
-        report("ICP level 2/2", "fine, on the full clouds")
-        refined = fine_icp(grids, coarse, plan, options, target_tree)
+        if found is not None and screens_best(coarse.fitness, options, tries.screening):
+            screened = tries.screen_best(coarse)
+        if screened is None:
+            report("ICP level 2/2", "fine, on the full clouds")
+            refined = fine_icp(grids, coarse, plan, options, target_tree)
+        else:
+            refined = screened[0]
         transform = refined.transform
-        if not refined.converged:
+        if not refined.converged and screened is None:
             message = f"ICP did not converge in {refined.iterations} iterations (raise --icp-iterations?)"
             if options.refinement.require_converged:
                 raise NotConvergedError(message)
@@ -156,18 +164,19 @@ def register(
     inlier_distance = refined.max_distance if refined is not None else (threshold or 1.5 * voxel)
     if tied and plan is not None:
         inlier_distance = plan.final_distance
-    report("residuals", "each source point to its nearest target point")
-    distances = moving.distances(target_tree, transform, inlier_distance, options.verification.exact_residuals)
     in_global_frames = to_local.inverse().compose(transform.compose(from_local.inverse()))
-    origins = (source_origin, target_origin)
-    verification = _verify(
-        source, target, transform, target_tree, distances, inlier_distance, voxel, options, found, origins, moving,
-        grids.residual_spacing,
-    )
+    if screened is None:
+        report("residuals", "each source point to its nearest target point")
+        distances = moving.distances(target_tree, transform, inlier_distance, options.verification.exact_residuals)
+        verification = _verify(
+            source, target, transform, target_tree, distances, inlier_distance, voxel, options, found, origins,
+            moving, grids.residual_spacing,
+        )
+    else:  # refuted on the sample: its verdict is the refusal's unless a fallback is confident
+        distances, verification = screened[1], screened[2]
     tie = verification.signals["unique_optimum"].passed is False  # a rival as good: the others are no answer
     searched = found is not None and options.refinement.icp and plan is not None
     refuted: list[Transform] = []
-    tries = _Tries(source, target, grids, plan, options, target_tree, voxel, found, origins, moving)
     if not verification.confident and not tie and searched:
         # The best-fitting pose is refuted by the data: the next distinct ones, then the correspondence
         # graph's, go through the same ICP and verification (a wrong pose of a low-overlap pair can fit
@@ -314,6 +323,16 @@ class _Tries:
             self.rank += 1
             return None
         return self.verified(alternative, coarse, rival, apart, consensus)
+
+    def screen_best(self, coarse: IcpResult) -> tuple[IcpResult, np.ndarray, Verification] | None:
+        """The search's best pose screened as a fallback is (``verified``): (its ICP on the sample, distances,
+        verification) when the screen refutes it, else None (it gets the full fine ICP)."""
+        rival, apart = self.found.detail.get("rival_ratio"), self.found.detail.get("rival_degrees")
+        screened = fine_icp(self.grids, coarse, self.plan, self.options, self.tree, points=SCREEN_POINTS)
+        near, checked = self.verify_pose(
+            screened.transform, screened.max_distance, None, rival, apart, self.found.consensus
+        )
+        return (screened, near, checked) if screen_refutes(checked) else None
 
     def consensus(self, alternative: Any) -> Any:
         """The pose's feature consensus on the target grid (the significance signal's counts), or None."""
