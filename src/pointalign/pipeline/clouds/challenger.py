@@ -19,7 +19,13 @@ import numpy as np
 from ...core.estimators.conditioning import minimal_pairs
 from ...core.geometry.transform import Transform
 from ...core.registration.icp import IcpResult
-from ...core.robust.ransac import RansacResult, ransac, samples_needed
+from ...core.robust.ransac import (
+    RansacResult,
+    chance_inlier_probability,
+    is_significant,
+    ransac,
+    samples_needed,
+)
 from ...errors import DegenerateError, NoConsensusError
 from ...progress import report
 from ..options import AlignOptions
@@ -50,7 +56,8 @@ def challenger(
     budget_cap: int,
 ) -> tuple[str, int, RansacResult] | None:
     """RANSAC on the matches of the chosen hypothesis's set that its coarse pose leaves unexplained, or
-    None when chance explains whatever consensus they hold.
+    None when chance explains whatever consensus they hold, or the pose explains no consensus of the set
+    (``holds_a_consensus``: nothing was removed to search beside).
 
     The budget: as many samples as the first search drew, and at least enough to find, with the requested
     confidence, a consensus as large as the first one among the remaining matches (the size a rival needs
@@ -62,7 +69,8 @@ def challenger(
     i, j = left
     size = int(np.count_nonzero(first.inliers))
     sample = minimal_pairs(options.estimation.model, source_down.shape[1])
-    if i.size <= sample:
+    targets = next(target_down[k] for set_name, _, k in sets if set_name == name)
+    if i.size <= sample or not holds_a_consensus(first, i.size, sample, targets, tau):
         return None
     needed = samples_needed(min(1.0, size / i.size), sample, options.consensus.confidence)
     budget = max(first.iterations, math.ceil(needed) if math.isfinite(needed) else budget_cap)
@@ -73,6 +81,19 @@ def challenger(
     except (NoConsensusError, DegenerateError):
         return None
     return name, int(i.size), result
+
+
+def holds_a_consensus(first: RansacResult, left: int, sample: int, targets: np.ndarray, tau: float) -> bool:
+    """Whether the chosen coarse pose explains a consensus of its match set that chance cannot (RANSAC's
+    a-contrario test, at the first search's count of hypotheses). Sequential RANSAC searches again once the first
+    consensus is removed; a pose that explains fewer matches than that removed none, and the search would be
+    the seeds' own search again (the same set, the same seed, a few matches fewer), whose consensuses the coarse
+    ICP has already judged. ``targets``: the set's matched target points, whose box RANSAC's chance is of.
+    On the refused negatives the coarse ICP slides off its consensus (it keeps 1-9 of
+    2380-19594 nearest matches), and that second search took 0.2-0.5 s of CPU."""
+    pairs = first.inliers.shape[0]
+    p_chance = chance_inlier_probability(targets, tau)
+    return is_significant(pairs - left, pairs, sample, first.hypotheses, p_chance)
 
 
 def ransac_on_matches(
