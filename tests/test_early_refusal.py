@@ -131,3 +131,104 @@ def test_a_negative_is_refused_with_the_search_stopped_early(cli, tmp_path, sear
     early = [(drawn, budget) for stopped, drawn, budget in searches if stopped == "hopeless"]
     assert len(early) >= 2 and all(drawn * 100 < budget for drawn, budget in early), searches
     assert any(screens), screens
+
+
+def test_the_best_pose_is_screened_only_in_the_low_overlap_regime() -> None:
+    """The search's best pose gets the fallbacks' screen when its coarse ICP explains less than half of the source
+    grid, and not when the pose is wanted whatever its verdict, a non-converged ICP must raise, or the source is too
+    small for the screen to pay."""
+    from pointalign.pipeline.clouds.early_refusal import screens_best
+    from pointalign.pipeline.options import AlignOptions
+
+    plain = AlignOptions()
+    assert screens_best(0.2, plain, True)
+    assert not screens_best(0.5, plain, True)  # half explained: the full pairs cost what they cost
+    assert not screens_best(0.2, plain, False)
+    assert not screens_best(0.2, AlignOptions(accept_unverified=True), True)
+    assert not screens_best(0.2, AlignOptions(require_converged=True), True)
+
+
+def test_the_challenger_needs_a_consensus_to_search_beside() -> None:
+    """Sequential RANSAC removes the chosen pose's consensus first: a coarse pose that explains fewer of its set's
+    matches than RANSAC's a-contrario test needs removed nothing (the disjoint halves: 1 of 2840), and the second
+    search would repeat the seeds' own; one that explains a consensus (a right pose: 523 of 765) is searched
+    beside."""
+    import numpy as np
+
+    from pointalign.core.robust.ransac import RansacResult
+    from pointalign.pipeline.clouds.challenger import holds_a_consensus
+
+    rng = np.random.default_rng(0)
+    targets = rng.uniform(0.0, 50.0, size=(2840, 3))  # the box's chance of a 1.5-unit ball: 1.1e-4
+    inliers = np.zeros(2840, dtype=bool)
+    inliers[:40] = True
+    first = RansacResult(None, inliers, 1_000_000, 8700, 1.5, 0.999, 0, "max_iterations", None)  # type: ignore[arg-type]
+    assert not holds_a_consensus(first, 2839, 3, targets, 1.5)
+    assert not holds_a_consensus(first, 2840 - 4, 3, targets, 1.5)  # 4 is within chance at 8700 hypotheses
+    assert holds_a_consensus(first, 2840 - 40, 3, targets, 1.5)
+
+
+@pytest.fixture
+def stages(monkeypatch):  # type: ignore[no-untyped-def]
+    """The run's fine ICPs (the source points each ran on) and the challenger's RANSAC searches."""
+    from pointalign.pipeline.clouds import challenger, registration
+    from pointalign.pipeline.clouds.refine import FINE_POINTS
+
+    seen: dict[str, list[int]] = {"fine": [], "challenger": []}
+    fine, search = registration.fine_icp, challenger.ransac_on_matches
+
+    def counted_fine(*args, **kwargs):  # type: ignore[no-untyped-def]
+        seen["fine"].append(kwargs.get("points", FINE_POINTS))
+        return fine(*args, **kwargs)
+
+    def counted_search(*args, **kwargs):  # type: ignore[no-untyped-def]
+        seen["challenger"].append(1)
+        return search(*args, **kwargs)
+
+    monkeypatch.setattr(registration, "fine_icp", counted_fine)
+    monkeypatch.setattr(challenger, "ransac_on_matches", counted_search)
+    return seen
+
+
+@needs_realdata()
+@pytest.mark.realdata
+@pytest.mark.long
+def test_a_negative_is_refused_at_its_screened_best_pose(cli, tmp_path, stages) -> None:  # type: ignore[no-untyped-def]
+    """Bunny against dragon (no common scene): the best pose's coarse ICP explains 22 % of the source grid, so it is
+    screened, refuted on the sample, and gets no full fine ICP (it took 370 iterations, 1.4 s of CPU); its coarse pose
+    keeps 9 of the 2380 nearest matches, so the challenger does not search again (0.4 s). Every fine ICP of the run
+    is a screen's: still exit 1."""
+    from pointalign.pipeline.clouds.early_refusal import SCREEN_POINTS
+
+    source, target = next(c for c in nc.different_scenes() if c.name == "scenes_bunny_vs_dragon").write(tmp_path)
+    run = cli("align", source, target)
+    assert run.code == 1, run.err
+    assert "unverified registration" in run.err
+    assert stages["challenger"] == []
+    assert stages["fine"] and set(stages["fine"]) == {SCREEN_POINTS}, stages
+
+
+@needs_realdata()
+@pytest.mark.realdata
+@pytest.mark.long
+def test_a_right_low_overlap_pose_passes_its_screen_unchanged(cli, tmp_path, stages, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """bun180 -> bun090: the right pose's coarse ICP explains 44 % of the source grid, so it is screened first; the
+    screen does not refute it, it gets its full fine ICP, and the document is the one without the screen."""
+    import json
+
+    from pointalign.pipeline.clouds import registration
+    from pointalign.pipeline.clouds.early_refusal import SCREEN_POINTS
+    from pointalign.pipeline.clouds.refine import FINE_POINTS
+    from tests.negative_controls import REALDATA
+
+    scans = REALDATA / "stanford_bunny_scans"
+    run = cli("align", scans / "bun180.ply", scans / "bun090.ply", "--json")
+    assert run.code == 0, run.err
+    assert stages["fine"][:2] == [SCREEN_POINTS, FINE_POINTS], stages
+    monkeypatch.setattr(registration, "screens_best", lambda *args: False)
+    unscreened = cli("align", scans / "bun180.ply", scans / "bun090.ply", "--json")
+    first, second = json.loads(run.out), json.loads(unscreened.out)
+    for document in (first, second):
+        document.pop("timing_s")
+    assert first["verification"]["verdict"] == "confident"
+    assert first == second
