@@ -61,7 +61,7 @@ def screen_refutes(verification: Any) -> bool:
 def screens_best(coarse_fitness: float, options: Any, screening: bool) -> bool:
     """Whether the search's best pose is screened before its full fine ICP, as the fallbacks are: when its coarse ICP
     leaves more than half of the source grid unexplained (pipeline/clouds/low_overlap.py: the regime where a wrong
-    pose can fit best, and where the refused negatives' best poses lie: coarse fitness 0.02-0.22, against 0.44-1.00
+    pose can fit best, and where the refused negatives' best poses lie: coarse fitness 0.02-0.23, against 0.44-1.00
     for the real pairs' right ones). Not when the pose is wanted whatever its verdict (--accept-unverified), when
     a fine ICP that does not converge must raise (--require-converged), nor while the calibration records (it
     judges the full work's signals)."""
