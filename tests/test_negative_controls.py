@@ -53,17 +53,13 @@ def test_two_rooms_that_share_a_corner_are_refused_when_the_scanners_are_known(c
     assert document["status"] == "error" and "free space" in run.err
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue #22: without the scanners' positions the verification still accepts two rooms that share a "
-    "corner (confident: floor and two walls coincide over 54 % of each room, every per-pose signal passes); "
-    "remove this mark when it refuses them",
-)
+@pytest.mark.long
 def test_two_rooms_that_share_a_corner_are_refused(cli, tmp_path):
     source, target = shared_corner_rooms().write(tmp_path)
     out = tmp_path / "T.txt"
+    # without the scanners' positions: floor and two walls coincide over 54 % of each room and explain the whole
+    # coincidence, while each room has 46 % more (beyond_planes 0.07 against 0.2: docs/verification.md)
     run = cli("align", source, target, "--json", "-t", out)
     assert run.code == 1, run.err
     assert not out.exists()
-    assert json.loads(run.out)["status"] == "error"
+    assert json.loads(run.out)["status"] == "error" and "beyond planes" in run.err

@@ -24,6 +24,7 @@ SIGNALS = {
     "normal_agreement",
     "basin_curvature",
     "core_stability",
+    "beyond_planes",
     "unique_optimum",
     "free_space",
     "significance",

@@ -16,6 +16,11 @@ from ..statistics.bounded_median import median_within
 
 AGREEING_NORMALS_DEG = 30.0  # two surface normals within this angle (either sign) describe one surface
 CORE_RESIDUAL = 0.5  # pairs within this share of the inlier distance coincide (core_stability)
+CORNER_PLANES = 3  # three planes that are not parallel fix a pose: every room and street corner has them
+PLANE_TOLERANCE = 0.25  # of the inlier distance: a plane's points lie this close to it (a curved patch spreads wider)
+MIN_REST = 0.05  # share of each cloud off those planes below which there is nothing else to compare
+_PLANE_CANDIDATES = 128  # each plane is the best of this many (a strided sample of the points left) ...
+_PLANE_SCORED = 2048  # ... scored on a strided sample of this many of them (a dominant plane holds hundreds)
 
 
 def overlap(distances: FloatArray, distance: float) -> float | None:
@@ -101,6 +106,85 @@ def core_stability(points: FloatArray, normals: FloatArray, residuals: FloatArra
     core = close & (cosines >= math.cos(math.radians(AGREEING_NORMALS_DEG)))
     curvature = basin_curvature(points[core], normals[core])[0]
     return None if curvature is None else float(curvature / whole)
+
+
+def _plane_distances(points: FloatArray, normals: FloatArray, offsets: FloatArray) -> FloatArray:
+    """|p . n - offset| for every point (rows) and plane (columns), by elementwise products: the same bits
+    whatever the BLAS threads."""
+    dots = points[:, :1] * normals[:, 0] + points[:, 1:2] * normals[:, 1] + points[:, 2:3] * normals[:, 2]
+    return np.abs(dots - offsets)
+
+
+def _on_plane(
+    points: FloatArray, normals: FloatArray, normal: FloatArray, offset: float, tolerance: float, cos: float
+) -> np.ndarray:
+    """Which points lie within ``tolerance`` of the plane with their normals within ``acos(cos)`` of its."""
+    near = _plane_distances(points, normal[None, :], np.array([offset]))[:, 0] <= tolerance
+    return near & (_plane_distances(normals, normal[None, :], np.zeros(1))[:, 0] >= cos)
+
+
+def dominant_planes(
+    points: FloatArray, normals: FloatArray, tolerance: float, count: int = CORNER_PLANES
+) -> list[tuple[FloatArray, float]]:
+    """Up to ``count`` planes (unit normal, offset) found in turn, each the one most of the points left lie on:
+    the candidates are a strided sample of those points with their normals, a point lies on a plane within
+    ``tolerance`` with its normal within ``AGREEING_NORMALS_DEG`` of the plane's (either sign), counted on a
+    strided sample of the points left; the best is refitted to all its points (their centroid and smallest
+    principal direction) and they are left out of the next. Deterministic: the first of equal counts wins."""
+    cos = math.cos(math.radians(AGREEING_NORMALS_DEG))
+    left = np.arange(points.shape[0])
+    found: list[tuple[FloatArray, float]] = []
+    while len(found) < count and left.size >= 6:
+        p, n = points[left], normals[left]
+        candidates = left[:: max(1, -(-left.size // _PLANE_CANDIDATES))]
+        scored = left[:: max(1, -(-left.size // _PLANE_SCORED))]
+        plane_normals = normals[candidates]
+        offsets = np.einsum("ij,ij->i", points[candidates], plane_normals)
+        aligned = _plane_distances(normals[scored], plane_normals, np.zeros(candidates.size)) >= cos  # |cosine|
+        on = (_plane_distances(points[scored], plane_normals, offsets) <= tolerance) & aligned
+        best = int(np.argmax(on.sum(axis=0)))
+        members = p[_on_plane(p, n, plane_normals[best], float(offsets[best]), tolerance, cos)]
+        centre = members.mean(axis=0)
+        spread = np.einsum("ij,ik->jk", members - centre, members - centre)
+        normal = np.linalg.eigh(spread)[1][:, 0]
+        keep = _on_plane(p, n, normal, float(centre @ normal), tolerance, cos)
+        if not keep.any():
+            break
+        found.append((normal, float(centre @ normal)))
+        left = left[~keep]
+    return found
+
+
+def beyond_planes(
+    points: FloatArray, normals: FloatArray, clouds: tuple[FloatArray, ...], distance: float
+) -> float | None:
+    """How much of the coincidence lies beyond the overlap's three dominant planes, against how much of the
+    scenes does: the share of the pairs that lie on each other (``points``, their ``normals``: the target's
+    side of the pairs within ``CORE_RESIDUAL`` of the inlier ``distance``) farther than ``PLANE_TOLERANCE`` of
+    it from every one of the ``CORNER_PLANES`` planes most of them lie on, over the same share of each of
+    ``clouds`` (samples of both clouds, in one frame), the smaller.
+
+    Three planes that are not parallel fix a pose, and any two scenes with a floor and two walls (or a street,
+    ground and two facades) share them: when they explain the whole coincidence while each scene has more
+    (furniture, other walls), the data do not say the two are one scene (two rooms sharing a corner: 0.07).
+    At a right pose the overlap is the same scene and holds its share of the rest (the real pairs: 0.69-1.0;
+    a narrow crop's band of a curved surface from 0.5: it lies on no plane that closely). None when nothing is
+    measured: fewer than 6 pairs, or a smaller share than ``MIN_REST`` of a cloud off the planes (the scenes are
+    those planes: a plane, a corridor; basin curvature and the symmetric rivals judge them)."""
+    if points.shape[0] < 6:
+        return None
+    tolerance = PLANE_TOLERANCE * distance
+    planes = dominant_planes(points, normals, tolerance)
+    if not planes:
+        return None
+    plane_normals = np.array([n for n, _ in planes])
+    offsets = np.array([o for _, o in planes])
+
+    def off(cloud: FloatArray) -> float:
+        return float(np.mean(_plane_distances(cloud, plane_normals, offsets).min(axis=1) > tolerance))
+
+    rest = min(off(cloud) for cloud in clouds)
+    return None if rest < MIN_REST else off(points) / rest
 
 
 def free_space_violations(

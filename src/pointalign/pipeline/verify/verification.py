@@ -16,7 +16,9 @@ import numpy as np
 from ...core.geometry.transform import Transform
 from ...core.registration.features import estimate_normals
 from ...core.registration.verification_signals import (
+    CORE_RESIDUAL,
     basin_curvature,
+    beyond_planes,
     core_stability,
     free_space_violations,
     log10_false_alarms,
@@ -45,6 +47,7 @@ MAX_SPREAD = 0.52  # upper quartile of the inlier residuals / inlier distance (r
 MIN_NORMAL_AGREEMENT = 0.30  # share of pairs with normals within 30 degrees; chance (unrelated) gives 0.134
 MIN_BASIN_CURVATURE = 2e-3  # flattest / steepest curvature of the point-to-plane cost
 MIN_CORE_STABILITY = 0.72  # close pairs with agreeing normals: their basin curvature over every close pair's
+MIN_BEYOND_PLANES = 0.25  # close pairs off the overlap's 3 dominant planes, over each cloud's share off them
 MAX_RIVAL = 0.95  # fitness of the best distinct rival pose over the best pose's
 MAX_FREE_SPACE = 0.10  # share of moved points in space the other scanner saw through
 MAX_LOG10_FALSE_ALARMS = 0.0  # the consensus beats what chance gives (a-contrario, log10 NFA < 0)
@@ -220,7 +223,7 @@ def verify(
         + (f"{spread:.2f}" if spread is not None else "undefined (no overlap)")
         + f" of the inlier distance (at most {spread_bound:.2f}): part of the surfaces crosses rather than coincides",
     )
-    agreement = curvature = stability = None
+    agreement = curvature = stability = beyond = None
     cosines = np.zeros(0)
     raw: dict[str, Any] = {}
     planar = source.shape[1] != 3  # normals and the point-to-plane basin are 3-D measurements
@@ -242,10 +245,13 @@ def verify(
             raw["pair_points"], raw["pair_normals"] = target_points, target_normals
         curvature, _ = basin_curvature(target_points, target_normals)
         stability = core_stability(target_points, target_normals, pair_residuals, cosines)
+        close = pair_residuals <= CORE_RESIDUAL  # a corner's planes explain the coincidence alone?
+        beyond = beyond_planes(target_points[close], target_normals[close], (probe, target_sample), distance)
     if planar:
         signals["normal_agreement"] = Signal(None, MIN_NORMAL_AGREEMENT, None)
         signals["basin_curvature"] = Signal(None, MIN_BASIN_CURVATURE, None)
         signals["core_stability"] = Signal(None, MIN_CORE_STABILITY, None)
+        signals["beyond_planes"] = Signal(None, MIN_BEYOND_PLANES, None)
     else:
         signals["normal_agreement"] = _threshold_signal(
             agreement,
@@ -273,6 +279,16 @@ def verify(
             + (f"{stability:.2f}" if stability is not None else "undefined")
             + f" as well as all of them (needs {MIN_CORE_STABILITY:g}): the surfaces cross or slide where the rest "
             "coincides",
+        )
+        signals["beyond_planes"] = _threshold_signal(
+            beyond,
+            MIN_BEYOND_PLANES,
+            True,
+            "beyond planes: three planes (a floor and two walls, any corner) explain the coincidence; of the pairs "
+            "that lie on each other, the share off them is "
+            + (f"{beyond:.2f}" if beyond is not None else "undefined")
+            + f" of each cloud's share off them (needs {MIN_BEYOND_PLANES:g}): the rest of the scenes does not "
+            "coincide",
         )
     # 5. The best pose against its best distinct rival.
     if evidence.rival_ratio is not None:
