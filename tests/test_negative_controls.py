@@ -58,7 +58,7 @@ def test_two_rooms_that_share_a_corner_are_refused(cli, tmp_path):
     source, target = shared_corner_rooms().write(tmp_path)
     out = tmp_path / "T.txt"
     # without the scanners' positions: floor and two walls coincide over 54 % of each room and explain the whole
-    # coincidence, while each room has 46 % more (beyond_planes 0.07 against 0.2: docs/verification.md)
+    # coincidence, while each room has 46 % more (beyond_planes 0.05-0.07 against 0.125: docs/verification.md)
     run = cli("align", source, target, "--json", "-t", out)
     assert run.code == 1, run.err
     assert not out.exists()

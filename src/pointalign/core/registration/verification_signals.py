@@ -111,8 +111,11 @@ def core_stability(points: FloatArray, normals: FloatArray, residuals: FloatArra
 def _plane_distances(points: FloatArray, normals: FloatArray, offsets: FloatArray) -> FloatArray:
     """|p . n - offset| for every point (rows) and plane (columns), by elementwise products: the same bits
     whatever the BLAS threads."""
-    dots = points[:, :1] * normals[:, 0] + points[:, 1:2] * normals[:, 1] + points[:, 2:3] * normals[:, 2]
-    return np.abs(dots - offsets)
+    dots = points[:, :1] * normals[:, 0]
+    dots += points[:, 1:2] * normals[:, 1]
+    dots += points[:, 2:3] * normals[:, 2]
+    dots -= offsets
+    return np.abs(dots, out=dots)
 
 
 def _on_plane(
@@ -166,7 +169,7 @@ def beyond_planes(
 
     Three planes that are not parallel fix a pose, and any two scenes with a floor and two walls (or a street,
     ground and two facades) share them: when they explain the whole coincidence while each scene has more
-    (furniture, other walls), the data do not say the two are one scene (two rooms sharing a corner: 0.07).
+    (furniture, other walls), the data do not say the two are one scene (two rooms sharing a corner: 0.05-0.07).
     At a right pose the overlap is the same scene and holds its share of the rest (the real pairs: 0.69-1.0;
     a narrow crop's band of a curved surface from 0.5: it lies on no plane that closely). None when nothing is
     measured: fewer than 6 pairs, or a smaller share than ``MIN_REST`` of a cloud off the planes (the scenes are
