@@ -6,6 +6,8 @@ whole coincidence while each scene has more (furniture, its other walls), the da
 (issue #22's two rooms sharing a corner). At a right pose the overlap holds the scene's share of the rest, planes
 or not. Synthetic: needs no ../shared/realdata (the real pairs and crops: docs/verification.md)."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -15,6 +17,7 @@ from pointalign.core.registration.nearest import NearestTree
 from pointalign.core.registration.verification_signals import beyond_planes, dominant_planes
 from pointalign.pipeline.verify.verification import MIN_BEYOND_PLANES, verify
 
+from .conftest import REALDATA, needs_realdata
 from .negative_controls import _room_with_furniture
 
 FIRST = ((6.0, 4.0, 3.0), [((3.5, 1.0, 0.0), (4.7, 1.8, 0.75)), ((0.0, 3.4, 0.0), (1.2, 4.0, 2.0))])
@@ -97,3 +100,21 @@ def test_the_planes_found_are_the_largest_and_deterministic():
     floor_and_walls[:3000] = True
     value = beyond_planes(points[floor_and_walls], normals[floor_and_walls], (points,), 0.04)
     assert value == 0.0
+
+
+@needs_realdata()
+@pytest.mark.realdata
+def test_the_real_pair_most_made_of_planes_passes_at_its_true_pose(cli, tmp_path):
+    """libpointmatcher's apartment (floors and walls: the real pair closest to the threshold, 0.69 at its answer)
+    checked at its published pose: confident, beyond_planes far above 0.125."""
+    case = next(
+        c for c in json.loads((REALDATA / "cases.json").read_text())["cases"] if c["name"] == "lpm_apartment_1to0"
+    )
+    truth = tmp_path / "T.txt"
+    np.savetxt(truth, np.array(case["T_target_source"]))
+    run = cli("check", REALDATA / case["source"], REALDATA / case["target"], "--transform", truth, "--json", "-q")
+    assert run.code == 0, run.err
+    verification = json.loads(run.out)["verification"]
+    assert verification["verdict"] == "confident"
+    assert verification["signals"]["beyond_planes"]["passed"] is True
+    assert verification["signals"]["beyond_planes"]["value"] > 0.5
