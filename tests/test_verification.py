@@ -25,6 +25,7 @@ SIGNALS = {
     "basin_curvature",
     "core_stability",
     "shared_side",
+    "beyond_planes",
     "unique_optimum",
     "free_space",
     "significance",

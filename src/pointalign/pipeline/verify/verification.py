@@ -17,7 +17,9 @@ from ...core.geometry.transform import Transform
 from ...core.registration.features import estimate_normals
 from ...core.registration.shared_side import side_agreement
 from ...core.registration.verification_signals import (
+    CORE_RESIDUAL,
     basin_curvature,
+    beyond_planes,
     core_stability,
     free_space_violations,
     log10_false_alarms,
@@ -47,6 +49,7 @@ MIN_NORMAL_AGREEMENT = 0.30  # share of pairs with normals within 30 degrees; ch
 MIN_BASIN_CURVATURE = 2e-3  # flattest / steepest curvature of the point-to-plane cost
 MIN_CORE_STABILITY = 0.72  # close pairs with agreeing normals: their basin curvature over every close pair's
 MIN_SHARED_SIDE = 0.5  # 1 - |difference of the shares above the shared ground|: one scene 1, a mirror in height 0
+MIN_BEYOND_PLANES = 0.125  # close pairs off the overlap's 3 dominant planes, over each cloud's share off them
 MAX_RIVAL = 0.95  # fitness of the best distinct rival pose over the best pose's
 MAX_FREE_SPACE = 0.10  # share of moved points in space the other scanner saw through
 MAX_LOG10_FALSE_ALARMS = 0.0  # the consensus beats what chance gives (a-contrario, log10 NFA < 0)
@@ -222,7 +225,7 @@ def verify(
         + (f"{spread:.2f}" if spread is not None else "undefined (no overlap)")
         + f" of the inlier distance (at most {spread_bound:.2f}): part of the surfaces crosses rather than coincides",
     )
-    agreement = curvature = stability = side = None
+    agreement = curvature = stability = side = beyond = None
     cosines = np.zeros(0)
     raw: dict[str, Any] = {}
     planar = source.shape[1] != 3  # normals and the point-to-plane basin are 3-D measurements
@@ -246,11 +249,14 @@ def verify(
         stability = core_stability(target_points, target_normals, pair_residuals, cosines)
         source_up = transform.rotation[:, -1]  # the source's z axis in the target's frame
         side = side_agreement(target_points, target_normals, distance, probe, target_sample, source_up)[0]
+        close = pair_residuals <= CORE_RESIDUAL  # a corner's planes explain the coincidence alone?
+        beyond = beyond_planes(target_points[close], target_normals[close], (probe, target_sample), distance)
     if planar:
         signals["normal_agreement"] = Signal(None, MIN_NORMAL_AGREEMENT, None)
         signals["basin_curvature"] = Signal(None, MIN_BASIN_CURVATURE, None)
         signals["core_stability"] = Signal(None, MIN_CORE_STABILITY, None)
         signals["shared_side"] = Signal(None, MIN_SHARED_SIDE, None)
+        signals["beyond_planes"] = Signal(None, MIN_BEYOND_PLANES, None)
     else:
         signals["normal_agreement"] = _threshold_signal(
             agreement,
@@ -287,6 +293,16 @@ def verify(
             + (f"{side:.2f}" if side is not None else "undefined")
             + f", needs {MIN_SHARED_SIDE:g}): one of them lies upside down on it (a mirror image matched upside "
             "down)",
+        )
+        signals["beyond_planes"] = _threshold_signal(
+            beyond,
+            MIN_BEYOND_PLANES,
+            True,
+            "beyond planes: three planes (a floor and two walls, any corner) explain the coincidence; of the pairs "
+            "that lie on each other, the share off them is "
+            + (f"{beyond:.2f}" if beyond is not None else "undefined")
+            + f" of each cloud's share off them (needs {MIN_BEYOND_PLANES:g}): the rest of the scenes does not "
+            "coincide",
         )
     # 5. The best pose against its best distinct rival.
     if evidence.rival_ratio is not None:
