@@ -74,3 +74,20 @@ def test_without_a_bound_every_pair_predicted_overlapping_is_proposed_and_far_pa
     assert sorted(chosen) == [i for i, v in enumerate(overlaps) if v >= 0.25]
     far = [i for i, job in enumerate(jobs) if abs(job.source - job.target) * STEP > 10]
     assert far and not set(far) & set(chosen)
+
+
+def test_the_poses_and_the_nearest_tree_are_built_once_a_target_not_once_a_pair(monkeypatch):
+    # The loop closures judge every pair outside the candidates (about N^2 / 2): one spanning tree and one
+    # k-d tree a pair made that the slowest part of a hundred scans; the same choice from one a target.
+    from pointalign.pipeline.many_scans import pose_graph
+
+    local, _, edges = _chain(16)
+    jobs = _jobs(local, edges)
+    expected = loop_closures(16, jobs, edges, 0.25, per_scan=len(jobs))
+    calls = []
+    real = pose_graph.spanning_tree
+    monkeypatch.setattr(pose_graph, "spanning_tree", lambda *a: calls.append(a[2]) or real(*a))
+    assert loop_closures(16, jobs, edges, 0.25, per_scan=len(jobs)) == expected
+    targets = {job.target for job in jobs}
+    assert len(jobs) > 3 * len(targets)
+    assert len(calls) <= len(targets) + 1, len(calls)  # one for each target, and one for the group (_apart)

@@ -8,6 +8,8 @@ about N^2).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .edge import EdgeJob, EdgeOutcome
@@ -31,23 +33,42 @@ def predicted_overlap(count: int, job: EdgeJob, edges: list[Edge]) -> float | No
     """The share of the pair's source points within ``PREDICTION_DISTANCES`` ICP distances of its target
     under the poses the edges found so far give (along their most reliable spanning tree); None when
     those edges do not connect the two scans."""
-    from scipy.spatial import cKDTree
+    return Prediction(count, edges).overlap(job)
 
-    from .pose_graph import spanning_tree, tree_poses
 
-    if not edges:
-        return None
-    distance = PREDICTION_DISTANCES * float(np.median([e.max_distance for e in edges]))
-    tree = spanning_tree(count, edges, job.target, set(range(len(edges))))
-    poses = tree_poses(edges, tree, job.target)  # T_target_scan
-    if job.source not in poses:
-        return None
-    source = job.source_points[:: max(1, job.source_points.shape[0] // _PREDICTION_POINTS)]
-    pose = poses[job.source]
-    near, _ = cKDTree(job.target_points).query(
-        source @ pose[:3, :3].T + pose[:3, 3], k=1, distance_upper_bound=distance
-    )
-    return float(np.isfinite(near).mean())
+class Prediction:
+    """``predicted_overlap`` of many pairs under one set of edges: each target scan's poses (along the
+    spanning tree from it) and its nearest-point tree once, not once a pair. The loop closures judge every
+    pair outside the candidates (about N^2 / 2 of them): with a spanning tree and a k-d tree a pair, that
+    was the slowest part of a hundred scans. The same figures as one ``predicted_overlap`` a pair."""
+
+    def __init__(self, count: int, edges: list[Edge]) -> None:
+        self.count, self.edges = count, edges
+        self.distance = PREDICTION_DISTANCES * float(np.median([e.max_distance for e in edges])) if edges else 0.0
+        self._poses: dict[int, dict[int, np.ndarray]] = {}
+        self._trees: dict[int, Any] = {}
+
+    def overlap(self, job: EdgeJob) -> float | None:
+        """As ``predicted_overlap``; the jobs given one instance must share each target index's points."""
+        from scipy.spatial import cKDTree
+
+        from .pose_graph import spanning_tree, tree_poses
+
+        if not self.edges:
+            return None
+        if job.target not in self._poses:
+            tree = spanning_tree(self.count, self.edges, job.target, set(range(len(self.edges))))
+            self._poses[job.target] = tree_poses(self.edges, tree, job.target)  # T_target_scan
+            self._trees[job.target] = cKDTree(job.target_points)
+        poses = self._poses[job.target]
+        if job.source not in poses:
+            return None
+        source = job.source_points[:: max(1, job.source_points.shape[0] // _PREDICTION_POINTS)]
+        pose = poses[job.source]
+        near, _ = self._trees[job.target].query(
+            source @ pose[:3, :3].T + pose[:3, 3], k=1, distance_upper_bound=self.distance
+        )
+        return float(np.isfinite(near).mean())
 
 
 def drop_predicted(
@@ -83,7 +104,8 @@ def loop_closures(count: int, jobs: list[EdgeJob], edges: list[Edge], min_overla
     if not edges or per_scan == 0:
         return []
     apart = _apart(count, jobs, edges)
-    predicted = [None if i in apart else predicted_overlap(count, job, edges) for i, job in enumerate(jobs)]
+    prediction = Prediction(count, edges)
+    predicted = [None if i in apart else prediction.overlap(job) for i, job in enumerate(jobs)]
     chosen = sorted((i for i, v in enumerate(predicted) if v is not None and v >= min_overlap),
                     key=lambda i: (-predicted[i], i))  # type: ignore[operator]  # fmt: skip
     taken = [0] * count
