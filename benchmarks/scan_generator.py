@@ -17,6 +17,13 @@ pose: consecutive ones alternate a mirror image (across the walk), and tiles of 
 scale by at least ``TILE_SCALE`` (a tenth: 1 m over a 10 m scan, far past any ICP distance); the scales go
 1, 1.1, 0.9, 1.2, 0.8, ... (a pair of tiles each) so that the density stays within a factor of about 2.
 
+A third, ``cut_tour``, cannot be confused at all: a straight walk through several DIFFERENT real scenes in a
+row (``tour_scene``: the small_gicp neighbourhood, then the libpointmatcher car park; each one's dense
+core once, no copy, mirror or rescale of either), so a wrong edge is a registration's mistake, not the
+scene's. The real data holds no more distinct outdoor scenes than these (the fast_gicp pair is the
+small_gicp data again, ``cloud.0000x`` the car park again; the apartment's core is 3 m across): about 54 m
+of walk, so the step shrinks (from ``STEP``) to fit N scans, and N past what fits is refused.
+
 Used by benchmarks/bench_register_many.py and tests/test_register_generator.py.
 """
 
@@ -161,6 +168,60 @@ def cut_walk(points: np.ndarray, n: int, radius: float, seed: int = 0) -> list[G
     for k in range(n):
         x = radius + k * STEP
         near = world[np.linalg.norm(world[:, :2] - np.array([x, 0.0]), axis=1) < radius]
+        eye = np.array([x, 0.0, float(np.percentile(near[:, 2], 5)) + EYE_HEIGHT])  # above the local ground
+        seen = near[hidden_point_removal(near, eye)]
+        seen = seen + rng.normal(0, NOISE, seen.shape)
+        pose = _random_pose(rng)
+        out.append(GeneratedScan((seen - pose[:3, 3]) @ pose[:3, :3], pose, eye, k))
+    return out
+
+
+def _thinned(points: np.ndarray) -> np.ndarray:
+    _, first = np.unique(np.floor(points / SCENE_CELL).astype(np.int64), axis=0, return_index=True)
+    return points[np.sort(first)]
+
+
+def tour_scene() -> tuple[np.ndarray, list[tuple[str, float, float]]]:
+    """The tour's scenes in a row along x, each its own dense core (``TILE_BOX``, as the walk's tiles) once,
+    thinned to ``SCENE_CELL``, its ground (5th percentile of height) at z = 0, the walk's line y = 0
+    through the middle of each; (the points, each scene's (name, first x, last x))."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "src"))
+    from pointalign.io.clouds.formats import read_cloud
+
+    pieces = [("small_gicp", scene()), ("car_park", _thinned(read_cloud(str(CAR_PARK)).points))]
+    out, spans, start = [], [], 0.0
+    for name, points in pieces:
+        low = np.percentile(points[:, :2], TILE_BOX, axis=0)
+        high = np.percentile(points[:, :2], 100 - TILE_BOX, axis=0)
+        core = points[np.all((points[:, :2] >= low) & (points[:, :2] < high), axis=1)]
+        core = core - np.array([low[0] - start, (low[1] + high[1]) / 2, np.percentile(core[:, 2], 5)])
+        out.append(core)
+        spans.append((name, start, start + float(high[0] - low[0])))
+        start = spans[-1][2]
+    return np.vstack(out), spans
+
+
+def tour_step(n: int, radius: float, length: float) -> float:
+    """The step that fits N viewpoints from x = radius to length - radius: ``STEP`` when it fits, else less;
+    ValueError when even a tenth of ``STEP`` does not (a scan every 20 cm adds nothing real)."""
+    step = STEP if n < 2 else min(STEP, (length - 2 * radius) / (n - 1))
+    if step < STEP / 10:
+        raise ValueError(f"{n} scans of radius {radius:g} m do not fit the tour's {length:.1f} m "
+                         f"at {STEP / 10:g} m or more apart")  # fmt: skip
+    return step
+
+
+def cut_tour(points: np.ndarray, n: int, radius: float, seed: int = 0) -> list[GeneratedScan]:
+    """N scans on a straight walk along ``tour_scene`` (``points``: its first value), ``tour_step`` apart
+    from x = ``radius``; deterministic for a seed. ``loop_index``: the place along the walk."""
+    rng = np.random.default_rng(seed)
+    step = tour_step(n, radius, float(points[:, 0].max()))
+    out = []
+    for k in range(n):
+        x = radius + k * step
+        near = points[np.linalg.norm(points[:, :2] - np.array([x, 0.0]), axis=1) < radius]
         eye = np.array([x, 0.0, float(np.percentile(near[:, 2], 5)) + EYE_HEIGHT])  # above the local ground
         seen = near[hidden_point_removal(near, eye)]
         seen = seen + rng.normal(0, NOISE, seen.shape)

@@ -98,3 +98,21 @@ def test_a_walk_with_bounded_loop_closures_is_posed_and_another_scene_is_left_ou
     refused = [s for s in doc["skipped"] if "car_park" in (s["source"], s["target"])]
     assert refused and all(s["reason"] for s in refused)
     assert not any("car_park" in (e["source"], e["target"]) for e in doc["edges"])
+
+
+@needs_realdata()
+def test_the_tour_walks_through_two_different_scenes_once_each_and_refuses_more_scans_than_fit(generator):
+    world, spans = generator.tour_scene()
+    assert [name for name, _, _ in spans] == ["small_gicp", "car_park"]
+    assert spans[0][1] == 0.0 and spans[0][2] == pytest.approx(spans[1][1])  # in a row, end to end
+    for name, start, end in spans:
+        piece = world[(world[:, 0] >= start) & (world[:, 0] < end)]
+        assert end - start > 20 and abs(np.percentile(piece[:, 2], 5)) < 0.05, name  # its ground at z = 0
+    length = float(world[:, 0].max())
+    assert generator.tour_step(24, 8.0, length) == pytest.approx((length - 16) / 23)  # less than STEP
+    assert generator.tour_step(5, 8.0, length) == generator.STEP
+    with pytest.raises(ValueError, match="do not fit"):
+        generator.tour_step(1000, 8.0, length)
+    scans = generator.cut_tour(world, 3, 8.0, seed=0)
+    assert [s.eye[0] for s in scans] == pytest.approx([8.0, 8.0 + generator.STEP, 8.0 + 2 * generator.STEP])
+    assert all(s.points.shape[0] > 1000 for s in scans)
