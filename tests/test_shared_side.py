@@ -195,13 +195,10 @@ def test_the_walks_tile_on_its_mirror_copy_upside_down_is_refused_by_the_shared_
 
 @pytest.mark.long
 @needs_realdata()
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue #22: the walk's half-turned seams (scan 18 onto 7, 159 degrees about the vertical) pass every "
-    "signal; the facade they share has the two streets on either side, as a right crop of the car park cut across "
-    "a wall does (docs/verification.md, 'The shared ground'); remove this mark when it is refused",
-)
 def test_the_walks_half_turned_seams_are_refused(walk, cli, tmp_path):
+    """Scan 18 onto 7 passes shared_side (its plane is a facade, not a ground). It is refused since the best pose
+    gets the 2000-point screen (refusal-cost): residual spread 0.57 against 0.52, sharpness 0.39 against 0.38 on
+    the sample (docs/verification.md, 'The shared ground')."""
     source, target, _ = _wrong_pose(walk, (18, 7), tmp_path)
     run = cli("align", source, target, "--json", "-t", tmp_path / "T.txt")
     assert run.code == 1, run.err
