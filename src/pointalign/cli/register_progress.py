@@ -25,8 +25,9 @@ Runner = Callable[[Callable[[Any], Any], list[Any]], Iterator[tuple[int, Any]]]
 def edge_line(count: int, total: int, outcome: Any, source: Any, target: Any) -> str:
     if outcome.edge is not None:
         what = f"edge, fitness {outcome.edge.fitness:.3f}, rmse {outcome.edge.rmse:.3g}"
-        if getattr(outcome, "start", "features") == "init":
-            what += ", from the initial poses"
+        start = getattr(outcome, "start", "features")
+        if start in ("init", "predicted"):
+            what += ", from the initial poses" if start == "init" else ", from the predicted pose"
     else:
         what = f"skipped ({outcome.kind})"
     beyond = "a pair that joins two groups of scans" if getattr(outcome, "stage", "") == "bridge" else ""

@@ -41,6 +41,7 @@ class EdgeJob:
     init: np.ndarray | None = None  # the source's pose in the target's frame from the initial poses
     matches: Any = None  # the scans' FPFH descriptor matches, when the pair order computed them
     screen: bool = True  # a cheap look for any overlapping pose first (pipeline/many_scans/screen.py)
+    predicted: bool = False  # ``init`` is the pose the edges found so far give (prediction.py), not the user's
 
 
 @dataclass(frozen=True)
@@ -51,23 +52,32 @@ class EdgeOutcome:
     skipped: str | None  # why the pair is no edge
     kind: str | None  # the error kind, or "low_overlap" / "unverified"
     seconds: float
-    start: str = "features"  # how the edge was found: "features", or "init" (ICP from the initial poses)
+    start: str = "features"  # how the edge was found: "features", "init" (ICP from the initial poses) or
+    # "predicted" (ICP from the pose the edges found before it give: no RANSAC)
     stage: str = "candidate"  # why the pair was registered: "candidate", "bridge" (joins two groups), "loop"
+    settled: bool = False  # refused on the figures of an ICP that stayed at its start (within its distance)
 
 
 def register_edge(job: EdgeJob) -> EdgeOutcome:
     """Register one pair; an exit-1 failure of the two-cloud pipeline (degenerate, no consensus, ambiguous,
     unverified) or too little overlap is a skipped pair with its reason, never an exception. With initial
     poses, ICP from them first (``--pairing nearest --init``, verified the same way); a pair they do not
-    register goes through the features, so a wrong initial pose does not make a wrong edge."""
+    register goes through the features, so a wrong initial pose does not make a wrong edge. The same with
+    the pose the edges found so far predict (``job.predicted``)."""
     started = time.perf_counter()
     if job.init is not None:
         outcome = _register_edge(job, job.init, started)
         if outcome.edge is not None:
-            return replace(outcome, start="init")
+            return replace(outcome, start="predicted" if job.predicted else "init")
+        if job.predicted and outcome.settled:
+            # The verified edges put the pair there and its ICP stays there: the surfaces meet at that pose
+            # and too little of them coincides. A search from the features would find that pose again (or a
+            # wrong one, which the verification refuses): the whole RANSAC budget for the same answer.
+            return replace(outcome, skipped=f"{outcome.skipped}, from the predicted pose (where its ICP stays)")
         found = _register_edge(job, None, started)
         if found.edge is None:
-            found = replace(found, skipped=f"{found.skipped} (and from the initial poses: {outcome.skipped})")
+            where = "the predicted pose" if job.predicted else "the initial poses"
+            found = replace(found, skipped=f"{found.skipped} (and from {where}: {outcome.skipped})")
         return found
     return _register_edge(job, None, started)
 
@@ -106,15 +116,20 @@ def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float) -> Edg
     icp = result.icp
     if icp is None:
         return skipped("no ICP result", "no_icp")
+    settled = init is not None and _stays(job.source_points, init, result.transform.matrix, icp.max_distance)
     if not icp.fitness >= job.min_overlap:
-        return skipped(
-            f"overlap {icp.fitness:.3f} (ICP fitness) below --min-overlap {job.min_overlap:g}", "low_overlap"
+        return replace(
+            skipped(f"overlap {icp.fitness:.3f} (ICP fitness) below --min-overlap {job.min_overlap:g}", "low_overlap"),
+            settled=settled,
         )
     if icp.rmse > SPREAD * icp.max_distance:
-        return skipped(
-            f"residuals spread over the whole ICP distance (rmse {icp.rmse:.4g} is {icp.rmse / icp.max_distance:.2f} "
-            f"of {icp.max_distance:.4g}, above {SPREAD:g}): the surfaces do not coincide",
-            "residual_spread",
+        return replace(
+            skipped(
+                f"residuals spread over the whole ICP distance (rmse {icp.rmse:.4g} is {icp.rmse / icp.max_distance:.2f} "
+                f"of {icp.max_distance:.4g}, above {SPREAD:g}): the surfaces do not coincide",
+                "residual_spread",
+            ),
+            settled=settled,
         )
     matrix = result.transform.matrix
     source = job.source_points
@@ -131,3 +146,12 @@ def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float) -> Edg
     )
     edge = polish_edge(edge, source, job.target_points)  # mutually nearest pairs: no pull from the edges
     return EdgeOutcome(job.source, job.target, edge, None, None, time.perf_counter() - started)
+
+
+def _stays(points: np.ndarray, start: np.ndarray, end: np.ndarray, distance: float) -> bool:
+    """Whether ``end`` moves the points (a strided sample) from where ``start`` puts them by at most
+    ``distance`` RMS: the ICP settled at the pose it started from."""
+    sample = points[:: max(1, points.shape[0] // 4000)]
+    difference = end @ np.linalg.inv(start)
+    moved = (sample @ start[:3, :3].T + start[:3, 3]) @ (difference[:3, :3] - np.eye(3)).T + difference[:3, 3]
+    return bool(np.sqrt(np.mean(np.sum(moved**2, axis=1))) <= distance)

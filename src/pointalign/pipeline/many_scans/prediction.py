@@ -50,6 +50,17 @@ def predicted_overlap(count: int, job: EdgeJob, edges: list[Edge]) -> float | No
     return float(np.isfinite(near).mean())
 
 
+def predicted_pose(count: int, job: EdgeJob, edges: list[Edge]) -> np.ndarray | None:
+    """The source's pose in the target's frame that the edges found so far give (along their most reliable
+    spanning tree, as ``predicted_overlap``); None when they do not connect the two scans."""
+    from .pose_graph import spanning_tree, tree_poses
+
+    if not edges:
+        return None
+    poses = tree_poses(edges, spanning_tree(count, edges, job.target, set(range(len(edges)))), job.target)
+    return poses.get(job.source)
+
+
 def drop_predicted(
     scans: list[Scan], jobs: list[EdgeJob], batch: list[int], outcomes: list[EdgeOutcome | None]
 ) -> list[int]:

@@ -19,7 +19,7 @@ from ..options import AlignOptions
 from .edge import DEFAULT_MIN_OVERLAP, EdgeJob, EdgeOutcome, register_edge
 from .fixed_scans import prior_edges
 from .pose_graph import solve
-from .prediction import LOOP_CLOSURES, drop_predicted, loop_closures
+from .prediction import LOOP_CLOSURES, drop_predicted, loop_closures, predicted_pose
 from .refine import refine_poses
 from .result import ManyResult, require_connected
 from .scan_set import Scan
@@ -49,12 +49,18 @@ def register_many(
     adaptive: bool = False,
     more: list[tuple[int, int]] | None = None,
     per_scan: int = LOOP_CLOSURES,
+    predicted_starts: bool = True,
 ) -> ManyResult:
     """Register every candidate pair (``adaptive``: but those the poses found so far show apart); then
     (``adaptive``), while their edges leave the scans in groups, the pairs of ``more`` that would join two,
     most shared features first; then those of ``more`` that the poses show overlapping by at least
     ``min_overlap`` (at most ``per_scan`` loop closures a scan, the largest predicted overlaps first:
-prediction.py's ``loop_closures``); solve the pose graph, optionally refine each scan on the others."""
+prediction.py's ``loop_closures``); solve the pose graph, optionally refine each scan on the others.
+
+    ``predicted_starts``: a pair whose scans the edges so far connect (without initial poses) starts with
+    ICP from the pose those edges give, verified as any pair, and goes through its features only when that
+    is refused: its pose is known to within the edges' error, so the RANSAC search and the screen would only
+    find it again."""
     from .pair import order_by_shared_features, pair_options, prepare_scans
 
     started = time.perf_counter()
@@ -84,10 +90,19 @@ prediction.py's ``loop_closures``); solve the pose graph, optionally refine each
     # whose scans the edges so far already connect is dropped when their poses show it does not overlap.
     from .schedule import adaptive_rounds
 
+    def from_prediction(one: EdgeJob) -> EdgeJob:
+        if not predicted_starts or one.init is not None:
+            return one
+        found = [o.edge for o in outcomes if o is not None and o.edge is not None]
+        pose = predicted_pose(len(scans), one, found)
+        return one if pose is None else replace(one, init=pose, predicted=True)
+
     def judge(i: int) -> bool:
         kept = bool(drop_predicted(scans, jobs, [i], outcomes))
         if not kept and progress is not None:
             progress(outcomes[i], scans[jobs[i].source], scans[jobs[i].target])  # type: ignore[arg-type]
+        if kept:
+            jobs[i] = from_prediction(jobs[i])
         return kept
 
     rounds = adaptive_rounds(len(scans), jobs, outcomes, ROUND, judge) if adaptive else iter([list(range(len(jobs)))])
@@ -131,8 +146,8 @@ prediction.py's ``loop_closures``); solve the pose graph, optionally refine each
         extra = [job(s, t) for s, t in more]
         found = [o.edge for o in outcomes if o is not None and o.edge is not None]
         chosen = loop_closures(len(scans), extra, found, min_overlap, per_scan)
-        for start in range(0, len(chosen), ROUND):
-            register_batch([extra[i] for i in chosen[start : start + ROUND]], "loop")
+        for start in range(0, len(chosen), ROUND):  # each round predicted by the edges of the rounds before
+            register_batch([from_prediction(extra[i]) for i in chosen[start : start + ROUND]], "loop")
     done = [o for o in outcomes if o is not None]
     edges_done = time.perf_counter()
     edges = [o.edge for o in done if o.edge is not None]
