@@ -52,7 +52,10 @@ def test_the_pair_the_first_edges_connect_starts_from_their_pose_without_ransac(
     truth = np.linalg.inv(_truth(predicted["target"])) @ _truth(predicted["source"])
     assert rotation_difference_deg(Transform.from_matrix(predicted["matrix"]), Transform.from_matrix(truth)) < 0.5
     for scan in doc["scans"]:
-        assert rotation_difference_deg(Transform.from_matrix(scan["pose"]), Transform.from_matrix(_truth(scan["name"]))) < 0.5
+        assert (
+            rotation_difference_deg(Transform.from_matrix(scan["pose"]), Transform.from_matrix(_truth(scan["name"])))
+            < 0.5
+        )
 
 
 def _job(init: np.ndarray, min_overlap: float) -> EdgeJob:

@@ -18,7 +18,7 @@ SCANS = SAMPLE_DATA / "scans"
 
 def test_a_pair_on_prepared_scans_is_the_pair_align_registers(monkeypatch):
     # the edge's last ICP (pipeline/many_scans/edge_icp.py, tested on its own) set aside: the verified pose is align's
-    monkeypatch.setattr(edge_module, "polish_edge", lambda edge, source, target: edge)
+    monkeypatch.setattr(edge_module, "polish_edge", lambda edge, *_: edge)
     source, target = (read_cloud(str(SCANS / f"scan_{k}.ply")).points for k in (1, 0))
     options = AlignOptions(pairing="features", max_iterations=100_000)
     prepared, voxel = prepare_scans([source, target], 1, options, serial_runner)  # the target's own voxel

@@ -200,6 +200,8 @@ def register(
     # The symmetry's rivals: on a confident pose, and on one only a flat basin, a rival or its core's stability
     # refuses (so the reason names the turned pose that ties, which holds where a noisy plane's curvature passes).
     turnable = plan is not None and options.refinement.icp and source.shape[1] == 3 and not tied
+    # register's predicted pairs: the verified edges around the pair already chose among the turned poses
+    turnable = turnable and getattr(prepared, "turned_rivals", True)
     half_turns: list[tuple[str, Transform]] | None = [] if recording.active() else None
     if turnable and (verification.verdict in (CONFIDENT, AMBIGUOUS) or pose_not_fixed(verification)):
         verification = _symmetry(

@@ -102,9 +102,13 @@ def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float) -> Edg
                 "screened",
             )
     try:
+        # From the predicted pose, no turned rivals: the edges around the pair chose among them, and the pair
+        # is kept only where its ICP stays at that pose (below).
+        turned = init is None or not job.predicted
         result = pair_registration(
-            job.source_scan, job.target_scan, job.source_points, job.target_points, job.options, init, job.matches
-        )
+            job.source_scan, job.target_scan, job.source_points, job.target_points, job.options, init, job.matches,
+            turned,
+        )  # fmt: skip
     except InputError:
         raise
     except PointAlignError as exc:  # an alignment that failed (exit 1 of align): no edge
@@ -125,11 +129,17 @@ def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float) -> Edg
     if icp.rmse > SPREAD * icp.max_distance:
         return replace(
             skipped(
-                f"residuals spread over the whole ICP distance (rmse {icp.rmse:.4g} is {icp.rmse / icp.max_distance:.2f} "
-                f"of {icp.max_distance:.4g}, above {SPREAD:g}): the surfaces do not coincide",
+                f"residuals spread over the whole ICP distance (rmse {icp.rmse:.4g} is "
+                f"{icp.rmse / icp.max_distance:.2f} of {icp.max_distance:.4g}, above {SPREAD:g}): the surfaces do "
+                "not coincide",
                 "residual_spread",
             ),
             settled=settled,
+        )
+    if job.predicted and init is not None and not settled:
+        return skipped(
+            f"its ICP left the predicted pose (by more than its distance {icp.max_distance:.4g}, RMS)",
+            "left_prediction",
         )
     matrix = result.transform.matrix
     source = job.source_points
@@ -144,7 +154,8 @@ def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float) -> Edg
         source_mean=source.mean(axis=0),
         source_covariance=np.cov(source.T, bias=True),
     )
-    edge = polish_edge(edge, source, job.target_points)  # mutually nearest pairs: no pull from the edges
+    shared = getattr(job.target_scan, "shared", None)  # the target's normals, computed once for its edges
+    edge = polish_edge(edge, source, job.target_points, shared)  # mutually nearest pairs: no pull from the edges
     return EdgeOutcome(job.source, job.target, edge, None, None, time.perf_counter() - started)
 
 

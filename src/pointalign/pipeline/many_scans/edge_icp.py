@@ -15,6 +15,7 @@ mm: 0.04 mm apart; with every nearest pair, at 0.7-1.85 mm: 0.6 mm apart).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -82,23 +83,33 @@ def edge_icp(
     *,
     iterations: int = 100,
     weighting: str = "tukey",
+    shared: dict[Any, Any] | None = None,
 ) -> EdgeIcp:
     """Point-to-plane ICP of ``source`` on ``target`` from ``transform`` at the correspondence
     ``distance`` (the edge's final one), over mutually nearest pairs, with the target's full-resolution
-    normals. Local frames (each cloud shifted to its mean) keep the linearised rotation well conditioned."""
+    normals. Local frames (each cloud shifted to its mean) keep the linearised rotation well conditioned.
+    ``shared``: a dict kept with the target scan (its ScanFeatures), where the target's tree and the normals
+    computed so far at ``distance`` stay for its next edge; each normal is its own points' (the same bytes)."""
     sample = source[:: max(1, -(-source.shape[0] // POINTS))]
     source_origin, target_origin = sample.mean(axis=0), target.mean(axis=0)
     local_source, local_target = sample - source_origin, target - target_origin
     start = Transform.from_matrix(transform)
     into_local = Transform(np.eye(3), -target_origin).compose(start).compose(Transform(np.eye(3), source_origin))
-    tree = NearestTree(local_target)
+    key = ("edge_icp", distance)
+    if shared is not None and key in shared:
+        normals = shared[key]
+    else:
+        normals = _LazyNormals(local_target, NearestTree(local_target), distance)
+        if shared is not None:
+            shared[key] = normals
+    local_target, tree = normals.target, normals.tree  # the same values as computed above
     found = icp(
         local_source,
         local_target,
         into_local,
         distance,
         method="plane",
-        target_normals=_LazyNormals(local_target, tree, distance),
+        target_normals=normals,
         target_tree=tree,
         iterations=iterations,
         weighting=weighting,
@@ -118,7 +129,7 @@ def edge_icp(
     )
 
 
-def polish_edge(edge: Edge, source: np.ndarray, target: np.ndarray) -> Edge:
+def polish_edge(edge: Edge, source: np.ndarray, target: np.ndarray, shared: dict[Any, Any] | None = None) -> Edge:
     """The edge with the pose of ``edge_icp`` from its own (at its final ICP distance) and the information
     matrix at that pose; its fitness and rmse stay those of the pipeline that verified it. A last ICP that
     moves the source's points by more than that distance (RMS) has left the pose that was verified (a surface
@@ -126,7 +137,7 @@ def polish_edge(edge: Edge, source: np.ndarray, target: np.ndarray) -> Edge:
     from .information import information_matrix
     from .pose_graph import _residual
 
-    found = edge_icp(source, target, edge.transform, edge.max_distance)
+    found = edge_icp(source, target, edge.transform, edge.max_distance, shared=shared)
     summary = found.summary()
     moved = _residual(edge, {edge.target: np.eye(4), edge.source: found.transform})[0]
     summary["moved_points_rms"] = moved

@@ -63,10 +63,12 @@ def pair_registration(
     options: AlignOptions,
     init: np.ndarray | None = None,
     matches: Any = None,
+    turned_rivals: bool = True,
 ) -> Registration:
     """The two-cloud pipeline on one pair: ``features`` (FPFH matches, RANSAC, the verification of each
     distinct pose, coarse-to-fine ICP), or with ``init`` (the source's pose in the target's frame) ICP
-    from there (``--pairing nearest --init``), with the same verification. Raises what ``align`` raises."""
+    from there (``--pairing nearest --init``), with the same verification (``turned_rivals`` False: without
+    the symmetry's turned rivals of the final pose). Raises what ``align`` raises."""
     from threadpoolctl import threadpool_limits
 
     from ..clouds.align_clouds import cloud_conditioning
@@ -82,7 +84,7 @@ def pair_registration(
             pairing,
             replace(options, pairing=pairing),
             init=start,
-            prepared=PreparedPair(source, target, matches),
+            prepared=PreparedPair(source, target, matches, turned_rivals),
         )
 
 

@@ -11,7 +11,7 @@ itself (matches, RANSAC, ICP, the verification of each pose) is untouched.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -33,6 +33,8 @@ class ScanFeatures:
     normals: np.ndarray | None  # of the centroids (None: the grid left too few cells for the features)
     fpfh: np.ndarray | None
     engine: str  # the FPFH engine ("numpy" or "open3d")
+    # What the scan's edges compute of it as a target and can share (edge_icp.py: its tree, its normals).
+    shared: dict[Any, Any] = field(default_factory=dict, compare=False, repr=False)
 
 
 def scan_geometry(points: np.ndarray) -> tuple[float, float]:
@@ -114,6 +116,9 @@ class PreparedPair:
     source: ScanFeatures
     target: ScanFeatures
     matches: Any = None  # core.registration.features.descriptor_matches of their FPFH, when already computed
+    # The symmetry's turned rivals of the final pose (pipeline/verify/symmetry.py); False for a pair started
+    # from the pose the verified edges around it predict, which is kept only where its ICP stays at it.
+    turned_rivals: bool = True
 
     @property
     def origins(self) -> tuple[np.ndarray, np.ndarray]:
