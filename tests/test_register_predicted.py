@@ -68,14 +68,17 @@ def _job(init: np.ndarray, min_overlap: float) -> EdgeJob:
 
 
 @pytest.mark.long
-def test_a_predicted_pair_refused_where_its_icp_settles_is_not_searched_again_and_a_wrong_one_is(monkeypatch):
-    """--min-overlap above the pair's overlap: from the right pose, ICP stays and the pair is refused without
-    the feature search; from a pose 90 degrees off, it does not stay there, and the features are searched."""
+def test_a_predicted_pair_refused_at_its_predicted_pose_is_searched_from_its_features_and_a_wrong_one_is(monkeypatch):
+    """--min-overlap above the pair's overlap: from the right pose the pair is refused, and its features are
+    searched all the same (a prediction from a wrong edge must not spare the search that could contradict it);
+    from a pose 90 degrees off, ICP does not stay there, and the features are searched and find the pose."""
     right = np.linalg.inv(_truth("scan_0")) @ _truth("scan_1")
     calls = _counting(monkeypatch)
     refused = register_edge(_job(right, 0.99))
-    assert refused.edge is None and refused.kind == "low_overlap" and refused.settled
-    assert "from the predicted pose" in refused.skipped and calls == [False]
+    assert refused.edge is None and refused.start == "features", refused.skipped
+    # the feature path ran after the predicted start: its screen (or its search) refused the pair too
+    assert refused.kind in {"screened", "low_overlap"} and calls[0] is False, (refused.kind, calls)
+    assert "(and from the predicted pose: overlap" in refused.skipped, refused.skipped
     quarter = np.eye(4)
     quarter[:3, :3] = Rotation.from_rotvec([0.0, 0.0, np.pi / 2]).as_matrix()
     calls.clear()

@@ -55,7 +55,6 @@ class EdgeOutcome:
     start: str = "features"  # how the edge was found: "features", "init" (ICP from the initial poses) or
     # "predicted" (ICP from the pose the edges found before it give: no RANSAC)
     stage: str = "candidate"  # why the pair was registered: "candidate", "bridge" (joins two groups), "loop"
-    settled: bool = False  # refused on the figures of an ICP that stayed at its start (within its distance)
 
 
 def register_edge(job: EdgeJob) -> EdgeOutcome:
@@ -69,11 +68,8 @@ def register_edge(job: EdgeJob) -> EdgeOutcome:
         outcome = _register_edge(job, job.init, started)
         if outcome.edge is not None:
             return replace(outcome, start="predicted" if job.predicted else "init")
-        if job.predicted and outcome.settled:
-            # The verified edges put the pair there and its ICP stays there: the surfaces meet at that pose
-            # and too little of them coincides. A search from the features would find that pose again (or a
-            # wrong one, which the verification refuses): the whole RANSAC budget for the same answer.
-            return replace(outcome, skipped=f"{outcome.skipped}, from the predicted pose (where its ICP stays)")
+        # Refused from the predicted pose: the features are searched as for any pair. The prediction comes from
+        # the edges so far, and one of them may be wrong; only a search of the pair's own can contradict it.
         found = _register_edge(job, None, started)
         if found.edge is None:
             where = "the predicted pose" if job.predicted else "the initial poses"
@@ -120,23 +116,18 @@ def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float) -> Edg
     icp = result.icp
     if icp is None:
         return skipped("no ICP result", "no_icp")
-    settled = init is not None and _stays(job.source_points, init, result.transform.matrix, icp.max_distance)
     if not icp.fitness >= job.min_overlap:
-        return replace(
-            skipped(f"overlap {icp.fitness:.3f} (ICP fitness) below --min-overlap {job.min_overlap:g}", "low_overlap"),
-            settled=settled,
+        return skipped(
+            f"overlap {icp.fitness:.3f} (ICP fitness) below --min-overlap {job.min_overlap:g}", "low_overlap"
         )
     if icp.rmse > SPREAD * icp.max_distance:
-        return replace(
-            skipped(
-                f"residuals spread over the whole ICP distance (rmse {icp.rmse:.4g} is "
-                f"{icp.rmse / icp.max_distance:.2f} of {icp.max_distance:.4g}, above {SPREAD:g}): the surfaces do "
-                "not coincide",
-                "residual_spread",
-            ),
-            settled=settled,
+        return skipped(
+            f"residuals spread over the whole ICP distance (rmse {icp.rmse:.4g} is {icp.rmse / icp.max_distance:.2f} "
+            f"of {icp.max_distance:.4g}, above {SPREAD:g}): the surfaces do not coincide",
+            "residual_spread",
         )
-    if job.predicted and init is not None and not settled:
+    left = job.predicted and init is not None
+    if left and not _stays(job.source_points, init, result.transform.matrix, icp.max_distance):  # type: ignore[arg-type]
         return skipped(
             f"its ICP left the predicted pose (by more than its distance {icp.max_distance:.4g}, RMS)",
             "left_prediction",
