@@ -146,6 +146,16 @@ def street_mirror_upside_down() -> Control:
     return Control("street_mirror_upside_down", "mirror", crop[::2], _moved(copy, 30.0, np.array([4.0, -2.0, 0.5])))
 
 
+def street_mirror_whole() -> Control:
+    """The whole street (both sides of its axis) against its mirrored, half-turned copy, built as
+    ``street_mirror_upside_down`` builds one side. The street is nearly symmetric about its axis, so the search
+    lays the copy upright (a mirror about that axis) and its half turn about the overlap's axis fits as well
+    (fitness ratio 1.07): a mirror image has no rigid answer, a refusal (issue #22, docs/verification.md)."""
+    crop = _street_crop()
+    copy = _turned(crop[1::2] * np.array([1.0, -1.0, 1.0]), 0, 180.0)
+    return Control("street_mirror_whole", "mirror", crop[::2], _moved(copy, 30.0, np.array([4.0, -2.0, 0.5])))
+
+
 def street_halves_at_a_seam() -> Control:
     """A street scan cut in two by a straight vertical cut through the sensor, across the street (its longest
     horizontal axis): the half behind against the half ahead, moved. They meet at the seam and share no surface
@@ -318,6 +328,7 @@ BUILDERS: dict[str, Callable[[], Control | list[Control]]] = {
     "flat": flat_terrain,
     "mirror": mirror_image,
     "street_mirror": street_mirror_upside_down,
+    "street_mirror_whole": street_mirror_whole,
     "street_seam": street_halves_at_a_seam,
     "low_overlap": low_overlap_series,
     "symmetric": symmetric_scenes,

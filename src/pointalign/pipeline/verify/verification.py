@@ -428,17 +428,26 @@ def ransac_consensus(ransac: Any, target_down: np.ndarray, model: str) -> tuple[
 def with_symmetry(checked: Verification, rival: Any) -> Verification:
     """``checked`` with the ``symmetric_rival`` signal of ``symmetry.closest_rival`` (None: no rival made):
     a turned rival that ties makes the verdict ``ambiguous``, its angle in the reason."""
-    from .symmetry import MAX_SHARPNESS_GAP, MIN_RIVAL_FITNESS
+    from .symmetry import MAX_GAP_SHARE, MAX_SHARPNESS_GAP, MIN_RIVAL_FITNESS
 
     if rival is None:
         signal = Signal(None, MIN_RIVAL_FITNESS, None)
     else:
+        close = (
+            f"fits about as well ({rival.fitness_ratio:.0%} of the best fitness, at least {MIN_RIVAL_FITNESS:.0%}; "
+            f"residual sharpness {rival.sharpness_gap:+.2f}, at most +{MAX_SHARPNESS_GAP})"
+        )
+        if rival.sharpness_gap > MAX_SHARPNESS_GAP:  # it ties by fitting more, nearly as sharp
+            close = (
+                f"fits more of the source ({rival.fitness_ratio:.0%} of the best fitness) and is about as sharp "
+                f"(residual sharpness {rival.sharpness_gap:+.2f}, {rival.gap_share:.0%} of the way to residuals "
+                f"spread evenly, at most {MAX_GAP_SHARE:.0%}; or the clouds are mirror images, which no rigid "
+                "pose maps)"
+            )
         reason = (
             f"ambiguous registration: the pose turned {rival.degrees:.0f} degrees (a half turn about the overlap's "
-            f"{rival.axis} axis, refined by ICP) fits about as well ({rival.fitness_ratio:.0%} of the best fitness, "
-            f"at least {MIN_RIVAL_FITNESS:.0%}; residual sharpness {rival.sharpness_gap:+.2f}, at most "
-            f"+{MAX_SHARPNESS_GAP}): the scene's symmetry does not fix the pose; give matched points or "
-            "--pairing nearest --init"
+            f"{rival.axis} axis, refined by ICP) {close}: the scene's symmetry does not fix the pose; give matched "
+            "points or --pairing nearest --init"
         )
         signal = Signal(rival.fitness_ratio, MIN_RIVAL_FITNESS, not rival.ties, "" if not rival.ties else reason)
     signals = {**checked.signals, "symmetric_rival": signal}
