@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pointalign.core.geometry.transform import Transform, rotation_difference_deg
-from pointalign.pipeline.verify.symmetry import MAX_GAP_SHARE, SymmetryRival, half_turn, turn_axes
+from pointalign.pipeline.verify.symmetry import MAX_SHARPNESS_GAP_BETTER, SymmetryRival, half_turn, turn_axes
 
 from .conftest import needs_realdata
 from .negative_controls import SYMMETRIC, street_mirror_whole, symmetric_scene
@@ -51,7 +51,7 @@ def test_symmetric_scenes_are_refused_as_ambiguous_whatever_their_overlap(cli, t
 
 
 def _rival(ratio: float, best: float, rival: float) -> SymmetryRival:
-    return SymmetryRival(ratio, rival - best, 180.0, "principal 2", rival)
+    return SymmetryRival(ratio, rival - best, 180.0, "principal 2")
 
 
 @pytest.mark.parametrize(
@@ -68,9 +68,9 @@ def test_a_rival_that_fits_more_and_is_about_as_sharp_ties(ratio, best, rival):
 @pytest.mark.parametrize(
     ("ratio", "best", "rival"),
     [
-        (1.01, 0.332, 0.432),  # PCL's office keypoints at the right pose (sparse: the best is near 0.33)
-        (1.11, 0.228, 0.379),  # bun090 -> bun000 cropped to 25 % overlap, right pose (the closest: 0.55)
-        (1.60, 0.199, 0.363),  # bun045 -> bun000 cropped to 10 %, right pose
+        (1.01, 0.332, 0.431),  # PCL's office keypoints at the right pose (gap +0.099, the smallest right one)
+        (1.64, 0.228, 0.333),  # bun090 -> bun000 cropped to 20 % overlap (the cut reversed), right pose: +0.105
+        (1.60, 0.201, 0.364),  # bun045 -> bun000 cropped to 10 %, right pose
         (0.98, 0.332, 0.417),  # fits less: the close rule only (gap +0.085 > 0.05)
         (1.50, 0.200, np.inf),  # stopped before the fine level: never a tie
     ],
@@ -78,14 +78,14 @@ def test_a_rival_that_fits_more_and_is_about_as_sharp_ties(ratio, best, rival):
 def test_right_poses_rivals_that_fit_more_but_are_clearly_less_sharp_do_not_tie(ratio, best, rival):
     found = _rival(ratio, best, rival)
     assert not found.ties
-    assert not np.isfinite(rival) or found.gap_share > MAX_GAP_SHARE + 0.1  # the margin docs/verification.md gives
+    assert found.fitness_ratio < 1.0 or found.sharpness_gap > MAX_SHARPNESS_GAP_BETTER + 0.015  # the documented margin
 
 
 @pytest.mark.long
 @needs_realdata()
 def test_a_whole_street_against_its_mirrored_half_turned_copy_is_refused(cli, tmp_path):
     # confident on main before (issue #22): its half-turned rival fits 1.07 of the best, +0.067 less sharp,
-    # above the close rule's 0.05; 0.28 of the room to residuals spread evenly
+    # above the close rule's 0.05, within the 0.08 of a rival that fits more
     source, target = street_mirror_whole().write(tmp_path)
     out = tmp_path / "T.txt"
     run = cli("align", source, target, "--json", "-t", out)

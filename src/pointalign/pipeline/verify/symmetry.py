@@ -7,7 +7,7 @@ Here the rivals are made instead of waited for: the final pose composed with a 1
 principal axis of the overlap (through its centroid) and about ``--up``, each refined by the same two ICP
 levels. A rival that lands away from the final pose (more than ``DISTINCT_DEG``) and fits about as well
 (fitness at least ``MIN_RIVAL_FITNESS`` of the best's, residual sharpness within ``MAX_SHARPNESS_GAP``), or
-fits more of the source and is not clearly less sharp (``BETTER_FITNESS``, ``MAX_GAP_SHARE``), makes the verdict
+fits more of the source and is within the wider ``MAX_SHARPNESS_GAP_BETTER`` (``BETTER_FITNESS``), makes the verdict
 ``ambiguous``. docs/verification.md: how the bounds were measured on right poses.
 """
 
@@ -24,15 +24,12 @@ from ...core.registration.verification_signals import overlap, residual_sharpnes
 
 MIN_RIVAL_FITNESS = 0.80  # a turned rival fitting at least this share of the best's fitness ties with it
 MAX_SHARPNESS_GAP = 0.05  # ... with a median residual (over the inlier distance) at most this much larger
-# A rival that fits more of the source than the final pose has more support; only its sharpness speaks against
-# it, so it ties unless it is clearly less sharp: its gap over the room left between the best's sharpness and
-# that of residuals spread evenly (0.5: surfaces that only cross) must exceed MAX_GAP_SHARE. The room, not the
-# gap alone: a sparse sampling's right pose sits near 0.33 and squeezes every rival's gap. A mirror image laid
-# on a nearly symmetric street: 1.07, gap +0.067 = 0.28 of the room; right poses' rivals that fit more: 0.55 of
-# it or more (docs/verification.md, "A rival that fits more").
+# A rival that fits more of the source than the final pose has more support than it; only its sharpness speaks
+# against it, so it ties within a wider gap. A mirror image laid on a nearly symmetric street: fitness 1.07, gap
+# +0.067; right poses' rivals that fit more: +0.099 (PCL's office keypoints) and +0.105 up (low-overlap crops).
+# docs/verification.md, "A rival that fits more".
 BETTER_FITNESS = 1.0
-EVEN_SHARPNESS = 0.5
-MAX_GAP_SHARE = 0.40
+MAX_SHARPNESS_GAP_BETTER = 0.08
 DISTINCT_DEG = 20.0  # a rival that ICP brings back within this of the final pose is the final pose
 # After the coarse ICP level a rival whose grid fitness is below this share of the final pose's cannot tie
 # (0.80 at the fine level): it skips the fine level. On the real pairs most rivals stop here (0.2-0.65 fine),
@@ -48,27 +45,18 @@ _MIN_OVERLAP_POINTS = 30
 
 @dataclass(frozen=True)
 class SymmetryRival:
-    """The closest turned rival: its fitness over the best's, its sharpness minus the best's, the angle, and its
-    own sharpness (inf where the check stopped before the fine level)."""
+    """The closest turned rival: its fitness over the best's, its sharpness minus the best's (inf where the check
+    stopped before the fine level), the angle."""
 
     fitness_ratio: float
     sharpness_gap: float
     degrees: float
     axis: str  # "principal 1..3" or "up"
-    sharpness: float = np.inf
 
     @property
     def ties(self) -> bool:
         close = self.fitness_ratio >= MIN_RIVAL_FITNESS and self.sharpness_gap <= MAX_SHARPNESS_GAP
-        return close or (self.fitness_ratio >= BETTER_FITNESS and self.gap_share <= MAX_GAP_SHARE)
-
-    @property
-    def gap_share(self) -> float:
-        """The sharpness gap over the room between the best's sharpness and EVEN_SHARPNESS (inf: not measured)."""
-        if not np.isfinite(self.sharpness):
-            return np.inf
-        room = EVEN_SHARPNESS - (self.sharpness - self.sharpness_gap)
-        return self.sharpness_gap / room if room > 0 else np.inf
+        return close or (self.fitness_ratio >= BETTER_FITNESS and self.sharpness_gap <= MAX_SHARPNESS_GAP_BETTER)
 
 
 def half_turn(axis: np.ndarray, centre: np.ndarray) -> Transform:
@@ -149,7 +137,7 @@ def closest_rival(
         fitness, sharpness = _measure(probe, rival, target_tree, distance)
         if sharpness is None:
             continue
-        found = SymmetryRival(fitness / best_fitness, sharpness - best_sharpness, degrees, name, sharpness)
+        found = SymmetryRival(fitness / best_fitness, sharpness - best_sharpness, degrees, name)
         if closest is None or _closer(found, closest):
             closest = found
     return closest

@@ -428,7 +428,7 @@ def ransac_consensus(ransac: Any, target_down: np.ndarray, model: str) -> tuple[
 def with_symmetry(checked: Verification, rival: Any) -> Verification:
     """``checked`` with the ``symmetric_rival`` signal of ``symmetry.closest_rival`` (None: no rival made):
     a turned rival that ties makes the verdict ``ambiguous``, its angle in the reason."""
-    from .symmetry import MAX_GAP_SHARE, MAX_SHARPNESS_GAP, MIN_RIVAL_FITNESS
+    from .symmetry import MAX_SHARPNESS_GAP, MAX_SHARPNESS_GAP_BETTER, MIN_RIVAL_FITNESS
 
     if rival is None:
         signal = Signal(None, MIN_RIVAL_FITNESS, None)
@@ -440,9 +440,8 @@ def with_symmetry(checked: Verification, rival: Any) -> Verification:
         if rival.sharpness_gap > MAX_SHARPNESS_GAP:  # it ties by fitting more, nearly as sharp
             close = (
                 f"fits more of the source ({rival.fitness_ratio:.0%} of the best fitness) and is about as sharp "
-                f"(residual sharpness {rival.sharpness_gap:+.2f}, {rival.gap_share:.0%} of the way to residuals "
-                f"spread evenly, at most {MAX_GAP_SHARE:.0%}; or the clouds are mirror images, which no rigid "
-                "pose maps)"
+                f"(residual sharpness {rival.sharpness_gap:+.3f}, at most +{MAX_SHARPNESS_GAP_BETTER} where it fits "
+                "more; or the clouds are mirror images, which no rigid pose maps)"
             )
         reason = (
             f"ambiguous registration: the pose turned {rival.degrees:.0f} degrees (a half turn about the overlap's "
