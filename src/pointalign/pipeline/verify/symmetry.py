@@ -6,8 +6,9 @@ room lies on itself turned half a turn about one of its principal axes, so nothi
 Here the rivals are made instead of waited for: the final pose composed with a 180-degree turn about each
 principal axis of the overlap (through its centroid) and about ``--up``, each refined by the same two ICP
 levels. A rival that lands away from the final pose (more than ``DISTINCT_DEG``) and fits about as well
-(fitness at least ``MIN_RIVAL_FITNESS`` of the best's, residual sharpness within ``MAX_SHARPNESS_GAP``) makes
-the verdict ``ambiguous``. docs/verification.md: how the bounds were measured on right poses.
+(fitness at least ``MIN_RIVAL_FITNESS`` of the best's, residual sharpness within ``MAX_SHARPNESS_GAP``), or
+fits more of the source and is within the wider ``MAX_SHARPNESS_GAP_BETTER`` (``BETTER_FITNESS``), makes the verdict
+``ambiguous``. docs/verification.md: how the bounds were measured on right poses.
 """
 
 from __future__ import annotations
@@ -23,6 +24,12 @@ from ...core.registration.verification_signals import overlap, residual_sharpnes
 
 MIN_RIVAL_FITNESS = 0.80  # a turned rival fitting at least this share of the best's fitness ties with it
 MAX_SHARPNESS_GAP = 0.05  # ... with a median residual (over the inlier distance) at most this much larger
+# A rival that fits more of the source than the final pose has more support than it; only its sharpness speaks
+# against it, so it ties within a wider gap. A mirror image laid on a nearly symmetric street: fitness 1.07, gap
+# +0.067; right poses' rivals that fit more: +0.099 (PCL's office keypoints) and +0.105 up (low-overlap crops).
+# docs/verification.md, "A rival that fits more".
+BETTER_FITNESS = 1.0
+MAX_SHARPNESS_GAP_BETTER = 0.08
 DISTINCT_DEG = 20.0  # a rival that ICP brings back within this of the final pose is the final pose
 # After the coarse ICP level a rival whose grid fitness is below this share of the final pose's cannot tie
 # (0.80 at the fine level): it skips the fine level. On the real pairs most rivals stop here (0.2-0.65 fine),
@@ -38,7 +45,8 @@ _MIN_OVERLAP_POINTS = 30
 
 @dataclass(frozen=True)
 class SymmetryRival:
-    """The closest turned rival: its fitness over the best's, its sharpness minus the best's, the angle."""
+    """The closest turned rival: its fitness over the best's, its sharpness minus the best's (inf where the check
+    stopped before the fine level), the angle."""
 
     fitness_ratio: float
     sharpness_gap: float
@@ -47,7 +55,8 @@ class SymmetryRival:
 
     @property
     def ties(self) -> bool:
-        return self.fitness_ratio >= MIN_RIVAL_FITNESS and self.sharpness_gap <= MAX_SHARPNESS_GAP
+        close = self.fitness_ratio >= MIN_RIVAL_FITNESS and self.sharpness_gap <= MAX_SHARPNESS_GAP
+        return close or (self.fitness_ratio >= BETTER_FITNESS and self.sharpness_gap <= MAX_SHARPNESS_GAP_BETTER)
 
 
 def half_turn(axis: np.ndarray, centre: np.ndarray) -> Transform:
