@@ -163,10 +163,15 @@ def cut_walk(points: np.ndarray, n: int, radius: float, seed: int = 0) -> list[G
         reach += width * tile_scale(tiles)
         tiles += 1
     world, _ = walk_scene(points, tiles)
+    return _scans_along(world, [radius + k * STEP for k in range(n)], radius, seed)
+
+
+def _scans_along(world: np.ndarray, places: list[float], radius: float, seed: int) -> list[GeneratedScan]:
+    """A scan at each place x along the line y = 0 (the walk's and the tour's): what an eye ``EYE_HEIGHT``
+    above the local ground sees within ``radius`` (hidden-point removal), with noise and a random pose."""
     rng = np.random.default_rng(seed)
     out = []
-    for k in range(n):
-        x = radius + k * STEP
+    for k, x in enumerate(places):
         near = world[np.linalg.norm(world[:, :2] - np.array([x, 0.0]), axis=1) < radius]
         eye = np.array([x, 0.0, float(np.percentile(near[:, 2], 5)) + EYE_HEIGHT])  # above the local ground
         seen = near[hidden_point_removal(near, eye)]
@@ -216,18 +221,8 @@ def tour_step(n: int, radius: float, length: float) -> float:
 def cut_tour(points: np.ndarray, n: int, radius: float, seed: int = 0) -> list[GeneratedScan]:
     """N scans on a straight walk along ``tour_scene`` (``points``: its first value), ``tour_step`` apart
     from x = ``radius``; deterministic for a seed. ``loop_index``: the place along the walk."""
-    rng = np.random.default_rng(seed)
     step = tour_step(n, radius, float(points[:, 0].max()))
-    out = []
-    for k in range(n):
-        x = radius + k * step
-        near = points[np.linalg.norm(points[:, :2] - np.array([x, 0.0]), axis=1) < radius]
-        eye = np.array([x, 0.0, float(np.percentile(near[:, 2], 5)) + EYE_HEIGHT])  # above the local ground
-        seen = near[hidden_point_removal(near, eye)]
-        seen = seen + rng.normal(0, NOISE, seen.shape)
-        pose = _random_pose(rng)
-        out.append(GeneratedScan((seen - pose[:3, 3]) @ pose[:3, :3], pose, eye, k))
-    return out
+    return _scans_along(points, [radius + k * step for k in range(n)], radius, seed)
 
 
 def stranger_scan(radius: float, seed: int = 0) -> np.ndarray:

@@ -270,15 +270,26 @@ def _room_with_furniture(
     faces += [((0, 0, 0), (sizes[0], 0, sizes[2])), ((0, sizes[1], 0), (sizes[0], sizes[1], sizes[2]))]
     faces += [((0, 0, 0), (0, sizes[1], sizes[2])), ((sizes[0], 0, 0), (sizes[0], sizes[1], sizes[2]))]
     for low, high in furniture:
-        (x0, y0, z0), (x1, y1, z1) = low, high
-        faces += [((x0, y0, z1), (x1, y1, z1)), ((x0, y0, z0), (x1, y0, z1)), ((x0, y1, z0), (x1, y1, z1))]
-        faces += [((x0, y0, z0), (x0, y1, z1)), ((x1, y0, z0), (x1, y1, z1))]
+        faces += box_faces(low, high)
+    return sample_faces(faces, count, rng, 0.005)
+
+
+def box_faces(low, high) -> list[tuple[tuple, tuple]]:
+    """The five faces of an axis-aligned box standing on the floor that a scanner can see (all but its base)."""
+    (x0, y0, z0), (x1, y1, z1) = low, high
+    return [((x0, y0, z1), (x1, y1, z1)), ((x0, y0, z0), (x1, y0, z1)), ((x0, y1, z0), (x1, y1, z1)),
+            ((x0, y0, z0), (x0, y1, z1)), ((x1, y0, z0), (x1, y1, z1))]  # fmt: skip
+
+
+def sample_faces(faces: list, count: int, rng: np.random.Generator, noise: float) -> np.ndarray:
+    """``count`` points on axis-aligned rectangles (``(low, high)`` corners, one span zero), by area, with
+    ``noise`` (m) of Gaussian noise."""
     lows, highs = np.array([f[0] for f in faces], float), np.array([f[1] for f in faces], float)
     spans = highs - lows
     areas = np.prod(np.where(spans > 0, spans, 1.0), axis=1)
     face = rng.choice(len(faces), count, p=areas / areas.sum())
     points = lows[face] + rng.uniform(0, 1, (count, 3)) * spans[face]
-    return points + rng.normal(0, 0.005, points.shape)
+    return points + rng.normal(0, noise, points.shape)
 
 
 def shared_corner_rooms(count: int = 12_000) -> Control:

@@ -17,7 +17,7 @@ from pointalign.core.registration.nearest import NearestTree
 from pointalign.pipeline.verify.verification import MIN_SHARED_SIDE, verify
 
 from .conftest import REALDATA, REPO, needs_realdata
-from .negative_controls import street_halves_at_a_seam, street_mirror_upside_down
+from .negative_controls import box_faces, sample_faces, street_halves_at_a_seam, street_mirror_upside_down
 
 
 def _street(rng: np.random.Generator, count: int = 20_000) -> np.ndarray:
@@ -25,15 +25,9 @@ def _street(rng: np.random.Generator, count: int = 20_000) -> np.ndarray:
     the fronts of three buildings along y = 8 (10, 12 and 9 m high) and two cars (4 x 2 x 1.5 m boxes). What
     stands on a street stands above it, and in front of its facades."""
     faces = [((-10, -10, 0), (10, 8, 0)), ((-10, 8, 0), (-3, 8, 10)), ((-3, 8, 0), (4, 8, 12)), ((4, 8, 0), (10, 8, 9))]
-    for (x0, y0, z0), (x1, y1, z1) in [((-6, 2, 0), (-2, 4, 1.5)), ((3, -5, 0), (7, -3, 1.5))]:
-        faces += [((x0, y0, z1), (x1, y1, z1)), ((x0, y0, z0), (x1, y0, z1)), ((x0, y1, z0), (x1, y1, z1))]
-        faces += [((x0, y0, z0), (x0, y1, z1)), ((x1, y0, z0), (x1, y1, z1))]
-    lows, highs = np.array([f[0] for f in faces], float), np.array([f[1] for f in faces], float)
-    spans = highs - lows
-    areas = np.prod(np.where(spans > 0, spans, 1.0), axis=1)
-    face = rng.choice(len(faces), count, p=areas / areas.sum())
-    points = lows[face] + rng.uniform(0, 1, (count, 3)) * spans[face]
-    return points + rng.normal(0, 0.01, points.shape)
+    for low, high in [((-6, 2, 0), (-2, 4, 1.5)), ((3, -5, 0), (7, -3, 1.5))]:
+        faces += box_faces(low, high)
+    return sample_faces(faces, count, rng, 0.01)
 
 
 def _verified(source: np.ndarray, target: np.ndarray):
