@@ -45,7 +45,7 @@ def test_align_help_is_in_sections(cli, monkeypatch):
 def test_a_new_option_is_never_hidden():
     import click
 
-    from pointalign.cli.sectioned_help import SectionedCommand
+    from pointalign.cli.parsing.sectioned_help import SectionedCommand
 
     command = SectionedCommand(
         "x", params=[click.Option(["--a"], help="A."), click.Option(["--b"], help="B.")], sections=[("S", ("a",))]

@@ -161,7 +161,7 @@ def test_sigterm_where_python_cannot_raise_it_is_delivered_a_moment_later(script
 def test_ctrl_c_after_the_output_is_written_leaves_nothing(cli, tmp_path, monkeypatch):
     """A Ctrl-C while `align` prints its summary, its output already in place: exit 130, and the file it created
     is removed (a stopped command leaves nothing)."""
-    import pointalign.cli.render as render
+    import pointalign.cli.rendering.render as render
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt

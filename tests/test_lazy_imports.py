@@ -13,11 +13,11 @@ from .import_probe import sample_scans as _scans
 
 # Imported by ``align`` of two clouds before (start-up CPU it did not need): now only where they are used.
 LAZY = (
-    "pointalign.cli.apply_check_commands",
-    "pointalign.cli.batch_command",
-    "pointalign.cli.demo_command",
-    "pointalign.cli.info_command",
-    "pointalign.cli.register_command",
+    "pointalign.cli.commands.apply_check_commands",
+    "pointalign.cli.commands.batch_command",
+    "pointalign.cli.commands.demo_command",
+    "pointalign.cli.commands.info_command",
+    "pointalign.cli.commands.register_command",
     "pointalign.core.robust.correspondence_graph",  # the graph fallback, when every RANSAC pose is refuted
     "pointalign.core.registration.phase",
     "pointalign.core.robust.snooping",  # survey fits of matched pairs
@@ -61,12 +61,14 @@ def test_the_lazy_modules_still_load_when_their_option_asks(tmp_path) -> None:  
 
 
 def test_every_command_is_found_through_the_lazy_group(cli) -> None:  # type: ignore[no-untyped-def]
-    from pointalign.cli import commands  # noqa: F401  (imports every command module)
+    from pointalign.cli.lazy_group import import_commands
+
+    import_commands()  # every command module: their decorators register them
     from pointalign.cli.main import cli as group
 
     assert set(group.commands) == set(COMMANDS)  # the table names each command and only those
     for name, module in COMMANDS.items():
-        assert group.commands[name].callback.__module__ == f"pointalign.cli.{module}"
+        assert group.commands[name].callback.__module__ == f"pointalign.cli.commands.{module}"
     listing = cli("--help")
     assert all(f"  {name} " in listing.out + listing.err for name in COMMANDS)
     wrong = cli("algn", "pairs.csv")

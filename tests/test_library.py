@@ -14,7 +14,9 @@ from .conftest import random_rotation, write_pairs
 
 
 def _cli_defaults() -> dict[str, object]:
-    from pointalign.cli import commands  # noqa: F401  (registers the commands)
+    from pointalign.cli.lazy_group import import_commands
+
+    import_commands()  # every command module: their decorators register them
     from pointalign.cli.main import cli
 
     command = cli.commands["align"]

@@ -50,7 +50,7 @@ def test_no_number_is_cut_at_80_columns(monkeypatch):
     import sys
 
     from pointalign import align
-    from pointalign.cli.survey_render import print_survey
+    from pointalign.cli.rendering.survey_render import print_survey
 
     class Terminal(io.StringIO):
         def isatty(self) -> bool:

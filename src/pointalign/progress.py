@@ -2,7 +2,7 @@
 
 The pipeline calls ``report(stage, detail)`` as it goes (reading a file, computing features, RANSAC, each
 ICP level); by default nobody listens and a call costs a context-variable lookup. The CLI listens with a
-one-line display on a terminal (``cli/progress_line.py``); a library user can pass any callable::
+one-line display on a terminal (``cli/rendering/progress_line.py``); a library user can pass any callable::
 
     with pointalign.progress.listening(lambda stage, detail: print(stage, detail)):
         pointalign.align("a.ply", "b.ply")

@@ -47,7 +47,7 @@ def cli(ctx: click.Context, verbose: int, quiet: bool) -> None:
     Exit codes: 0 ok, 1 alignment failed, 2 bad input or usage, 3 a gate failed, 70 internal error.
     A file name '-' is standard input or output. Without a command, this help goes to stderr (exit 2).
     """
-    from .group_options import pass_down
+    from .parsing.group_options import pass_down
 
     pass_down(ctx, verbose, quiet)
 
@@ -100,7 +100,7 @@ def _report(exc: BaseException, session: Session, args: list[str]) -> int:
             _silence_stdout()
             message += f" (and standard output: cannot write ({refused.strerror or refused}))"
     if isinstance(exc, click.UsageError):  # click's "Try 'pointalign align --help' for help." survives
-        from .group_options import usage_hint
+        from .parsing.group_options import usage_hint
 
         message += usage_hint(exc, message)
     click.echo(f"pointalign: error: {message}", err=True)

@@ -6,10 +6,10 @@ import json
 
 import click
 
-from .e57_options import e57_options
-from .main import Session, cli
-from .options import json_option, nan_option, verbosity_options
-from .stdio_options import format_option, set_stdin_format
+from ..main import Session, cli
+from ..parsing.e57_options import e57_options
+from ..parsing.options import json_option, nan_option, verbosity_options
+from ..parsing.stdio_options import format_option, set_stdin_format
 
 
 @cli.command(
@@ -29,7 +29,7 @@ def info_command(
 ) -> None:
     """Describe FILE: a correspondence file (pairs), a cloud (any format align reads), a trajectory or an image."""
     session.json, session.verbose, session.quiet = as_json, verbose, quiet
-    from ..pipeline.info import describe
+    from ...pipeline.info import describe
 
     set_stdin_format(stdio_format)
     description = describe(file, nan)
@@ -46,7 +46,7 @@ def info_command(
         if key == "path":
             continue
         table.add_row(key.replace("_", " "), escape(_text(value)))
-    from .console import print_renderables
+    from ..rendering.console import print_renderables
 
     print_renderables(table, err=False)
 

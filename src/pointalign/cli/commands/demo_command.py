@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from .main import GateFailed, Session, cli
+from ..main import GateFailed, Session, cli
 
 
 def sample_folder() -> Path | None:
@@ -41,14 +41,14 @@ def demo_command(session: Session, out_dir: str | None, overwrite: bool, quiet: 
     import numpy as np
     from rich.console import Console
 
-    from ..core.geometry.transform import rotation_difference_deg
-    from ..io.transforms import format_matrix, read_transform
-    from ..io.writers.atomic import check_outputs, write_outputs
-    from ..pipeline.align import align
-    from ..pipeline.options import AlignOptions, Distance
-    from ..samples.data import write_sample_data
-    from .outputs import moved_source_bytes, residuals_csv
-    from .render import print_summary
+    from ...core.geometry.transform import rotation_difference_deg
+    from ...io.transforms import format_matrix, read_transform
+    from ...io.writers.atomic import check_outputs, write_outputs
+    from ...pipeline.align import align
+    from ...pipeline.options import AlignOptions, Distance
+    from ...samples.data import write_sample_data
+    from ..rendering.outputs import moved_source_bytes, residuals_csv
+    from ..rendering.render import print_summary
 
     console = Console(stderr=True, highlight=False, quiet=quiet, width=None if sys.stderr.isatty() else 120)
     data = sample_folder()

@@ -18,7 +18,7 @@ def _set(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
     # the defaults on a reader not yet imported need no call: it starts from them (and a run without E57
     # files does not import it, nor tempfile)
     if state != _DEFAULTS or "pointalign.io.clouds.e57" in sys.modules:
-        from ..io.clouds.e57 import set_e57_options
+        from ...io.clouds.e57 import set_e57_options
 
         set_e57_options(state["pose"], state["scan"])
     return value

@@ -7,12 +7,12 @@ from typing import Any
 
 import click
 
-from .. import defaults
-from ..errors import InputError
-from .e57_options import e57_options
-from .input_checks import is_cloud_only, require_inputs
-from .main import GateFailed, Session, cli
-from .options import (
+from ... import defaults
+from ...errors import InputError
+from ..main import GateFailed, Session, cli
+from ..parsing.e57_options import e57_options
+from ..parsing.input_checks import is_cloud_only, require_inputs
+from ..parsing.options import (
     DISTANCE,
     cloud_options,
     expect_options,
@@ -26,9 +26,9 @@ from .options import (
     verbosity_options,
     verification_options,
 )
-from .outofcore_options import out_of_core_options
-from .sectioned_help import SectionedCommand
-from .stdio_options import check_stdio, format_option, named, set_stdin_format
+from ..parsing.outofcore_options import out_of_core_options
+from ..parsing.sectioned_help import SectionedCommand
+from ..parsing.stdio_options import check_stdio, format_option, named, set_stdin_format
 from .trajectory_command import (
     TRAJECTORY_EXAMPLES,
     TRAJECTORY_KEYS,
@@ -211,12 +211,12 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     if opts["init_transform"] and opts["pairing"] != "nearest":
         raise click.UsageError("--init is the starting transform of --pairing nearest")
 
-    from .thread_pools import settle_thread_pools
+    from ..thread_pools import settle_thread_pools
 
     settle_thread_pools()  # before numpy and the k-d tree load
-    from ..io.writers.atomic import check_outputs, write_outputs
-    from ..pipeline.align import align
-    from ..pipeline.options import (
+    from ...io.writers.atomic import check_outputs, write_outputs
+    from ...pipeline.align import align
+    from ...pipeline.options import (
         AlignOptions,
         ConsensusOptions,
         EstimationOptions,
@@ -228,7 +228,7 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         SurveyOptions,
         VerificationOptions,
     )
-    from .outputs import moved_source, note, residuals_csv, unwritten_source_attributes, warn_unwritten
+    from ..rendering.outputs import moved_source, note, residuals_csv, unwritten_source_attributes, warn_unwritten
 
     outputs = [opts["transform_out"], opts["residuals_out"], opts["output"], opts["report"]]
     to_stdout = check_stdio(
@@ -301,7 +301,7 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
             chunk_points=opts["chunk_points"],
         ),
     )
-    from .progress_line import progress_line
+    from ..rendering.progress_line import progress_line
 
     with progress_line(session.quiet):
         result = align(files[0], files[1] if len(files) == 2 else None, options)
@@ -311,7 +311,7 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     if opts["transform_out"]:
         kind = opts["stdio_format"] if opts["stdio_format"] in ("txt", "npy", "json") else "txt"
         transform_name = named(opts["transform_out"], kind)
-        from ..io.transforms import matrix_bytes
+        from ...io.transforms import matrix_bytes
 
         payloads[opts["transform_out"]] = matrix_bytes(transform_name, result.transform.matrix, document)
     if opts["residuals_out"]:
@@ -320,7 +320,7 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
         output_name = named(opts["output"], opts["stdio_format"], files[0])
         payloads[opts["output"]], output_notes = moved_source(output_name, result, opts["precision"])
     if opts["report"]:
-        from ..report import result_report
+        from ...report import result_report
 
         title = "pointalign align " + " ".join(files)
         with progress_line(session.quiet):  # "writing report": on a big cloud it is a stage of its own
@@ -339,11 +339,11 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
     if session.json:
         click.echo(json.dumps(document, indent=2))
     elif not to_stdout:
-        from ..io.transforms import format_matrix
+        from ...io.transforms import format_matrix
 
         click.echo(format_matrix(result.transform.matrix), nl=False)
     if not session.quiet:
-        from .render import print_summary
+        from ..rendering.render import print_summary
 
         if opts["output"]:
             output_name = named(opts["output"], opts["stdio_format"], files[0])
@@ -352,13 +352,13 @@ def align_command(session: Session, files: tuple[str, ...], **opts: Any) -> None
                 note(line)
         print_summary(result, document, session.verbose)
         if _surveyor_asked(document, opts, session.verbose):
-            from .survey_render import print_survey
+            from ..rendering.survey_render import print_survey
 
             print_survey(document, session.verbose)
     if result.status == "unverified":  # only with --accept-unverified; printed even with -q, like a gate
         click.echo(f"pointalign: warning: unverified registration: {result.verification.summary()}", err=True)
     if not all(g.passed for g in result.gates):
-        from ..pipeline.gates import gate_summary
+        from ...pipeline.gates import gate_summary
 
         raise GateFailed(gate_summary(result.gates))
 

@@ -40,7 +40,7 @@ def check_stdio(inputs: Iterable[str | None], outputs: dict[str, str | None], st
 
 
 def set_stdin_format(fmt: str | None) -> None:
-    from ..io.stdio import set_stdin_format as set_format
+    from ...io.stdio import set_stdin_format as set_format
 
     set_format(_checked(fmt))
 
@@ -48,7 +48,7 @@ def set_stdin_format(fmt: str | None) -> None:
 def _checked(fmt: str | None) -> str | None:
     if fmt is None:
         return None
-    from ..io.clouds.formats import CLOUD_EXTENSIONS
+    from ...io.clouds.formats import CLOUD_EXTENSIONS
 
     known = (*CLOUD_EXTENSIONS, "json")
     ext = fmt.lower().lstrip(".")
@@ -64,7 +64,7 @@ def named(path: str, fmt: str | None, fallback_input: str | None = None, default
         return path
     ext = _checked(fmt)
     if ext is None and fallback_input is not None:
-        from ..io.files import extension
+        from ...io.files import extension
 
         ext = extension(fallback_input) or None
     return f"<stdout>.{ext or default}"

@@ -10,10 +10,10 @@ from typing import Any
 
 import click
 
-from ..io.trajectories.extensions import may_be_trajectory
-from ..pipeline.trajectories.option_names import TRAJECTORY_OPTIONS
-from .main import GateFailed, Session
-from .options import DISTANCE, stack
+from ...io.trajectories.extensions import may_be_trajectory
+from ...pipeline.trajectories.option_names import TRAJECTORY_OPTIONS
+from ..main import GateFailed, Session
+from ..parsing.options import DISTANCE, stack
 
 TRAJECTORY_EXAMPLES = """
 \b
@@ -83,7 +83,7 @@ def is_trajectory_call(files: tuple[str, ...], opts: dict[str, Any]) -> bool:
             raise click.UsageError(f"--format {fmt}: a trajectory format takes ESTIMATE GROUNDTRUTH (two files)")
         return True
     if len(files) == 2 and any(may_be_trajectory(f) for f in files):  # a .ply or .las never is one
-        from ..io.trajectories.formats import sniff_trajectory
+        from ...io.trajectories.formats import sniff_trajectory
 
         # one trajectory is enough: the reader then says precisely what is wrong with the other file
         if sniff_trajectory(files[0]) is not None or sniff_trajectory(files[1]) is not None:
@@ -115,7 +115,7 @@ def _refuse_other_options(opts: dict[str, Any]) -> None:
 
 
 def trajectory_options_from(opts: dict[str, Any]) -> Any:
-    from ..pipeline.trajectories.evaluation import TrajectoryOptions
+    from ...pipeline.trajectories.evaluation import TrajectoryOptions
 
     columns = tuple(c for c in opts["columns"].split(",") if c.strip()) if opts.get("columns") else None
     fmt = opts.get("stdio_format")
@@ -147,9 +147,9 @@ def trajectory_options_from(opts: dict[str, Any]) -> Any:
 def run_trajectory(session: Session, files: tuple[str, ...], opts: dict[str, Any]) -> None:
     """The body of ``align`` for two trajectory files: outputs, stdout, the summary, the gate exit."""
     _refuse_other_options(opts)
-    from ..io.transforms import matrix_bytes
-    from ..io.writers.atomic import check_outputs, write_outputs
-    from ..pipeline.trajectories.evaluation import align_trajectories, aligned_estimate_bytes, residuals_csv
+    from ...io.transforms import matrix_bytes
+    from ...io.writers.atomic import check_outputs, write_outputs
+    from ...pipeline.trajectories.evaluation import align_trajectories, aligned_estimate_bytes, residuals_csv
 
     outputs = [opts.get("transform_out"), opts.get("residuals_out"), opts.get("output"), opts.get("report")]
     check_outputs(outputs, opts.get("overwrite", False))
@@ -164,7 +164,7 @@ def run_trajectory(session: Session, files: tuple[str, ...], opts: dict[str, Any
     if opts.get("output"):
         payloads[opts["output"]] = aligned_estimate_bytes(result)
     if opts.get("report"):
-        from ..report.trajectory_page import trajectory_report
+        from ...report.trajectory_page import trajectory_report
 
         title = "pointalign align " + " ".join(files)
         payloads[opts["report"]] = trajectory_report(document, result, title).encode()
@@ -172,14 +172,14 @@ def run_trajectory(session: Session, files: tuple[str, ...], opts: dict[str, Any
     if session.json:
         click.echo(json.dumps(document, indent=2))
     else:
-        from ..io.transforms import format_matrix
+        from ...io.transforms import format_matrix
 
         click.echo(format_matrix(result.transform.matrix), nl=False)
     if not session.quiet:
-        from .trajectory_render import print_trajectory_summary
+        from ..rendering.trajectory_render import print_trajectory_summary
 
         print_trajectory_summary(result, document, session.verbose)
     if result.status != "ok":
-        from ..pipeline.gates import gate_summary
+        from ...pipeline.gates import gate_summary
 
         raise GateFailed(gate_summary(result.gates))

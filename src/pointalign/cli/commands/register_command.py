@@ -8,8 +8,8 @@ from typing import Any
 
 import click
 
-from .main import Session, cli
-from .options import DISTANCE, json_option, nan_option, overwrite_option, report_option, verbosity_options
+from ..main import Session, cli
+from ..parsing.options import DISTANCE, json_option, nan_option, overwrite_option, report_option, verbosity_options
 
 REGISTER_EXAMPLES = """
 \b
@@ -34,7 +34,7 @@ def _is_manifest(paths: tuple[str, ...]) -> bool:
 
 
 def _reference(scans: list[Any], name: str | None) -> int:
-    from ..errors import InputError
+    from ...errors import InputError
 
     if name is None:
         return 0
@@ -50,9 +50,9 @@ def _init_poses(path: str, scans: list[Any]) -> list[Any]:
     """Initial poses from a folder of <name>.txt files or a register result document (poses.json)."""
     from dataclasses import replace
 
-    from ..errors import InputError
-    from ..io.files import read_bytes
-    from ..io.transforms import read_transform
+    from ...errors import InputError
+    from ...io.files import read_bytes
+    from ...io.transforms import read_transform
 
     poses = {}
     if os.path.isdir(path):
@@ -88,9 +88,9 @@ def _rigid_pose(value: Any, where: str, scan: str) -> Any:
     would start from must be a rotation and a translation, in finite numbers)."""
     import numpy as np
 
-    from ..core.geometry.orthonormal import ORTHONORMAL_TOLERANCE, nearest_similarity
-    from ..core.geometry.transform import Transform
-    from ..errors import InputError
+    from ...core.geometry.orthonormal import ORTHONORMAL_TOLERANCE, nearest_similarity
+    from ...core.geometry.transform import Transform
+    from ...errors import InputError
 
     try:
         matrix = np.asarray(value, dtype=np.float64)
@@ -128,7 +128,7 @@ def _summary(document: dict[str, Any]) -> None:
             continue
         import numpy as np
 
-        from ..core.geometry.transform import Transform
+        from ...core.geometry.transform import Transform
 
         t = Transform.from_matrix(np.array(pose))
         table.add_row(
@@ -229,14 +229,14 @@ def _summary(document: dict[str, Any]) -> None:
 def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
     """Register SCAN... (two or more clouds, or one .csv/.jsonl manifest) into one frame."""
     session.json, session.verbose, session.quiet = o["as_json"], o["verbose"], o["quiet"]
-    from ..core.geometry.sampling import bounding_diagonal
-    from ..errors import InputError
-    from ..io.clouds.formats import cloud_bytes
-    from ..io.transforms import format_matrix
-    from ..io.writers.atomic import check_outputs, write_outputs
-    from ..pipeline.many_scans.outputs import merged_cloud, to_document
-    from ..pipeline.many_scans.register import register_many, require_connected
-    from ..pipeline.many_scans.scan_set import (
+    from ...core.geometry.sampling import bounding_diagonal
+    from ...errors import InputError
+    from ...io.clouds.formats import cloud_bytes
+    from ...io.transforms import format_matrix
+    from ...io.writers.atomic import check_outputs, write_outputs
+    from ...pipeline.many_scans.outputs import merged_cloud, to_document
+    from ...pipeline.many_scans.register import register_many, require_connected
+    from ...pipeline.many_scans.scan_set import (
         candidate_pairs,
         check_distinct_names,
         read_pairs_file,
@@ -244,8 +244,8 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
         read_scans,
         scans_in,
     )
-    from ..pipeline.options import AlignOptions
-    from ..pipeline.parallel import DaskRunner, LocalRunner
+    from ...pipeline.options import AlignOptions
+    from ...pipeline.parallel import DaskRunner, LocalRunner
 
     if o["scheduler"] and o["jobs"] > 1:
         raise click.UsageError("--jobs runs local processes and --scheduler a Dask cluster: choose one")
@@ -275,7 +275,7 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
     options = AlignOptions(
         pairing="features", voxel=o["feature_voxel"], fpfh=o["fpfh"], seed=o["seed"], max_iterations=o["max_iterations"]
     )
-    from .register_progress import edge_progress
+    from ..rendering.register_progress import edge_progress
 
     runner = DaskRunner(o["scheduler"]) if o["scheduler"] else LocalRunner(o["jobs"])
     try:
@@ -315,7 +315,7 @@ def register_command(session: Session, scans: tuple[str, ...], **o: Any) -> int:
             if scan.index in result.poses:
                 payloads[file] = format_matrix(result.poses[scan.index]).encode()
     if o["report"]:
-        from ..report.many import register_report
+        from ...report.many import register_report
 
         payloads[o["report"]] = register_report(document, merged).encode()  # type: ignore[arg-type]
     write_outputs(payloads, o["overwrite"])

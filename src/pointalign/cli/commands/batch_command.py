@@ -10,8 +10,8 @@ from typing import Any
 
 import click
 
-from .main import Session, cli
-from .options import gate_options, overwrite_option, report_option, verbosity_options
+from ..main import Session, cli
+from ..parsing.options import gate_options, overwrite_option, report_option, verbosity_options
 
 BATCH_EXAMPLES = """
 \b
@@ -33,10 +33,10 @@ max_rotation_error, ...). Paths are relative to the manifest.
 def _local(
     rows: list[Any], arguments: tuple[Any, ...], jobs: int, row_timeout: float | None = None
 ) -> Iterator[tuple[int, dict[str, Any]]]:
-    from ..pipeline.batch.run import run_row
+    from ...pipeline.batch.run import run_row
 
     if jobs > 1 or row_timeout is not None:  # worker processes: one that dies or hangs costs only its row
-        from ..pipeline.batch.workers import run_in_workers
+        from ...pipeline.batch.workers import run_in_workers
 
         yield from run_in_workers(rows, arguments, jobs, row_timeout)
         return
@@ -48,11 +48,11 @@ def _dask(rows: list[Any], arguments: tuple[Any, ...], address: str) -> Iterator
     try:
         from distributed import Client, as_completed
     except ImportError:
-        from ..errors import MissingDependencyError
+        from ...errors import MissingDependencyError
 
         raise MissingDependencyError("--scheduler needs Dask: pip install 'pointalign[distributed]'") from None
-    from ..errors import InputError
-    from ..pipeline.batch.run import run_row
+    from ...errors import InputError
+    from ...pipeline.batch.run import run_row
 
     try:
         client = Client(address, timeout="10s")
@@ -87,7 +87,7 @@ def _summary(records: list[dict[str, Any]], quiet: bool) -> None:
         residuals, inliers, transform = doc.get("residuals") or {}, doc.get("inliers") or {}, doc.get("transform") or {}
         message = (doc.get("error") or {}).get("message", "")
         if record["status"] == "gate_failed":
-            from ..pipeline.gates import Gate, gate_summary
+            from ...pipeline.gates import Gate, gate_summary
 
             message = gate_summary(tuple(Gate(**g) for g in doc.get("gates", [])))
         table.add_row(
@@ -99,7 +99,7 @@ def _summary(records: list[dict[str, Any]], quiet: bool) -> None:
             f"{transform['rotation_angle_deg']:.3f}" if "rotation_angle_deg" in transform else "",
             escape(message[:300]),
         )
-    from .console import print_renderables
+    from ..rendering.console import print_renderables
 
     print_renderables(table)  # off a terminal: no folding at 120 columns, no padded lines
     counts: dict[str, int] = {}
@@ -118,7 +118,7 @@ def _run(
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from ..io.writers.atomic import keep_created
+    from ...io.writers.atomic import keep_created
 
     records: list[dict[str, Any] | None] = [None] * len(rows)
     console = Console(stderr=True, quiet=quiet)
@@ -181,9 +181,9 @@ def batch_command(
 ) -> int:
     """Run every row of MANIFEST; exit with the worst row's code (0 < 3 < 1 < 2 < 70 by severity)."""
     session.verbose, session.quiet = verbose, quiet
-    from ..io.manifest import read_manifest
-    from ..io.writers.atomic import check_outputs, keep_created, write_outputs
-    from ..io.writers.junit import junit_xml
+    from ...io.manifest import read_manifest
+    from ...io.writers.atomic import check_outputs, keep_created, write_outputs
+    from ...io.writers.junit import junit_xml
 
     if scheduler and jobs > 1:
         raise click.UsageError("--jobs runs local processes and --scheduler a Dask cluster: choose one")
@@ -191,7 +191,7 @@ def batch_command(
         raise click.UsageError("MANIFEST '-' (standard input) is not supported: name the manifest file")
     check_outputs([results, junit, report], overwrite, stdout=True, inputs=[manifest])  # one may be standard output
     rows = read_manifest(manifest)
-    from ..pipeline.batch.run import check_distinct_outputs
+    from ...pipeline.batch.run import check_distinct_outputs
 
     check_distinct_outputs(manifest, rows, [results, junit, report])
     defaults = {
@@ -200,8 +200,8 @@ def batch_command(
         if v is not None
     }
     arguments = (os.path.dirname(os.path.abspath(manifest)), defaults, overwrite, skip_existing)
-    from ..errors import Terminated
-    from ..io.writers.results_log import ResultsLog, partial_path
+    from ...errors import Terminated
+    from ...io.writers.results_log import ResultsLog, partial_path
 
     if partial_path(results):  # the rows' file while the batch runs: checked as any output
         check_outputs([partial_path(results)], overwrite, inputs=[manifest])
@@ -226,7 +226,7 @@ def batch_command(
     if junit:
         payloads[junit] = junit_xml(records, os.path.basename(manifest))
     if report:
-        from ..report import batch_report
+        from ...report import batch_report
 
         payloads[report] = batch_report(
             records,

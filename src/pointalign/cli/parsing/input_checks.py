@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from collections.abc import Iterable
 
-from ..errors import InputError
+from ...errors import InputError
 
 # Formats that only ever hold a cloud (or a mesh): never a file of pairs, a transform or a trajectory.
 CLOUD_ONLY = ("ply", "pcd", "las", "laz", "e57", "obj", "off", "stl", "glb", "gltf", "pts", "xyz", "asc")
@@ -21,7 +21,7 @@ def require_inputs(paths: Iterable[str | None]) -> None:
 
 
 def _extension(path: str) -> str:
-    from ..io.files import extension  # here: --help never reads a file
+    from ...io.files import extension  # here: --help never reads a file
 
     return extension(path)
 

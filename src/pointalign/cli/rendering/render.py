@@ -7,7 +7,7 @@ from typing import Any
 from rich.markup import escape
 from rich.table import Table
 
-from ..pipeline.result import AlignResult
+from ...pipeline.result import AlignResult
 
 
 def _number(value: float | None) -> str:
@@ -55,7 +55,7 @@ def print_summary(result: AlignResult, document: dict[str, Any], verbose: int = 
         pairing += ")"
     table.add_row("pairing", pairing)
     if result.pairing_rule is not None:
-        from ..pipeline.pairs.pairing import PAIRING_RULES
+        from ...pipeline.pairs.pairing import PAIRING_RULES
 
         table.add_row("pairing rule", f"{result.pairing_rule}: {PAIRING_RULES[result.pairing_rule]}")
     if result.dropped_rows:

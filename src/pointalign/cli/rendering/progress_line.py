@@ -14,7 +14,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from ..progress import listening
+from ...progress import listening
 
 _DELAY_S = 0.5  # POINTALIGN_PROGRESS_AFTER overrides it (seconds; 0 shows the line at once)
 

@@ -7,7 +7,7 @@ from typing import Any
 
 import click
 
-from .. import defaults
+from ... import defaults
 
 F = Callable[..., Any]
 
@@ -18,8 +18,8 @@ class DistanceType(click.ParamType):
     name = "distance"
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
-        from ..errors import InputError
-        from ..pipeline.options import Distance
+        from ...errors import InputError
+        from ...pipeline.options import Distance
 
         try:
             return Distance.parse(value, f"--{param.name.replace('_', '-')}" if param and param.name else "distance")

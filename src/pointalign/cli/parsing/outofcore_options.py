@@ -15,8 +15,8 @@ class ByteSize(click.ParamType):
     name = "size"
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
-        from ..errors import InputError
-        from ..pipeline.out_of_core.registration import parse_size
+        from ...errors import InputError
+        from ...pipeline.out_of_core.registration import parse_size
 
         try:
             return parse_size(value)

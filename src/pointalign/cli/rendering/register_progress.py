@@ -16,7 +16,7 @@ from typing import Any
 
 import click
 
-from ..progress import listening
+from ...progress import listening
 
 Report = Callable[[Any, Any, Any], None]
 Runner = Callable[[Callable[[Any], Any], list[Any]], Iterator[tuple[int, Any]]]

@@ -6,9 +6,9 @@ import json
 
 import click
 
-from .e57_options import e57_options
-from .main import GateFailed, Session, cli
-from .options import (
+from ..main import GateFailed, Session, cli
+from ..parsing.e57_options import e57_options
+from ..parsing.options import (
     DISTANCE,
     gate_options,
     json_option,
@@ -18,8 +18,8 @@ from .options import (
     report_option,
     verbosity_options,
 )
-from .outofcore_options import out_of_core_options
-from .stdio_options import check_stdio, format_option, named, set_stdin_format
+from ..parsing.outofcore_options import out_of_core_options
+from ..parsing.stdio_options import check_stdio, format_option, named, set_stdin_format
 
 
 @cli.command(
@@ -74,10 +74,10 @@ def apply_command(
 ) -> None:
     """Write INPUT moved by TRANSFORM (.txt, .npy or a result .json) to OUTPUT, any cloud format."""
     session.verbose, session.quiet = verbose, quiet
-    from ..io.writers.atomic import check_outputs, write_outputs
-    from ..pipeline.apply import apply_transform
-    from .input_checks import refuse_swapped, require_inputs
-    from .outputs import note, warn_unwritten
+    from ...io.writers.atomic import check_outputs, write_outputs
+    from ...pipeline.apply import apply_transform
+    from ..parsing.input_checks import refuse_swapped, require_inputs
+    from ..rendering.outputs import note, warn_unwritten
 
     require_inputs([transform, input_path])
     refuse_swapped(transform, input_path)
@@ -152,11 +152,11 @@ def check_command(
 ) -> None:
     """Nearest-neighbour residuals of SOURCE on TARGET, fitness and gates: exit 0, or 3 when a gate fails."""
     session.json, session.verbose, session.quiet = as_json, verbose, quiet
-    from ..io.transforms import format_matrix
-    from ..io.writers.atomic import check_outputs, write_outputs
-    from ..io.writers.residuals import per_point_csv
-    from ..pipeline.check import check
-    from ..pipeline.gates import GateLimits, gate_summary
+    from ...io.transforms import format_matrix
+    from ...io.writers.atomic import check_outputs, write_outputs
+    from ...io.writers.residuals import per_point_csv
+    from ...pipeline.check import check
+    from ...pipeline.gates import GateLimits, gate_summary
 
     to_stdout = check_stdio(
         [source, target, transform],
@@ -172,7 +172,7 @@ def check_command(
     if residuals_out:
         payloads[residuals_out] = per_point_csv(result.residuals, result.inlier_mask, None)
     if report:
-        from ..report import result_report
+        from ...report import result_report
 
         page = result_report(
             document,
@@ -186,7 +186,7 @@ def check_command(
     if as_json:
         click.echo(json.dumps(document, indent=2))
     if not quiet:
-        from .render import print_check_summary
+        from ..rendering.render import print_check_summary
 
         print_check_summary(document)
     if not as_json and not to_stdout:
