@@ -1,4 +1,4 @@
-"""The screen of ``register`` (pipeline/many_scans/screen.py) against the full search, on every pair of the
+"""The screen of ``register`` (pipeline/many_scans/edges/screen.py) against the full search, on every pair of the
 bunny's ten scans and the dragon's five (../shared/realdata): each pair's screen verdict (refused or not,
 in the pair's order and the other), its best look and its time, and what the full two-cloud pipeline (no
 screen) makes of it, edge or not, and its time, in the same run.
@@ -24,10 +24,10 @@ from common import REPO
 
 sys.path.insert(0, str(REPO / "src"))
 from pointalign.io.clouds.formats import read_cloud
-from pointalign.pipeline.many_scans.edge import DEFAULT_MIN_OVERLAP, EdgeJob, register_edge
-from pointalign.pipeline.many_scans.pair import pair_options, prepare_scans, shared_features
+from pointalign.pipeline.many_scans.edges.edge import DEFAULT_MIN_OVERLAP, EdgeJob, register_edge
+from pointalign.pipeline.many_scans.edges.pair import pair_options, prepare_scans, shared_features
+from pointalign.pipeline.many_scans.edges.screen import SCREEN_SHARE, screen_pair
 from pointalign.pipeline.many_scans.register import serial_runner
-from pointalign.pipeline.many_scans.screen import SCREEN_SHARE, screen_pair
 from pointalign.pipeline.options import AlignOptions
 
 REALDATA = REPO.parent / "shared" / "realdata"

@@ -63,7 +63,7 @@ def test_the_graph_is_read():
     # a probe that would pass on an empty graph proves nothing: these edges exist
     assert "pointalign.core.registration.nearest" in GRAPH["pointalign.core.geometry.spacing"]
     assert "pointalign.pipeline.clouds.align_clouds" in GRAPH["pointalign.pipeline.align"]
-    assert "pointalign.io.clouds.streaming_types" in GRAPH["pointalign.io.clouds.streaming_las"]
+    assert "pointalign.io.clouds.streaming.stream_types" in GRAPH["pointalign.io.clouds.streaming.las_chunks"]
 
 
 def test_core_imports_nothing_above_it():

@@ -6,7 +6,7 @@ import pytest
 from pointalign import InputError
 from pointalign.io.clouds.cloud import Cloud
 from pointalign.io.clouds.formats import cloud_bytes, read_cloud
-from pointalign.io.clouds.pcd import lzf_decompress
+from pointalign.io.clouds.point_formats.pcd import lzf_decompress
 from tests.conftest import SAMPLE_DATA
 
 SAMPLE_TRUTH = SAMPLE_DATA / "scan_b_from_a_truth.txt"

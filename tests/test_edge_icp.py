@@ -1,4 +1,4 @@
-"""The last ICP of a register edge (pipeline/many_scans/edge_icp.py): mutually nearest pairs, so that the source
+"""The last ICP of a register edge (pipeline/many_scans/edges/edge_icp.py): mutually nearest pairs, so that the source
 points past the edge of a partial overlap do not pull the pose."""
 
 import numpy as np
@@ -7,7 +7,7 @@ import pytest
 from pointalign.core.geometry.transform import Transform
 from pointalign.core.registration.icp import icp
 from pointalign.core.registration.nearest import NearestTree
-from pointalign.pipeline.many_scans.edge_icp import _LazyNormals, edge_icp
+from pointalign.pipeline.many_scans.edges.edge_icp import _LazyNormals, edge_icp
 
 
 def _surface(rng, n, low, high):
@@ -53,8 +53,8 @@ def test_edge_icp_works_in_the_clouds_own_frames_far_from_the_origin():
 
 
 def test_a_last_icp_that_leaves_the_verified_pose_is_not_kept(monkeypatch, rng):
-    from pointalign.pipeline.many_scans import edge_icp as module
-    from pointalign.pipeline.many_scans.pose_graph import Edge
+    from pointalign.pipeline.many_scans.edges import edge_icp as module
+    from pointalign.pipeline.many_scans.graph.pose_graph import Edge
 
     source = rng.normal(size=(500, 3)) * 0.1
     target = source + rng.normal(0, 0.001, source.shape)

@@ -10,9 +10,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pointalign.errors import InputError
-from pointalign.io.clouds.las_guard import check_las_header
-from pointalign.io.clouds.pcd import _dtype, _parse_header, read_pcd
-from pointalign.io.clouds.ply import _TYPES, _header, read_ply
+from pointalign.io.clouds.point_formats.pcd import _dtype, _parse_header, read_pcd
+from pointalign.io.clouds.point_formats.ply import _TYPES, _header, read_ply
+from pointalign.io.clouds.survey_formats.las_guard import check_las_header
 
 SETTINGS = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 COUNTS = st.one_of(st.integers(-3, 40), st.sampled_from([2**31, 2**32 - 1, 10**11, 2**63, 10**20]))

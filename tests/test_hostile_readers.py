@@ -9,7 +9,7 @@ import struct
 import numpy as np
 import pytest
 
-from pointalign.io.clouds.pcd import _lzf_python, lzf_decompress
+from pointalign.io.clouds.point_formats.pcd import _lzf_python, lzf_decompress
 
 from .conftest import SAMPLE_DATA, run_process
 
@@ -341,7 +341,7 @@ def _shifted_laz(tmp_path) -> bytes:
 def test_laz_decoder_abort_in_its_child_is_an_input_error(tmp_path):
     """Past the header checks (called directly here), lazrs aborts on this file: the child dies, not we."""
     from pointalign.errors import InputError
-    from pointalign.io.clouds.las_guard import decompress_laz
+    from pointalign.io.clouds.survey_formats.las_guard import decompress_laz
 
     with pytest.raises(InputError, match="damaged"):
         decompress_laz("bad.laz", _shifted_laz(tmp_path), 5000 * 30, 5000)

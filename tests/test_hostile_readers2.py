@@ -424,7 +424,7 @@ def test_deeply_nested_e57_xml_is_refused_fast(tmp_path, e57_base, depth):
 
 
 def test_e57_xml_larger_than_the_bound_is_refused(cli, tmp_path, e57_base, monkeypatch):
-    from pointalign.io.clouds import e57_guard
+    from pointalign.io.clouds.survey_formats import e57_guard
 
     path = tmp_path / "big.e57"
     path.write_bytes(e57_base)

@@ -23,7 +23,7 @@ LAZY = (
     "pointalign.core.robust.snooping",  # survey fits of matched pairs
     "pointalign.core.estimators.uncertainty",
     "pointalign.io.pairs.correspondences",  # a file of pairs
-    "pointalign.io.clouds.e57",  # an E57 input, or --e57-pose / --e57-scan given
+    "pointalign.io.clouds.survey_formats.e57",  # an E57 input, or --e57-pose / --e57-scan given
     "pointalign.io.writers.residuals",  # --residuals-out
     "pointalign.io.trajectories.formats",  # a file whose extension a trajectory may have
     "pointalign.io.transforms",  # --init, --expect, -t
@@ -55,7 +55,12 @@ def test_the_lazy_modules_still_load_when_their_option_asks(tmp_path) -> None:  
     asks = ("-t", outputs[0], "--residuals-out", outputs[1], "--e57-pose", "keep")
     done, modules, _ = _probe("align", a, b, "-q", *asks)
     assert done.returncode == 0, done.stderr
-    wanted = {"pointalign.io.transforms", "pointalign.io.writers.residuals", "pointalign.io.clouds.e57", "tempfile"}
+    wanted = {
+        "pointalign.io.transforms",
+        "pointalign.io.writers.residuals",
+        "pointalign.io.clouds.survey_formats.e57",
+        "tempfile",
+    }
     assert wanted <= modules
     assert all(os.path.getsize(path) > 0 for path in outputs)
 

@@ -1,13 +1,14 @@
 """An ascii PLY's list element that the reader discards (a range scan's ``range_grid``) is not split into
-lines when the body surely holds its rows (io/clouds/ply.py, ``_skippable``): the same cloud, the same errors."""
+lines when the body surely holds its rows (io/clouds/point_formats/ply.py, ``_skippable``): the same cloud, the same
+errors."""
 
 from __future__ import annotations
 
 import pytest
 
 from pointalign.errors import InputError
-from pointalign.io.clouds import ply
 from pointalign.io.clouds.formats import read_cloud
+from pointalign.io.clouds.point_formats import ply
 
 HEADER = (
     "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"

@@ -8,8 +8,8 @@ import itertools
 
 import numpy as np
 
-from pointalign.pipeline.many_scans.edge import EdgeJob
-from pointalign.pipeline.many_scans.pose_graph import Edge
+from pointalign.pipeline.many_scans.edges.edge import EdgeJob
+from pointalign.pipeline.many_scans.graph.pose_graph import Edge
 from pointalign.pipeline.many_scans.prediction import loop_closures, predicted_overlap
 from pointalign.pipeline.options import AlignOptions
 
@@ -79,7 +79,7 @@ def test_without_a_bound_every_pair_predicted_overlapping_is_proposed_and_far_pa
 def test_the_poses_and_the_nearest_tree_are_built_once_a_target_not_once_a_pair(monkeypatch):
     # The loop closures judge every pair outside the candidates (about N^2 / 2): one spanning tree and one
     # k-d tree a pair made that the slowest part of a hundred scans; the same choice from one a target.
-    from pointalign.pipeline.many_scans import pose_graph
+    from pointalign.pipeline.many_scans.graph import pose_graph
 
     local, _, edges = _chain(16)
     jobs = _jobs(local, edges)

@@ -8,7 +8,7 @@ import pytest
 from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from pointalign.io.clouds.formats import read_cloud
 from pointalign.io.transforms import format_matrix
-from pointalign.pipeline.many_scans.pose_graph import Edge, solve
+from pointalign.pipeline.many_scans.graph.pose_graph import Edge, solve
 from tests.conftest import SAMPLE_DATA
 
 SCANS = SAMPLE_DATA / "scans"
@@ -171,7 +171,7 @@ def test_bad_inputs_exit_2_and_write_nothing(cli, tmp_path):
 
 def test_information_matrix_matches_open3d(rng):
     o3d = pytest.importorskip("open3d")
-    from pointalign.pipeline.many_scans.information import information_matrix
+    from pointalign.pipeline.many_scans.edges.information import information_matrix
 
     source = rng.normal(size=(500, 3))
     turn = Transform(np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]), np.array([0.1, 0.2, 0.3]))
@@ -247,7 +247,7 @@ def test_pairs_file_and_all_pairs(cli, tmp_path):
     every = json.loads(cli("register", *THREE, "--pairs", "all", "--max-iterations", "20000", "--json", "-q").out)
     voxel = every["pairs"].pop("voxel")  # the reference's automatic voxel (as `align scan_k scan_0`)
     assert every["pairs"] == {"rule": "all pairs", "candidates": 3, "bridging": 0, "suggested_by_poses": 0, "edges": 3}
-    from pointalign.pipeline.many_scans.scan_features import scan_geometry
+    from pointalign.pipeline.many_scans.edges.scan_features import scan_geometry
 
     assert voxel == scan_geometry(read_cloud(str(THREE[0])).points)[0]
 

@@ -9,9 +9,9 @@ from scipy.spatial.transform import Rotation
 
 from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from pointalign.io.clouds.formats import read_cloud
-from pointalign.pipeline.many_scans import pair as pair_module
-from pointalign.pipeline.many_scans.edge import EdgeJob, register_edge
-from pointalign.pipeline.many_scans.pair import pair_options, prepare_scans
+from pointalign.pipeline.many_scans.edges import pair as pair_module
+from pointalign.pipeline.many_scans.edges.edge import EdgeJob, register_edge
+from pointalign.pipeline.many_scans.edges.pair import pair_options, prepare_scans
 from pointalign.pipeline.many_scans.register import serial_runner
 from pointalign.pipeline.options import AlignOptions
 from tests.conftest import SAMPLE_DATA

@@ -1,4 +1,4 @@
-"""The screen of ``register`` (pipeline/many_scans/screen.py): a pair whose surfaces no pose of the screen makes
+"""The screen of ``register`` (pipeline/many_scans/edges/screen.py): a pair whose surfaces no pose of the screen makes
 coincide is refused before the full search (kind ``screened``); the right pairs with the least overlap of the
 bunny and the dragon are not (benchmarks/bench_register_screen.py measures every pair of both sets)."""
 
@@ -9,10 +9,10 @@ import json
 import pytest
 
 from pointalign.io.clouds.formats import read_cloud
-from pointalign.pipeline.many_scans.edge import DEFAULT_MIN_OVERLAP
-from pointalign.pipeline.many_scans.pair import pair_options, prepare_scans, shared_features
+from pointalign.pipeline.many_scans.edges.edge import DEFAULT_MIN_OVERLAP
+from pointalign.pipeline.many_scans.edges.pair import pair_options, prepare_scans, shared_features
+from pointalign.pipeline.many_scans.edges.screen import SCREEN_SHARE, SCREEN_SPREAD, screen_pair
 from pointalign.pipeline.many_scans.register import serial_runner
-from pointalign.pipeline.many_scans.screen import SCREEN_SHARE, SCREEN_SPREAD, screen_pair
 from pointalign.pipeline.options import AlignOptions
 from tests.conftest import REALDATA, needs_realdata
 

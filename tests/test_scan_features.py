@@ -1,15 +1,16 @@
-"""Each scan's features computed once (pipeline/many_scans/scan_features.py): a pair registered on them is the pair
+"""Each scan's features computed once (pipeline/many_scans/edges/scan_features.py): a pair registered on them is the
+pair
 ``align`` registers, to the byte."""
 
 import numpy as np
 
 from pointalign.io.clouds.formats import read_cloud
 from pointalign.pipeline.align import align
-from pointalign.pipeline.many_scans import edge as edge_module
-from pointalign.pipeline.many_scans.edge import EdgeJob, register_edge
-from pointalign.pipeline.many_scans.pair import pair_options, prepare_scans
+from pointalign.pipeline.many_scans.edges import edge as edge_module
+from pointalign.pipeline.many_scans.edges.edge import EdgeJob, register_edge
+from pointalign.pipeline.many_scans.edges.pair import pair_options, prepare_scans
+from pointalign.pipeline.many_scans.edges.scan_features import pair_voxel, prepare_scan
 from pointalign.pipeline.many_scans.register import serial_runner
-from pointalign.pipeline.many_scans.scan_features import pair_voxel, prepare_scan
 from pointalign.pipeline.options import AlignOptions
 from tests.conftest import SAMPLE_DATA
 
@@ -17,7 +18,8 @@ SCANS = SAMPLE_DATA / "scans"
 
 
 def test_a_pair_on_prepared_scans_is_the_pair_align_registers(monkeypatch):
-    # the edge's last ICP (pipeline/many_scans/edge_icp.py, tested on its own) set aside: the verified pose is align's
+    # the edge's last ICP (pipeline/many_scans/edges/edge_icp.py, tested on its own) set aside: the verified pose is
+    # align's
     monkeypatch.setattr(edge_module, "polish_edge", lambda edge, *_: edge)
     source, target = (read_cloud(str(SCANS / f"scan_{k}.ply")).points for k in (1, 0))
     options = AlignOptions(pairing="features", max_iterations=100_000)

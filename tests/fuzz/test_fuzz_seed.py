@@ -47,7 +47,7 @@ def _run(cli, case_folder, monkeypatch, args, seconds=60):
 
 
 # Found by the fuzz of issue #25 over today's surfaces: an E57 XML declaration with an unknown encoding (was a
-# LookupError, exit 70; io/clouds/e57_guard.py now refuses it, exit 2).
+# LookupError, exit 70; io/clouds/survey_formats/e57_guard.py now refuses it, exit 2).
 FOUND_25 = [(0, 1069)]
 CASES = [(SEED, n, NAMES) for n in range(PER_BASE * len(NAMES))] + [(s, n, ISSUE_11_NAMES) for s, n in FOUND]
 CASES += [(s, n, NAMES) for s, n in FOUND_25]

@@ -256,7 +256,8 @@ def _reset_io_state() -> None:
     atomic = sys.modules.get("pointalign.io.writers.atomic")  # not imported yet: nothing written, nothing to forget
     if atomic is not None:
         atomic.keep_created()  # the previous command's files are its own
-    e57 = sys.modules.get("pointalign.io.clouds.e57")  # not imported yet: nothing to reset (and --help stays fast)
+    # not imported yet: nothing to reset (and --help stays fast)
+    e57 = sys.modules.get("pointalign.io.clouds.survey_formats.e57")
     if e57 is not None:
         e57.set_e57_options()
 

@@ -20,7 +20,7 @@ class InputInfo:
     format: str
     points: int
     sha256: str
-    # the CRS the file declares (LAS/LAZ/COPC: io.clouds.las_crs), in the document only when there is one
+    # the CRS the file declares (LAS/LAZ/COPC: io.clouds.survey_formats.las_crs), in the document only when there is one
     crs: dict[str, Any] | None = field(default=None, hash=False, compare=False)
 
     def to_dict(self) -> dict[str, object]:

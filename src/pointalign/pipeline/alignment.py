@@ -72,7 +72,7 @@ def timing_of(start: Start, read_done: float, estimated: float) -> dict[str, flo
 
 def points_result(opts: AlignOptions, start: Start, warnings: tuple[str, ...], **fields: Any) -> AlignResult:
     """The result of an alignment of points (pairs or clouds): the options' own fields filled in once."""
-    from ..io.clouds.las_crs import different_crs_warning
+    from ..io.clouds.survey_formats.las_crs import different_crs_warning
 
     crs = different_crs_warning(fields.get("inputs", ()))
     return AlignResult(

@@ -58,8 +58,8 @@ def apply_transform(
 def _streamed(transform_path, transform, input_path, output_path, settings, out_of_core):  # type: ignore[no-untyped-def]
     """The input moved and written chunk by chunk when it is read out of core (its points times
     IN_MEMORY_BYTES_PER_POINT beyond the budget, or ``always``), else None."""
-    from ..io.clouds.streaming import open_stream, streamable
-    from ..io.clouds.streaming_types import NotStreamable
+    from ..io.clouds.streaming.open_stream import open_stream, streamable
+    from ..io.clouds.streaming.stream_types import NotStreamable
     from .out_of_core.registration import DEFAULT_MEMORY_BUDGET, IN_MEMORY_BYTES_PER_POINT, OUT_OF_CORE_MODES
     from .out_of_core.write import moved_stream, streamed_unwritten
 

@@ -132,7 +132,7 @@ def check(
         "estimate": time.perf_counter() - read_done,
         "total": time.perf_counter() - started,
     }
-    from ..io.clouds.las_crs import different_crs_warning
+    from ..io.clouds.survey_formats.las_crs import different_crs_warning
 
     notes = tuple(n for n in (note, different_crs_warning((src.info, dst.info))) if n)
     return CheckResult(

@@ -9,7 +9,8 @@ import click
 
 from .options import stack
 
-_DEFAULTS = {"pose": "apply", "scan": None}  # io.clouds.e57.set_e57_options's defaults, which every run starts from
+# io.clouds.survey_formats.e57.set_e57_options's defaults, which every run starts from
+_DEFAULTS = {"pose": "apply", "scan": None}
 
 
 def _set(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
@@ -17,8 +18,8 @@ def _set(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
     state[param.name or ""] = value
     # the defaults on a reader not yet imported need no call: it starts from them (and a run without E57
     # files does not import it, nor tempfile)
-    if state != _DEFAULTS or "pointalign.io.clouds.e57" in sys.modules:
-        from ...io.clouds.e57 import set_e57_options
+    if state != _DEFAULTS or "pointalign.io.clouds.survey_formats.e57" in sys.modules:
+        from ...io.clouds.survey_formats.e57 import set_e57_options
 
         set_e57_options(state["pose"], state["scan"])
     return value

@@ -1,6 +1,9 @@
 """Point clouds on disk: the ``Cloud`` value (``cloud``), the format table that picks a reader and a writer
-by extension (``formats``), one module per format (PLY, PCD, LAS/LAZ, E57, meshes, PTS, text), and the
-chunked readers for clouds larger than memory (``streaming`` chooses, ``streaming_types`` is what they share).
+by extension (``formats``), the viewpoints a scan declares (``viewpoints``); the readers and writers in
+``point_formats`` (PLY, PCD, meshes, PTS, text) and ``survey_formats`` (LAS/LAZ/COPC, E57), and the chunked
+readers for clouds larger than memory in ``streaming`` (``open_stream`` chooses, ``stream_types`` is what they
+share).
 
-A new format: one module here that validates its header against the file's size, and one row in ``formats``.
+A new format: one module in ``point_formats`` or ``survey_formats`` that validates its header against the file's
+size, and one row in ``formats``.
 """

@@ -10,11 +10,18 @@ from ...errors import InputError
 from ..columns import NAN_POLICIES
 from ..files import COORDINATE_LIMIT, check_magnitude, extension, read_bytes
 from .cloud import Cloud
-from .las import las_bytes, las_unwritten, read_las
-from .mesh import MESH_EXTENSIONS, mesh_bytes, mesh_unwritten, read_mesh
-from .pcd import pcd_bytes, pcd_holds, read_pcd
-from .ply import ply_bytes, ply_holds, read_ply
-from .text_cloud import TEXT_EXTENSIONS, npy_cloud_bytes, npy_holds, read_npy_cloud, read_text_cloud, text_cloud_bytes
+from .point_formats.mesh import MESH_EXTENSIONS, mesh_bytes, mesh_unwritten, read_mesh
+from .point_formats.pcd import pcd_bytes, pcd_holds, read_pcd
+from .point_formats.ply import ply_bytes, ply_holds, read_ply
+from .point_formats.text_cloud import (
+    TEXT_EXTENSIONS,
+    npy_cloud_bytes,
+    npy_holds,
+    read_npy_cloud,
+    read_text_cloud,
+    text_cloud_bytes,
+)
+from .survey_formats.las import las_bytes, las_unwritten, read_las
 
 _HASHING = "<hashing>"  # the readers' digest until the hash is done (read_cloud puts the hash in its place)
 CLOUD_EXTENSIONS = ("ply", "pcd", *TEXT_EXTENSIONS, "npy", *MESH_EXTENSIONS, "las", "laz", "e57")
@@ -48,7 +55,7 @@ def read_cloud(path: str, nan: str = "error") -> Cloud:
     elif ext in MESH_EXTENSIONS:
         cloud = read_mesh(path, data, _HASHING, ext)
     elif ext == "e57":
-        from .e57 import read_e57
+        from .survey_formats.e57 import read_e57
 
         cloud = read_e57(path, data, _HASHING)
     else:
@@ -106,7 +113,7 @@ def cloud_bytes(path: str, cloud: Cloud) -> bytes:
     if ext in ("las", "laz"):
         return las_bytes(cloud, ext)
     if ext == "e57":
-        from .e57 import e57_bytes
+        from .survey_formats.e57 import e57_bytes
 
         try:
             return e57_bytes(cloud)
@@ -125,7 +132,7 @@ def unwritten_attributes(path: str, cloud: Cloud) -> list[str]:
     if ext in ("las", "laz"):
         return las_unwritten(cloud)
     if ext == "e57":
-        from .e57 import e57_unwritten
+        from .survey_formats.e57 import e57_unwritten
 
         return e57_unwritten(cloud)
     if ext in TEXT_EXTENSIONS:

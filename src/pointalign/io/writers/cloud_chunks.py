@@ -12,9 +12,9 @@ import numpy as np
 
 from ...errors import InputError
 from ..clouds.cloud import Cloud
-from ..clouds.pcd import pcd_bytes
-from ..clouds.ply import ply_bytes
-from ..clouds.text_cloud import TEXT_EXTENSIONS, text_cloud_bytes
+from ..clouds.point_formats.pcd import pcd_bytes
+from ..clouds.point_formats.ply import ply_bytes
+from ..clouds.point_formats.text_cloud import TEXT_EXTENSIONS, text_cloud_bytes
 from ..files import extension
 
 CHUNKED_OUTPUTS = ("las", "laz", "ply", "pcd", *TEXT_EXTENSIONS)
@@ -37,7 +37,7 @@ class ChunkWriter:
             self._open_las(template, bounds)
 
     def _open_las(self, template: Cloud, bounds: np.ndarray) -> None:
-        from ..clouds.las import _header, _laspy
+        from ..clouds.survey_formats.las import _header, _laspy
 
         laspy = _laspy()
         header = _header(
@@ -57,7 +57,7 @@ class ChunkWriter:
         self.written += chunk.count
 
     def _write_las(self, chunk: Cloud) -> None:
-        from ..clouds.las import _written
+        from ..clouds.survey_formats.las import _written
 
         record = self._laspy.ScaleAwarePointRecord.zeros(chunk.count, header=self._las_header)
         record.x, record.y, record.z = chunk.points[:, 0], chunk.points[:, 1], chunk.points[:, 2]

@@ -44,7 +44,7 @@ class GlobalResult:
 
 def _features(grids: Grids, cloud: str, voxel: float, engine: str) -> tuple[np.ndarray, np.ndarray]:
     known = grids.known_features(cloud, voxel, engine) if hasattr(grids, "known_features") else None
-    if known is not None:  # register: each scan's features computed once (pipeline/many_scans/scan_features.py)
+    if known is not None:  # register: each scan's features computed once (pipeline/many_scans/edges/scan_features.py)
         return known
     down = grids.get(cloud, voxel)[0]
     normals = grids.normals(cloud, voxel)  # the target's: the ICP plan's, computed once

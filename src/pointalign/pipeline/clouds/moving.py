@@ -53,7 +53,7 @@ def move_cloud(cloud: Cloud, transform: Transform, output_path: str, precision: 
 
 
 def pcd_layout_note(coordinate: np.dtype, output_path: str) -> str | None:
-    """A float64 PCD is written ascii (io.clouds.pcd): say why, since a user may expect binary."""
+    """A float64 PCD is written ascii (io.clouds.point_formats.pcd): say why, since a user may expect binary."""
     if extension(output_path) != "pcd" or (coordinate.kind == "f" and coordinate.itemsize < 8):
         return None
     return (
@@ -138,7 +138,7 @@ def is_translation(transform: Transform) -> bool:
 def _crs_notes(cloud: Cloud, transform: Transform, output_path: str) -> tuple[str, ...]:
     """A LAS input's CRS is forwarded to a LAS output (as PDAL's forward=all does); a move that rotates or
     scales takes the points out of it, and other formats have no place for it: say so."""
-    from ...io.clouds.las import las_crs
+    from ...io.clouds.survey_formats.las import las_crs
 
     crs = las_crs(cloud)
     if crs is None:

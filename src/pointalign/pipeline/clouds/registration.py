@@ -62,7 +62,7 @@ def register(
     'nearest' (ICP from ``init``, else identity).
 
     ``options`` supplies the model, the RANSAC budget and the ICP settings; ``threshold`` (absolute) is
-    the feature-match inlier distance, by default 1.5 voxels. ``prepared`` (pipeline/many_scans/scan_features.py's
+    the feature-match inlier distance, by default 1.5 voxels. ``prepared`` (pipeline/many_scans/edges/scan_features.py's
     PreparedPair, from ``register``): each cloud's local frame, spacing and grids, computed once per scan.
     """
     if pairing == "features" and min(source.shape[0], target.shape[0]) < MIN_FEATURE_POINTS:

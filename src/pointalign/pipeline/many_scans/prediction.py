@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from .edge import EdgeJob, EdgeOutcome
-from .pose_graph import Edge
+from .edges.edge import EdgeJob, EdgeOutcome
+from .graph.pose_graph import Edge
 from .scan_set import Scan
 
 # Predicted overlap: the source points within 1.5 ICP distances of the target under the poses found so
@@ -52,7 +52,7 @@ class Prediction:
         """As ``predicted_overlap``; the jobs given one instance must share each target index's points."""
         from scipy.spatial import cKDTree
 
-        from .pose_graph import spanning_tree, tree_poses
+        from .graph.pose_graph import spanning_tree, tree_poses
 
         if not self.edges:
             return None
@@ -74,7 +74,7 @@ class Prediction:
 def predicted_pose(count: int, job: EdgeJob, edges: list[Edge]) -> np.ndarray | None:
     """The source's pose in the target's frame that the edges found so far give (along their most reliable
     spanning tree, as ``predicted_overlap``); None when they do not connect the two scans."""
-    from .pose_graph import spanning_tree, tree_poses
+    from .graph.pose_graph import spanning_tree, tree_poses
 
     if not edges:
         return None
@@ -134,7 +134,7 @@ def _apart(count: int, jobs: list[EdgeJob], edges: list[Edge]) -> set[int]:
     """The jobs whose two scans the edges connect and whose bounding spheres (centroid, farthest point),
     under the poses of one spanning tree of their group, are apart by more than the prediction's distance
     and a tenth of the radii (for the other trees' poses predicted_overlap takes): their overlap is nil."""
-    from .pose_graph import spanning_tree, tree_poses
+    from .graph.pose_graph import spanning_tree, tree_poses
 
     distance = PREDICTION_DISTANCES * float(np.median([e.max_distance for e in edges]))
     spheres: dict[int, tuple[np.ndarray, float]] = {}

@@ -16,11 +16,11 @@ from typing import Any
 import numpy as np
 
 from ..options import AlignOptions
-from .edge import DEFAULT_MIN_OVERLAP, EdgeJob, EdgeOutcome, register_edge
-from .fixed_scans import prior_edges
-from .pose_graph import solve
+from .edges.edge import DEFAULT_MIN_OVERLAP, EdgeJob, EdgeOutcome, register_edge
+from .graph.fixed_scans import prior_edges
+from .graph.pose_graph import solve
+from .graph.refine import refine_poses
 from .prediction import LOOP_CLOSURES, drop_predicted, loop_closures, predicted_pose
-from .refine import refine_poses
 from .result import ManyResult, require_connected
 from .scan_set import Scan
 
@@ -61,7 +61,7 @@ prediction.py's ``loop_closures``); solve the pose graph, optionally refine each
     ICP from the pose those edges give, verified as any pair, and goes through its features only when that
     is refused: its pose is known to within the edges' error, so the RANSAC search and the screen would only
     find it again."""
-    from .pair import order_by_shared_features, pair_options, prepare_scans
+    from .edges.pair import order_by_shared_features, pair_options, prepare_scans
 
     started = time.perf_counter()
     # Each scan's frame, grid, normals and features once, at one voxel for every pair.
@@ -122,7 +122,7 @@ prediction.py's ``loop_closures``); solve the pose graph, optionally refine each
 
     bridging = 0
     if adaptive and more:  # the candidates left groups apart: the untried pairs that would join them
-        from .pair import shared_features
+        from .edges.pair import shared_features
         from .schedule import bridging_round
 
         untried = list(more)

@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 
 from ...errors import NoConsensusError
-from .edge import EdgeOutcome
-from .pose_graph import Edge, Graph
+from .edges.edge import EdgeOutcome
+from .graph.pose_graph import Edge, Graph
 from .scan_set import Scan
 
 SCHEMA = "pointalign.register/1"
@@ -34,7 +34,7 @@ class ManyResult:
     refined: dict[int, dict[str, Any]] = field(default_factory=dict)
     timing: dict[str, float] = field(default_factory=dict)
     planned: int = 0  # outcomes of the candidate pairs; those after them are pairs the poses suggested
-    voxel: float | None = None  # the pairs' registration voxel (pipeline/many_scans/scan_features.py)
+    voxel: float | None = None  # the pairs' registration voxel (pipeline/many_scans/edges/scan_features.py)
     bridging: int = 0  # outcomes after the candidates': pairs tried to join groups of scans not connected
 
     @property

@@ -19,8 +19,8 @@ from ...core.geometry.sampling import bounding_diagonal
 from ...core.statistics.metrics import residual_stats
 from ...errors import InputError
 from ...io.clouds.cloud import Cloud
-from ...io.clouds.streaming import open_stream, streamable
-from ...io.clouds.streaming_types import CloudStream, NotStreamable
+from ...io.clouds.streaming.open_stream import open_stream, streamable
+from ...io.clouds.streaming.stream_types import CloudStream, NotStreamable
 from ...progress import report
 from ..options import AlignOptions
 from .grid import StreamingGrid, starting_voxel
@@ -98,7 +98,7 @@ def _at_most_points(path: str) -> int:
     from ...io.files import extension
 
     if extension(path) == "laz":
-        from ...io.clouds.streaming_las import open_las_stream
+        from ...io.clouds.streaming.las_chunks import open_las_stream
 
         return open_las_stream(path).count
     return os.path.getsize(path) // 12
@@ -133,7 +133,7 @@ def keep(stream: CloudStream, limit: int, chunk: int) -> Kept:
         return Kept(np.concatenate(parts) if parts else np.zeros((0, 3)), "all")
     copc = getattr(stream, "copc", False)
     if copc and stream.nan == "error":
-        from ...io.clouds.streaming_las import copc_levels
+        from ...io.clouds.streaming.las_chunks import copc_levels
 
         levels, count = copc_levels(stream, limit)  # type: ignore[arg-type]
         if 0 < count <= limit:  # a root without points: read as any other LAZ

@@ -15,7 +15,7 @@ import numpy as np
 from ...core.geometry.transform import Transform
 from ...errors import InputError
 from ...io.clouds.cloud import Cloud
-from ...io.clouds.streaming_types import CloudStream
+from ...io.clouds.streaming.stream_types import CloudStream
 from ...io.files import extension
 from ...io.writers.cloud_chunks import ChunkWriter
 from ..clouds.moving import (

@@ -6,9 +6,9 @@ import io
 
 import numpy as np
 
-from ...errors import InputError, MissingDependencyError
-from ..files import InputInfo
-from .cloud import Cloud
+from ....errors import InputError, MissingDependencyError
+from ...files import InputInfo
+from ..cloud import Cloud
 from .las_crs import crs_label, declared_crs
 from .las_guard import check_las_header, decompress_laz, is_compressed
 

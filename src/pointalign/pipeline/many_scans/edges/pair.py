@@ -3,7 +3,7 @@
 ``pair_registration`` is what ``align(source, target, pairing="features")`` does with two arrays of
 points (one BLAS thread, the clouds' conditioning, pipeline/clouds/registration.py's ``register`` with its
 verification and fallbacks), minus the result document, and with each scan's local frame, grid, normals
-and FPFH from pipeline/many_scans/scan_features.py instead of computed again for every pair. ``prepare_scans``
+and FPFH from pipeline/many_scans/edges/scan_features.py instead of computed again for every pair. ``prepare_scans``
 computes those once per scan for the whole set, at one voxel.
 """
 
@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from ...core.geometry.transform import Transform
-from ..clouds.registration import Registration
-from ..options import AlignOptions, Distance
+from ....core.geometry.transform import Transform
+from ...clouds.registration import Registration
+from ...options import AlignOptions, Distance
 from .scan_features import PreparedPair, ScanFeatures, pair_voxel, prepare_scan, scan_geometry
 
 Runner = Callable[[Callable[[Any], Any], list[Any]], Iterator[tuple[int, Any]]]
@@ -34,7 +34,7 @@ def prepare_scans(
     reference scan's bounding-box diagonal), else the reference scan's automatic voxel (about 2500 cells
     of it), what ``align SCAN REFERENCE`` uses; so a scan added to the set changes nobody else's pairs.
     Each scan is one job of ``runner``; the results are put back in the scans' order."""
-    from ...core.geometry.sampling import bounding_diagonal
+    from ....core.geometry.sampling import bounding_diagonal
 
     geometry: list[Any] = [None] * len(clouds)
     for i, found in runner(scan_geometry, clouds):
@@ -71,8 +71,8 @@ def pair_registration(
     the symmetry's turned rivals of the final pose). Raises what ``align`` raises."""
     from threadpoolctl import threadpool_limits
 
-    from ..clouds.align_clouds import cloud_conditioning
-    from ..clouds.registration import register
+    from ...clouds.align_clouds import cloud_conditioning
+    from ...clouds.registration import register
 
     with threadpool_limits(limits=1, user_api="blas"):  # as align: the same bytes whatever the threads
         cloud_conditioning(source_points, target_points, options.estimation.model)
@@ -93,7 +93,7 @@ def shared_features(source: ScanFeatures, target: ScanFeatures) -> tuple[float, 
     two scans: a pose-free sign of overlap from the features each scan already has (on the ten bunny scans
     its rank correlation with the true overlap is 0.62; the D2 shape distance's is 0.06); and the matches
     (the pair's registration searches the same ones). None without features."""
-    from ...core.registration.features import descriptor_matches
+    from ....core.registration.features import descriptor_matches
 
     if source.fpfh is None or target.fpfh is None or source.engine != target.engine:
         return None

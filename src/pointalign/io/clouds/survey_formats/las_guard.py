@@ -10,7 +10,7 @@ import resource
 import struct
 import sys
 
-from ...errors import InputError
+from ....errors import InputError
 
 _HEADER = struct.Struct("<4s20xBB68xHIIBHI20x3d3d")  # LAS 1.0-1.4 public header, fields used here
 # The records are decoded in chunks of DECODE_CHUNK points and written out as they come: a header and a

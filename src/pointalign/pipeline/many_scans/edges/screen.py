@@ -12,7 +12,7 @@ from each consensus, and at the pose they reach two measures (``Look``):
 - the spread: the RMS point-to-plane distance of the source cells within tau of the target, over tau.
   Surfaces that coincide leave distances of the grids' own scatter about their surface; surfaces that only
   cross or touch leave them spread over the whole distance (uniformly: about 0.5 tau in the plane's normal),
-  the rule of an edge's residual spread (pipeline/many_scans/edge.py's ``SPREAD``) at the screen's scale.
+  the rule of an edge's residual spread (pipeline/many_scans/edges/edge.py's ``SPREAD``) at the screen's scale.
 A pose *supports* the pair when its overlap is at least ``SCREEN_SHARE`` of --min-overlap and its spread at
 most ``SCREEN_SPREAD``; the first that does ends the screen. When no pose of either order of the pair (a
 second, independent search: RANSAC misses a right pose now and then in one order) supports it, the pair
@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from ...errors import PointAlignError
-from ..options import AlignOptions
+from ....errors import PointAlignError
+from ...options import AlignOptions
 
 SCREEN_SAMPLES = 20_000  # RANSAC samples a search: the dragon's 0 -> 72 (30 % overlap) needs more than 5000
 SCREEN_SHARE = 0.8  # of --min-overlap, as the predicted overlap of prediction.py
@@ -83,7 +83,7 @@ def looks_at(source: Any, target: Any, matches: Any, options: AlignOptions) -> I
     """The looks of the pipeline's first searches of the source onto the target, one at a time: RANSAC on
     the mutual matches (when there are enough), then on every source cell's nearest match, each from the
     seed and the seed + 1. None without features."""
-    from ...core.registration.features import descriptor_matches
+    from ....core.registration.features import descriptor_matches
 
     if source.fpfh is None or target.fpfh is None or target.normals is None or source.engine != target.engine:
         return None
@@ -98,7 +98,7 @@ def looks_at(source: Any, target: Any, matches: Any, options: AlignOptions) -> I
 def _looks(
     source: Any, target: Any, sets: list[tuple[np.ndarray, np.ndarray]], options: AlignOptions
 ) -> Iterator[Look]:
-    from ...core.registration.nearest import NearestTree
+    from ....core.registration.nearest import NearestTree
 
     tree = NearestTree(target.down)
     tau = 1.5 * target.voxel
@@ -114,8 +114,8 @@ def _pose_from(
     seed: int,
 ) -> Any:  # fmt: skip
     """RANSAC on the matches (i, j), then ICP steps on the grids; None: no consensus (or one on a line)."""
-    from ...core.estimators.closed_form import fit
-    from ..clouds.challenger import ransac_on_matches
+    from ....core.estimators.closed_form import fit
+    from ...clouds.challenger import ransac_on_matches
 
     try:
         pose = ransac_on_matches(source[i], target[j], tau, options, SCREEN_SAMPLES, seed).transform
@@ -131,7 +131,7 @@ def _pose_from(
 
 
 def _look(source: np.ndarray, target: Any, pose: Any, tree: Any, tau: float) -> Look:
-    from ...core.registration.nearest import NearestTree
+    from ....core.registration.nearest import NearestTree
 
     moved = pose.apply(source)
     distance, nearest = tree.nearest(moved, tau)

@@ -1,4 +1,5 @@
-"""LAS, LAZ and COPC read in chunks. The header numbers are checked against the file first (io.clouds.las_guard);
+"""LAS, LAZ and COPC read in chunks. The header numbers are checked against the file first
+(io.clouds.survey_formats.las_guard);
 uncompressed LAS is a memory map of laspy's point dtype; LAZ (and COPC, which is LAZ) is decoded by
 laspy's chunked reader (``laspy.open(...).chunk_iterator(n)``, lazrs) in a child process with a bounded
 address space that sends the raw point records down a pipe: a damaged file that makes lazrs abort is one
@@ -17,12 +18,12 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from ...errors import InputError
-from ..files import open_regular
-from .cloud import Cloud
-from .las import _laspy
-from .las_guard import _limit, check_las_header, is_compressed
-from .streaming_types import CloudStream, FileDigest
+from ....errors import InputError
+from ...files import open_regular
+from ..cloud import Cloud
+from ..survey_formats.las import _laspy
+from ..survey_formats.las_guard import _limit, check_las_header, is_compressed
+from .stream_types import CloudStream, FileDigest
 
 _GIB = 1 << 30
 _CHUNKS = (

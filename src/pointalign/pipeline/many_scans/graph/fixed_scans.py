@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..scan_set import Scan
 from .pose_graph import Edge
-from .scan_set import Scan
 
 
 def prior_edges(scans: list[Scan], reference: int, edges: list[Edge]) -> list[Edge]:

@@ -1,5 +1,5 @@
-"""Clouds read in chunks, for files larger than memory: LAS/LAZ/COPC (io.clouds.streaming_las), binary PLY and
-binary PCD (io.clouds.streaming_binary, memory-mapped). Each stream validates its header against the file's size
+"""Clouds read in chunks, for files larger than memory: LAS/LAZ/COPC (io.clouds.streaming.las_chunks), binary PLY and
+binary PCD (io.clouds.streaming.binary_chunks, memory-mapped). Each stream validates its header against the file's size
 first, as the in-memory readers do, and yields the points as ``Cloud`` chunks whose points and attributes
 are the same values the in-memory reader gives for those rows."""
 
@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import os
 
-from ...errors import InputError
-from ..files import extension, open_regular
-from .streaming_types import CloudStream, NotStreamable
+from ....errors import InputError
+from ...files import extension, open_regular
+from .stream_types import CloudStream, NotStreamable
 
 STREAMED_EXTENSIONS = ("las", "laz", "ply", "pcd")
 DEFAULT_CHUNK_POINTS = 1_000_000
@@ -28,11 +28,11 @@ def open_stream(path: str, nan: str = "error") -> CloudStream:
         pass
     ext = extension(path)
     if ext in ("las", "laz"):
-        from .streaming_las import open_las_stream
+        from .las_chunks import open_las_stream
 
         stream: CloudStream = open_las_stream(path)
     elif ext in ("ply", "pcd"):
-        from .streaming_binary import open_binary_stream
+        from .binary_chunks import open_binary_stream
 
         stream = open_binary_stream(path, ext)
     else:

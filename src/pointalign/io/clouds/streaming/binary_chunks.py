@@ -1,5 +1,6 @@
 """Binary PLY and binary PCD read through a memory map: the header is parsed and checked against the
-file's size by the in-memory readers' own code (io.clouds.ply, io.clouds.pcd), then the records are an ``np.memmap`` of
+file's size by the in-memory readers' own code (io.clouds.point_formats.ply, io.clouds.point_formats.pcd), then the
+records are an ``np.memmap`` of
 the header's dtype, read a chunk at a time. Ascii files and compressed PCD are read whole."""
 
 from __future__ import annotations
@@ -9,11 +10,11 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from ...errors import InputError
-from ..files import open_regular
-from . import pcd, ply
-from .cloud import Cloud
-from .streaming_types import CloudStream, FileDigest, NotStreamable
+from ....errors import InputError
+from ...files import open_regular
+from ..cloud import Cloud
+from ..point_formats import pcd, ply
+from .stream_types import CloudStream, FileDigest, NotStreamable
 
 _HEAD_BYTES = 1 << 16
 

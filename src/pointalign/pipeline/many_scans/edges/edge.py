@@ -14,11 +14,11 @@ from typing import Any
 
 import numpy as np
 
-from ...errors import InputError, PointAlignError
-from ..options import AlignOptions
+from ....errors import InputError, PointAlignError
+from ...options import AlignOptions
+from ..graph.pose_graph import Edge
 from .edge_icp import polish_edge
 from .information import information_matrix
-from .pose_graph import Edge
 
 DEFAULT_MIN_OVERLAP = 0.25
 # Residuals of surfaces that coincide sit near the scanner's noise; of surfaces that only touch, they spread
@@ -36,11 +36,11 @@ class EdgeJob:
     names: tuple[str, str]
     options: AlignOptions
     min_overlap: float
-    source_scan: Any = None  # pipeline/many_scans/scan_features.py's ScanFeatures: computed once per scan
+    source_scan: Any = None  # pipeline/many_scans/edges/scan_features.py's ScanFeatures: computed once per scan
     target_scan: Any = None
     init: np.ndarray | None = None  # the source's pose in the target's frame from the initial poses
     matches: Any = None  # the scans' FPFH descriptor matches, when the pair order computed them
-    screen: bool = True  # a cheap look for any overlapping pose first (pipeline/many_scans/screen.py)
+    screen: bool = True  # a cheap look for any overlapping pose first (pipeline/many_scans/edges/screen.py)
     predicted: bool = False  # ``init`` is the pose the edges found so far give (prediction.py), not the user's
 
 

@@ -20,7 +20,7 @@ import struct
 from dataclasses import dataclass
 from xml.etree import ElementTree
 
-from ...errors import InputError
+from ....errors import InputError
 
 MAX_XML_BYTES = 64 << 20  # the XML of thousands of scans is a few megabytes
 MAX_XML_DEPTH = 64  # a standard E57 tree is about 8 deep (images2D's representations the deepest)

@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from ...errors import InputError, MissingDependencyError, one_line
-from ..files import InputInfo
-from .cloud import Cloud
+from ....errors import InputError, MissingDependencyError, one_line
+from ...files import InputInfo
+from ..cloud import Cloud
 from .e57_guard import ScanDeclared, check_e57, checked_count
 from .las_crs import crs_label, text_crs
 

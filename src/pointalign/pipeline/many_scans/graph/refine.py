@@ -1,7 +1,7 @@
 """``register --refine``: a last ICP of each scan against the union of the others at the graph's poses.
 
 Each scan (but the reference and the fixed ones) against the same graph, so the order does not matter;
-by the edges' own ICP (pipeline/many_scans/edge_icp.py: mutually nearest pairs, full-resolution normals), at the
+by the edges' own ICP (pipeline/many_scans/edges/edge_icp.py: mutually nearest pairs, full-resolution normals), at the
 median of the kept edges' final ICP distances. The union has edges of its own where the scans end, so
 the pipeline's ICP (all nearest pairs) would pull a scan at the end of a sweep outwards: on the dragon's
 scan 96, the last of five, it moved 0.18 degrees away from the pose graph's and its .conf pose
@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from .edge_icp import edge_icp
+from ..edges.edge_icp import edge_icp
+from ..scan_set import Scan
 from .pose_graph import Edge, Graph
-from .scan_set import Scan
 
 
 def refine_poses(

@@ -27,7 +27,7 @@ class Edge:
     max_distance: float  # ICP's final correspondence distance
     source_mean: np.ndarray  # moments of the source scan (its own frame), for the residual displacement
     source_covariance: np.ndarray
-    last_icp: dict[str, Any] | None = None  # what the edge's last ICP (pipeline/many_scans/edge_icp.py) moved
+    last_icp: dict[str, Any] | None = None  # what the edge's last ICP (pipeline/many_scans/edges/edge_icp.py) moved
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from ...errors import InputError
-from ..files import InputInfo
+from ....errors import InputError
+from ...files import InputInfo
+from ..cloud import Cloud
 from .ascii_numbers import number_rows
-from .cloud import Cloud
 
 _TYPES = {
     "char": "i1",
@@ -70,7 +70,7 @@ _END_HEADER = re.compile(rb"(?m)^end_header[ \t]*\r?$")
 
 def _header(path: str, data: bytes, size: int | None = None) -> tuple[str, list[_Element], int]:
     """(format, elements, offset of the body); ``size`` is the whole file's when ``data`` is its first bytes
-    only (a memory-mapped read: io.clouds.streaming_binary)."""
+    only (a memory-mapped read: io.clouds.streaming.binary_chunks)."""
     size = len(data) if size is None else size
     if not data.startswith(b"ply"):
         raise InputError(f"{path}: not a PLY file (it does not start with 'ply')")

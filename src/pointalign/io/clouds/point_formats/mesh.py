@@ -8,9 +8,9 @@ import re
 
 import numpy as np
 
-from ...errors import InputError, MissingDependencyError
-from ..files import InputInfo, open_regular
-from .cloud import COLOUR_CHANNELS, Cloud, eight_bit_colours
+from ....errors import InputError, MissingDependencyError
+from ...files import InputInfo, open_regular
+from ..cloud import COLOUR_CHANNELS, Cloud, eight_bit_colours
 
 MESH_EXTENSIONS = ("obj", "off", "stl", "glb", "gltf")
 

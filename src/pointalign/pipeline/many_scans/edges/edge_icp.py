@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from ...core.geometry.transform import Transform
-from ...core.registration.icp import icp
-from ...core.registration.nearest import NearestTree
-from .pose_graph import Edge
+from ....core.geometry.transform import Transform
+from ....core.registration.icp import icp
+from ....core.registration.nearest import NearestTree
+from ..graph.pose_graph import Edge
 
 POINTS = 100_000  # at most this many (evenly strided) source points; a scan of the bunny has 40,000
 _NORMAL_NEIGHBOURS = 30  # as the pipeline's normals (pipeline/clouds/voxels.py NORMALS), within the ICP distance
@@ -134,8 +134,8 @@ def polish_edge(edge: Edge, source: np.ndarray, target: np.ndarray, shared: dict
     matrix at that pose; its fitness and rmse stay those of the pipeline that verified it. A last ICP that
     moves the source's points by more than that distance (RMS) has left the pose that was verified (a surface
     that lets it slide): the edge keeps its own pose, and ``last_icp.kept`` is false."""
+    from ..graph.pose_graph import _residual
     from .information import information_matrix
-    from .pose_graph import _residual
 
     found = edge_icp(source, target, edge.transform, edge.max_distance, shared=shared)
     summary = found.summary()

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..clouds.voxels import Grids, automatic_voxel
+from ...clouds.voxels import Grids, automatic_voxel
 
 
 @dataclass(frozen=True)
@@ -39,8 +39,8 @@ class ScanFeatures:
 
 def scan_geometry(points: np.ndarray) -> tuple[float, float]:
     """(automatic voxel, spacing) of a scan as the target of ``align``: in its local frame, as there."""
-    from ...core.registration.nearest import NearestTree
-    from ..clouds.registration import _reference
+    from ....core.registration.nearest import NearestTree
+    from ...clouds.registration import _reference
 
     local = points - _reference(points)
     return automatic_voxel(local, NearestTree(local))
@@ -58,8 +58,8 @@ def prepare_scan(
     """The scan's local frame, spacing, automatic voxel (``geometry``: as ``scan_geometry`` gave them),
     grid at ``voxel``, normals and FPFH, each computed by the same functions, in the same order, as
     pipeline/clouds/registration.py and global_registration.py do."""
-    from ..clouds.global_registration import MIN_FEATURE_POINTS, _features
-    from ..clouds.registration import _reference
+    from ...clouds.global_registration import MIN_FEATURE_POINTS, _features
+    from ...clouds.registration import _reference
 
     origin = _reference(points)
     local = points - origin
@@ -133,7 +133,7 @@ class PreparedPair:
         return self.target.auto_voxel, self.target.spacing
 
     def target_tree(self) -> Any:
-        from ...core.registration.nearest import NearestTree
+        from ....core.registration.nearest import NearestTree
 
         return NearestTree(self.target.local)
 

@@ -7,7 +7,7 @@ import re
 
 import numpy as np
 
-from ...errors import InputError
+from ....errors import InputError
 
 _COUNT_LINE = re.compile(rb"(?m)^[ \t]*([0-9]+)[ \t]*\r?$")
 _FIRST_LINE = re.compile(rb"\A(?:\xef\xbb\xbf)?[ \t]*([0-9]+)[ \t]*\r?\n")

@@ -6,12 +6,12 @@ import io
 
 import numpy as np
 
-from ...errors import InputError
-from ..columns import find_named, lower_names
-from ..files import InputInfo
-from ..npy import load_npy
-from ..text_table import Table, read_table
-from .cloud import Cloud
+from ....errors import InputError
+from ...columns import find_named, lower_names
+from ...files import InputInfo
+from ...npy import load_npy
+from ...text_table import Table, read_table
+from ..cloud import Cloud
 
 TEXT_EXTENSIONS = ("csv", "txt", "xyz", "pts", "asc", "tsv")
 

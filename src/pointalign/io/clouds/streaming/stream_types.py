@@ -1,6 +1,6 @@
 """What every chunked reader shares: the stream of a cloud read in chunks, the file's digest computed beside
-the reading, and the refusal of a file that is read whole. The format readers (streaming_las, streaming_binary)
-import these; streaming.py chooses among them."""
+the reading, and the refusal of a file that is read whole. The format readers (las_chunks, binary_chunks)
+import these; open_stream.py chooses among them."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from ...errors import InputError
-from ..files import COORDINATE_LIMIT, InputInfo, open_regular
-from .cloud import Cloud
+from ....errors import InputError
+from ...files import COORDINATE_LIMIT, InputInfo, open_regular
+from ..cloud import Cloud
 
 
 class FileDigest:
@@ -75,7 +75,7 @@ class CloudStream:
     dropped: int = 0  # non-finite points dropped so far under --nan drop
 
     def info(self) -> InputInfo:
-        from .las_crs import declared_crs
+        from ..survey_formats.las_crs import declared_crs
 
         header = self.extras.get("las_header")
         crs = declared_crs(header) if header is not None else None

@@ -6,10 +6,10 @@ import struct
 
 import numpy as np
 
-from ...errors import InputError
-from ..files import InputInfo
+from ....errors import InputError
+from ...files import InputInfo
+from ..cloud import Cloud, eight_bit_colours
 from .ascii_numbers import number_rows
-from .cloud import Cloud, eight_bit_colours
 
 _TYPE = {
     ("F", 4): "f4",
