@@ -38,6 +38,8 @@ def test_align_of_two_clouds_imports_no_heavy_module() -> None:
     assert json.loads(done.stdout)["pairing"] == "features"
     assert {"numpy.random", "pykdtree.kdtree"} <= modules  # RANSAC and the k-d tree: this path needs them
     assert sorted(m for m in HEAVY if m in modules) == []
+    # numpy's median and quantiles import it (12 ms) for masked arrays: the registration's own do not
+    assert "numpy.ma" not in modules
 
 
 # The console script with a module global whose finalizer speaks, and an atexit hook: the interpreter's

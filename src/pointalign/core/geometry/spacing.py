@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..registration.nearest import NearestTree
+from ..statistics.plain_order import median
 from .sampling import bounding_diagonal
 from .transform import FloatArray
 
@@ -56,7 +57,7 @@ def median_spacing(points: FloatArray, sample: int = _SPACING_SAMPLE, tree: Any 
             break
     if not found.any():
         return 0.0
-    return float(np.median(spacing[found]))
+    return median(spacing[found])
 
 
 _ACROSS_SAMPLE = 2000  # probes of the spacing across lines
@@ -93,7 +94,7 @@ def across_spacing(points: FloatArray, tree: Any = None, sample: int = _ACROSS_S
     line = units[rows, np.argmax(distinct, axis=1)]  # the first distinct neighbour: the point's own line
     off = distinct & (np.abs(np.einsum("mkd,md->mk", units, line)) < _OFF_LINE)
     gap = np.where(off.any(axis=1), distances[rows, np.argmax(off, axis=1)], distances[:, -1])
-    return float(np.median(gap))
+    return median(gap)
 
 
 def residual_spacing(points: FloatArray, tree: Any = None, spacing: float | None = None) -> float:

@@ -13,6 +13,7 @@ import numpy as np
 from ..geometry.transform import FloatArray
 from ..robust.ransac import log_tail_bound
 from ..statistics.bounded_median import median_within
+from ..statistics.plain_order import quantile as linear_quantile
 
 AGREEING_NORMALS_DEG = 30.0  # two surface normals within this angle (either sign) describe one surface
 CORE_RESIDUAL = 0.5  # pairs within this share of the inlier distance coincide (core_stability)
@@ -52,7 +53,7 @@ def residual_spread(residuals: FloatArray, distance: float, quantile: float = 0.
     """
     inside = np.asarray(residuals, dtype=np.float64)
     inside = inside[inside <= distance]
-    return float(np.quantile(inside, quantile)) / distance if inside.size else None
+    return linear_quantile(inside, quantile) / distance if inside.size else None
 
 
 def normal_agreement(source_normals: FloatArray, target_normals: FloatArray) -> float | None:

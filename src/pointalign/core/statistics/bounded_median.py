@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from ..geometry.transform import FloatArray
+from .plain_order import median
 
 _DIRECT_BELOW = 100_000  # values: fewer go straight to np.median
 _SAMPLE = 4096  # about this many values in the strided sample
@@ -28,7 +29,7 @@ def median_within(values: FloatArray, bound: float) -> float | None:
     if n == 0:
         return None
     if values.size < _DIRECT_BELOW:
-        return float(np.median(values[inside], overwrite_input=True))
+        return median(values[inside], overwrite_input=True)
     del inside
     first, second = (n - 1) // 2, n // 2  # the middle ranks among the values within the bound
     strided = values[:: max(1, values.size // _SAMPLE)]
@@ -50,4 +51,4 @@ def median_within(values: FloatArray, bound: float) -> float | None:
 
 
 def _direct(values: FloatArray, bound: float) -> float:
-    return float(np.median(values[values <= bound], overwrite_input=True))
+    return median(values[values <= bound], overwrite_input=True)

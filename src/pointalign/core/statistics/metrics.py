@@ -44,7 +44,9 @@ def residual_stats(residuals: FloatArray) -> ResidualStats:
         median, p95 = linear_percentiles(r, (50.0, 95.0))
         mean_square = mean_of_squares(r)
     else:
-        median, p95 = np.percentile(r, [50.0, 95.0])
+        from .plain_order import percentiles
+
+        median, p95 = percentiles(r, (50.0, 95.0))
         mean_square = float(np.mean(r * r))
     return ResidualStats(
         count=int(r.size),
