@@ -196,3 +196,34 @@ def test_the_walks_half_turned_seams_are_refused(walk, cli, tmp_path):
     source, target, _ = _wrong_pose(walk, (18, 7), tmp_path)
     run = cli("align", source, target, "--json", "-t", tmp_path / "T.txt")
     assert run.code == 1, run.err
+
+
+def _dominant_plane_by_einsum(points, normals, distance):  # type: ignore[no-untyped-def]
+    """The formulation dominant_plane replaced (np.einsum of the heights): the oracle of its answers."""
+    step = max(1, -(-points.shape[0] // 256))
+    anchors, axes = points[::step], normals[::step]
+    heights = np.abs(np.einsum("hk,nk->hn", axes, points) - np.einsum("hk,hk->h", axes, anchors)[:, None])
+    on = (heights <= distance) & (np.abs(axes @ normals.T) >= np.cos(np.radians(30.0)))
+    best = int(np.argmax(on.sum(axis=1)))
+    return axes[best], anchors[best], on[best]
+
+
+def test_the_dominant_plane_is_the_einsum_formulations_bit_for_bit() -> None:
+    from pointalign.core.registration.shared_side import _products, dominant_plane
+
+    rng = np.random.default_rng(26)
+    for trial in range(60):
+        n = int(rng.integers(3, 6000))
+        points = rng.normal(size=(n, 3)) * rng.uniform(0.01, 100) + rng.normal(size=3) * 1e4  # far from the origin
+        points[:, 2] = np.round(points[:, 2], 1) if trial % 2 else points[:, 2]  # planes
+        normals = rng.normal(size=(n, 3))
+        normals /= np.linalg.norm(normals, axis=1)[:, None]
+        normals[: n // 2] = [0.0, 0.0, 1.0] if trial % 3 == 0 else normals[: n // 2]  # signed zeros in the products
+        distance = float(rng.uniform(0.001, 0.5)) * float(np.abs(points).max())
+        expected = _dominant_plane_by_einsum(points, normals, distance)
+        found = dominant_plane(points, normals, distance)
+        assert found is not None
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(found, expected, strict=True))
+        axes = normals[:: max(1, -(-n // 256))]
+        products = np.abs(_products(axes, np.ascontiguousarray(points.T)))
+        assert products.tobytes() == np.abs(np.einsum("hk,nk->hn", axes, points)).tobytes()

@@ -42,11 +42,22 @@ def dominant_plane(
         return None
     step = max(1, -(-points.shape[0] // hypotheses))
     anchors, axes = points[::step], normals[::step]
-    heights = np.abs(np.einsum("hk,nk->hn", axes, points) - np.einsum("hk,hk->h", axes, anchors)[:, None])
-    agree = np.abs(axes @ normals.T) >= math.cos(math.radians(PLANE_NORMALS_DEG))
-    on = (heights <= distance) & agree
+    heights = _products(axes, np.ascontiguousarray(points.T))
+    heights -= np.einsum("hk,hk->h", axes, anchors)[:, None]
+    on = np.abs(heights, out=heights) <= distance
+    on &= np.abs(axes @ normals.T) >= math.cos(math.radians(PLANE_NORMALS_DEG))
     best = int(np.argmax(on.sum(axis=1)))  # the first of equals: deterministic
     return axes[best], anchors[best], on[best]
+
+
+def _products(axes: FloatArray, columns: FloatArray) -> FloatArray:
+    """``np.einsum("hk,nk->hn", axes, points)`` of (H, 3) axes and the points as (3, N) columns, added as its
+    loop adds them (x and z first, then y): the same values but the sign of a zero (einsum's sum starts from
+    +0.0), which the absolute heights do not keep. Two thirds of the time (no 3-long inner loop)."""
+    out = axes[:, 0, None] * columns[0]
+    out += axes[:, 2, None] * columns[2]
+    out += axes[:, 1, None] * columns[1]
+    return out
 
 
 def side_agreement(
