@@ -13,7 +13,12 @@ challenger and the fallback poses, everything (their ICP too) is that stage's. "
 the end-to-end wall time less the main thread's stages. Each pair runs ``--repeat`` times (medians), each run
 in a fresh process, taking turns with KISS-Matcher (benchmarks/peers.py, its own process).
 
-    python benchmarks/profile_stages.py [--repeat 3]
+With ``--cpu`` the stages are CPU seconds of the thread that runs them (``time.thread_time``: the k-d tree's
+OpenMP helpers and BLAS's are not counted), "CLI, document, outputs" the main thread's CPU less its stages, and
+the end to end the process's CPU (every thread); the peer's row is then its whole process's CPU (user +
+system). ``--only TEXT`` keeps the cases whose name holds it (``--only solved``: the two solved pairs).
+
+    python benchmarks/profile_stages.py [--repeat 3] [--cpu] [--only TEXT]
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import argparse
 import contextlib
 import io
 import json
+import resource
 import subprocess
 import sys
 import tempfile
@@ -61,6 +67,9 @@ REST = "CLI, document, outputs"
 KISS_STAGES = ("voxelization", "extraction", "matching", "rejection", "solver")
 
 
+CLOCK = time.perf_counter  # --cpu: time.thread_time
+
+
 class Timers:
     """Exclusive seconds per stage, a stack per thread."""
 
@@ -78,12 +87,12 @@ class Timers:
             stack = timers.local.__dict__.setdefault("stack", [])
             if any(frame[0] in COMPOSITES for frame in stack):
                 return function(*args, **kwargs)  # inside a composite: its time
-            stack.append([stage, time.perf_counter(), 0.0])
+            stack.append([stage, CLOCK(), 0.0])
             try:
                 return function(*args, **kwargs)
             finally:
                 _, began, inner = stack.pop()
-                spent = time.perf_counter() - began
+                spent = CLOCK() - began
                 with timers.lock:
                     if span:
                         timers.spans[stage] += spent
@@ -134,16 +143,17 @@ def once(source: str, target: str) -> dict:
     timers.install()
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "T.json"
-        began = time.perf_counter()
+        began, began_cpu = CLOCK(), time.process_time()
         code = 0
         try:
             with contextlib.redirect_stdout(io.StringIO()):  # the document: written, not this process's answer
                 main(["align", source, target, "--json", "-q", "-t", str(out)])
         except SystemExit as exc:
             code = exc.code if isinstance(exc.code, int) else 1
-        total = time.perf_counter() - began
+        main_thread = CLOCK() - began
+        total = main_thread if CLOCK is time.perf_counter else time.process_time() - began_cpu
     stages = dict(timers.seconds)
-    stages[REST] = total - timers.main_thread
+    stages[REST] = main_thread - timers.main_thread
     return {"stages": stages, "spans": dict(timers.spans), "total": total, "exit": code}
 
 
@@ -162,9 +172,14 @@ def cases(folder: Path) -> list[tuple[str, str, str]]:
 
 
 def _run_json(command: list[str]) -> tuple[dict | None, float]:
+    """(the last JSON object printed, the process's wall seconds, or its CPU seconds with --cpu)."""
     began = time.perf_counter()
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     done = subprocess.run(command, capture_output=True, text=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     wall = time.perf_counter() - began
+    if CLOCK is not time.perf_counter:
+        wall = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     # the answer is the last JSON object: KISS-Matcher writes its warnings to stdout, without a last newline
     start = max(done.stdout.rfind('{"matrix"'), done.stdout.rfind('{"stages"'))
     return (json.loads(done.stdout[start:]) if done.returncode == 0 and start >= 0 else None), wall
@@ -174,17 +189,24 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--once", nargs=2, metavar=("SOURCE", "TARGET"), help=argparse.SUPPRESS)
+    parser.add_argument("--cpu", action="store_true", help="CPU seconds (thread_time per stage) instead of wall")
+    parser.add_argument("--only", default="", help="the cases whose name holds this text")
     args = parser.parse_args()
+    global CLOCK
+    CLOCK = time.thread_time if args.cpu else time.perf_counter
     if args.once:
         sys.stdout.write(json.dumps(once(*args.once)) + "\n")
         return 0
     me, peers = str(Path(__file__).resolve()), str(Path(__file__).with_name("peers.py"))
     with tempfile.TemporaryDirectory() as folder:
         for name, source, target in cases(Path(folder)):
+            if args.only not in name:
+                continue
             runs, kiss, kiss_walls, walls = [], [], [], []
             voxel = None
             for _ in range(args.repeat):  # taking turns
-                profiled, wall = _run_json([sys.executable, me, "--once", source, target])
+                clock = ["--cpu"] if args.cpu else []
+                profiled, wall = _run_json([sys.executable, me, "--once", source, target, *clock])
                 runs.append(profiled)
                 walls.append(wall)
                 if voxel is None:
