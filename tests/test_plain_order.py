@@ -33,6 +33,7 @@ def _arrays():  # type: ignore[no-untyped-def]
         yield values
 
 
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")  # inf - inf in the lerp: numpy warns alike
 def test_the_same_bits_as_numpy() -> None:
     for values in _arrays():
         assert _bits(median(values)) == _bits(np.median(values))
