@@ -99,15 +99,16 @@ def label(pose: Transform, truth: np.ndarray | None, voxel: float, centre: np.nd
     return "between", degrees, voxels
 
 
-def _rival(visit, check) -> tuple[float, float | None] | None:  # type: ignore[no-untyped-def]
-    """(fitness ratio, sharpness gap) of the pose's closest half-turned rival; None: none made."""
+def _rival(visit, check) -> tuple[float, float | None, float | None] | None:  # type: ignore[no-untyped-def]
+    """(fitness ratio, sharpness gap, mean residual gap) of the pose's closest half-turned rival; None: none made."""
     if visit.stage == "final":
         made = check.detail.get("symmetric_rival")
-        return None if made is None else (made["fitness_ratio"], made["sharpness_gap"])
+        return None if made is None else (made["fitness_ratio"], made["sharpness_gap"], made.get("residual_gap"))
     made = visit.detail.get("rival")
     if made is None:
         return None
-    return made.fitness_ratio, made.sharpness_gap if np.isfinite(made.sharpness_gap) else None
+    finite = np.isfinite(made.sharpness_gap)
+    return made.fitness_ratio, made.sharpness_gap if finite else None, made.residual_gap if finite else None
 
 
 def record_case(case: Case) -> list[dict]:

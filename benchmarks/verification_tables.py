@@ -8,7 +8,12 @@ from collections import Counter
 import numpy as np
 
 from pointalign.pipeline.verify.margins import RELATIONAL, SIGNAL_RULES, pose_margin, signal_margins
-from pointalign.pipeline.verify.symmetry import MAX_SHARPNESS_GAP, MIN_RIVAL_FITNESS
+from pointalign.pipeline.verify.symmetry import (
+    BETTER_FITNESS,
+    MAX_RESIDUAL_GAP_BETTER,
+    MAX_SHARPNESS_GAP,
+    MIN_RIVAL_FITNESS,
+)
 from pointalign.pipeline.verify.verification import MAX_RIVAL
 
 
@@ -70,13 +75,18 @@ def relational_margin(row: dict) -> float | None:
     """How far the pose is from a tie with a rival (positive: no tie, the pose stands; negative: a rival ties, the
     verdict is ``ambiguous``), in the units of the closest bound: the half-turned rival ties when its fitness ratio
     is >= MIN_RIVAL_FITNESS and its sharpness gap <= MAX_SHARPNESS_GAP (margin: the larger of ln(bound / ratio)
-    and the gap's excess over its bound, over the bound); the search's rival at >= MAX_RIVAL (ln(bound / ratio))."""
+    and the gap's excess over its bound, over the bound), or when it fits more (>= BETTER_FITNESS) with a mean
+    residual gap <= MAX_RESIDUAL_GAP_BETTER (the same form); the search's rival at >= MAX_RIVAL (ln(bound / ratio))."""
     margins = []
     if row.get("rival") is not None:
-        ratio, gap = row["rival"]
+        ratio, gap, mean_gap = (*row["rival"], None)[:3]  # recordings before the mean gap hold two
         apart = [np.log(MIN_RIVAL_FITNESS / max(ratio, 1e-12))]
         apart.append((gap - MAX_SHARPNESS_GAP) / MAX_SHARPNESS_GAP if gap is not None else np.inf)
         margins.append(max(apart))
+        if mean_gap is not None:  # or it fits more and its points lie about as close (symmetry.py)
+            better = [np.log(BETTER_FITNESS / max(ratio, 1e-12))]
+            better.append((mean_gap - MAX_RESIDUAL_GAP_BETTER) / MAX_RESIDUAL_GAP_BETTER)
+            margins.append(max(better))
     if row["signals"].get("unique_optimum") is not None:
         margins.append(min(np.log(MAX_RIVAL / max(row["signals"]["unique_optimum"], 1e-12)), 10.0))
     return min(margins) if margins else None

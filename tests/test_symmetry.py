@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pointalign.core.geometry.transform import Transform, rotation_difference_deg
-from pointalign.pipeline.verify.symmetry import MAX_SHARPNESS_GAP_BETTER, SymmetryRival, half_turn, turn_axes
+from pointalign.pipeline.verify.symmetry import MAX_RESIDUAL_GAP_BETTER, SymmetryRival, half_turn, turn_axes
 
 from .conftest import needs_realdata
 from .negative_controls import SYMMETRIC, street_mirror_whole, symmetric_scene
@@ -50,42 +50,45 @@ def test_symmetric_scenes_are_refused_as_ambiguous_whatever_their_overlap(cli, t
     assert doc["verification"]["signals"]["symmetric_rival"]["passed"] is False
 
 
-def _rival(ratio: float, best: float, rival: float) -> SymmetryRival:
-    return SymmetryRival(ratio, rival - best, 180.0, "principal 2")
+def _rival(ratio: float, sharpness_gap: float, residual_gap: float) -> SymmetryRival:
+    return SymmetryRival(ratio, sharpness_gap, 180.0, "principal 2", residual_gap)
 
 
 @pytest.mark.parametrize(
-    ("ratio", "best", "rival"),
+    ("ratio", "sharpness_gap", "residual_gap"),
     [
-        (1.07, 0.256, 0.323),  # the whole street against its mirrored, half-turned copy (the control below)
-        (1.08, 0.20, 0.206),  # a symmetric scene: a tie by the close rule as before
+        (1.07, 0.067, 0.033),  # the whole street against its mirrored, half-turned copy (the control below)
+        (1.08, 0.006, 0.004),  # a symmetric scene: a tie by the close rule as before
+        (1.10, 0.095, 0.030),  # a sharp core and an even rest: the median is worse, the points on the whole not
     ],
 )
-def test_a_rival_that_fits_more_and_is_about_as_sharp_ties(ratio, best, rival):
-    assert _rival(ratio, best, rival).ties
+def test_a_rival_that_fits_more_and_whose_points_lie_about_as_close_ties(ratio, sharpness_gap, residual_gap):
+    assert _rival(ratio, sharpness_gap, residual_gap).ties
 
 
 @pytest.mark.parametrize(
-    ("ratio", "best", "rival"),
+    ("ratio", "sharpness_gap", "residual_gap"),
     [
-        (1.01, 0.332, 0.431),  # PCL's office keypoints at the right pose (gap +0.099, the smallest right one)
-        (1.64, 0.228, 0.333),  # bun090 -> bun000 cropped to 20 % overlap (the cut reversed), right pose: +0.105
-        (1.60, 0.201, 0.364),  # bun045 -> bun000 cropped to 10 %, right pose
-        (0.98, 0.332, 0.417),  # fits less: the close rule only (gap +0.085 > 0.05)
-        (1.50, 0.200, np.inf),  # stopped before the fine level: never a tie
+        (1.01, 0.099, 0.089),  # PCL's office keypoints at the right pose (the smallest right mean gap)
+        (1.64, 0.105, 0.112),  # bun090 -> bun000 cropped to 20 % overlap (the cut reversed), right pose
+        (1.35, 0.111, 0.119),  # the same crop's other rival
+        (1.05, 0.075, 0.090),  # about as sharp at the median but farther on the whole: the mean decides
+        (0.98, 0.085, 0.081),  # fits less: the close rule only (median gap +0.085 > 0.05)
+        (1.50, np.inf, np.inf),  # stopped before the fine level: never a tie
     ],
 )
-def test_right_poses_rivals_that_fit_more_but_are_clearly_less_sharp_do_not_tie(ratio, best, rival):
-    found = _rival(ratio, best, rival)
+def test_right_poses_rivals_that_fit_more_but_lie_farther_do_not_tie(ratio, sharpness_gap, residual_gap):
+    found = _rival(ratio, sharpness_gap, residual_gap)
     assert not found.ties
-    assert found.fitness_ratio < 1.0 or found.sharpness_gap > MAX_SHARPNESS_GAP_BETTER + 0.015  # the documented margin
+    # the documented margin: the right rivals that fit more lie 1.6x the bound away or more
+    assert found.fitness_ratio < 1.0 or found.residual_gap > 1.6 * MAX_RESIDUAL_GAP_BETTER
 
 
 @pytest.mark.long
 @needs_realdata()
 def test_a_whole_street_against_its_mirrored_half_turned_copy_is_refused(cli, tmp_path):
-    # confident on main before (issue #22): its half-turned rival fits 1.07 of the best, +0.067 less sharp,
-    # above the close rule's 0.05, within the 0.08 of a rival that fits more
+    # confident on main before (issue #22): its half-turned rival fits 1.07 of the best, +0.067 less sharp at the
+    # median (above the close rule's 0.05), its mean residual +0.033 (within the 0.054 of a rival that fits more)
     source, target = street_mirror_whole().write(tmp_path)
     out = tmp_path / "T.txt"
     run = cli("align", source, target, "--json", "-t", out)
@@ -96,3 +99,5 @@ def test_a_whole_street_against_its_mirrored_half_turned_copy_is_refused(cli, tm
     doc = json.loads(cli("align", source, target, "--json", "-q", "--accept-unverified").out)
     assert doc["verification"]["verdict"] == "ambiguous"
     assert doc["verification"]["signals"]["symmetric_rival"]["passed"] is False
+    rival = doc["verification"]["symmetric_rival"]
+    assert rival["fitness_ratio"] >= 1.0 and rival["residual_gap"] < MAX_RESIDUAL_GAP_BETTER / 1.5  # 0.033

@@ -7,8 +7,8 @@ Here the rivals are made instead of waited for: the final pose composed with a 1
 principal axis of the overlap (through its centroid) and about ``--up``, each refined by the same two ICP
 levels. A rival that lands away from the final pose (more than ``DISTINCT_DEG``) and fits about as well
 (fitness at least ``MIN_RIVAL_FITNESS`` of the best's, residual sharpness within ``MAX_SHARPNESS_GAP``), or
-fits more of the source and is within the wider ``MAX_SHARPNESS_GAP_BETTER`` (``BETTER_FITNESS``), makes the verdict
-``ambiguous``. docs/verification.md: how the bounds were measured on right poses.
+fits more of the source (``BETTER_FITNESS``) with a mean inlier residual within ``MAX_RESIDUAL_GAP_BETTER`` of the
+final pose's, makes the verdict ``ambiguous``. docs/verification.md: how the bounds were measured on right poses.
 """
 
 from __future__ import annotations
@@ -24,12 +24,15 @@ from ...core.registration.verification_signals import overlap, residual_sharpnes
 
 MIN_RIVAL_FITNESS = 0.80  # a turned rival fitting at least this share of the best's fitness ties with it
 MAX_SHARPNESS_GAP = 0.05  # ... with a median residual (over the inlier distance) at most this much larger
-# A rival that fits more of the source than the final pose has more support than it; only its sharpness speaks
-# against it, so it ties within a wider gap. A mirror image laid on a nearly symmetric street: fitness 1.07, gap
-# +0.067; right poses' rivals that fit more: +0.099 (PCL's office keypoints) and +0.105 up (low-overlap crops).
-# docs/verification.md, "A rival that fits more".
+# A rival that fits more of the source than the final pose has more support than it; only how close its points lie
+# speaks against it, judged over all its inliers: the mean inlier residual (over the inlier distance), not the
+# median. A right pose lies closer than its rival at every quantile; a mirror image laid on a nearly symmetric
+# street has a sharp core (the ground) and an even rest, and its turned rival the same rest: its median is +0.067
+# worse, its mean +0.033, its upper quartile +0.021. Right poses' rivals that fit more: mean +0.089 (PCL's office
+# keypoints; median +0.099) and more (low-overlap crops, +0.112 at a median of +0.105). The bound is the geometric
+# middle of 0.033 and 0.089 (docs/verification.md, "A rival that fits more").
 BETTER_FITNESS = 1.0
-MAX_SHARPNESS_GAP_BETTER = 0.08
+MAX_RESIDUAL_GAP_BETTER = 0.054
 DISTINCT_DEG = 20.0  # a rival that ICP brings back within this of the final pose is the final pose
 # After the coarse ICP level a rival whose grid fitness is below this share of the final pose's cannot tie
 # (0.80 at the fine level): it skips the fine level. On the real pairs most rivals stop here (0.2-0.65 fine),
@@ -52,11 +55,16 @@ class SymmetryRival:
     sharpness_gap: float
     degrees: float
     axis: str  # "principal 1..3" or "up"
+    residual_gap: float = np.inf  # its mean inlier residual minus the best's, over the inlier distance
+
+    @property
+    def close(self) -> bool:
+        """It fits about as well and is about as sharp (the median)."""
+        return self.fitness_ratio >= MIN_RIVAL_FITNESS and self.sharpness_gap <= MAX_SHARPNESS_GAP
 
     @property
     def ties(self) -> bool:
-        close = self.fitness_ratio >= MIN_RIVAL_FITNESS and self.sharpness_gap <= MAX_SHARPNESS_GAP
-        return close or (self.fitness_ratio >= BETTER_FITNESS and self.sharpness_gap <= MAX_SHARPNESS_GAP_BETTER)
+        return self.close or (self.fitness_ratio >= BETTER_FITNESS and self.residual_gap <= MAX_RESIDUAL_GAP_BETTER)
 
 
 def half_turn(axis: np.ndarray, centre: np.ndarray) -> Transform:
@@ -77,10 +85,13 @@ def turn_axes(overlap_points: np.ndarray, up: str) -> list[tuple[str, np.ndarray
     return found
 
 
-def _measure(probe: np.ndarray, pose: Transform, tree: Any, distance: float) -> tuple[float, float | None]:
-    """(fitness, residual sharpness) of ``pose`` on the source probes at the inlier distance."""
+def _measure(probe: np.ndarray, pose: Transform, tree: Any, distance: float) -> tuple[float, float | None, float]:
+    """(fitness, residual sharpness, mean inlier residual over the inlier distance) of ``pose`` on the source
+    probes at the inlier distance."""
     found = tree.nearest(pose.apply(probe), distance)[0]
-    return overlap(found, distance) or 0.0, residual_sharpness(found, distance)
+    inliers = found[found <= distance]
+    mean = float(inliers.mean()) / distance if inliers.size and distance > 0 else np.inf
+    return overlap(found, distance) or 0.0, residual_sharpness(found, distance), mean
 
 
 def closest_rival(
@@ -102,7 +113,7 @@ def closest_rival(
     near = np.isfinite(target_tree.nearest(moved, distance)[0])
     if int(near.sum()) < _MIN_OVERLAP_POINTS:
         return None
-    best_fitness, best_sharpness = _measure(probe, transform, target_tree, distance)
+    best_fitness, best_sharpness, best_mean = _measure(probe, transform, target_tree, distance)
     if best_fitness <= 0 or best_sharpness is None:
         return None
     inside = moved[near]
@@ -134,10 +145,10 @@ def closest_rival(
         degrees = rotation_difference_deg(rival, transform)
         if degrees <= DISTINCT_DEG:
             continue
-        fitness, sharpness = _measure(probe, rival, target_tree, distance)
+        fitness, sharpness, mean = _measure(probe, rival, target_tree, distance)
         if sharpness is None:
             continue
-        found = SymmetryRival(fitness / best_fitness, sharpness - best_sharpness, degrees, name)
+        found = SymmetryRival(fitness / best_fitness, sharpness - best_sharpness, degrees, name, mean - best_mean)
         if closest is None or _closer(found, closest):
             closest = found
     return closest

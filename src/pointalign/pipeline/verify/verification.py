@@ -444,7 +444,7 @@ def ransac_consensus(ransac: Any, target_down: np.ndarray, model: str) -> tuple[
 def with_symmetry(checked: Verification, rival: Any) -> Verification:
     """``checked`` with the ``symmetric_rival`` signal of ``symmetry.closest_rival`` (None: no rival made):
     a turned rival that ties makes the verdict ``ambiguous``, its angle in the reason."""
-    from .symmetry import MAX_SHARPNESS_GAP, MAX_SHARPNESS_GAP_BETTER, MIN_RIVAL_FITNESS
+    from .symmetry import MAX_RESIDUAL_GAP_BETTER, MAX_SHARPNESS_GAP, MIN_RIVAL_FITNESS
 
     if rival is None:
         signal = Signal(None, MIN_RIVAL_FITNESS, None)
@@ -453,11 +453,12 @@ def with_symmetry(checked: Verification, rival: Any) -> Verification:
             f"fits about as well ({rival.fitness_ratio:.0%} of the best fitness, at least {MIN_RIVAL_FITNESS:.0%}; "
             f"residual sharpness {rival.sharpness_gap:+.2f}, at most +{MAX_SHARPNESS_GAP})"
         )
-        if rival.sharpness_gap > MAX_SHARPNESS_GAP:  # it ties by fitting more, nearly as sharp
+        if not rival.close:  # it ties by fitting more, its points about as close
             close = (
-                f"fits more of the source ({rival.fitness_ratio:.0%} of the best fitness) and is about as sharp "
-                f"(residual sharpness {rival.sharpness_gap:+.3f}, at most +{MAX_SHARPNESS_GAP_BETTER} where it fits "
-                "more; or the clouds are mirror images, which no rigid pose maps)"
+                f"fits more of the source ({rival.fitness_ratio:.0%} of the best fitness) and its points lie about "
+                f"as close (mean residual {rival.residual_gap:+.3f} of the inlier distance, at most "
+                f"+{MAX_RESIDUAL_GAP_BETTER} where it fits more; or the clouds are mirror images, which no rigid pose "
+                "maps)"
             )
         reason = (
             f"ambiguous registration: the pose turned {rival.degrees:.0f} degrees (a half turn about the overlap's "
@@ -473,6 +474,7 @@ def with_symmetry(checked: Verification, rival: Any) -> Verification:
             "sharpness_gap": rival.sharpness_gap if np.isfinite(rival.sharpness_gap) else None,  # None: stopped coarse
             "degrees": rival.degrees,
             "axis": rival.axis,
+            "residual_gap": rival.residual_gap if np.isfinite(rival.residual_gap) else None,
         }
     if signal.passed is not False:
         return Verification(checked.verdict, signals, checked.reasons, checked.seconds, detail)
