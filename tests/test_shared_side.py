@@ -190,9 +190,10 @@ def test_the_walks_tile_on_its_mirror_copy_upside_down_is_refused_by_the_shared_
 @pytest.mark.long
 @needs_realdata()
 def test_the_walks_half_turned_seams_are_refused(walk, cli, tmp_path):
-    """Scan 18 onto 7 passes shared_side (its plane is a facade, not a ground). It is refused since the best pose
-    gets the 2000-point screen (refusal-cost): residual spread 0.57 against 0.52, sharpness 0.39 against 0.38 on
-    the sample (docs/verification.md, 'The shared ground')."""
+    """Scan 18 onto 7 passes shared_side (its plane is a facade, not a ground). Its best pose (168 degrees off) is
+    refused by the full verification: residual spread 0.567 against 0.52, sharpness 0.395 against 0.38 (the
+    2000-point screen's 0.562 and 0.388 are within its margin); the second (159 degrees) by beyond_planes, 0.044
+    (docs/verification.md, 'The shared ground')."""
     source, target, _ = _wrong_pose(walk, (18, 7), tmp_path)
     run = cli("align", source, target, "--json", "-t", tmp_path / "T.txt")
     assert run.code == 1, run.err
