@@ -69,7 +69,8 @@ def test_a_rival_that_fits_more_and_whose_points_lie_about_as_close_ties(ratio, 
 @pytest.mark.parametrize(
     ("ratio", "sharpness_gap", "residual_gap"),
     [
-        (1.01, 0.099, 0.089),  # PCL's office keypoints at the right pose (the smallest right mean gap)
+        (1.01, 0.099, 0.089),  # PCL's office keypoints at the right pose
+        (1.01, 0.090, 0.086),  # the same under --model yaw (the smallest right mean gap measured)
         (1.64, 0.105, 0.112),  # bun090 -> bun000 cropped to 20 % overlap (the cut reversed), right pose
         (1.35, 0.111, 0.119),  # the same crop's other rival
         (1.05, 0.075, 0.090),  # about as sharp at the median but farther on the whole: the mean decides
@@ -80,8 +81,8 @@ def test_a_rival_that_fits_more_and_whose_points_lie_about_as_close_ties(ratio, 
 def test_right_poses_rivals_that_fit_more_but_lie_farther_do_not_tie(ratio, sharpness_gap, residual_gap):
     found = _rival(ratio, sharpness_gap, residual_gap)
     assert not found.ties
-    # the documented margin: the right rivals that fit more lie 1.6x the bound away or more
-    assert found.fitness_ratio < 1.0 or found.residual_gap > 1.6 * MAX_RESIDUAL_GAP_BETTER
+    # the documented margin: the right rivals that fit more lie 1.55x the bound away or more
+    assert found.fitness_ratio < 1.0 or found.residual_gap > 1.55 * MAX_RESIDUAL_GAP_BETTER
 
 
 @pytest.mark.long

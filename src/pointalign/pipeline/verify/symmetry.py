@@ -29,8 +29,8 @@ MAX_SHARPNESS_GAP = 0.05  # ... with a median residual (over the inlier distance
 # median. A right pose lies closer than its rival at every quantile; a mirror image laid on a nearly symmetric
 # street has a sharp core (the ground) and an even rest, and its turned rival the same rest: its median is +0.067
 # worse, its mean +0.033, its upper quartile +0.021. Right poses' rivals that fit more: mean +0.089 (PCL's office
-# keypoints; median +0.099) and more (low-overlap crops, +0.112 at a median of +0.105). The bound is the geometric
-# middle of 0.033 and 0.089 (docs/verification.md, "A rival that fits more").
+# keypoints; median +0.099), +0.086 under --model yaw, and more (low-overlap crops, +0.112 at a median of +0.105).
+# The bound is about the geometric middle of 0.033 and 0.086 (docs/verification.md, "A rival that fits more").
 BETTER_FITNESS = 1.0
 MAX_RESIDUAL_GAP_BETTER = 0.054
 DISTINCT_DEG = 20.0  # a rival that ICP brings back within this of the final pose is the final pose
