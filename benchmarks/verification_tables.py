@@ -79,14 +79,15 @@ def relational_margin(row: dict) -> float | None:
     residual gap <= MAX_RESIDUAL_GAP_BETTER (the same form); the search's rival at >= MAX_RIVAL (ln(bound / ratio))."""
     margins = []
     if row.get("rival") is not None:
-        ratio, gap, mean_gap = (*row["rival"], None)[:3]  # recordings before the mean gap hold two
+        ratio, gap, mean_gap = (*row["rival"], None)[:3]
         apart = [np.log(MIN_RIVAL_FITNESS / max(ratio, 1e-12))]
         apart.append((gap - MAX_SHARPNESS_GAP) / MAX_SHARPNESS_GAP if gap is not None else np.inf)
         margins.append(max(apart))
-        if mean_gap is not None:  # or it fits more and its points lie about as close (symmetry.py)
-            better = [np.log(BETTER_FITNESS / max(ratio, 1e-12))]
-            better.append((mean_gap - MAX_RESIDUAL_GAP_BETTER) / MAX_RESIDUAL_GAP_BETTER)
-            margins.append(max(better))
+        # or it fits more and its points lie about as close (symmetry.py); a recording made before the mean gap
+        # holds two values, and was made under the median's rule (within 0.08)
+        bound, excess = (MAX_RESIDUAL_GAP_BETTER, mean_gap) if len(row["rival"]) > 2 else (0.08, gap)
+        if excess is not None:
+            margins.append(max(np.log(BETTER_FITNESS / max(ratio, 1e-12)), (excess - bound) / bound))
     if row["signals"].get("unique_optimum") is not None:
         margins.append(min(np.log(MAX_RIVAL / max(row["signals"]["unique_optimum"], 1e-12)), 10.0))
     return min(margins) if margins else None
