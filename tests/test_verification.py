@@ -22,6 +22,7 @@ SIGNALS = {
     "residual_sharpness",
     "residual_spread",
     "normal_agreement",
+    "normal_offset",
     "basin_curvature",
     "core_stability",
     "shared_side",

@@ -88,6 +88,22 @@ def basin_curvature(points: FloatArray, normals: FloatArray) -> tuple[float | No
     return float(max(values[0], 0.0) / values[-1]), vectors[:, 0]
 
 
+def normal_offset(points: FloatArray, others: FloatArray, normals: FloatArray, distance: float) -> float | None:
+    """Median offset of the overlapping pairs along the second cloud's normals (``points`` minus ``others``,
+    ``normals`` at ``others``), over the inlier distance.
+
+    A nearest-point residual (``residual_sharpness``) is mostly the sampling: two scans of one surface sampled
+    at different places are a fraction of a spacing apart along it (0.17-0.34 of a 3-spacing inlier distance by
+    the sampling law) whatever the pose does across it. The offset along the normal leaves that out: at a right
+    pose it is the scans' noise and misfit; where two curved patches only touch (a low-overlap pose laid on the
+    wrong part of the other scan) the pairs off the line of contact stand off the surface, up to the inlier
+    distance (spread evenly across that slab: 0.5). None when there are no pairs."""
+    if points.shape[0] == 0:
+        return None
+    offsets = np.abs(np.einsum("ij,ij->i", points - others, normals))
+    return float(np.median(offsets)) / distance
+
+
 def core_stability(points: FloatArray, normals: FloatArray, residuals: FloatArray, cosines: FloatArray) -> float | None:
     """How well the pairs that lie on each other with agreeing normals fix the pose, against all the pairs that lie
     on each other: the basin curvature (above) of the pairs within ``CORE_RESIDUAL`` of the inlier distance

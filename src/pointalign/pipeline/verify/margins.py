@@ -10,6 +10,7 @@ import numpy as np
 from .verification import (
     MAX_FREE_SPACE,
     MAX_LOG10_FALSE_ALARMS,
+    MAX_NORMAL_OFFSET,
     MAX_RIVAL,
     MAX_SHARPNESS,
     MAX_SPREAD,
@@ -28,6 +29,7 @@ SIGNAL_RULES: dict[str, tuple[float, bool, str]] = {
     "residual_sharpness": (MAX_SHARPNESS, False, "ratio"),
     "residual_spread": (MAX_SPREAD, False, "ratio"),
     "normal_agreement": (MIN_NORMAL_AGREEMENT, True, "ratio"),
+    "normal_offset": (MAX_NORMAL_OFFSET, False, "ratio"),
     "basin_curvature": (MIN_BASIN_CURVATURE, True, "ratio"),
     "core_stability": (MIN_CORE_STABILITY, True, "ratio"),
     "shared_side": (MIN_SHARED_SIDE, True, "ratio"),

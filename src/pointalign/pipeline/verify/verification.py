@@ -24,6 +24,7 @@ from ...core.registration.verification_signals import (
     free_space_violations,
     log10_false_alarms,
     normal_agreement,
+    normal_offset,
     overlap,
     residual_sharpness,
     residual_spread,
@@ -45,6 +46,9 @@ def pose_not_fixed(checked: Verification) -> bool:
 MIN_OVERLAP = 0.10  # each cloud: share of its points within the inlier distance of the other
 MAX_SHARPNESS = 0.38  # median inlier residual / inlier distance (0.5 for residuals spread evenly)
 MAX_SPREAD = 0.52  # upper quartile of the inlier residuals / inlier distance (right at worst 0.475, uniform 0.75)
+# median offset of the pairs along the target's normal / inlier distance: right poses 0.036-0.107 (PCL's sparse
+# office keypoints the highest), wrong low-overlap poses that pass the rest 0.147 up; spread evenly 0.5
+MAX_NORMAL_OFFSET = 0.125
 MIN_NORMAL_AGREEMENT = 0.30  # share of pairs with normals within 30 degrees; chance (unrelated) gives 0.134
 MIN_BASIN_CURVATURE = 2e-3  # flattest / steepest curvature of the point-to-plane cost
 MIN_CORE_STABILITY = 0.72  # close pairs with agreeing normals: their basin curvature over every close pair's
@@ -225,7 +229,7 @@ def verify(
         + (f"{spread:.2f}" if spread is not None else "undefined (no overlap)")
         + f" of the inlier distance (at most {spread_bound:.2f}): part of the surfaces crosses rather than coincides",
     )
-    agreement = curvature = stability = side = beyond = None
+    agreement = curvature = stability = side = beyond = offset = None
     cosines = np.zeros(0)
     raw: dict[str, Any] = {}
     planar = source.shape[1] != 3  # normals and the point-to-plane basin are 3-D measurements
@@ -235,6 +239,7 @@ def verify(
         target_points = target[index[pair]]
         target_normals = estimate_normals(target_points, radius, 30)
         agreement = normal_agreement(source_normals, target_normals)
+        offset = normal_offset(probe[pair], target_points, target_normals, distance)
         cosines = np.abs(np.einsum("ij,ij->i", source_normals, target_normals))
         pair_residuals = found[pair] / distance
         if record_raw:  # the coinciding part's stability at other cuts
@@ -253,6 +258,7 @@ def verify(
         beyond = beyond_planes(target_points[close], target_normals[close], (probe, target_sample), distance)
     if planar:
         signals["normal_agreement"] = Signal(None, MIN_NORMAL_AGREEMENT, None)
+        signals["normal_offset"] = Signal(None, MAX_NORMAL_OFFSET, None)
         signals["basin_curvature"] = Signal(None, MIN_BASIN_CURVATURE, None)
         signals["core_stability"] = Signal(None, MIN_CORE_STABILITY, None)
         signals["shared_side"] = Signal(None, MIN_SHARED_SIDE, None)
@@ -265,6 +271,14 @@ def verify(
             "normal agreement: "
             + (f"only {_percent(agreement)}" if agreement is not None else "none (no overlap)")
             + f" of the overlapping pairs have normals within 30 degrees (needs {MIN_NORMAL_AGREEMENT:.0%})",
+        )
+        signals["normal_offset"] = _threshold_signal(
+            offset,
+            MAX_NORMAL_OFFSET,
+            False,
+            "normal offset: the overlapping pairs stand off each other's surface by a median "
+            + (f"{offset:.3f}" if offset is not None else "undefined")
+            + f" of the inlier distance (at most {MAX_NORMAL_OFFSET:g}): the surfaces touch rather than coincide",
         )
         signals["basin_curvature"] = _threshold_signal(
             curvature,
