@@ -94,3 +94,24 @@ def test_former_confident_wrong_crops_are_refused_or_right(cli, tmp_path, bench,
     assert outcome in ("solved", "refused"), (outcome, rotation, shift, run.err)
     if outcome == "refused":
         assert "unverified registration" in run.err
+
+
+@pytest.mark.long
+@pytest.mark.parametrize(
+    ("pair", "wanted"), [("bun090_bun000", 0.10), ("bun315_bun270", 0.10), ("dragon_72to0", 0.20)]
+)
+def test_crops_across_the_second_axis_that_only_touch_are_refused_or_right(cli, tmp_path, bench, pair, wanted):
+    """Cut across the overlap's second axis, these were answered confident and wrong on every signal before
+    normal_offset (docs/verification.md, "Normal offset"): 147, 105 and 160 degrees off, two curved patches laid
+    on each other where they only touch (a median offset along the normal of 0.192, 0.147 and 0.200 of the inlier
+    distance; the truth refined by ICP 0.059, 0.073 and 0.059), with a half-turned rival neither close nor
+    within the sharpness bounds. A refusal or a right answer, never a confident wrong one (about 20 s each)."""
+    control = bench.crops(_pair(bench, pair), (wanted,), 3)[2]
+    assert control.name == f"{pair}_axis1_overlap{round(100 * wanted)}"
+    source, target = control.write(tmp_path)
+    run = cli("align", source, target, "--json", "-q")
+    document = json.loads(run.out) if run.code == 0 else None
+    outcome, rotation, shift = bench.judge(run.code, document, control)
+    assert outcome in ("solved", "refused"), (outcome, rotation, shift, run.err)
+    if outcome == "refused":
+        assert "unverified registration" in run.err
