@@ -70,3 +70,15 @@ def test_the_verification_reports_it_and_refuses_a_touching_pose():
 def test_no_pairs_is_not_measured():
     empty = np.zeros((0, 3))
     assert normal_offset(empty, empty, empty, 1.0) is None
+
+
+def test_a_given_pose_is_measured_not_judged():
+    """``check``'s pose is not an optimum of the fit (a published pose 0.5 degrees from it stands off the surface by
+    its own error): the value is reported, never a failure."""
+    target = _grid(0.0)
+    touching = _grid(0.5, half=0.2)
+    touching[:, 2] = (touching[:, 0] ** 2 + touching[:, 1] ** 2) / (2.0 * 10.0 * SPACING)
+    given = verify(touching, target, Transform.identity(3), NearestTree(target), 3.0 * SPACING, 6.0 * SPACING,
+                   at_optimum=False)
+    signal = given.signals["normal_offset"]
+    assert signal.value is not None and signal.value > MAX_NORMAL_OFFSET and signal.passed is None

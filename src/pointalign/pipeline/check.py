@@ -198,4 +198,7 @@ def _verification(
     if default_distance and max(0.5 * voxel, 3.0 * spacing) > distance:
         distance = max(0.5 * voxel, 3.0 * spacing)
         residuals = nearest_distances(tree, t.apply(src.points), distance)
-    return verify(src.points, dst.points, t, tree, distance, voxel, evidence, residuals, spacing=spacing)
+    # a given pose, not an optimum of the fit: its normal offset is measured, not judged (verification.verify)
+    return verify(
+        src.points, dst.points, t, tree, distance, voxel, evidence, residuals, spacing=spacing, at_optimum=False
+    )

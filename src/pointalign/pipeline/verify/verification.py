@@ -152,6 +152,7 @@ def verify(
     moving: Any = None,
     record_raw: bool = False,
     spacing: float | None = None,
+    at_optimum: bool = True,
 ) -> Verification:
     """Signals on ``transform`` (source into target frame) between ``source`` and ``target``.
 
@@ -162,7 +163,8 @@ def verify(
     once the signals have the rows they need); ``record_raw``: keep the overlap's residuals and normal cosines
     in ``detail["raw"]`` (calibration: pipeline/verify/recording.py); ``spacing`` the spacing a right pose's
     residuals see on the target (core.geometry.spacing.residual_spacing) when the caller has it (else measured here,
-    for every pose verified).
+    for every pose verified); ``at_optimum``: the pose is where the registration's ICP converged (``check``'s given
+    pose is not: its ``normal_offset`` is measured, not judged).
     """
     import time
 
@@ -272,6 +274,9 @@ def verify(
             + (f"only {_percent(agreement)}" if agreement is not None else "none (no overlap)")
             + f" of the overlapping pairs have normals within 30 degrees (needs {MIN_NORMAL_AGREEMENT:.0%})",
         )
+        # Judged at an optimum of the fit only: there a right pose's offsets are the noise, while a pose given from
+        # outside carries its own error across the surface (the dragon 72 -> 0 pair's published pose, 0.5 degrees
+        # from the optimum: 0.165); docs/verification.md, "Normal offset".
         signals["normal_offset"] = _threshold_signal(
             offset,
             MAX_NORMAL_OFFSET,
@@ -280,6 +285,8 @@ def verify(
             + (f"{offset:.3f}" if offset is not None else "undefined")
             + f" of the inlier distance (at most {MAX_NORMAL_OFFSET:g}): the surfaces touch rather than coincide",
         )
+        if not at_optimum:
+            signals["normal_offset"] = Signal(offset, MAX_NORMAL_OFFSET, None)
         signals["basin_curvature"] = _threshold_signal(
             curvature,
             MIN_BASIN_CURVATURE,
