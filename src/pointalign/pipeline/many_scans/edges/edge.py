@@ -70,7 +70,18 @@ def register_edge(job: EdgeJob) -> EdgeOutcome:
             return replace(outcome, start="predicted" if job.predicted else "init")
         # Refused from the predicted pose: the features are searched as for any pair. The prediction comes from
         # the edges so far, and one of them may be wrong; only a search of the pair's own can contradict it.
-        found = _register_edge(job, None, started)
+        # The screen is that search's first, cheap part: when the first pose it finds that makes the surfaces
+        # coincide is the predicted one, the pair's own search and the edges agree on where it lies, and the
+        # refusal there stands (the full search found that same pose again on each such bunny pair, 2-4x the
+        # cost); any other pose, or none, goes on as for any pair.
+        found = _screen(job) if job.predicted and job.screen and outcome.kind in _HELD else None
+        if found is not None and not found.refused and _agrees(job, found):
+            reason = (
+                f"{outcome.skipped}, at the predicted pose; the pair's own search lands there too (the screen's "
+                f"first pose that makes the surfaces coincide is within {found.tau:.4g} of it, RMS)"
+            )
+            return replace(outcome, skipped=reason, seconds=time.perf_counter() - started)
+        found = _register_edge(job, None, started, found)
         if found.edge is None:
             where = "the predicted pose" if job.predicted else "the initial poses"
             found = replace(found, skipped=f"{found.skipped} (and from {where}: {outcome.skipped})")
@@ -78,17 +89,35 @@ def register_edge(job: EdgeJob) -> EdgeOutcome:
     return _register_edge(job, None, started)
 
 
-def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float) -> EdgeOutcome:
+# A pair refused at the pose its ICP from the prediction held (not one it left, nor an error of the pipeline).
+_HELD = ("low_overlap", "unverified", "residual_spread")
+
+
+def _screen(job: EdgeJob) -> Any:
+    from .screen import SCREEN_SHARE, screen_pair
+
+    limit = SCREEN_SHARE * job.min_overlap
+    return screen_pair(job.source_scan, job.target_scan, job.matches, job.options, limit, settle=job.predicted)
+
+
+def _agrees(job: EdgeJob, found: Any) -> bool:
+    """Whether the screen's supporting pose (settled on the grids) moves the source's points from where the
+    predicted pose puts them by at most the screen's own correspondence distance (RMS): the same pose at the
+    screen's scale (on the bunny's pairs refused at their prediction: 0.7-3.2 mm, tau 5.4 mm; a pose of
+    another basin is a turn of tens of degrees)."""
+    return found.pose is not None and _stays(job.source_points, job.init, found.pose, found.tau)  # type: ignore[arg-type]
+
+
+def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float, screened: Any = None) -> EdgeOutcome:
     from .pair import pair_registration
 
     def skipped(reason: str, kind: str) -> EdgeOutcome:
         return EdgeOutcome(job.source, job.target, None, reason, kind, time.perf_counter() - started)
 
     if init is None and job.screen:
-        from .screen import SCREEN_SAMPLES, SCREEN_SHARE, SCREEN_SPREAD, screen_pair
+        from .screen import SCREEN_SAMPLES, SCREEN_SHARE, SCREEN_SPREAD
 
-        limit = SCREEN_SHARE * job.min_overlap
-        found = screen_pair(job.source_scan, job.target_scan, job.matches, job.options, limit)
+        found = screened if screened is not None else _screen(job)  # screened: register_edge ran it already
         if found is not None and found.refused:
             return skipped(
                 f"screened out: none of {found.looks} poses from {SCREEN_SAMPLES} RANSAC samples each on the feature "

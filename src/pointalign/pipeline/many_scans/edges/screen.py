@@ -23,7 +23,7 @@ the bunny's ten scans and the dragon's five: docs/register.md, benchmarks/bench_
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -48,6 +48,7 @@ class Look:
 
     overlap: float
     spread: float
+    pose: Any = field(default=None, compare=False, repr=False)  # the Transform looked at (local frames)
 
     def supports(self, limit: float) -> bool:
         return self.overlap >= limit and self.spread <= SCREEN_SPREAD
@@ -61,11 +62,18 @@ class Screen:
     refused: bool
     best: Look
     looks: int
+    pose: np.ndarray | None = field(default=None, compare=False, repr=False)  # the supporting pose (4x4, the
+    # source into the target in the scans' own frames), for register's predicted pairs (edge.py)
+    tau: float = 0.0  # the screen's correspondence distance (1.5 voxels of the target's grid)
 
 
-def screen_pair(source: Any, target: Any, matches: Any, options: AlignOptions, limit: float) -> Screen | None:
+def screen_pair(
+    source: Any, target: Any, matches: Any, options: AlignOptions, limit: float, settle: bool = False
+) -> Screen | None:
     """The pair's looks (``looks_at``), then the pair the other way round's, until one supports it. None
-    when the scans have no features at the pair's voxel (the pipeline then says why)."""
+    when the scans have no features at the pair's voxel (the pipeline then says why). ``settle``: the
+    supporting pose refined by point-to-plane ICP on the grids at tau first (the look's ten point-to-point
+    steps leave a low-overlap pair's pose a voxel or more from where it settles)."""
     seen: list[Look] = []
     for one, other, known in ((source, target, matches), (target, source, None)):
         found = looks_at(one, other, known, options)
@@ -74,7 +82,11 @@ def screen_pair(source: Any, target: Any, matches: Any, options: AlignOptions, l
         for look in found:
             seen.append(look)
             if look.supports(limit):
-                return Screen(False, look, len(seen))
+                pose = _settled(one, other, look.pose, 1.5 * other.voxel) if settle else look.pose
+                pose = _in_scan_frames(pose.matrix, one.origin, other.origin)
+                if one is target:  # found the other way round
+                    pose = np.linalg.inv(pose)
+                return Screen(False, look, len(seen), pose, 1.5 * other.voxel)
     best = max(seen, key=lambda k: k.overlap, default=Look(0.0, 1.0))
     return Screen(True, best, len(seen))
 
@@ -109,6 +121,20 @@ def _looks(
             yield Look(0.0, 1.0) if pose is None else _look(source.down, target, pose, tree, tau)
 
 
+def _settled(source: Any, target: Any, pose: Any, tau: float) -> Any:
+    from ....core.registration.icp import icp
+
+    found = icp(source.down, target.down, pose, tau, method="plane", target_normals=target.normals, iterations=30)
+    return found.transform
+
+
+def _in_scan_frames(local: np.ndarray, source_origin: np.ndarray, target_origin: np.ndarray) -> np.ndarray:
+    """A pose between the scans' local frames (each scan less its origin) as one between their own frames."""
+    matrix = np.array(local, dtype=float)
+    matrix[:3, 3] = local[:3, 3] + target_origin - local[:3, :3] @ source_origin
+    return matrix
+
+
 def _pose_from(
     source: np.ndarray, target: np.ndarray, i: np.ndarray, j: np.ndarray, tree: Any, tau: float, options: AlignOptions,
     seed: int,
@@ -141,7 +167,7 @@ def _look(source: np.ndarray, target: Any, pose: Any, tree: Any, tau: float) -> 
     # of its own grid and a large share of the other's; the registration's fitness is the smaller one.
     overlap = max(float(near.mean()), float(np.isfinite(back).mean()))
     if not near.any():
-        return Look(overlap, 1.0)
+        return Look(overlap, 1.0, pose)
     offsets = moved[near] - target.down[nearest[near]]
     plane = np.einsum("ij,ij->i", offsets, target.normals[nearest[near]])
-    return Look(overlap, float(np.sqrt(np.mean(plane**2))) / tau)
+    return Look(overlap, float(np.sqrt(np.mean(plane**2))) / tau, pose)
