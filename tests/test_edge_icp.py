@@ -68,3 +68,35 @@ def test_a_last_icp_that_leaves_the_verified_pose_is_not_kept(monkeypatch, rng):
     slid = module.polish_edge(edge, source, target)
     assert not slid.last_icp["kept"] and slid.last_icp["moved_points_rms"] == pytest.approx(0.05)
     assert np.array_equal(slid.transform, edge.transform) and np.array_equal(slid.information, edge.information)
+
+
+def test_the_mutual_test_on_the_fixed_source_keeps_the_pairs_of_a_tree_of_the_moved_source(monkeypatch):
+    """icp's reciprocal pairs (rigid): the target points taken into the source's frame and tracked on the
+    source's one tree, not a tree of the moved source each step; the same pairs, so the same pose."""
+    import pointalign.core.registration.icp as icp_module
+
+    rng = np.random.default_rng(3)
+    source, target = _surface(rng, 8_000, -1.0, 0.3), _surface(rng, 8_000, -0.3, 1.0)
+    start = Transform.from_matrix(np.eye(4))
+    tracked = icp(source, target, start, 0.03, method="point", iterations=30, reciprocal=True)
+    asked: list[int] = []
+
+    class Fresh:  # a tree of the moved source at every step (the mutual test before), and no tracking
+        def __init__(self, tree):
+            self.tree = tree
+
+        def nearest(self, queries, bound):
+            asked.append(queries.shape[0])
+            return self.tree.nearest(queries, bound)
+
+    monkeypatch.setattr(icp_module, "TrackedNearest", Fresh)
+    fresh = icp(source, target, start, 0.03, method="point", iterations=30, reciprocal=True)
+    assert asked and tracked.iterations == fresh.iterations > 1
+    np.testing.assert_array_equal(tracked.transform.matrix, fresh.transform.matrix)
+    # and the pairs of a tree of the moved source, asked directly
+    moved = tracked.transform.apply(source)
+    found, index = NearestTree(target).nearest(moved, 0.03)
+    matched = np.flatnonzero(np.isfinite(found))
+    old = NearestTree(moved).nearest(target[index[matched]])[1]
+    new = NearestTree(source).nearest(tracked.transform.inverse().apply(target[index[matched]]), 0.03)[1]
+    np.testing.assert_array_equal(old, new)

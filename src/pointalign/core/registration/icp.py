@@ -139,6 +139,11 @@ def icp(
     converged = False
     recent: deque[float] = deque(maxlen=_CYCLE)
     n = source.shape[0]
+    # Rigid: the mutual test asks the fixed source's tree for the target points taken into the source's frame
+    # (the same distances as to the moved source), tracked from step to step, instead of a tree of the moved
+    # source each step. A matched target point's nearest source point is within the search distance, so the
+    # bounded search finds it.
+    back_tracked = TrackedNearest(NearestTree(source)) if reciprocal and model == "rigid" else None
     for iteration in range(1, iterations + 1):
         moved = transform.apply(source)
         found, index = tracked.nearest(moved, distance)
@@ -146,7 +151,10 @@ def icp(
         if reciprocal or model in ("similarity", "yaw-similarity"):
             # Reciprocal pairs only: with one-way nearest neighbours, source points past the overlap
             # pull inwards and the scale shrinks step after step towards zero.
-            back = NearestTree(moved).nearest(target[index[inlier]])[1]
+            if back_tracked is not None:
+                back = back_tracked.nearest(transform.inverse().apply(target), distance)[1][index[inlier]]
+            else:
+                back = NearestTree(moved).nearest(target[index[inlier]])[1]
             keep = np.zeros(n, dtype=bool)
             keep[np.flatnonzero(inlier)[back == np.flatnonzero(inlier)]] = True
             inlier = keep

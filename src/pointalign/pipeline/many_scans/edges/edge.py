@@ -167,7 +167,7 @@ def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float, screen
         source=job.source,
         target=job.target,
         transform=matrix,
-        information=information_matrix(source, job.target_points, matrix, icp.max_distance),
+        information=np.zeros((6, 6)),  # at the pose the edge keeps, below: the last ICP's, or this one
         fitness=icp.fitness,
         rmse=icp.rmse,
         max_distance=icp.max_distance,
@@ -176,6 +176,8 @@ def _register_edge(job: EdgeJob, init: np.ndarray | None, started: float, screen
     )
     shared = getattr(job.target_scan, "shared", None)  # the target's normals, computed once for its edges
     edge = polish_edge(edge, source, job.target_points, shared)  # mutually nearest pairs: no pull from the edges
+    if not (edge.last_icp or {}).get("kept"):  # it kept the pipeline's pose (the last ICP computed its own)
+        edge = replace(edge, information=information_matrix(source, job.target_points, matrix, icp.max_distance))
     return EdgeOutcome(job.source, job.target, edge, None, None, time.perf_counter() - started)
 
 
