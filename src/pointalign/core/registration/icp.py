@@ -142,8 +142,9 @@ def icp(
     # Rigid: the mutual test asks the fixed source's tree for the target points taken into the source's frame
     # (the same distances as to the moved source), tracked from step to step, instead of a tree of the moved
     # source each step. A matched target point's nearest source point is within the search distance, so the
-    # bounded search finds it.
-    back_tracked = TrackedNearest(NearestTree(source)) if reciprocal and model == "rigid" else None
+    # bounded search finds it. It asks every target point: not for a target many times the source (a strided sample).
+    tracks = reciprocal and model == "rigid" and target.shape[0] <= 2 * source.shape[0]
+    back_tracked = TrackedNearest(NearestTree(source)) if tracks else None
     for iteration in range(1, iterations + 1):
         moved = transform.apply(source)
         found, index = tracked.nearest(moved, distance)
