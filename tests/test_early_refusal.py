@@ -45,6 +45,20 @@ def test_the_screen_refutes_only_beyond_its_margin() -> None:
     assert not screen_refutes(_verification())
 
 
+def test_the_screen_margin_is_the_right_poses_shortfall_with_room() -> None:
+    """The margin measured on the right poses (docs/performance.md, "The fallback screen's margin, on the right
+    poses"): the halves' wrong fallbacks screened 0.10 and 0.18 short and were refuted in full, so the screen refutes
+    them; a right pose screens at most 0.01 short of its full margin (bun045 -> bun000 at 10 %: its graph pose 0.004
+    short on the sample, confident in full), so a pose that short still gets the full fine ICP."""
+    from math import exp
+
+    from pointalign.pipeline.clouds.early_refusal import screen_refutes
+
+    assert screen_refutes(_verification(residual_sharpness=(0.41 * exp(0.097), 0.41)))  # "at most": above it
+    assert screen_refutes(_verification(overlap_source=(0.1 / exp(0.178), 0.1)))
+    assert not screen_refutes(_verification(residual_sharpness=(0.41 * exp(0.01), 0.41)))
+
+
 @pytest.fixture
 def fine_icp_calls(monkeypatch):  # type: ignore[no-untyped-def]
     from pointalign.pipeline.clouds import registration
@@ -205,6 +219,22 @@ def test_a_negative_is_refused_at_its_screened_best_pose(cli, tmp_path, stages) 
     assert run.code == 1, run.err
     assert "unverified registration" in run.err
     assert stages["challenger"] == []
+    assert stages["fine"] and set(stages["fine"]) == {SCREEN_POINTS}, stages
+
+
+@needs_realdata()
+@pytest.mark.realdata
+@pytest.mark.long
+def test_the_halves_fallbacks_are_refuted_on_their_screens(cli, tmp_path, stages) -> None:  # type: ignore[no-untyped-def]
+    """The disjoint bun000 halves: the best pose and the two fallback poses that the former margin (0.2) let through
+    to the full fine ICP (screened 0.10 and 0.18 short, refuted in full) are refuted on the 2000-point sample; every
+    fine ICP of the run is a screen's, still exit 1."""
+    from pointalign.pipeline.clouds.early_refusal import SCREEN_POINTS
+
+    source, target = nc.disjoint_halves().write(tmp_path)
+    run = cli("align", source, target)
+    assert run.code == 1, run.err
+    assert "unverified registration" in run.err
     assert stages["fine"] and set(stages["fine"]) == {SCREEN_POINTS}, stages
 
 

@@ -32,10 +32,13 @@ def fixed_failure(rival_ratio: float | None, consensus: Any) -> str | None:
 # 100-370 fine iterations (0.5-9 s each on the negative controls), and on the sample each costs a seventh.
 SCREEN_POINTS = 2000
 # Clearly: some per-pose signal beyond its threshold by more than this margin (the natural-log unit of
-# pipeline/verify/margins.py). Measured on the fallback and candidate poses of the negative controls and of 9
-# bunny crops (docs/performance.md, "Refusals decided early"): a pose the full work verifies confident measured
-# within 0.01 of its full margin on these signals; of the refuted ones, about half fail by more than this.
-SCREEN_MARGIN = 0.2
+# pipeline/verify/margins.py). The screen verifies its pose on the whole source, so it differs from the full work
+# only by the pose, and a right pose settles where the full fine ICP settles: the 12 confident poses measured
+# (negative controls, bunny and dragon crops, right fallback and graph poses among them; docs/performance.md,
+# "The fallback screen's margin, on the right poses") screened within 0.01 of their full margin. A wrong pose
+# keeps sliding in the full fine ICP; those the former margin (0.2) let through screened at -0.10 to -0.18 and were
+# all refuted in full. 0.08 is 8 times the largest shortfall of a right pose.
+SCREEN_MARGIN = 0.08
 # The signals the screen judges: those the sample's pose reproduces. Not the basin's curvature: near zero on
 # flat scenes, it follows the last iterations' precision (a plane's pose confident in full at 0.0021 measured
 # 0.0016 on the sample, against a threshold of 0.002); nor the relational ones or the fixed ones (judged above).
