@@ -33,11 +33,12 @@ def fixed_failure(rival_ratio: float | None, consensus: Any) -> str | None:
 SCREEN_POINTS = 2000
 # Clearly: some per-pose signal beyond its threshold by more than this margin (the natural-log unit of
 # pipeline/verify/margins.py). The screen verifies its pose on the whole source, so it differs from the full work
-# only by the pose, and a right pose settles where the full fine ICP settles: the 12 confident poses measured
-# (negative controls, bunny and dragon crops, right fallback and graph poses among them; docs/performance.md,
-# "The fallback screen's margin, on the right poses") screened within 0.01 of their full margin. A wrong pose
-# keeps sliding in the full fine ICP; those the former margin (0.2) let through screened at -0.10 to -0.18 and were
-# all refuted in full. 0.08 is 8 times the largest shortfall of a right pose.
+# only by the pose, and a right pose settles where the full fine ICP settles: every confident pose measured (the
+# right fallback and graph poses of the bunny and dragon crops that fallbacks solve, the controls';
+# docs/performance.md, "The fallback screen's margin, on the right poses") screened within 0.01 of its full margin,
+# the tightest 0.004 short. A wrong pose keeps sliding in the full fine ICP: of those the former margin (0.2) let
+# through (all refuted in full), all but the shared-corner rooms' two (0.04 short, and passing) screened 0.10-0.18
+# short. 0.08 is 8 times a right pose's largest shortfall.
 SCREEN_MARGIN = 0.08
 # The signals the screen judges: those the sample's pose reproduces. Not the basin's curvature: near zero on
 # flat scenes, it follows the last iterations' precision (a plane's pose confident in full at 0.0021 measured
