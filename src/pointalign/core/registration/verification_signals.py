@@ -13,6 +13,7 @@ import numpy as np
 from ..geometry.transform import FloatArray
 from ..robust.ransac import log_tail_bound
 from ..statistics.bounded_median import median_within
+from ..statistics.plain_order import median as plain_median
 from ..statistics.plain_order import quantile as linear_quantile
 
 AGREEING_NORMALS_DEG = 30.0  # two surface normals within this angle (either sign) describe one surface
@@ -102,7 +103,7 @@ def normal_offset(points: FloatArray, others: FloatArray, normals: FloatArray, d
     if points.shape[0] == 0:
         return None
     offsets = np.abs(np.einsum("ij,ij->i", points - others, normals))
-    return float(np.median(offsets)) / distance
+    return plain_median(offsets, overwrite_input=True) / distance  # np.median's float, without numpy.ma
 
 
 def core_stability(points: FloatArray, normals: FloatArray, residuals: FloatArray, cosines: FloatArray) -> float | None:
