@@ -87,13 +87,7 @@ def test_former_confident_wrong_crops_are_refused_or_right(cli, tmp_path, bench,
     apartment at 25 % slid along its corridor by 10 % of the diagonal (0.56). A refusal or a right answer, never a
     confident wrong one."""
     control = bench.crops(_pair(bench, pair), (wanted,), 1)[0]
-    source, target = control.write(tmp_path)
-    run = cli("align", source, target, "--json", "-q")
-    document = json.loads(run.out) if run.code == 0 else None
-    outcome, rotation, shift = bench.judge(run.code, document, control)
-    assert outcome in ("solved", "refused"), (outcome, rotation, shift, run.err)
-    if outcome == "refused":
-        assert "unverified registration" in run.err
+    _assert_refused_or_right(cli, tmp_path, bench, control)
 
 
 @pytest.mark.long
@@ -108,6 +102,12 @@ def test_crops_across_the_second_axis_that_only_touch_are_refused_or_right(cli, 
     within the sharpness bounds. A refusal or a right answer, never a confident wrong one (about 20 s each)."""
     control = bench.crops(_pair(bench, pair), (wanted,), 3)[2]
     assert control.name == f"{pair}_axis1_overlap{round(100 * wanted)}"
+    _assert_refused_or_right(cli, tmp_path, bench, control)
+
+
+def _assert_refused_or_right(cli, tmp_path, bench, control) -> None:
+    """The control's pair through ``align``: solved within tolerance, or refused as unverified; never confident
+    and wrong."""
     source, target = control.write(tmp_path)
     run = cli("align", source, target, "--json", "-q")
     document = json.loads(run.out) if run.code == 0 else None

@@ -9,12 +9,12 @@ from scipy.spatial.transform import Rotation
 
 from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from pointalign.io.clouds.formats import read_cloud
-from pointalign.pipeline.many_scans.edges import pair as pair_module
 from pointalign.pipeline.many_scans.edges.edge import EdgeJob, register_edge
 from pointalign.pipeline.many_scans.edges.pair import pair_options, prepare_scans
 from pointalign.pipeline.many_scans.register import serial_runner
 from pointalign.pipeline.options import AlignOptions
 from tests.conftest import SAMPLE_DATA
+from tests.pair_calls import count_feature_searches
 
 SCANS = SAMPLE_DATA / "scans"
 TRUTH = SAMPLE_DATA / "scans_truth"
@@ -24,23 +24,9 @@ def _truth(name: str) -> np.ndarray:
     return np.loadtxt(TRUTH / f"{name}.txt")
 
 
-def _counting(monkeypatch) -> list[bool]:
-    """Each call of the pair's two-cloud pipeline: True when it ran the feature search (no start pose)."""
-    calls: list[bool] = []
-    original = pair_module.pair_registration
-
-    def counted(*args, **kwargs):
-        init = kwargs.get("init", args[5] if len(args) > 5 else None)
-        calls.append(init is None)
-        return original(*args, **kwargs)
-
-    monkeypatch.setattr(pair_module, "pair_registration", counted)
-    return calls
-
-
 @pytest.mark.long  # three registrations of sample scans
 def test_the_pair_the_first_edges_connect_starts_from_their_pose_without_ransac(cli, monkeypatch):
-    calls = _counting(monkeypatch)
+    calls = count_feature_searches(monkeypatch)
     names = ("scan_0", "scan_1", "scan_4")  # 0 sees 1 and 4: the third pair is predicted by the first two
     run = cli("register", *[SCANS / f"{n}.ply" for n in names], "--json", "-q")
     assert run.code == 0, run.err
@@ -73,7 +59,7 @@ def test_a_predicted_pair_refused_at_its_predicted_pose_is_searched_from_its_fea
     searched all the same (a prediction from a wrong edge must not spare the search that could contradict it);
     from a pose 90 degrees off, ICP does not stay there, and the features are searched and find the pose."""
     right = np.linalg.inv(_truth("scan_0")) @ _truth("scan_1")
-    calls = _counting(monkeypatch)
+    calls = count_feature_searches(monkeypatch)
     refused = register_edge(_job(right, 0.99))
     assert refused.edge is None and refused.start == "features", refused.skipped
     # the feature path ran after the predicted start: its screen (or its search) refused the pair too

@@ -9,30 +9,16 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from pointalign.io.clouds.formats import read_cloud
-from pointalign.pipeline.many_scans.edges import pair as pair_module
 from pointalign.pipeline.many_scans.edges.edge import DEFAULT_MIN_OVERLAP, EdgeJob, register_edge
 from pointalign.pipeline.many_scans.edges.pair import pair_options, prepare_scans, shared_features
 from pointalign.pipeline.many_scans.register import serial_runner
 from pointalign.pipeline.options import AlignOptions
 from tests.conftest import REALDATA, needs_realdata
+from tests.pair_calls import count_feature_searches
 
 BUNNY = REALDATA / "stanford_bunny_scans"
 
 pytestmark = [needs_realdata()]
-
-
-def _counting(monkeypatch) -> list[bool]:
-    """Each call of the pair's two-cloud pipeline: True when it ran the feature search (no start pose)."""
-    calls: list[bool] = []
-    original = pair_module.pair_registration
-
-    def counted(*args, **kwargs):
-        init = kwargs.get("init", args[5] if len(args) > 5 else None)
-        calls.append(init is None)
-        return original(*args, **kwargs)
-
-    monkeypatch.setattr(pair_module, "pair_registration", counted)
-    return calls
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +45,7 @@ def top2_onto_bun270():
 
 def test_a_pair_refused_where_its_own_screen_lands_too_skips_the_feature_search(top2_onto_bun270, monkeypatch):
     job, truth = top2_onto_bun270
-    calls = _counting(monkeypatch)
+    calls = count_feature_searches(monkeypatch)
     refused = register_edge(job(truth))
     assert refused.edge is None and refused.kind == "low_overlap", refused.skipped
     assert calls == [False]  # the ICP from the prediction only: no RANSAC, no refusal search
@@ -71,7 +57,7 @@ def test_a_prediction_the_screen_does_not_land_at_still_meets_the_full_search(to
     job, truth = top2_onto_bun270
     turned = np.eye(4)
     turned[:3, :3] = Rotation.from_rotvec([0.0, 0.0, np.pi / 2]).as_matrix()
-    calls = _counting(monkeypatch)
+    calls = count_feature_searches(monkeypatch)
     refused = register_edge(job(truth @ turned))  # a wrong edge's prediction, 90 degrees off
     assert calls == [False, True], refused.skipped  # refused there, then the pair's own full search
     assert refused.edge is None and "lands there too" not in refused.skipped, refused.skipped
