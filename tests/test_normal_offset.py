@@ -6,9 +6,11 @@ Two samplings of one surface at the right pose are apart along it by the samplin
 touch stands off it across the surface, up to the inlier distance. The real cases are the low-overlap crops of
 tests/test_overlap_crops.py (docs/verification.md, "Normal offset")."""
 
+import json
+
 import numpy as np
 
-from pointalign.core.geometry.transform import Transform
+from pointalign.core.geometry.transform import Transform, rotation_difference_deg
 from pointalign.core.registration.nearest import NearestTree
 from pointalign.core.registration.verification_signals import normal_offset, residual_sharpness
 from pointalign.pipeline.verify.verification import MAX_NORMAL_OFFSET, verify
@@ -82,3 +84,47 @@ def test_a_given_pose_is_measured_not_judged():
                    at_optimum=False)
     signal = given.signals["normal_offset"]
     assert signal.value is not None and signal.value > MAX_NORMAL_OFFSET and signal.passed is None
+
+
+def test_two_noisy_samplings_pass_by_the_scans_own_roughness():
+    """A noisy scanner (1.5 spacings of noise across the surface, in both scans) at the right pose stands off by
+    its noise, past the fixed 0.125; the target's own roughness (its points' neighbours' offsets along the normal)
+    is as large, and the bound follows it. A touching patch on the same noisy target is still refused."""
+    rng = np.random.default_rng(11)
+    target, right = _grid(0.0), _grid(0.5)
+    target[:, 2] += rng.normal(0.0, 1.5 * SPACING, target.shape[0])
+    right[:, 2] += rng.normal(0.0, 1.5 * SPACING, right.shape[0])
+    tree = NearestTree(target)
+    checked = verify(right, target, Transform.identity(3), tree, 3.0 * SPACING, 6.0 * SPACING)
+    signal = checked.signals["normal_offset"]
+    assert signal.value > MAX_NORMAL_OFFSET  # the fixed bound alone would refuse the right pose
+    assert signal.threshold > signal.value and signal.passed
+    touching = _grid(0.5, half=0.2)
+    touching[:, 2] = (touching[:, 0] ** 2 + touching[:, 1] ** 2) / (2.0 * 10.0 * SPACING)
+    failed = verify(touching, target, Transform.identity(3), tree, 3.0 * SPACING, 6.0 * SPACING)
+    assert failed.signals["normal_offset"].passed is False
+
+
+def test_the_bundled_scans_with_a_noisy_scanners_noise_are_still_solved(cli, tmp_path):
+    """sample_data's two scans with 0.75 of their spacing of noise added to each (a noisier scanner): right and
+    confident, the offset past 0.125 and within the bound the target's roughness sets. Refused as unsupported
+    (normal offset 0.142) before the bound followed the roughness."""
+    from pointalign.io.clouds.formats import read_cloud
+    from tests.conftest import SAMPLE_DATA
+
+    rng = np.random.default_rng(3)
+    paths = []
+    for name in ("scan_a", "scan_b"):
+        points = read_cloud(str(SAMPLE_DATA / f"{name}.ply")).points
+        path = tmp_path / f"{name}.xyz"
+        np.savetxt(path, points + rng.normal(0.0, 0.75 * 0.00106, points.shape))  # the scans' spacing: 1.06 mm
+        paths.append(path)
+    run = cli("align", *paths, "--json", "-q")
+    assert run.code == 0, run.err
+    document = json.loads(run.out)
+    signal = document["verification"]["signals"]["normal_offset"]
+    assert document["verification"]["verdict"] == "confident"
+    assert signal["value"] > MAX_NORMAL_OFFSET and signal["passed"] is True
+    truth = np.loadtxt(SAMPLE_DATA / "scan_b_from_a_truth.txt")
+    found = np.array(document["transform"]["matrix"])
+    assert rotation_difference_deg(Transform.from_matrix(found), Transform.from_matrix(truth)) < 1.0

@@ -106,6 +106,17 @@ def normal_offset(points: FloatArray, others: FloatArray, normals: FloatArray, d
     return plain_median(offsets, overwrite_input=True) / distance  # np.median's float, without numpy.ma
 
 
+def surface_roughness(points: FloatArray, neighbours: FloatArray, normals: FloatArray, distance: float) -> float | None:
+    """Median offset along ``normals`` (at ``points``) of each point's nearest other point of its own cloud
+    (``neighbours``), over the inlier distance: the scan's own noise across its surface. Two scans of one surface
+    at a right pose stand off each other by about as much (each pair is two noisy samples, as a point and its
+    neighbour are), so ``normal_offset``'s bound rises with it on a noisy scanner. None when there are no points."""
+    if points.shape[0] == 0:
+        return None
+    offsets = np.abs(np.einsum("ij,ij->i", neighbours - points, normals))
+    return plain_median(offsets, overwrite_input=True) / distance
+
+
 def core_stability(points: FloatArray, normals: FloatArray, residuals: FloatArray, cosines: FloatArray) -> float | None:
     """How well the pairs that lie on each other with agreeing normals fix the pose, against all the pairs that lie
     on each other: the basin curvature (above) of the pairs within ``CORE_RESIDUAL`` of the inlier distance

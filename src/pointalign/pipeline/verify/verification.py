@@ -28,6 +28,7 @@ from ...core.registration.verification_signals import (
     overlap,
     residual_sharpness,
     residual_spread,
+    surface_roughness,
 )
 from ...core.robust.ransac import chance_inlier_probability
 
@@ -49,6 +50,9 @@ MAX_SPREAD = 0.52  # upper quartile of the inlier residuals / inlier distance (r
 # median offset of the pairs along the target's normal / inlier distance: right poses 0.036-0.107 (PCL's sparse
 # office keypoints the highest), wrong low-overlap poses that pass the rest 0.147 up; spread evenly 0.5
 MAX_NORMAL_OFFSET = 0.125
+# ... or this many times the target's own roughness across its surface (its points' nearest neighbours' median
+# offset along the normal, same unit), whichever is larger: a noisy scanner's right pose stands off by its noise
+ROUGHNESS_FACTOR = 1.5
 MIN_NORMAL_AGREEMENT = 0.30  # share of pairs with normals within 30 degrees; chance (unrelated) gives 0.134
 MIN_BASIN_CURVATURE = 2e-3  # flattest / steepest curvature of the point-to-plane cost
 MIN_CORE_STABILITY = 0.72  # close pairs with agreeing normals: their basin curvature over every close pair's
@@ -232,6 +236,7 @@ def verify(
         + f" of the inlier distance (at most {spread_bound:.2f}): part of the surfaces crosses rather than coincides",
     )
     agreement = curvature = stability = side = beyond = offset = None
+    offset_bound = MAX_NORMAL_OFFSET
     cosines = np.zeros(0)
     raw: dict[str, Any] = {}
     planar = source.shape[1] != 3  # normals and the point-to-plane basin are 3-D measurements
@@ -242,6 +247,9 @@ def verify(
         target_normals = estimate_normals(target_points, radius, 30)
         agreement = normal_agreement(source_normals, target_normals)
         offset = normal_offset(probe[pair], target_points, target_normals, distance)
+        neighbours = target[target_tree.neighbourhoods(target_points, 2, None)[1][:, -1]]  # [:, 0]: itself
+        roughness = surface_roughness(target_points, neighbours, target_normals, distance)
+        offset_bound = max(MAX_NORMAL_OFFSET, ROUGHNESS_FACTOR * (roughness or 0.0))
         cosines = np.abs(np.einsum("ij,ij->i", source_normals, target_normals))
         pair_residuals = found[pair] / distance
         if record_raw:  # the coinciding part's stability at other cuts
@@ -277,16 +285,18 @@ def verify(
         # Judged at an optimum of the fit only: there a right pose's offsets are the noise, while a pose given from
         # outside carries its own error across the surface (the dragon 72 -> 0 pair's published pose, 0.5 degrees
         # from the optimum: 0.165); docs/verification.md, "Normal offset".
-        signals["normal_offset"] = _threshold_signal(
-            offset,
-            MAX_NORMAL_OFFSET,
-            False,
-            "normal offset: the overlapping pairs stand off each other's surface by a median "
-            + (f"{offset:.3f}" if offset is not None else "undefined")
-            + f" of the inlier distance (at most {MAX_NORMAL_OFFSET:g}): the surfaces touch rather than coincide",
+        signals["normal_offset"] = (
+            _threshold_signal(
+                offset,
+                offset_bound,
+                False,
+                "normal offset: the overlapping pairs stand off each other's surface by a median "
+                + (f"{offset:.3f}" if offset is not None else "undefined")
+                + f" of the inlier distance (at most {offset_bound:.3g}): the surfaces touch rather than coincide",
+            )
+            if at_optimum
+            else Signal(offset, offset_bound, None)
         )
-        if not at_optimum:
-            signals["normal_offset"] = Signal(offset, MAX_NORMAL_OFFSET, None)
         signals["basin_curvature"] = _threshold_signal(
             curvature,
             MIN_BASIN_CURVATURE,
